@@ -100,9 +100,7 @@ class Subject:
     I1: float
     I2: float
     g: float = G_EARTH
-    viscosity: tuple[tuple[float, float], tuple[float, float]] = field(
-        default=DEFAULT_VISCOSITY
-    )
+    viscosity: tuple[tuple[float, float], tuple[float, float]] = field(default=DEFAULT_VISCOSITY)
 
     @classmethod
     def from_anthropometry(

@@ -21,7 +21,9 @@ def _as_path(path: np.ndarray) -> np.ndarray:
     return path
 
 
-def resample_uniform(t: np.ndarray, values: np.ndarray, n: int = 200) -> tuple[np.ndarray, np.ndarray]:
+def resample_uniform(
+    t: np.ndarray, values: np.ndarray, n: int = 200
+) -> tuple[np.ndarray, np.ndarray]:
     """Cubic-spline resampling of ``values`` (N, ...) on ``n`` equally spaced times."""
     t = np.asarray(t, dtype=float)
     t_new = np.linspace(t[0], t[-1], n)

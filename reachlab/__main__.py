@@ -1,0 +1,3 @@
+from reachlab.cli import main
+
+raise SystemExit(main())
