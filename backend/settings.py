@@ -1,0 +1,62 @@
+"""The one settings module of the service (pydantic-settings, environment prefix ``REACHLAB_``).
+
+Every process (API, worker, migrations, scripts) reads its configuration here.  Defaults are the
+embedded mode: SQLite under ``./var`` and kombu's ``filesystem://`` transport, so the service runs
+with no database or broker server.  Deployment and tests set ``REACHLAB_DATABASE_URL`` to
+PostgreSQL and ``REACHLAB_BROKER_URL`` to Redis.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="REACHLAB_", extra="ignore")
+
+    database_url: str = "sqlite:///./var/reachlab.sqlite"
+    broker_url: str = "filesystem://"
+    api_token: str | None = None
+    max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
+    data_dir: Path = Path("./var")
+    # Celery queue name: tests give each session its own so parallel runs cannot steal tasks.
+    queue: str = "reachlab"
+
+    # Reliability chain (engineering notes, celery#3541/#5935): a task is killed after
+    # task_time_limit, so it never runs past the broker's visibility_timeout (no double delivery
+    # of a live task), and the sweeper only re-enqueues a job silent for longer than both.
+    task_time_limit: int = Field(default=3300, gt=0)
+    visibility_timeout: int = Field(default=3600, gt=0)
+    stale_after: int = Field(default=3900, gt=0)
+    sweep_interval: float = Field(default=30.0, gt=0)
+    max_attempts: int = Field(default=3, ge=1)
+    # IPOPT cannot be interrupted by a soft time limit: each solve gets its own wall-clock cap.
+    solve_max_wall_time: float = Field(default=600.0, gt=0)
+
+    @model_validator(mode="after")
+    def _ordered_timeouts(self) -> Settings:
+        if not (self.task_time_limit < self.visibility_timeout < self.stale_after):
+            raise ValueError(
+                "need REACHLAB_TASK_TIME_LIMIT < REACHLAB_VISIBILITY_TIMEOUT < "
+                f"REACHLAB_STALE_AFTER, got {self.task_time_limit} / "
+                f"{self.visibility_timeout} / {self.stale_after}"
+            )
+        return self
+
+    @property
+    def broker_folder(self) -> Path:
+        """Where the ``filesystem://`` transport keeps its message files."""
+        return self.data_dir / "broker"
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()
