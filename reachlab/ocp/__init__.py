@@ -1,0 +1,9 @@
+"""Direct optimal control of the reaching arm (science.md §3-5).
+
+``problem`` states the continuous OCP, ``collocation`` transcribes it (Radau collocation),
+``solver`` runs IPOPT and the solve strategy, ``certificate`` checks optimality conditions.
+"""
+
+from reachlab.ocp.solver import DEFAULT_NODES, OcpSolution, OcpSolver, get_solver, simulate
+
+__all__ = ["DEFAULT_NODES", "OcpSolution", "OcpSolver", "get_solver", "simulate"]

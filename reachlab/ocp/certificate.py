@@ -1,0 +1,88 @@
+"""Optimality certificate of a collocation solution (Text S1 §2.1).
+
+The costates are read from the multipliers λ of the collocation equations.  With the equation at
+collocation point j of interval k written as ``(Σr C[r,j] Z̃r)/h − f(Z, U)/S = 0`` (S the state
+scales) and the objective ``σ Σ h Bj L(Zj, Uj)``, stationarity in Uj reads
+``σ h Bj ∂L/∂u − Σi λi/Si ∂fi/∂u = 0``, i.e. ``∂L/∂u + p·∂f/∂u = 0`` with
+``p = −λ / (S σ h Bj)``: the discrete image of the PMP's ``∂H/∂u = 0``.  Two conditions that the
+KKT system does *not* impose exactly, and so test the solution and this reading of the
+multipliers:
+
+- the Hamiltonian ``H = p·f + L`` is constant along the trajectory (autonomous, fixed T);
+- transversality on the bar: ``p(T)`` (at the last collocation point, which is t = T) is in the
+  span of the gradients of the terminal manifold m(q), i.e. orthogonal to its tangent space.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from reachlab.ocp import problem as pb
+
+if TYPE_CHECKING:
+    from reachlab.ocp.collocation import Transcription
+
+
+def costates(tr: Transcription, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Unscaled costates at the collocation points, (N, d, 8)."""
+    lay = pb.LAYOUT
+    h = p[lay.duration] / tr.nodes
+    sigma = p[lay.inv_scale]
+    lam = lam_g[tr.g_coll]  # (N, d, 8)
+    quad = tr.B[1:].reshape(1, -1, 1)
+    return -lam / (pb.Q_SCALE.reshape(1, 1, -1) * sigma * h * quad)
+
+
+def certificate(
+    tr: Transcription,
+    w: np.ndarray,
+    lam_g: np.ndarray,
+    p: np.ndarray,
+    g_value: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+) -> dict:
+    n, d = tr.nodes, tr.C.shape[0] - 1
+    costate = costates(tr, lam_g, p)
+    q_nodes = tr.states(w) / pb.Q_SCALE
+    u = tr.controls(w) / pb.U_SCALE
+    s = tr.slack_values(w)
+    ham = np.zeros((n, d))
+    for k in range(n):
+        for j in range(1, d + 1):
+            sl = np.zeros(2) if s is None else s[k, j - 1] / pb.POWER_SCALE
+            f, lagr = tr.lagrangian_fn(q_nodes[k * d + j], u[k, j - 1], sl, p)
+            ham[k, j - 1] = float(np.dot(costate[k, j - 1], np.asarray(f).ravel())) + float(lagr)
+    ham = ham.ravel()
+    # Scale of H for a relative measure: the magnitude of its terms.
+    scale = float(np.max(np.abs(ham))) if ham.size else 1.0
+    viol_g = np.maximum(tr.lbg - g_value, 0.0) + np.maximum(g_value - tr.ubg, 0.0)
+    viol_x = np.maximum(lbx - w, 0.0) + np.maximum(w - ubx, 0.0)
+    out = {
+        "constraint_violation": float(max(viol_g.max(initial=0.0), viol_x.max(initial=0.0))),
+        "hamiltonian_mean": float(np.mean(ham)),
+        "hamiltonian_variation": float(np.max(ham) - np.min(ham)),
+        "hamiltonian_relative_variation": float((np.max(ham) - np.min(ham)) / max(scale, 1e-12)),
+        "hamiltonian_interior_relative_variation": _interior_variation(ham, scale),
+        "transversality_residual": None,
+    }
+    if tr.target == "bar":
+        jac = np.asarray(tr.manifold_fn(q_nodes[-1], p))  # (7, 8) in unscaled q
+        # the tangent space of m at q(T) is one-dimensional: the null space of ∂m/∂q
+        _, _, vt = np.linalg.svd(jac)
+        tangent = vt[-1]
+        p_end = costate[-1, -1]
+        out["transversality_residual"] = float(
+            abs(p_end @ tangent) / max(np.linalg.norm(p_end) * np.linalg.norm(tangent), 1e-300)
+        )
+        out["costate_end"] = p_end.tolist()
+    return out
+
+
+def _interior_variation(ham: np.ndarray, scale: float) -> float:
+    """Variation of H excluding the first and last 10 % of points (the short bang arcs of μ)."""
+    m = max(1, len(ham) // 10)
+    inner = ham[m:-m] if len(ham) > 2 * m else ham
+    return float((inner.max() - inner.min()) / max(scale, 1e-12))

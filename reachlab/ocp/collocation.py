@@ -1,0 +1,299 @@
+"""Direct collocation of the OCP on Legendre–Gauss–Radau (Radau IIA) points.
+
+Why this transcription: the costs are smooth integrals of the state, the optimal trajectories
+are smooth except for very short bang arcs of μ at the ends (Text S1 §2.2), and Radau collocation
+of degree 3 is a stiffly accurate, order-5 (states) scheme, the same family GPOPS (the paper's
+solver) used.  The last Radau point of an interval is its end, so the terminal state is a
+collocation point: the terminal conditions and the costate there (for the transversality check)
+come directly from the NLP.  With the default 20 intervals (60 collocation points) the fingertip
+end point moves by well under 1 mm when the grid is doubled (tests/ocp/test_grid.py).
+
+The NLP variables are the scaled states at the mesh points and at the interior collocation
+points, the scaled controls at the collocation points and, for the exact absolute work, a slack
+``s ≥ |θ̇i τi|`` per joint and collocation point.  All inputs that vary between solves are in
+the parameter vector (reachlab.ocp.problem.LAYOUT).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from reachlab import arm, costs
+from reachlab.ocp import problem as pb
+
+DEGREE = 3
+
+
+def _radau_matrices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Roots (with 0), derivative matrix C[r, j], continuity D[r], quadrature B[j]."""
+    tau = np.array([0.0, *ca.collocation_points(d, "radau")])
+    c = np.zeros((d + 1, d + 1))
+    dcoef = np.zeros(d + 1)
+    b = np.zeros(d + 1)
+    for r in range(d + 1):
+        poly = np.poly1d([1.0])
+        for s in range(d + 1):
+            if s != r:
+                poly *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
+        dcoef[r] = poly(1.0)
+        dpoly = np.polyder(poly)
+        for j in range(d + 1):
+            c[r, j] = dpoly(tau[j])
+        b[r] = np.polyint(poly)(1.0)
+    return tau, c, dcoef, b
+
+
+def lagrange_basis(roots: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Values (len(x), len(roots)) of the Lagrange polynomials on ``roots`` at ``x``."""
+    out = np.ones((len(x), len(roots)))
+    for r in range(len(roots)):
+        for s in range(len(roots)):
+            if s != r:
+                out[:, r] *= (x - roots[s]) / (roots[r] - roots[s])
+    return out
+
+
+@dataclass
+class Transcription:
+    """The NLP of one problem structure (target kind, interval count, energy mode)."""
+
+    target: str
+    nodes: int
+    energy: str
+    w: ca.SX = field(init=False)
+    p: ca.SX = field(init=False)
+
+    def __post_init__(self) -> None:
+        n, d = self.nodes, DEGREE
+        self.tau, self.C, self.D, self.B = _radau_matrices(d)
+        self.slacks = self.energy == "exact"
+        lay = pb.LAYOUT
+        p = ca.SX.sym("p", lay.size)
+        self.p = p
+        weights = p[lay.weights]
+        prm = arm.ArmParams(*ca.vertsplit(p[lay.arm]))
+        duration = p[lay.duration]
+        point = p[lay.target]
+        inv_scale = p[lay.inv_scale]
+        h = duration / n
+
+        # Integrand and scaled dynamics as SX functions of one collocation point.
+        q_s, u_s = ca.SX.sym("q", pb.N_STATES), ca.SX.sym("u", pb.N_CONTROLS)
+        q = q_s * pb.Q_SCALE
+        u = u_s * pb.U_SCALE
+        f_s = costs.dynamics(prm, q, u) / pb.Q_SCALE
+        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy)
+        terms_exact = costs.integrands(prm, q, u, "exact")
+        terms_smooth = costs.integrands(prm, q, u, "smooth")
+        slack = ca.SX.sym("s", 2)
+        c7_slack = ca.sum1(slack) * pb.POWER_SCALE if self.slacks else ca.SX(0)
+        reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
+        lagr = ca.dot(weights, ca.vertcat(*terms)) + weights[costs.ENERGY] * c7_slack + reg
+        point_args = [q_s, u_s, slack, p]
+        self.point_fn = ca.Function(
+            "point",
+            point_args,
+            [f_s, lagr, ca.vertcat(*terms_exact), ca.vertcat(*terms_smooth)],
+        )
+
+        # Decision variables.
+        xs = [ca.SX.sym(f"X{k}", pb.N_STATES) for k in range(n + 1)]
+        zs = [[ca.SX.sym(f"Z{k}_{j}", pb.N_STATES) for j in range(1, d)] for k in range(n)]
+        us = [[ca.SX.sym(f"U{k}_{j}", pb.N_CONTROLS) for j in range(d)] for k in range(n)]
+        ss = (
+            [[ca.SX.sym(f"S{k}_{j}", 2) for j in range(d)] for k in range(n)]
+            if self.slacks
+            else None
+        )
+        blocks: list[ca.SX] = []
+        self._index: dict[tuple, np.ndarray] = {}
+        offset = 0
+
+        def add(key: tuple, sym: ca.SX) -> None:
+            nonlocal offset
+            blocks.append(sym)
+            self._index[key] = np.arange(offset, offset + sym.numel())
+            offset += sym.numel()
+
+        for k in range(n):
+            add(("X", k), xs[k])
+            for j in range(d - 1):
+                add(("Z", k, j + 1), zs[k][j])
+            for j in range(d):
+                add(("U", k, j + 1), us[k][j])
+                if ss is not None:
+                    add(("S", k, j + 1), ss[k][j])
+        add(("X", n), xs[n])
+        self.w = ca.vertcat(*blocks)
+        self.n_w = offset
+
+        g: list[ca.SX] = []
+        self.g_coll = np.zeros((n, d, pb.N_STATES), dtype=int)
+        goff = 0
+        obj = 0
+        cost_exact = 0
+        cost_smooth = 0
+        for k in range(n):
+            pts = [xs[k], *zs[k], xs[k + 1]]
+            for j in range(1, d + 1):
+                sl = ss[k][j - 1] if ss is not None else ca.SX.zeros(2)
+                fj, lj, ce, csm = self.point_fn(pts[j], us[k][j - 1], sl, p)
+                xp = sum(self.C[r, j] * pts[r] for r in range(d + 1))
+                g.append(xp / h - fj)
+                self.g_coll[k, j - 1] = np.arange(goff, goff + pb.N_STATES)
+                goff += pb.N_STATES
+                obj += self.B[j] * h * lj
+                cost_exact += self.B[j] * h * ce
+                cost_smooth += self.B[j] * h * csm
+                if ss is not None:
+                    # s ≥ |z| as s - z ≥ 0 and s + z ≥ 0 (scaled by POWER_SCALE)
+                    z = costs.joint_powers(pts[j] * pb.Q_SCALE) / pb.POWER_SCALE
+                    g.append(ca.vertcat(sl - z, sl + z))
+                    goff += 4
+        n_eq_coll = goff
+        x_end = xs[n] * pb.Q_SCALE
+        term = pb.terminal_residual(self.target, prm, x_end, point)
+        term_scale = (
+            np.array([0.1, 0.1, 10.0, 10.0])
+            if self.target == "point"
+            else np.array([0.1, 10.0, 10.0])
+        )
+        g.append(term / term_scale)
+        self.g_term = np.arange(goff, goff + term.numel())
+        goff += term.numel()
+        self.g = ca.vertcat(*g)
+        self.n_g = goff
+        lbg = np.zeros(goff)
+        ubg = np.zeros(goff)
+        if self.slacks:
+            # the slack rows are inequalities ≥ 0 interleaved with the collocation rows
+            ineq = np.ones(goff, dtype=bool)
+            ineq[self.g_coll.ravel()] = False
+            ineq[self.g_term] = False
+            ubg[ineq] = np.inf
+        self.lbg, self.ubg = lbg, ubg
+        del n_eq_coll
+        self.f = obj * inv_scale
+        self.costs_fn = ca.Function("costs", [self.w, p], [cost_exact, cost_smooth])
+        self.manifold_fn = ca.Function(
+            "manifold",
+            [q_s, p],
+            [
+                ca.mtimes(
+                    ca.jacobian(pb.manifold(self.target, prm, q, point), q_s),
+                    np.diag(1 / pb.Q_SCALE),
+                )
+            ],
+        )
+        self.lagrangian_fn = ca.Function(
+            "lagr_point", [q_s, u_s, slack, p], [ca.vertcat(f_s * pb.Q_SCALE), lagr]
+        )
+
+    # --- index helpers -------------------------------------------------------------------
+
+    def index(self, kind: str, k: int, j: int | None = None) -> np.ndarray:
+        return self._index[(kind, k) if j is None else (kind, k, j)]
+
+    def bounds(self, x_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scaled variable bounds, with the start state fixed and the end at rest."""
+        lbx = np.full(self.n_w, -np.inf)
+        ubx = np.full(self.n_w, np.inf)
+        n, d = self.nodes, DEGREE
+        ql, qu = pb.Q_LOWER / pb.Q_SCALE, pb.Q_UPPER / pb.Q_SCALE
+        ul, uu = pb.U_LOWER / pb.U_SCALE, pb.U_UPPER / pb.U_SCALE
+        for k in range(n + 1):
+            lbx[self.index("X", k)], ubx[self.index("X", k)] = ql, qu
+        for k in range(n):
+            for j in range(1, d):
+                lbx[self.index("Z", k, j)], ubx[self.index("Z", k, j)] = ql, qu
+            for j in range(1, d + 1):
+                lbx[self.index("U", k, j)], ubx[self.index("U", k, j)] = ul, uu
+                if self.slacks:
+                    lbx[self.index("S", k, j)], ubx[self.index("S", k, j)] = 0.0, np.inf
+        i0 = self.index("X", 0)
+        lbx[i0] = ubx[i0] = x_start / pb.Q_SCALE
+        i_end = self.index("X", n)
+        for c in (2, 3, 6, 7):  # θ̇(T) = 0, τ̇(T) = 0
+            lbx[i_end[c]] = ubx[i_end[c]] = 0.0
+        return lbx, ubx
+
+    # --- unpacking -----------------------------------------------------------------------
+
+    def node_times(self, duration: float) -> np.ndarray:
+        """Times of all state points: mesh points and interior collocation points, (3N+1,)."""
+        n, d = self.nodes, DEGREE
+        h = duration / n
+        t = [k * h + self.tau[j] * h for k in range(n) for j in range(d)]
+        return np.array([*t, duration])
+
+    def states(self, w: np.ndarray) -> np.ndarray:
+        """Unscaled states at node_times order, (3N+1, 8)."""
+        n, d = self.nodes, DEGREE
+        rows = []
+        for k in range(n):
+            rows.append(w[self.index("X", k)])
+            for j in range(1, d):
+                rows.append(w[self.index("Z", k, j)])
+        rows.append(w[self.index("X", n)])
+        return np.array(rows) * pb.Q_SCALE
+
+    def controls(self, w: np.ndarray) -> np.ndarray:
+        """Unscaled controls at the collocation points, (N, d, 2)."""
+        n, d = self.nodes, DEGREE
+        return (
+            np.array([[w[self.index("U", k, j)] for j in range(1, d + 1)] for k in range(n)])
+            * pb.U_SCALE
+        )
+
+    def slack_values(self, w: np.ndarray) -> np.ndarray | None:
+        if not self.slacks:
+            return None
+        n, d = self.nodes, DEGREE
+        return (
+            np.array([[w[self.index("S", k, j)] for j in range(1, d + 1)] for k in range(n)])
+            * pb.POWER_SCALE
+        )
+
+    def sample(
+        self, w: np.ndarray, duration: float, t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """States (interpolated by each interval's collocation polynomial) and controls at ``t``."""
+        n, d = self.nodes, DEGREE
+        h = duration / n
+        qn = self.states(w)
+        un = self.controls(w)
+        k = np.minimum((t / h).astype(int), n - 1)
+        loc = t / h - k
+        lq = lagrange_basis(self.tau, loc)
+        q = np.zeros((len(t), pb.N_STATES))
+        for i, (ki, lqi) in enumerate(zip(k, lq, strict=True)):
+            q[i] = lqi @ qn[ki * d : ki * d + d + 1]
+        # controls: linear between collocation points (a polynomial would overshoot the bounds
+        # on the short bang arcs); held constant before the first one
+        t_u = np.array([(ki + self.tau[j]) * h for ki in range(n) for j in range(1, d + 1)])
+        flat = un.reshape(-1, pb.N_CONTROLS)
+        u = np.column_stack([np.interp(t, t_u, flat[:, c]) for c in range(pb.N_CONTROLS)])
+        return q, u
+
+    def pack_guess(self, q_nodes: np.ndarray, u_nodes: np.ndarray) -> np.ndarray:
+        """Scaled decision vector from states (3N+1, 8) at node_times and controls (N, d, 2)."""
+        n, d = self.nodes, DEGREE
+        w = np.zeros(self.n_w)
+        for k in range(n):
+            w[self.index("X", k)] = q_nodes[k * d] / pb.Q_SCALE
+            for j in range(1, d):
+                w[self.index("Z", k, j)] = q_nodes[k * d + j] / pb.Q_SCALE
+            for j in range(1, d + 1):
+                w[self.index("U", k, j)] = u_nodes[k, j - 1] / pb.U_SCALE
+                if self.slacks:
+                    z = costs_powers(q_nodes[k * d + j])
+                    w[self.index("S", k, j)] = (np.abs(z) + 1e-3) / pb.POWER_SCALE
+        w[self.index("X", n)] = q_nodes[n * d] / pb.Q_SCALE
+        return w
+
+
+def costs_powers(q: np.ndarray) -> np.ndarray:
+    return np.array([q[2] * q[4], q[3] * q[5]])

@@ -1,0 +1,175 @@
+"""The continuous optimal control problem, independent of its transcription.
+
+Minimise ``∫₀ᵀ Σ αi ci(q, u) dt`` subject to ``q̇ = f(q, u)`` (reachlab.costs.dynamics), the
+bounds of Text S1 Eq. 3, an equilibrium start at θ0 and an equilibrium end on the target
+manifold: the bar ``x(T) = 0.85 L`` (free height) or a given fingertip point.
+
+Everything that varies between solves (weights, the subject's inertial parameters, duration,
+target point, objective scale) is a vector of NLP parameters; the start state enters as fixed
+variable bounds.  Neither needs a rebuild.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from reachlab import arm
+from reachlab.costs import N_COSTS, TYPICAL_COST
+
+N_STATES = 8
+N_CONTROLS = 2
+STATE_NAMES = ("theta1", "theta2", "dtheta1", "dtheta2", "tau1", "tau2", "dtau1", "dtau2")
+
+# Variable scales (typical magnitudes): the NLP works on q / Q_SCALE, u / U_SCALE so that IPOPT
+# sees O(1) variables; the collocation equations are divided by the same scales.
+Q_SCALE = np.array([1.0, 1.0, 5.0, 5.0, 10.0, 10.0, 100.0, 100.0])
+U_SCALE = np.array([1000.0, 1000.0])
+POWER_SCALE = 5.0  # W, for the absolute-work slacks
+
+Q_LOWER = np.array(
+    [
+        arm.BOUNDS["theta1"][0],
+        arm.BOUNDS["theta2"][0],
+        *(2 * [arm.BOUNDS["dtheta"][0]]),
+        *(2 * [arm.BOUNDS["tau"][0]]),
+        *(2 * [arm.BOUNDS["dtau"][0]]),
+    ]
+)
+Q_UPPER = np.array(
+    [
+        arm.BOUNDS["theta1"][1],
+        arm.BOUNDS["theta2"][1],
+        *(2 * [arm.BOUNDS["dtheta"][1]]),
+        *(2 * [arm.BOUNDS["tau"][1]]),
+        *(2 * [arm.BOUNDS["dtau"][1]]),
+    ]
+)
+U_LOWER = np.full(2, arm.BOUNDS["mu"][0])
+U_UPPER = np.full(2, arm.BOUNDS["mu"][1])
+
+# A vanishing regulariser ρ ∫ Σ(μ/1000)² dt / T on the (normalised) objective: the smoothness
+# costs do not contain μ at all (a singular problem); this makes the control unique without
+# moving the optimum measurably (its share of the objective is ~1e-7).
+CONTROL_REGULARISER = 1e-6
+
+TARGETS = ("bar", "point")
+
+
+_NA = arm.N_ARM_PARAMS
+
+
+class ParamLayout:
+    """Slices of the NLP parameter vector p."""
+
+    weights: slice = slice(0, N_COSTS)
+    arm: slice = slice(N_COSTS, N_COSTS + _NA)
+    duration: int = N_COSTS + _NA
+    target: slice = slice(N_COSTS + _NA + 1, N_COSTS + _NA + 3)
+    inv_scale: int = N_COSTS + _NA + 3
+    size: int = N_COSTS + _NA + 4
+
+
+LAYOUT = ParamLayout()
+
+
+def objective_scale(weights: np.ndarray) -> float:
+    """Σ αi · typical(Ci): dividing the objective by it makes the NLP objective O(1)."""
+    return float(np.dot(weights, TYPICAL_COST))
+
+
+def parameter_vector(
+    weights: np.ndarray,
+    subject: arm.Subject,
+    duration: float,
+    end_point: tuple[float, float] | None,
+) -> np.ndarray:
+    p = np.zeros(LAYOUT.size)
+    p[LAYOUT.weights] = weights
+    p[LAYOUT.arm] = subject.params_vector()
+    p[LAYOUT.duration] = duration
+    p[LAYOUT.target] = (0.0, 0.0) if end_point is None else end_point
+    p[LAYOUT.inv_scale] = 1.0 / objective_scale(weights)
+    return p
+
+
+def equilibrium_state(subject: arm.Subject, theta: np.ndarray) -> np.ndarray:
+    q = np.zeros(N_STATES)
+    q[0:2] = theta
+    q[4:6] = arm.equilibrium_torque(subject, theta)
+    return q
+
+
+def terminal_residual(target: str, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
+    """The rows of the terminal manifold m(q) = 0 that are not simple bounds.
+
+    Text S1 Eq. 6: on the bar, x(T) = 0.85 L and τ(T) = G(θ(T)); θ̇(T) = 0 and τ̇(T) = 0 are
+    bounds on the last state.  For a point target, both fingertip coordinates are fixed.
+    """
+    hx, hy = arm.fingertip(p, q[0], q[1])
+    g1, g2 = arm.gravity(p, q[0], q[1])
+    torque = ca.vertcat(q[4] - g1, q[5] - g2)
+    if target == "bar":
+        return ca.vertcat(hx - arm.BAR_FRACTION * (p.l1 + p.l2), torque)
+    return ca.vertcat(hx - point[0], hy - point[1], torque)
+
+
+def manifold(target: str, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
+    """The full terminal manifold m(q) (Text S1 Eq. 6), for the transversality check."""
+    return ca.vertcat(terminal_residual(target, p, q, point), q[2], q[3], q[6], q[7])
+
+
+def default_end_angles(
+    subject: arm.Subject, theta0: np.ndarray, target: str, end_point
+) -> np.ndarray:
+    """End posture of the default initial guess.
+
+    For the bar: the bar point at the start's fingertip height (clipped to 80 % of the
+    reachable half-height), i.e. a horizontal reach; for a point target, that point.
+    """
+    if target == "point":
+        x, y = end_point
+    else:
+        _, y0 = arm.fingertip(subject, float(theta0[0]), float(theta0[1]))
+        lim = 0.8 * subject.bar_reach
+        x, y = subject.bar_x, float(np.clip(y0, -lim, lim))
+    th1, th2 = arm.inverse_kinematics(subject, x, y)
+    return np.array([float(th1), float(th2)])
+
+
+def _guess_function() -> ca.Function:
+    """State and control of a joint-space straight reach with a 7th-order (zero-jerk) profile.
+
+    τ is the inverse dynamics of the profile and μ its second time derivative, so the guess
+    satisfies the dynamics and both equilibrium boundary conditions exactly.
+    """
+    t = ca.SX.sym("t")
+    prm = ca.SX.sym("arm", arm.N_ARM_PARAMS)
+    th0, thf = ca.SX.sym("th0", 2), ca.SX.sym("thf", 2)
+    duration = ca.SX.sym("T")
+    s = t / duration
+    prof = 35 * s**4 - 84 * s**5 + 70 * s**6 - 20 * s**7
+    th = th0 + (thf - th0) * prof
+    dth = ca.jacobian(th, t)
+    ddth = ca.jacobian(dth, t)
+    p = arm.ArmParams(*ca.vertsplit(prm))
+    tau = ca.vertcat(*arm.inverse_dynamics(p, th[0], th[1], dth[0], dth[1], ddth[0], ddth[1]))
+    dtau = ca.jacobian(tau, t)
+    mu = ca.jacobian(dtau, t)
+    q = ca.vertcat(th, dth, tau, dtau)
+    return ca.Function("guess", [t, prm, th0, thf, duration], [q, mu])
+
+
+_GUESS = None
+
+
+def guess_trajectory(
+    subject: arm.Subject, theta0: np.ndarray, theta_end: np.ndarray, duration: float, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(q (K, 8), u (K, 2)) of the default guess at times ``t``."""
+    global _GUESS
+    if _GUESS is None:
+        _GUESS = _guess_function()
+    f = _GUESS.map(len(t))
+    q, u = f(t.reshape(1, -1), subject.params_vector(), theta0, theta_end, duration)
+    return np.asarray(q).T, np.asarray(u).T

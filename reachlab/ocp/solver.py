@@ -1,0 +1,471 @@
+"""Solving the OCP: one IPOPT instance per problem structure, re-used for every solve.
+
+Solve strategy (deterministic):
+
+1. Smooth costs (no absolute work): IPOPT from the default guess, a joint-space straight reach
+   with a 7th-order profile to the bar point at the start's height (dynamically consistent), or
+   from ``warm_start``.
+2. Costs with absolute work (energy, hybrid, any α7 > 0): the smoothed problem (tanh(10z)z) is
+   non-convex, so it is started from the minimum angle-acceleration solution of the same
+   condition (the smooth optimum closest in spirit: joint-space straight, well inside the bounds);
+   with ``multistart = m > 0`` it is also started from the default guess and from m − 1 guesses
+   ending at other bar heights, and the converged solution of least cost is kept.
+3. ``energy="exact"``: the exact |θ̇τ| problem (power slacks) is polished from the smoothed
+   solution; the difference (end point, cost) is reported in ``certificate["energy_exact"]``.
+
+A failed solve is returned with ``converged=False`` and IPOPT's status; numerical failures
+never raise.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from reachlab import arm, costs
+from reachlab.arm import Subject
+from reachlab.errors import ParameterError
+from reachlab.features import PathFeatures, path_features
+from reachlab.ocp import problem as pb
+from reachlab.ocp.certificate import certificate
+from reachlab.ocp.collocation import DEGREE, Transcription
+
+DEFAULT_NODES = 20
+N_SAMPLES = 201
+MAX_WALL_TIME = 60.0  # s; IPOPT's own limit, since native code cannot be interrupted
+
+_IPOPT_BASE: dict[str, Any] = {
+    "print_level": 0,
+    "sb": "yes",
+    "tol": 1e-8,
+    "acceptable_tol": 1e-6,
+    "acceptable_iter": 10,
+    "max_iter": 3000,
+    "max_wall_time": MAX_WALL_TIME,
+    "mu_strategy": "adaptive",
+}
+_IPOPT_WARM: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-9,
+    "warm_start_bound_frac": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+    "warm_start_slack_bound_frac": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+    "mu_init": 1e-6,
+}
+
+
+@dataclass
+class OcpSolution:
+    converged: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    weights: np.ndarray
+    cost: float
+    costs: np.ndarray
+    contributions: np.ndarray
+    t: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    tau: np.ndarray
+    dtau: np.ndarray
+    mu: np.ndarray
+    hand: np.ndarray
+    features: PathFeatures
+    certificate: dict
+    model: str | None = None
+    posture: str | None = None
+    target: str = "bar"
+    energy: str = "smooth"
+    # raw NLP data for warm starts (same structure only)
+    _w: np.ndarray | None = field(default=None, repr=False)
+    _lam_x: np.ndarray | None = field(default=None, repr=False)
+    _lam_g: np.ndarray | None = field(default=None, repr=False)
+    _structure: tuple | None = field(default=None, repr=False)
+
+    @property
+    def endpoint(self) -> tuple[float, float]:
+        return float(self.hand[-1, 0]), float(self.hand[-1, 1])
+
+    def to_dict(self) -> dict:
+        f = self.features
+        return {
+            "model": self.model,
+            "posture": self.posture,
+            "target": self.target,
+            "energy": self.energy,
+            "converged": self.converged,
+            "status": self.status,
+            "solve_time_s": self.solve_time_s,
+            "iterations": self.iterations,
+            "cost": _num(self.cost),
+            "weights": dict(zip(costs.COST_NAMES, map(_num, self.weights), strict=True)),
+            "costs": dict(zip(costs.COST_NAMES, map(_num, self.costs), strict=True)),
+            "contributions": dict(
+                zip(costs.COST_NAMES, map(_num, self.contributions), strict=True)
+            ),
+            "rp": _num(f.rp),
+            "mv_deg": _num(f.mv_deg),
+            "sipc": _num(f.sipc),
+            "joint_coupling_r2": _num(f.joint_coupling_r2),
+            "endpoint": {"x": _num(self.hand[-1, 0]), "y": _num(self.hand[-1, 1])},
+            "features": {k: _num(v) for k, v in f.to_dict().items()},
+            "certificate": _jsonable(self.certificate),
+            "trajectory": {
+                "t": _arr(self.t),
+                "theta": _arr(self.theta),
+                "dtheta": _arr(self.dtheta),
+                "tau": _arr(self.tau),
+                "dtau": _arr(self.dtau),
+                "mu": _arr(self.mu),
+                "hand": _arr(self.hand),
+            },
+        }
+
+
+def _num(v: Any) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _arr(a: np.ndarray) -> list:
+    a = np.asarray(a, dtype=float)
+    return np.where(np.isfinite(a), a, np.nan).round(10).tolist()
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (bool, str)) or obj is None:
+        return obj
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    return _num(obj)
+
+
+class OcpSolver:
+    """The OCP of one structure (target kind, nodes, energy mode), built once.
+
+    Weights, subject, start posture, duration and end point are inputs of :meth:`solve`.
+    Not thread-safe: parallelise with processes.
+    """
+
+    def __init__(self, target: str = "bar", nodes: int | None = None, energy: str = "smooth"):
+        if target not in pb.TARGETS:
+            raise ParameterError(f"target must be 'bar' or 'point', not {target!r}")
+        if energy not in ("smooth", "exact"):
+            raise ParameterError(f"energy must be 'smooth' or 'exact', not {energy!r}")
+        nodes = DEFAULT_NODES if nodes is None else int(nodes)
+        if not 4 <= nodes <= 400:
+            raise ParameterError(f"nodes must be between 4 and 400, not {nodes}")
+        self.target, self.nodes, self.energy = target, nodes, energy
+        self.structure = (target, nodes, energy)
+        tr = Transcription(target, nodes, energy)
+        self.tr = tr
+        nlp = {"x": tr.w, "p": tr.p, "f": tr.f, "g": tr.g}
+        opts = {"print_time": False, "ipopt": dict(_IPOPT_BASE)}
+        self._cold = ca.nlpsol("ocp_cold", "ipopt", nlp, opts)
+        warm = {"print_time": False, "ipopt": {**_IPOPT_BASE, **_IPOPT_WARM}}
+        self._warm = ca.nlpsol("ocp_warm", "ipopt", nlp, warm)
+        self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
+        self._smooth_partner: OcpSolver | None = None
+
+    # ------------------------------------------------------------------------------------
+
+    def solve(
+        self,
+        weights: np.ndarray,
+        subject: Subject,
+        theta0: np.ndarray,
+        duration: float,
+        *,
+        end_point: tuple[float, float] | None = None,
+        warm_start: OcpSolution | None = None,
+        multistart: int = 0,
+    ) -> OcpSolution:
+        weights = costs.weights_vector(weights=weights)
+        theta0 = np.asarray(theta0, dtype=float).ravel()
+        if theta0.shape != (2,) or not np.all(np.isfinite(theta0)):
+            raise ParameterError("theta0 must be two finite angles (rad)")
+        if not (pb.Q_LOWER[0] <= theta0[0] <= pb.Q_UPPER[0]) or not (
+            pb.Q_LOWER[1] <= theta0[1] <= pb.Q_UPPER[1]
+        ):
+            raise ParameterError("theta0 is outside the joint bounds (Text S1 Eq. 3)")
+        duration = float(duration)
+        if not (math.isfinite(duration) and 0.1 <= duration <= 5.0):
+            raise ParameterError(f"duration {duration} s is outside 0.1-5 s")
+        if self.target == "point":
+            if end_point is None:
+                raise ParameterError("a point target needs end_point=(x, y)")
+            end_point = (float(end_point[0]), float(end_point[1]))
+            if math.hypot(*end_point) > subject.L * 0.999:
+                raise ParameterError(f"end point {end_point} is out of the arm's reach")
+        else:
+            end_point = None
+        if multistart < 0:
+            raise ParameterError("multistart must be >= 0")
+
+        t0 = time.perf_counter()
+        has_energy = weights[costs.ENERGY] > 0
+        if self.energy == "exact" and warm_start is None:
+            sol = self._solve_exact(weights, subject, theta0, duration, end_point, multistart)
+        elif warm_start is not None and warm_start._structure == self.structure:
+            sol = self._run(weights, subject, theta0, duration, end_point, warm=warm_start)
+        elif has_energy:
+            sol = self._solve_energy(weights, subject, theta0, duration, end_point, multistart)
+        else:
+            sol = self._run(weights, subject, theta0, duration, end_point)
+            for guess in self._extra_guesses(subject, theta0, duration, end_point, multistart):
+                sol = _best(sol, self._run(weights, subject, theta0, duration, end_point, x0=guess))
+        sol.solve_time_s = time.perf_counter() - t0
+        return sol
+
+    # --- strategies ----------------------------------------------------------------------
+
+    def _solve_energy(self, weights, subject, theta0, duration, end_point, multistart):
+        seed = self._run(costs.MODELS["angle_acceleration"], subject, theta0, duration, end_point)
+        iters = seed.iterations
+        sol = self._run(weights, subject, theta0, duration, end_point, x0=seed._w)
+        iters += sol.iterations
+        if multistart > 0:
+            cold = self._run(weights, subject, theta0, duration, end_point)
+            iters += cold.iterations
+            sol = _best(sol, cold)
+            for guess in self._extra_guesses(subject, theta0, duration, end_point, multistart - 1):
+                other = self._run(weights, subject, theta0, duration, end_point, x0=guess)
+                iters += other.iterations
+                sol = _best(sol, other)
+        sol.iterations = iters
+        return sol
+
+    def _solve_exact(self, weights, subject, theta0, duration, end_point, multistart):
+        smooth = get_solver(self.target, self.nodes, "smooth")
+        first = smooth.solve(
+            weights, subject, theta0, duration, end_point=end_point, multistart=multistart
+        )
+        if weights[costs.ENERGY] == 0:
+            x0 = self.tr.pack_guess(smooth.tr.states(first._w), smooth.tr.controls(first._w))
+            sol = self._run(weights, subject, theta0, duration, end_point, x0=x0)
+            sol.iterations += first.iterations
+            return sol
+        x0 = self.tr.pack_guess(smooth.tr.states(first._w), smooth.tr.controls(first._w))
+        sol = self._run(weights, subject, theta0, duration, end_point, x0=x0)
+        sol.iterations += first.iterations
+        d_end = float(np.hypot(*(sol.hand[-1] - first.hand[-1])))
+        sol.certificate["energy_exact"] = {
+            "smoothed_converged": first.converged,
+            "smoothed_cost": first.cost,
+            "smoothed_endpoint": list(first.endpoint),
+            "endpoint_shift_m": d_end,
+            "cost_relative_difference": float(
+                (sol.cost - first.cost) / max(abs(first.cost), 1e-12)
+            ),
+        }
+        return sol
+
+    def _extra_guesses(self, subject, theta0, duration, end_point, count):
+        """Guesses ending at other bar heights (deterministic, spread over the bar)."""
+        if self.target != "bar" or count <= 0:
+            return []
+        heights = np.linspace(-0.7, 0.7, count + 2)[1:-1] if count > 1 else np.array([0.0])
+        out = []
+        for frac in heights:
+            th_end = np.array(
+                arm.inverse_kinematics(subject, subject.bar_x, frac * subject.bar_reach),
+                dtype=float,
+            )
+            out.append(self._guess(subject, theta0, duration, th_end))
+        return out
+
+    def _guess(self, subject, theta0, duration, theta_end) -> np.ndarray:
+        tr = self.tr
+        t_nodes = tr.node_times(duration)
+        q, _ = pb.guess_trajectory(subject, theta0, theta_end, duration, t_nodes)
+        h = duration / tr.nodes
+        t_coll = np.array(
+            [[k * h + tr.tau[j] * h for j in range(1, DEGREE + 1)] for k in range(tr.nodes)]
+        )
+        _, u = pb.guess_trajectory(subject, theta0, theta_end, duration, t_coll.ravel())
+        return tr.pack_guess(q, u.reshape(tr.nodes, DEGREE, 2))
+
+    # --- one IPOPT run -------------------------------------------------------------------
+
+    def _run(
+        self,
+        weights: np.ndarray,
+        subject: Subject,
+        theta0: np.ndarray,
+        duration: float,
+        end_point,
+        *,
+        x0: np.ndarray | None = None,
+        warm: OcpSolution | None = None,
+    ) -> OcpSolution:
+        tr = self.tr
+        p = pb.parameter_vector(weights, subject, duration, end_point)
+        lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
+        args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": tr.lbg, "ubg": tr.ubg}
+        if warm is not None:
+            solver = self._warm
+            args.update(x0=warm._w, lam_x0=warm._lam_x, lam_g0=warm._lam_g)
+        else:
+            solver = self._cold
+            if x0 is None:
+                th_end = pb.default_end_angles(subject, theta0, self.target, end_point)
+                x0 = self._guess(subject, theta0, duration, th_end)
+            args["x0"] = x0
+        args["x0"] = np.clip(args["x0"], lbx, ubx)
+        t0 = time.perf_counter()
+        try:
+            res = solver(**args)
+            stats = solver.stats()
+            status = str(stats.get("return_status", "unknown"))
+            converged = bool(stats.get("success", False))
+            iterations = int(stats.get("iter_count", 0))
+        except RuntimeError as exc:  # CasADi raises on NaN evaluations etc.
+            status, converged, iterations = f"error: {exc}".splitlines()[0][:200], False, 0
+            res = {"x": args["x0"], "lam_x": np.zeros(tr.n_w), "lam_g": np.zeros(tr.n_g)}
+        elapsed = time.perf_counter() - t0
+        w = np.asarray(res["x"]).ravel()
+        lam_x = np.asarray(res["lam_x"]).ravel()
+        lam_g = np.asarray(res["lam_g"]).ravel()
+        return self._solution(
+            w,
+            lam_x,
+            lam_g,
+            p,
+            lbx,
+            ubx,
+            weights,
+            subject,
+            duration,
+            converged,
+            status,
+            iterations,
+            elapsed,
+        )
+
+    def _solution(
+        self,
+        w,
+        lam_x,
+        lam_g,
+        p,
+        lbx,
+        ubx,
+        weights,
+        subject,
+        duration,
+        converged,
+        status,
+        iterations,
+        elapsed,
+    ) -> OcpSolution:
+        tr = self.tr
+        c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
+        c = c_exact if self.energy == "exact" else c_smooth
+        total = float(np.dot(weights, c))
+        contrib = weights * c / total if total > 0 else np.zeros_like(c)
+        t = np.linspace(0.0, duration, N_SAMPLES)
+        q, u = tr.sample(w, duration, t)
+        th, dth = q[:, 0:2], q[:, 2:4]
+        hx, hy = arm.fingertip(subject, th[:, 0], th[:, 1])
+        hand = np.column_stack([hx, hy])
+        # exact fingertip speed |J θ̇|
+        l1, l2 = subject.l1, subject.l2
+        s1, s12 = np.sin(th[:, 0]), np.sin(th[:, 0] + th[:, 1])
+        c1, c12 = np.cos(th[:, 0]), np.cos(th[:, 0] + th[:, 1])
+        vx = -l1 * s1 * dth[:, 0] - l2 * s12 * (dth[:, 0] + dth[:, 1])
+        vy = l1 * c1 * dth[:, 0] + l2 * c12 * (dth[:, 0] + dth[:, 1])
+        feats = path_features(
+            t,
+            hand,
+            subject.L,
+            theta=th,
+            speed=np.hypot(vx, vy),
+            bar_x=subject.bar_x if self.target == "bar" else None,
+        )
+        g_val = np.asarray(self._g_fn(w, p)).ravel()
+        try:
+            cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
+        except Exception as exc:  # a certificate must never kill a solve
+            cert = {"error": str(exc)}
+        cert["energy_c7_exact"] = float(c_exact[costs.ENERGY])
+        cert["energy_c7_smoothed"] = float(c_smooth[costs.ENERGY])
+        return OcpSolution(
+            converged=converged, status=status, iterations=iterations, solve_time_s=elapsed,
+            weights=np.asarray(weights, dtype=float).copy(), cost=total, costs=c,
+            contributions=contrib, t=t, theta=th, dtheta=dth, tau=q[:, 4:6], dtau=q[:, 6:8],
+            mu=u, hand=hand, features=feats, certificate=cert, target=self.target,
+            energy=self.energy, _w=w, _lam_x=lam_x, _lam_g=lam_g, _structure=self.structure,
+        )  # fmt: skip
+
+
+def _best(a: OcpSolution, b: OcpSolution) -> OcpSolution:
+    """The converged solution of least cost (a converged one beats a failed one)."""
+    if a.converged != b.converged:
+        return a if a.converged else b
+    return a if a.cost <= b.cost else b
+
+
+_SOLVERS: dict[tuple, OcpSolver] = {}
+
+
+def get_solver(target: str = "bar", nodes: int | None = None, energy: str = "smooth") -> OcpSolver:
+    """A per-process cache of solvers, one per structure."""
+    key = (target, DEFAULT_NODES if nodes is None else int(nodes), energy)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = OcpSolver(target, key[1], energy)
+    return _SOLVERS[key]
+
+
+def simulate(
+    model: str = "hybrid",
+    posture: str = "P1",
+    *,
+    subject: Subject | None = None,
+    duration: float | None = None,
+    weights=None,
+    target: str | tuple[float, float] = "bar",
+    nodes: int | None = None,
+    plane: str = "vertical",
+    energy: str = "smooth",
+    theta0: np.ndarray | None = None,
+    multistart: int = 0,
+) -> OcpSolution:
+    """Predict one movement: a named model (or weights) from a posture of Table 2."""
+    alpha = costs.weights_vector(model, weights)
+    post = arm.get_posture(posture)
+    if subject is None:
+        subject = Subject.from_anthropometry(70.0, 1.76, plane=plane)
+    elif plane != subject.plane and plane == "horizontal":
+        subject = Subject.from_anthropometry(
+            subject.mass, subject.height, upper_arm_length=subject.l1,
+            forearm_hand_length=subject.l2, plane="horizontal", viscosity=subject.viscosity,
+        )  # fmt: skip
+    if isinstance(target, str):
+        if target != "bar":
+            raise ParameterError(f"target must be 'bar' or a point (x, y), not {target!r}")
+        kind, end_point = "bar", None
+    else:
+        kind, end_point = "point", (float(target[0]), float(target[1]))
+    th0 = post.theta if theta0 is None else np.asarray(theta0, dtype=float)
+    T = post.duration if duration is None else float(duration)
+    sol = get_solver(kind, nodes, energy).solve(
+        alpha, subject, th0, T, end_point=end_point, multistart=multistart
+    )
+    sol.model = model if weights is None else (model if model else "custom")
+    sol.posture = post.name
+    return sol
