@@ -1,0 +1,104 @@
+// reachlab dashboard: a hash-routed single page over the JSON API. Every view's state lives in
+// its URL (#/trials?subject_id=3, #/jobs/12?view=fig7), so a reload or a shared link shows it again.
+import { api } from "./api.js";
+import { clear, errorBox, h } from "./ui.js";
+import { subjectsView, trialsView, trialView } from "./views/data.js";
+import { jobsView, jobView } from "./views/jobs.js";
+import { studyView } from "./views/study.js";
+
+const ROUTES = [
+  [/^\/?$/, "subjects", () => subjectsView],
+  [/^\/subjects$/, "subjects", () => subjectsView],
+  [/^\/trials$/, "trials", () => trialsView],
+  [/^\/trials\/(\d+)$/, "trials", () => trialView],
+  [/^\/jobs$/, "jobs", () => jobsView],
+  [/^\/jobs\/(\d+)$/, "jobs", () => jobView],
+  [/^\/study$/, "study", () => studyView],
+];
+
+let cleanup = null;
+let generation = 0;
+
+export function parseHash() {
+  const raw = location.hash.replace(/^#/, "") || "/";
+  const [path, qs = ""] = raw.split("?");
+  return { path, query: Object.fromEntries(new URLSearchParams(qs)) };
+}
+
+export function href(path, query = {}) {
+  const q = new URLSearchParams(
+    Object.entries(query).filter(([, v]) => v !== undefined && v !== null && v !== ""),
+  ).toString();
+  return `#${path}${q ? `?${q}` : ""}`;
+}
+
+// Replace the query of the current view without adding history entries for every keystroke.
+export function setQuery(query) {
+  const { path } = parseHash();
+  history.replaceState(null, "", href(path, query));
+}
+
+async function render() {
+  const gen = ++generation;
+  if (cleanup) {
+    try {
+      cleanup();
+    } catch (err) {
+      console.warn("cleanup failed", err);
+    }
+    cleanup = null;
+  }
+  const { path, query } = parseHash();
+  const main = document.getElementById("main");
+  const route = ROUTES.find(([re]) => re.test(path));
+  for (const a of document.querySelectorAll("#nav a")) {
+    a.classList.toggle("active", route ? a.dataset.route === route[1] : false);
+  }
+  if (!route) {
+    clear(main, h("h1", {}, "Not found"), h("p", {}, `No view at ${path}.`));
+    return;
+  }
+  const params = path.match(route[0]).slice(1);
+  clear(main, h("p", { class: "muted" }, "Loading…"));
+  const view = route[2]();
+  const ctx = {
+    main,
+    params,
+    query,
+    // a view registers timers here; they stop when the user navigates away
+    onLeave: (fn) => {
+      const prev = cleanup;
+      cleanup = () => {
+        if (prev) prev();
+        fn();
+      };
+    },
+    alive: () => gen === generation,
+  };
+  try {
+    await view(ctx);
+  } catch (err) {
+    if (gen !== generation) return;
+    console.warn(err);
+    clear(main, errorBox(err));
+  }
+  if (gen === generation) main.dataset.view = route[1];
+}
+
+async function health() {
+  const el = document.getElementById("health");
+  try {
+    const hres = await api("/health");
+    el.textContent = `db ${hres.database ?? "?"} · broker ${hres.broker ?? "?"}`;
+    el.className = `health ${hres.status === "ok" ? "ok" : "bad"}`;
+  } catch (err) {
+    el.textContent = "service unreachable";
+    el.className = "health bad";
+    el.title = err.message;
+  }
+}
+
+window.addEventListener("hashchange", render);
+render();
+health();
+setInterval(health, 30000);

@@ -1,0 +1,532 @@
+// Subjects, trials (table, filters, upload, delete) and the single-trial view.
+import { api, items, listAll } from "../api.js";
+import { href, setQuery } from "../app.js";
+import { clear, COLORS, errorBox, field, figure, fmt, fmtTime, h, table } from "../ui.js";
+
+const BAR_FRACTION = 0.85; // science.md §4: the bar stands at x = 0.85 L
+
+export const FEATURE_COLUMNS = [
+  ["md", "MD (s)", "movement duration"],
+  ["pv", "PV (m/s)", "peak tangential velocity"],
+  ["tpv", "TPV", "relative time to peak velocity"],
+  ["vpeak_vmean", "Vpeak/Vmean", "peak over mean velocity"],
+  ["cd", "CD (m)", "curvilinear distance"],
+  ["rp", "RP (/L)", "reached point: end height / arm length"],
+  ["mv_deg", "MV (°)", "movement-vector angle"],
+  ["sipc", "sIPC", "signed index of path curvature (positive: concave)"],
+  ["joint_coupling_r2", "r²", "shoulder–elbow joint coupling"],
+];
+
+export async function subjectMap() {
+  const subs = items(await api("/subjects"));
+  return new Map(subs.map((s) => [String(s.id), s]));
+}
+
+// ---------------- subjects ----------------
+
+export async function subjectsView(ctx) {
+  const { main, query } = ctx;
+  const subjects = items(await api("/subjects"));
+  let trialCounts = new Map();
+  try {
+    const trials = await listAll("/trials");
+    trialCounts = trials.reduce((m, t) => m.set(String(t.subject_id), (m.get(String(t.subject_id)) || 0) + 1), new Map());
+  } catch {
+    // counts are a convenience; the table works without them
+  }
+  const search = h("input", { type: "search", placeholder: "Search name or notes", value: query.q || "", id: "subject-search" });
+  const holder = h("div");
+  const msg = h("div");
+
+  function draw() {
+    const q = search.value.trim().toLowerCase();
+    setQuery(q ? { q } : {});
+    const rows = subjects.filter(
+      (s) => !q || `${s.name} ${s.notes || ""}`.toLowerCase().includes(q) || String(s.id) === q,
+    );
+    clear(
+      holder,
+      table(
+        [
+          { key: "id", label: "id", num: true },
+          { key: "name", label: "name", fmt: (v, r) => h("a", { href: href("/trials", { subject_id: r.id }) }, v) },
+          { key: "mass", label: "mass (kg)", num: true },
+          { key: "height", label: "height (m)", num: true },
+          { key: "upper_arm_length", label: "upper arm (m)", num: true },
+          { key: "forearm_hand_length", label: "forearm+hand (m)", num: true },
+          { key: (r) => trialCounts.get(String(r.id)) ?? 0, label: "trials", num: true },
+          { key: "notes", label: "notes" },
+          {
+            key: "id",
+            label: "",
+            csv: false,
+            fmt: (v, r) =>
+              h(
+                "span",
+                { class: "row" },
+                h("a", { href: href("/trials", { subject_id: v }) }, "trials"),
+                h("a", { href: href("/jobs", { subject_id: v }) }, "jobs"),
+                h(
+                  "button",
+                  {
+                    class: "small danger",
+                    onclick: async () => {
+                      if (!confirm(`Delete subject ${r.name} and all its trials?`)) return;
+                      try {
+                        await api(`/subjects/${v}`, { method: "DELETE" });
+                        subjects.splice(subjects.indexOf(r), 1);
+                        draw();
+                      } catch (err) {
+                        clear(msg, errorBox(err));
+                      }
+                    },
+                  },
+                  "delete",
+                ),
+              ),
+          },
+        ],
+        rows,
+        { csvName: "subjects", caption: `${rows.length} of ${subjects.length} subjects`, empty: "No subject yet: create one below." },
+      ),
+    );
+  }
+  search.addEventListener("input", draw);
+
+  const form = h(
+    "form",
+    { class: "row", id: "subject-form" },
+    field("name", h("input", { name: "name", required: true, placeholder: "S01" })),
+    field("mass (kg)", h("input", { name: "mass", type: "number", step: "any", min: "1", required: true, value: "70" })),
+    field("height (m)", h("input", { name: "height", type: "number", step: "any", min: "0.5", required: true, value: "1.76" })),
+    field("upper arm (m)", h("input", { name: "upper_arm_length", type: "number", step: "any", min: "0" }), "optional, measured"),
+    field("forearm+hand (m)", h("input", { name: "forearm_hand_length", type: "number", step: "any", min: "0" }), "optional, measured"),
+    field("notes", h("input", { name: "notes" })),
+    h("button", { class: "primary", type: "submit" }, "Create subject"),
+  );
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const fd = new FormData(form);
+    const body = {};
+    for (const [k, v] of fd.entries()) {
+      if (v === "") continue;
+      body[k] = ["mass", "height", "upper_arm_length", "forearm_hand_length"].includes(k) ? Number(v) : v;
+    }
+    try {
+      const created = await api("/subjects", { method: "POST", json: body });
+      subjects.push(created);
+      form.reset();
+      clear(msg, h("div", { class: "notice" }, `Created subject ${created.name} (id ${created.id}). `, h("a", { href: href("/trials", { subject_id: created.id }) }, "Upload its trials →")));
+      draw();
+    } catch (err) {
+      clear(msg, errorBox(err));
+    }
+  });
+
+  clear(
+    main,
+    h("h1", {}, "Subjects"),
+    h("section", { class: "card" }, h("div", { class: "row" }, search), h("div", { style: { marginTop: "0.6rem" } }, holder)),
+    h("section", { class: "card" }, h("h2", {}, "New subject"), form, msg),
+  );
+  draw();
+}
+
+// ---------------- trials ----------------
+
+export async function trialsView(ctx) {
+  const { main, query } = ctx;
+  const subjects = items(await api("/subjects"));
+  const byId = new Map(subjects.map((s) => [String(s.id), s]));
+  const pageSize = 50;
+  const state = {
+    subject_id: query.subject_id || "",
+    condition: query.condition || "",
+    q: query.q || "",
+    offset: Number(query.offset || 0),
+  };
+
+  const subjectSel = h(
+    "select",
+    { id: "trial-subject-filter" },
+    h("option", { value: "" }, "all subjects"),
+    subjects.map((s) => h("option", { value: s.id, selected: String(s.id) === state.subject_id }, `${s.name} (#${s.id})`)),
+  );
+  const condInput = h("input", { type: "search", placeholder: "condition (e.g. P1)", value: state.condition, id: "trial-condition-filter" });
+  const search = h("input", { type: "search", placeholder: "search file name", value: state.q, id: "trial-search" });
+  const holder = h("div");
+  const msg = h("div");
+
+  async function load() {
+    setQuery({ ...state, offset: state.offset || "" });
+    const qs = new URLSearchParams({ limit: pageSize, offset: state.offset });
+    if (state.subject_id) qs.set("subject_id", state.subject_id);
+    if (state.condition) qs.set("condition", state.condition);
+    let data;
+    try {
+      data = await api(`/trials?${qs}`);
+    } catch (err) {
+      clear(holder, errorBox(err));
+      return;
+    }
+    const all = items(data);
+    const total = data && typeof data.total === "number" ? data.total : all.length;
+    const q = state.q.toLowerCase();
+    const rows = all.filter((t) => !q || `${t.filename || t.file_name || ""} ${t.condition || ""}`.toLowerCase().includes(q));
+    const feat = (k) => (r) => (r.features || {})[k];
+    const cols = [
+      { key: "id", label: "id", num: true, fmt: (v) => h("a", { href: href(`/trials/${v}`) }, v) },
+      { key: (r) => byId.get(String(r.subject_id))?.name ?? r.subject_id, label: "subject" },
+      { key: "condition", label: "condition" },
+      { key: (r) => r.filename || r.file_name || r.name, label: "file" },
+      { key: "fmt", label: "format", fmt: (v, r) => fmt(v ?? r.format) },
+      ...FEATURE_COLUMNS.map(([k, label, title]) => ({ key: feat(k), label, title, num: true })),
+      { key: "created_at", label: "uploaded", fmt: fmtTime },
+      {
+        key: "id",
+        label: "",
+        csv: false,
+        fmt: (v) =>
+          h(
+            "span",
+            { class: "row" },
+            h("a", { href: href(`/trials/${v}`) }, "view"),
+            h(
+              "button",
+              {
+                class: "small danger",
+                onclick: async () => {
+                  if (!confirm(`Delete trial ${v}?`)) return;
+                  try {
+                    await api(`/trials/${v}`, { method: "DELETE" });
+                    load();
+                  } catch (err) {
+                    clear(msg, errorBox(err));
+                  }
+                },
+              },
+              "delete",
+            ),
+          ),
+      },
+    ];
+    const pager = h(
+      "div",
+      { class: "row", style: { marginTop: "0.5rem" } },
+      h("button", { class: "small", disabled: state.offset <= 0, onclick: () => { state.offset = Math.max(0, state.offset - pageSize); load(); } }, "← previous"),
+      h("span", { class: "muted" }, total ? `${state.offset + 1}–${Math.min(total, state.offset + all.length)} of ${total}` : "0 trials"),
+      h("button", { class: "small", disabled: state.offset + all.length >= total, onclick: () => { state.offset += pageSize; load(); } }, "next →"),
+    );
+    clear(holder, table(cols, rows, { csvName: "trials", caption: `${total} trials${q ? `, ${rows.length} match “${state.q}” on this page` : ""}`, empty: "No trial matches." }), pager);
+  }
+  subjectSel.addEventListener("change", () => { state.subject_id = subjectSel.value; state.offset = 0; load(); uploadSubject.value = subjectSel.value; });
+  condInput.addEventListener("change", () => { state.condition = condInput.value.trim(); state.offset = 0; load(); });
+  search.addEventListener("input", () => { state.q = search.value.trim(); load(); });
+
+  // ---- upload ----
+  const uploadSubject = h(
+    "select",
+    { name: "subject_id", id: "upload-subject", required: true },
+    h("option", { value: "" }, "choose…"),
+    subjects.map((s) => h("option", { value: s.id, selected: String(s.id) === state.subject_id }, `${s.name} (#${s.id})`)),
+  );
+  const fileInput = h("input", { type: "file", multiple: true, id: "upload-files", accept: ".c3d,.csv,.trc,.txt", style: { display: "none" } });
+  const staticInput = h("input", { type: "file", id: "upload-static", accept: ".c3d,.csv,.trc,.txt" });
+  const condUpload = h("input", { name: "condition", id: "upload-condition", placeholder: "P1 … P5 or a label", list: "posture-list" });
+  const barInput = h("input", { name: "bar_distance", id: "upload-bar", type: "number", step: "any", min: "0", placeholder: "0.85 L" });
+  const mapInput = h("textarea", { id: "upload-marker-map", placeholder: '{"shoulder": "RSHO", "elbow": "RLEP", "wrist": "RSPR", "fingertip": "RFTP"}' });
+  const fileList = h("ul", { class: "filelist", id: "upload-list" });
+  let queued = [];
+  const drop = h("div", { class: "dropzone", id: "dropzone", tabindex: "0" }, "Drop C3D / Vicon CSV / TRC / CSV files here, or click to choose (several at once).");
+  function showQueued() {
+    clear(fileList, queued.map((f) => h("li", { "data-name": f.name }, `${f.name} (${(f.size / 1024).toFixed(0)} kB) `, h("span", { class: "muted" }, "ready"))));
+  }
+  drop.addEventListener("click", () => fileInput.click());
+  drop.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") fileInput.click(); });
+  drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
+  drop.addEventListener("dragleave", () => drop.classList.remove("over"));
+  drop.addEventListener("drop", (e) => {
+    e.preventDefault();
+    drop.classList.remove("over");
+    queued.push(...e.dataTransfer.files);
+    showQueued();
+  });
+  fileInput.addEventListener("change", () => { queued.push(...fileInput.files); fileInput.value = ""; showQueued(); });
+  const uploadMsg = h("div", { id: "upload-msg" });
+  const uploadBtn = h("button", { class: "primary", id: "upload-button", type: "button" }, "Upload");
+  uploadBtn.addEventListener("click", async () => {
+    clear(uploadMsg);
+    if (!uploadSubject.value) return clear(uploadMsg, errorBox("Choose the subject these trials belong to."));
+    if (!queued.length) return clear(uploadMsg, errorBox("Add at least one trial file."));
+    let markerMap = mapInput.value.trim();
+    if (markerMap) {
+      try {
+        JSON.parse(markerMap);
+      } catch (err) {
+        return clear(uploadMsg, errorBox(`Marker map is not valid JSON: ${err.message}`));
+      }
+    }
+    uploadBtn.disabled = true;
+    let ok = 0;
+    const lis = fileList.querySelectorAll("li");
+    for (const [i, f] of queued.entries()) {
+      const li = lis[i];
+      const status = li.querySelector("span");
+      status.textContent = "uploading…";
+      const fd = new FormData();
+      fd.append("file", f, f.name);
+      fd.append("subject_id", uploadSubject.value);
+      if (condUpload.value.trim()) fd.append("condition", condUpload.value.trim());
+      if (staticInput.files[0]) fd.append("static", staticInput.files[0], staticInput.files[0].name);
+      if (markerMap) fd.append("marker_map", markerMap);
+      if (barInput.value) fd.append("bar_distance", barInput.value);
+      try {
+        const t = await api("/trials", { method: "POST", form: fd });
+        ok += 1;
+        clear(status, h("span", { class: "ok" }, "✓ stored as "), h("a", { href: href(`/trials/${t.id}`), class: "uploaded-link" }, `trial ${t.id}`));
+      } catch (err) {
+        clear(status, h("span", { class: "bad upload-error" }, `✗ ${err.message}`));
+      }
+    }
+    uploadBtn.disabled = false;
+    queued = queued.filter((_, i) => !lis[i].querySelector(".ok"));
+    clear(uploadMsg, h("div", { class: ok ? "notice" : "error" }, `${ok} of ${lis.length} file(s) uploaded.`));
+    load();
+  });
+
+  clear(
+    main,
+    h("h1", {}, "Trials"),
+    h(
+      "section",
+      { class: "card" },
+      h("div", { class: "row" }, field("subject", subjectSel), field("condition", condInput), field("search", search)),
+      h("div", { style: { marginTop: "0.6rem" } }, holder),
+      msg,
+    ),
+    h(
+      "section",
+      { class: "card", id: "upload" },
+      h("h2", {}, "Upload trials"),
+      h("datalist", { id: "posture-list" }, ["P1", "P2", "P3", "P4", "P5"].map((p) => h("option", { value: p }))),
+      h("div", { class: "row" }, field("subject", uploadSubject), field("condition label", condUpload), field("bar distance (m)", barInput, "optional"), field("static trial", staticInput, "optional calibration file")),
+      h("div", { style: { margin: "0.6rem 0" } }, drop, fileInput, fileList),
+      h("details", {}, h("summary", { class: "muted" }, "Marker map (optional JSON: role → marker label)"), mapInput),
+      h("div", { class: "row", style: { marginTop: "0.6rem" } }, uploadBtn),
+      uploadMsg,
+    ),
+  );
+  load();
+}
+
+// ---------------- one trial ----------------
+
+function col(arr, j) {
+  return (arr || []).map((r) => (Array.isArray(r) ? r[j] : NaN));
+}
+
+export function parameterTable(features, { csvName = "parameters" } = {}) {
+  const rows = FEATURE_COLUMNS.map(([k, label, title]) => ({ label, title, value: features?.[k] }));
+  for (const [k, label] of [
+    ["mean_velocity", "mean velocity (m/s)"],
+    ["constant_error", "constant error (m)"],
+    ["shoulder_amplitude_deg", "shoulder amplitude (°)"],
+    ["elbow_amplitude_deg", "elbow amplitude (°)"],
+    ["end_x", "end x (m)"],
+    ["end_y", "end y (m)"],
+  ]) {
+    if (features && features[k] != null) rows.push({ label, value: features[k] });
+  }
+  return table(
+    [
+      { key: "label", label: "parameter", fmt: (v, r) => h("span", { title: r.title || "" }, v) },
+      { key: "value", label: "value", num: true },
+      { key: "title", label: "meaning", fmt: (v) => h("span", { class: "muted" }, v || "") },
+    ],
+    rows,
+    { csvName },
+  );
+}
+
+function armLength(trial, subject) {
+  const seg = trial.segment_lengths || {};
+  if (seg.upper_arm && seg.forearm_hand) return seg.upper_arm + seg.forearm_hand;
+  if (subject?.upper_arm_length && subject?.forearm_hand_length) return subject.upper_arm_length + subject.forearm_hand_length;
+  if (subject?.height) return (0.186 + 0.146 + 0.108) * subject.height;
+  return null;
+}
+
+// The processed trajectory may sit at the top level or under "analysis"/"trajectory".
+export function trialData(trial) {
+  const a = trial.analysis || trial.trajectory || trial.processed || trial;
+  return {
+    t: a.t || [],
+    hand: a.hand || [],
+    elbow: a.elbow || [],
+    theta: a.theta || [],
+    speed: a.speed || [],
+    onset: a.onset_s ?? trial.onset_s,
+    offset: a.offset_s ?? trial.offset_s,
+    features: trial.features || a.features || {},
+    segment_lengths: a.segment_lengths || trial.segment_lengths,
+    plane: a.plane || trial.plane,
+    raw: a.raw || null,
+    bar_x: a.bar_x ?? trial.bar_distance ?? a.bar_distance,
+  };
+}
+
+export async function trialView(ctx) {
+  const { main, params, onLeave } = ctx;
+  const id = params[0];
+  const trial = await api(`/trials/${id}`);
+  let subject = null;
+  try {
+    subject = await api(`/subjects/${trial.subject_id}`);
+  } catch {
+    // the trial view still works without its subject's record
+  }
+  const d = trialData(trial);
+  d.segment_lengths = d.segment_lengths || trial.segment_lengths;
+  const L = armLength({ segment_lengths: d.segment_lengths }, subject);
+  const barX = d.bar_x ?? (L ? BAR_FRACTION * L : null);
+  const n = d.t.length;
+  const hx = col(d.hand, 0);
+  const hy = col(d.hand, 1);
+  const ex = col(d.elbow, 0);
+  const ey = col(d.elbow, 1);
+
+  const meta = h(
+    "dl",
+    { class: "kv" },
+    h("dt", {}, "subject"), h("dd", {}, subject ? h("a", { href: href("/trials", { subject_id: subject.id }) }, `${subject.name} (#${subject.id})`) : trial.subject_id),
+    h("dt", {}, "condition"), h("dd", {}, fmt(trial.condition)),
+    h("dt", {}, "file"), h("dd", {}, h("a", { href: `/trials/${id}/file` }, trial.filename || trial.file_name || "original file")),
+    h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt ?? trial.format)} · ${fmt(trial.rate ?? trial.analysis?.rate)} Hz · ${fmt(trial.n_frames ?? trial.analysis?.n_frames)} frames`),
+    h("dt", {}, "onset / offset"), h("dd", {}, `${fmt(d.onset)} s / ${fmt(d.offset)} s`),
+    d.plane ? [h("dt", {}, "movement plane"), h("dd", {}, `variance explained ${fmt(100 * (d.plane.variance_explained ?? NaN), 1)} % · tilt ${fmt(d.plane.tilt_deg, 1)}°`)] : null,
+    d.segment_lengths ? [h("dt", {}, "segments (measured)"), h("dd", {}, `upper arm ${fmt(d.segment_lengths.upper_arm)} m · forearm+hand ${fmt(d.segment_lengths.forearm_hand)} m`)] : null,
+    L ? [h("dt", {}, "arm length L"), h("dd", {}, `${fmt(L)} m · bar at x = ${fmt(barX)} m`)] : null,
+  );
+
+  const top = h("div", { class: "grid2" });
+  const bottom = h("div", { class: "grid3" });
+  clear(
+    main,
+    h("h1", {}, `Trial ${id}`, trial.condition ? ` · ${trial.condition}` : ""),
+    h("div", { class: "grid2" }, h("section", { class: "card" }, h("h2", {}, "Recording"), meta), h("section", { class: "card" }, h("h2", {}, "Parameters"), parameterTable(d.features, { csvName: `trial_${id}_parameters` }))),
+    top,
+    bottom,
+  );
+  if (!n) {
+    top.append(errorBox("This trial has no processed trajectory."));
+    return;
+  }
+
+  // Stick figure: shoulder (origin) → elbow → fingertip at the slider's sample.
+  const reach = Math.max(...hx.map(Math.abs), ...hy.map(Math.abs), L || 0) * 1.1;
+  const stickAt = (k) => ({ x: [[0, ex[k], hx[k]]], y: [[0, ey[k], hy[k]]] });
+  const stickTraces = [
+    { x: hx, y: hy, mode: "lines", name: "fingertip path", line: { color: "#9aa5b1", width: 1.5 } },
+    { x: ex, y: ey, mode: "lines", name: "elbow path", line: { color: "#c8ced4", width: 1, dash: "dot" } },
+    { x: [0, ex[0], hx[0]], y: [0, ey[0], hy[0]], mode: "lines+markers", name: "arm", line: { color: COLORS[0], width: 4 }, marker: { size: 9 } },
+  ];
+  if (barX) stickTraces.push({ x: [barX, barX], y: [-(L || 1) * 0.527, (L || 1) * 0.527], mode: "lines", name: "bar (reachable part)", line: { color: "#444", width: 3 } });
+  const stick = figure(top, {
+    id: "fig-stick",
+    title: "Stick figure (shoulder at the origin)",
+    caption: "Planar arm in the movement plane; drag the slider or press play.",
+    traces: stickTraces,
+    layout: { xaxis: { title: { text: "x forward (m)" }, range: [-reach * 0.3, reach], zeroline: true }, yaxis: { title: { text: "y up (m)" }, range: [-reach, reach], scaleanchor: "x", scaleratio: 1 } },
+    height: 460,
+  });
+  const slider = h("input", { type: "range", min: 0, max: n - 1, value: 0, id: "time-slider" });
+  const tlabel = h("span", { class: "mono" }, `t = ${fmt(d.t[0])} s`);
+  const play = h("button", { class: "small", id: "play" }, "▶ play");
+  stick.parentElement.append(h("div", { class: "player" }, play, slider, tlabel));
+
+  // Path in the bar's frame: x measured from the bar, heights as fractions of L (RP's unit).
+  const bx = barX ?? 0;
+  const Ln = L || 1;
+  figure(top, {
+    id: "fig-path",
+    title: "Fingertip path in the bar's frame",
+    caption: L ? "x from the bar, y / L (the reached point RP is the end height)." : "Arm length unknown: metres from the shoulder.",
+    traces: [
+      { x: hx.map((x) => x - bx), y: hy.map((y) => y / Ln), mode: "lines", name: "fingertip", line: { color: COLORS[0], width: 2 } },
+      { x: [hx[0] - bx], y: [hy[0] / Ln], mode: "markers", name: "start", marker: { color: COLORS[2], size: 10 } },
+      { x: [hx[n - 1] - bx], y: [hy[n - 1] / Ln], mode: "markers", name: "end", marker: { color: COLORS[1], size: 10 } },
+      { x: [0, 0], y: [-0.527, 0.527], mode: "lines", name: "bar", line: { color: "#444", width: 3 } },
+    ],
+    layout: { xaxis: { title: { text: "x − x_bar (m)" } }, yaxis: { title: { text: L ? "y / L" : "y (m)" }, scaleanchor: "x", scaleratio: L ? Ln : 1 } },
+    height: 460,
+  });
+
+  // Speed profile with onset / offset (on the raw timeline when the API gives it).
+  const speedT = d.raw?.t || d.t;
+  const speedV = d.raw?.speed || d.speed;
+  const shapes = [];
+  for (const [tt, label] of [[d.onset, "onset"], [d.offset, "offset"]]) {
+    if (tt != null) shapes.push({ type: "line", x0: tt, x1: tt, yref: "paper", y0: 0, y1: 1, line: { color: COLORS[1], dash: "dash", width: 1.5 }, name: label });
+  }
+  const cursor = (t) => ({ type: "line", x0: t, x1: t, yref: "paper", y0: 0, y1: 1, line: { color: "#888", width: 1 } });
+  const speedGd = figure(bottom, {
+    id: "fig-speed",
+    title: "Fingertip speed",
+    caption: "Onset and offset (dashed) where the speed crosses 5 % of its peak.",
+    traces: [{ x: speedT, y: speedV, mode: "lines", name: "tangential speed", line: { color: COLORS[0], width: 2 } }],
+    layout: {
+      xaxis: { title: { text: "t (s)" } },
+      yaxis: { title: { text: "speed (m/s)" } },
+      shapes: [...shapes, cursor(d.t[0])],
+      annotations: shapes.map((s) => ({ x: s.x0, y: 1, yref: "paper", text: s.name, showarrow: false, yanchor: "bottom", font: { color: COLORS[1], size: 11 } })),
+    },
+    height: 340,
+  });
+  const deg = (r) => (r * 180) / Math.PI;
+  const anglesGd = figure(bottom, {
+    id: "fig-angles",
+    title: "Joint angles",
+    traces: [
+      { x: d.t, y: col(d.theta, 0).map(deg), mode: "lines", name: "θ1 shoulder", line: { color: COLORS[0], width: 2 } },
+      { x: d.t, y: col(d.theta, 1).map(deg), mode: "lines", name: "θ2 elbow", line: { color: COLORS[1], width: 2 } },
+    ],
+    layout: { xaxis: { title: { text: "t (s)" } }, yaxis: { title: { text: "angle (°)" } }, shapes: [cursor(d.t[0])] },
+    height: 340,
+  });
+  figure(bottom, {
+    id: "fig-coupling",
+    title: "Joint coupling",
+    caption: `Elbow against shoulder angle; r² = ${fmt(d.features.joint_coupling_r2)}.`,
+    traces: [{ x: col(d.theta, 0).map(deg), y: col(d.theta, 1).map(deg), mode: "lines", name: "θ2 vs θ1", line: { color: COLORS[3], width: 2 } }],
+    layout: { xaxis: { title: { text: "θ1 shoulder (°)" } }, yaxis: { title: { text: "θ2 elbow (°)" } } },
+    height: 340,
+  });
+
+  function show(k) {
+    window.Plotly.restyle(stick, stickAt(k), [2]);
+    tlabel.textContent = `t = ${fmt(d.t[k])} s`;
+    window.Plotly.relayout(speedGd, { [`shapes[${shapes.length}].x0`]: d.t[k], [`shapes[${shapes.length}].x1`]: d.t[k] });
+    window.Plotly.relayout(anglesGd, { "shapes[0].x0": d.t[k], "shapes[0].x1": d.t[k] });
+  }
+  slider.addEventListener("input", () => show(Number(slider.value)));
+  let timer = null;
+  function stop() {
+    if (timer) clearInterval(timer);
+    timer = null;
+    play.textContent = "▶ play";
+  }
+  play.addEventListener("click", () => {
+    if (timer) return stop();
+    play.textContent = "❚❚ pause";
+    const dt = n > 1 ? ((d.t[n - 1] - d.t[0]) / (n - 1)) * 1000 : 20;
+    // real time, but never faster than ~25 frames per second of redraws
+    const step = Math.max(1, Math.round(40 / Math.max(dt, 1)));
+    timer = setInterval(() => {
+      let k = Number(slider.value) + step;
+      if (k >= n) k = 0;
+      slider.value = k;
+      show(k);
+    }, Math.max(dt * step, 40));
+  });
+  onLeave(stop);
+}

@@ -1,0 +1,554 @@
+// Results of simulate, ioc and compare jobs, drawn as the paper's figures (Figs. 5, 7-10).
+import { api, listAll } from "../api.js";
+import { href } from "../app.js";
+import { clear, COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
+import { trialData } from "./data.js";
+
+const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
+const COST_SHORT = {
+  hand_jerk: "C1 hand jerk",
+  angle_jerk: "C2 angle jerk",
+  angle_acceleration: "C3 angle acc.",
+  torque_change: "C4 torque change",
+  torque: "C5 torque",
+  geodesic: "C6 geodesic",
+  energy: "C7 energy",
+  effort: "C8 effort",
+};
+const MODEL_ORDER = [...COSTS, "hybrid"];
+export const MODEL_COLORS = Object.fromEntries(MODEL_ORDER.map((m, i) => [m, COLORS[i % COLORS.length]]));
+const COST_COLORS = Object.fromEntries(COSTS.map((c, i) => [c, COLORS[i]]));
+const PARAM_LABELS = { rp: "RP (end height / L)", mv_deg: "MV (°)", sipc: "sIPC", joint_coupling_r2: "joint coupling r²" };
+const MEASURED = "#111";
+const BAR_REACH = Math.sqrt(1 - 0.85 ** 2); // reachable part of the bar, in units of L
+
+export function modelLabel(m) {
+  return m === "hybrid" ? "hybrid 0.1 C3 + C7" : COST_SHORT[m] || m;
+}
+
+function xs(path) {
+  return (path || []).map((p) => p[0]);
+}
+function ys(path) {
+  return (path || []).map((p) => p[1]);
+}
+function column(arr, j) {
+  return (arr || []).map((r) => r[j]);
+}
+const deg = (r) => (r == null ? null : (r * 180) / Math.PI);
+
+// A rows × cols grid of independent axes with a title over each panel.
+export function subplots(rows, cols, { titles = [], gap = 0.06, vgap = 0.12, equal = false, xtitle, ytitle } = {}) {
+  const layout = { annotations: [], showlegend: true };
+  const cellW = 1 / cols;
+  const cellH = 1 / rows;
+  for (let r = 0; r < rows; r++) {
+    for (let c = 0; c < cols; c++) {
+      const i = r * cols + c;
+      const n = i === 0 ? "" : String(i + 1);
+      const x0 = c * cellW + gap / 2;
+      const x1 = (c + 1) * cellW - gap / 2;
+      const y1 = 1 - r * cellH - vgap / 2;
+      const y0 = 1 - (r + 1) * cellH + vgap / 2;
+      layout[`xaxis${n}`] = { domain: [x0, x1], anchor: `y${n}`, zeroline: false, title: xtitle && r === rows - 1 ? { text: xtitle, standoff: 4 } : undefined };
+      layout[`yaxis${n}`] = { domain: [y0, y1], anchor: `x${n}`, zeroline: false, title: ytitle && c === 0 ? { text: ytitle, standoff: 4 } : undefined };
+      if (equal) {
+        layout[`yaxis${n}`].scaleanchor = `x${n}`;
+        layout[`yaxis${n}`].scaleratio = 1;
+      }
+      if (titles[i]) {
+        layout.annotations.push({ text: `<b>${titles[i]}</b>`, x: (x0 + x1) / 2, y: y1, xref: "paper", yref: "paper", xanchor: "center", yanchor: "bottom", showarrow: false, font: { size: 12 } });
+      }
+    }
+  }
+  const axis = (i) => (i === 0 ? { xaxis: "x", yaxis: "y" } : { xaxis: `x${i + 1}`, yaxis: `y${i + 1}` });
+  return { layout, axis };
+}
+
+function resultItems(result) {
+  return (result && Array.isArray(result.items) ? result.items : []).map((it) => ({ ...it, payload: it.payload || {} }));
+}
+
+// ---------------- simulate ----------------
+
+export async function renderSimulate(body, result) {
+  const sols = resultItems(result).map((it) => ({ model: it.model ?? it.payload.model, condition: it.condition ?? it.payload.posture, ...it.payload }));
+  if (!sols.length) return body.append(errorBox("The job has no result rows."));
+  body.append(
+    h(
+      "section",
+      { class: "card" },
+      h("h2", {}, "Solutions"),
+      table(
+        [
+          { key: "model", label: "model" },
+          { key: "condition", label: "posture" },
+          { key: "converged", label: "converged", fmt: (v) => (v ? "yes" : h("span", { class: "badge s-failed" }, "no")) },
+          { key: "status", label: "IPOPT status" },
+          { key: "iterations", label: "iterations", num: true },
+          { key: "solve_time_s", label: "solve (s)", num: true },
+          { key: "cost", label: "cost", num: true },
+          { key: "rp", label: "RP", num: true },
+          { key: "mv_deg", label: "MV (°)", num: true },
+          { key: "sipc", label: "sIPC", num: true },
+          { key: "joint_coupling_r2", label: "r²", num: true },
+          { key: (r) => r.features?.tpv, label: "TPV", num: true },
+          { key: (r) => r.features?.vpeak_vmean, label: "Vpeak/Vmean", num: true },
+        ],
+        sols,
+        { csvName: "simulate_solutions" },
+      ),
+    ),
+  );
+  const grid = h("div", { class: "grid2" });
+  body.append(grid);
+  const key = (s) => `${modelLabel(s.model)} · ${s.condition}`;
+  const color = (i) => COLORS[i % COLORS.length];
+  figure(grid, {
+    id: "fig-sim-paths",
+    title: "Hand paths",
+    caption: "Shoulder at the origin; the bar at x = 0.85 L.",
+    traces: [
+      ...sols.map((s, i) => ({ x: xs(s.trajectory?.hand), y: ys(s.trajectory?.hand), mode: "lines", name: key(s), line: { color: color(i), width: 2 } })),
+      ...barTrace(sols[0]),
+    ],
+    layout: { xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 } },
+    height: 460,
+  });
+  figure(grid, {
+    id: "fig-sim-contrib",
+    title: "Cost contributions αᵢCᵢ / C(α)",
+    traces: COSTS.map((c) => ({ type: "bar", name: COST_SHORT[c], x: sols.map(key), y: sols.map((s) => 100 * (s.contributions?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
+    layout: { barmode: "stack", yaxis: { title: { text: "%" }, range: [0, 100] } },
+    height: 460,
+  });
+  const speedOf = (s) => {
+    const tr = s.trajectory || {};
+    const t = tr.t || [];
+    const hand = tr.hand || [];
+    return t.map((_, k) => {
+      const a = Math.max(0, k - 1);
+      const b = Math.min(t.length - 1, k + 1);
+      const dt = t[b] - t[a];
+      return dt > 0 ? Math.hypot(hand[b][0] - hand[a][0], hand[b][1] - hand[a][1]) / dt : 0;
+    });
+  };
+  figure(grid, {
+    id: "fig-sim-speed",
+    title: "Fingertip speed",
+    traces: sols.map((s, i) => ({ x: s.trajectory?.t, y: speedOf(s), mode: "lines", name: key(s), line: { color: color(i) } })),
+    layout: { xaxis: { title: { text: "t (s)" } }, yaxis: { title: { text: "m/s" } } },
+    height: 360,
+  });
+  figure(grid, {
+    id: "fig-sim-angles",
+    title: "Joint angles",
+    traces: sols.flatMap((s, i) => [
+      { x: s.trajectory?.t, y: column(s.trajectory?.theta, 0).map(deg), mode: "lines", name: `${key(s)} θ1`, line: { color: color(i) } },
+      { x: s.trajectory?.t, y: column(s.trajectory?.theta, 1).map(deg), mode: "lines", name: `${key(s)} θ2`, line: { color: color(i), dash: "dot" } },
+    ]),
+    layout: { xaxis: { title: { text: "t (s)" } }, yaxis: { title: { text: "°" } } },
+    height: 360,
+  });
+}
+
+function barTrace(sol) {
+  // the bar from an OCP solution's own end point (x = 0.85 L) when no subject record is at hand
+  const ex = sol?.endpoint?.x;
+  if (ex == null) return [];
+  const L = ex / 0.85;
+  return [{ x: [ex, ex], y: [-BAR_REACH * L, BAR_REACH * L], mode: "lines", name: "bar", line: { color: "#666", width: 3 } }];
+}
+
+// ---------------- IOC ----------------
+
+function iocPayload(result) {
+  const its = resultItems(result);
+  const it = its.find((x) => x.payload && x.payload.weights) || its[0];
+  return it ? it.payload : null;
+}
+
+async function measuredByCondition(job) {
+  if (job?.subject_id == null) return {};
+  const ids = job.params?.trial_ids;
+  const trials = (await listAll(`/trials?subject_id=${job.subject_id}`)).filter((t) => t.condition && (!ids || ids.includes(t.id)));
+  const out = {};
+  await Promise.all(
+    trials.map(async (t) => {
+      const full = await api(`/trials/${t.id}`);
+      (out[t.condition] ||= []).push(trialData(full).hand);
+    }),
+  );
+  return out;
+}
+
+export async function renderIoc(body, result, { job }) {
+  const r = iocPayload(result);
+  if (!r) return body.append(errorBox("The job has no IOC result."));
+  renderIocPayload(body, r, { measured: await measuredByCondition(job).catch(() => ({})), prefix: "" });
+}
+
+export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
+  const conds = Object.keys(r.contributions || r.fitted || {});
+  body.append(
+    h(
+      "section",
+      { class: "card" },
+      h("h2", {}, "Inverse optimal control"),
+      h(
+        "dl",
+        { class: "kv" },
+        h("dt", {}, "status"), h("dd", {}, `${r.status} · ${r.method} · metric ${r.metric}`),
+        h("dt", {}, "Φ"), h("dd", {}, fmt(r.phi, 5)),
+        h("dt", {}, "Table 3 error"), h("dd", {}, `${fmt(r.table3_error_cm, 2)} cm (mean of ½(E_Cart + E_Curv) over the conditions)`),
+        h("dt", {}, "outer iterations · solves"), h("dd", {}, `${fmt(r.outer_iterations)} · ${fmt(r.n_solves)} (${fmt(r.failed_solves ?? 0)} failed) in ${fmt(r.wall_time_s, 1)} s`),
+        r.fixed ? [h("dt", {}, "fixed weight"), h("dd", {}, r.fixed)] : null,
+        r.notes?.length ? [h("dt", {}, "notes"), h("dd", {}, r.notes.join(" · "))] : null,
+      ),
+    ),
+  );
+  const grid = h("div", { class: "grid2" });
+  body.append(grid);
+  const wn = r.weights_normalised || {};
+  figure(grid, {
+    id: `${prefix}fig-weights`,
+    title: "Weights (Fig. 5A / 6A)",
+    caption: "The recovered weight vector α, normalised to sum 1 (raw values in the CSV).",
+    traces: [{ type: "bar", x: COSTS.map((c) => COST_SHORT[c]), y: COSTS.map((c) => wn[c] ?? 0), marker: { color: COSTS.map((c) => COST_COLORS[c]) }, name: "α (normalised)", customdata: COSTS.map((c) => r.weights?.[c]), hovertemplate: "%{x}: %{y:.3g} (raw %{customdata:.3g})<extra></extra>" }],
+    layout: { yaxis: { title: { text: "normalised weight" } }, showlegend: false },
+    csv: () => [["cost", "weight", "weight_normalised"], COSTS.map((c) => [c, r.weights?.[c], wn[c]])],
+    height: 380,
+  });
+  const cx = [...conds, ...(r.mean_contributions ? ["mean"] : [])];
+  const contrib = (c, k) => (c === "mean" ? r.mean_contributions?.[k] : r.contributions?.[c]?.[k]) ?? 0;
+  figure(grid, {
+    id: `${prefix}fig-contributions`,
+    title: "Cost contributions per condition (Fig. 5B / 6B)",
+    caption: "αᵢCᵢ / C(α) of the fitted movement from each start posture.",
+    traces: COSTS.map((k) => ({ type: "bar", name: COST_SHORT[k], x: cx, y: cx.map((c) => 100 * contrib(c, k)), marker: { color: COST_COLORS[k] } })),
+    layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] } },
+    height: 380,
+  });
+
+  // Fig. 5C: measured vs fitted hand paths, one panel per posture
+  if (conds.length) {
+    const cols = Math.min(conds.length, 5);
+    const rows = Math.ceil(conds.length / cols);
+    const sp = subplots(rows, cols, {
+      titles: conds.map((c) => `${c} · E_Cart ${fmt(100 * (r.e_cart?.[c] ?? NaN), 1)} cm · E_Curv ${fmt(100 * (r.e_curv?.[c] ?? NaN), 1)} cm`),
+      equal: true,
+      gap: 0.04,
+    });
+    const traces = [];
+    conds.forEach((c, i) => {
+      const ax = sp.axis(i);
+      for (const [j, path] of (measured[c] || []).entries()) {
+        traces.push({ ...ax, x: xs(path), y: ys(path), mode: "lines", name: "measured", legendgroup: "measured", showlegend: i === 0 && j === 0, line: { color: "#9aa0a6", width: 1 } });
+      }
+      const fit = r.fitted?.[c] || {};
+      const hand = fit.hand || fit.trajectory?.hand;
+      traces.push({ ...ax, x: xs(hand), y: ys(hand), mode: "lines", name: "fitted", legendgroup: "fitted", showlegend: i === 0, line: { color: COLORS[1], width: 2.5 } });
+    });
+    const fig = h("div");
+    body.append(fig);
+    figure(fig, {
+      id: `${prefix}fig-fit`,
+      title: "Measured vs fitted hand paths (Fig. 5C)",
+      caption: "Grey: the recorded trials of the condition; red: the movement predicted with the recovered weights.",
+      traces,
+      layout: { ...sp.layout, margin: { l: 50, r: 20, t: 40, b: 40 } },
+      height: 300 * rows + 60,
+    });
+    body.append(
+      h(
+        "section",
+        { class: "card" },
+        h("h3", {}, "Errors per condition"),
+        table(
+          [
+            { key: "c", label: "condition" },
+            { key: "e_cart", label: "E_Cart (cm)", num: true, fmt: (v) => fmt(v, 2) },
+            { key: "e_curv", label: "E_Curv (cm)", num: true, fmt: (v) => fmt(v, 2) },
+            { key: "phi", label: "Φ of the condition", num: true },
+            { key: "rp", label: "fitted RP", num: true },
+            { key: "mv", label: "fitted MV (°)", num: true },
+            { key: "sipc", label: "fitted sIPC", num: true },
+          ],
+          conds.map((c) => ({
+            c,
+            e_cart: r.e_cart?.[c] == null ? null : 100 * r.e_cart[c],
+            e_curv: r.e_curv?.[c] == null ? null : 100 * r.e_curv[c],
+            phi: r.phi_conditions?.[c],
+            rp: r.fitted?.[c]?.rp,
+            mv: r.fitted?.[c]?.mv_deg,
+            sipc: r.fitted?.[c]?.sipc,
+          })),
+          { csvName: `${prefix}ioc_errors` },
+        ),
+      ),
+    );
+  }
+  const hist = r.history || [];
+  if (hist.length) {
+    const g2 = h("div");
+    body.append(g2);
+    figure(g2, {
+      id: `${prefix}fig-phi`,
+      title: "Φ per outer iteration",
+      traces: [{ x: hist.map((e, i) => e.iteration ?? i + 1), y: hist.map((e) => e.phi), mode: "lines+markers", name: "Φ", line: { color: COLORS[0] } }],
+      layout: { xaxis: { title: { text: "outer iteration" } }, yaxis: { title: { text: "Φ" } }, showlegend: false },
+      height: 320,
+    });
+  }
+}
+
+// ---------------- compare ----------------
+
+// The compare result may come whole in one row or split over rows (per model / condition):
+// merge the compare_models() dictionaries.
+export function mergeCompare(result) {
+  const payloads = resultItems(result)
+    .map((it) => it.payload.compare || it.payload)
+    .filter((p) => p && (p.predicted || p.measured));
+  if (payloads.length === 1) return payloads[0];
+  const out = { models: [], conditions: [], measured: {}, predicted: {}, delta_paths: {}, delta_paths_mean_cm2: {}, parameters: {}, bar_costs: {} };
+  for (const p of payloads) {
+    out.subject ||= p.subject;
+    out.target ||= p.target;
+    for (const m of p.models || Object.keys(p.predicted || {})) if (!out.models.includes(m)) out.models.push(m);
+    for (const c of p.conditions || Object.keys(p.measured || {})) if (!out.conditions.includes(c)) out.conditions.push(c);
+    Object.assign(out.measured, p.measured);
+    for (const key of ["predicted", "delta_paths", "bar_costs"]) {
+      for (const [m, v] of Object.entries(p[key] || {})) out[key][m] = { ...(out[key][m] || {}), ...v };
+    }
+    Object.assign(out.delta_paths_mean_cm2, p.delta_paths_mean_cm2);
+    for (const [param, byModel] of Object.entries(p.parameters || {})) out.parameters[param] = { ...(out.parameters[param] || {}), ...byModel };
+  }
+  return out;
+}
+
+const COMPARE_VIEWS = [
+  ["paths", "Fig. 7 hand paths"],
+  ["bar", "Fig. 7 cost along the bar"],
+  ["dpaths", "Fig. 8 Δpaths"],
+  ["params", "Fig. 9 RP · MV · sIPC · r²"],
+  ["profiles", "Fig. 10 angles & speed"],
+];
+
+export async function renderCompare(body, result, { id, query, prefix = "", path }) {
+  const c = mergeCompare(result);
+  if (!c) return body.append(errorBox("The job has no comparison result."));
+  const view = COMPARE_VIEWS.some(([k]) => k === query.view) ? query.view : "paths";
+  const base = path || `/jobs/${id}`;
+  tabs(body, COMPARE_VIEWS, view, (k) => href(base, { ...query, view: k }));
+  const panel = h("div", { id: "compare-view", "data-view": view });
+  body.append(panel);
+  const models = (c.models || []).slice().sort((a, b) => MODEL_ORDER.indexOf(a) - MODEL_ORDER.indexOf(b));
+  const conds = c.conditions || Object.keys(c.measured || {});
+  const L = c.subject?.L;
+  const barX = c.subject?.bar_x ?? (L ? 0.85 * L : null);
+  const reach = c.subject?.bar_reach ?? (L ? BAR_REACH * L : null);
+  if (c.status === "cancelled") panel.append(h("div", { class: "notice" }, "The comparison was cancelled: only part of the models were computed."));
+  ({ paths: drawPaths, bar: drawBar, dpaths: drawDeltaPaths, params: drawParams, profiles: drawProfiles })[view](panel, c, { models, conds, barX, reach, query, base, prefix });
+}
+
+const condColor = (i) => ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"][i % 6];
+
+function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
+  const cols = Math.min(3, models.length) || 1;
+  const rows = Math.ceil(models.length / cols);
+  const sp = subplots(rows, cols, { titles: models.map(modelLabel), equal: true, gap: 0.05, vgap: 0.08 });
+  const traces = [];
+  models.forEach((m, i) => {
+    const ax = sp.axis(i);
+    conds.forEach((cond, j) => {
+      const meas = c.measured?.[cond]?.mean_path;
+      traces.push({ ...ax, x: xs(meas), y: ys(meas), mode: "lines", name: `measured ${cond}`, legendgroup: `m-${cond}`, showlegend: i === 0, line: { color: MEASURED, width: 2, dash: "dot" } });
+      const pred = c.predicted?.[m]?.[cond];
+      traces.push({ ...ax, x: xs(pred?.hand), y: ys(pred?.hand), mode: "lines", name: `predicted ${cond}`, legendgroup: `p-${cond}`, showlegend: i === 0, line: { color: condColor(j), width: 2.5 }, opacity: pred && pred.converged === false ? 0.4 : 1 });
+    });
+    if (barX != null) traces.push({ ...ax, x: [barX, barX], y: [-reach, reach], mode: "lines", name: "bar", legendgroup: "bar", showlegend: i === 0, line: { color: "#888", width: 3 }, hoverinfo: "skip" });
+  });
+  figure(panel, {
+    id: `${prefix}fig7-paths`,
+    title: "Hand paths of every model beside the measured ones (Fig. 7)",
+    caption: "Dotted black: the measured mean path of each condition; colour: the model's prediction from the same start posture and duration (faded if the solver did not converge). Shoulder at the origin, metres.",
+    traces,
+    layout: { ...sp.layout, legend: { orientation: "h", y: -0.04 }, margin: { l: 40, r: 10, t: 40, b: 30 } },
+    height: 330 * rows + 80,
+  });
+}
+
+function drawBar(panel, c, { conds, prefix }) {
+  const bar = c.bar_costs || {};
+  const bmodels = Object.keys(bar);
+  if (!bmodels.length) {
+    panel.append(h("div", { class: "notice", id: "no-bar-costs" }, "This comparison was run without the cost-along-the-bar computation (no bar-cost models in the job's parameters)."));
+    return;
+  }
+  const sp = subplots(1, bmodels.length, { titles: bmodels.map(modelLabel), gap: 0.08, xtitle: "cost C(α) of the point-to-point movement", ytitle: "height on the bar y (m)" });
+  const traces = [];
+  const shapes = [];
+  bmodels.forEach((m, i) => {
+    const ax = sp.axis(i);
+    conds.forEach((cond, j) => {
+      const b = bar[m]?.[cond];
+      if (!b) return;
+      traces.push({ ...ax, x: b.cost, y: b.y, mode: "lines+markers", name: cond, legendgroup: cond, showlegend: i === 0, line: { color: condColor(j), width: 2 }, marker: { size: 4 }, connectgaps: false });
+      const near = (b.y || []).map((_, k) => (b.near_optimal?.[k] ? k : -1)).filter((k) => k >= 0);
+      traces.push({ ...ax, x: near.map((k) => b.cost[k]), y: near.map((k) => b.y[k]), mode: "markers", name: `${cond} within 10 % of the minimum`, legendgroup: cond, showlegend: i === 0, marker: { color: condColor(j), size: 10, symbol: "square", opacity: 0.35 } });
+      if (near.length) {
+        const ylo = Math.min(...near.map((k) => b.y[k]));
+        const yhi = Math.max(...near.map((k) => b.y[k]));
+        const n = i === 0 ? "" : String(i + 1);
+        shapes.push({ type: "rect", xref: `x${n} domain`, yref: `y${n}`, x0: 0, x1: 0.04 + 0.04 * j, y0: ylo - 0.01, y1: yhi + 0.01, fillcolor: condColor(j), opacity: 0.3, line: { width: 0 } });
+      }
+    });
+  });
+  figure(panel, {
+    id: `${prefix}fig7-bar`,
+    title: "Cost of reaching each point of the bar (Fig. 7)",
+    caption: "The bar sampled every few cm; the coloured band on the left of each panel and the squares mark the near-optimal region, where the cost is within 10 % of its minimum.",
+    traces,
+    layout: { ...sp.layout, shapes, margin: { l: 60, r: 20, t: 40, b: 80 } },
+    height: 480,
+    csv: () => [["model", "condition", "y", "cost", "near_optimal"], bmodels.flatMap((m) => conds.flatMap((cond) => { const b = bar[m]?.[cond]; return b ? b.y.map((y, k) => [m, cond, y, b.cost[k], b.near_optimal?.[k]]) : []; }))],
+  });
+}
+
+function drawDeltaPaths(panel, c, { models, conds, prefix }) {
+  const dp = c.delta_paths || {};
+  const traces = conds.map((cond, j) => ({ type: "bar", name: cond, x: models.map(modelLabel), y: models.map((m) => (dp[m]?.[cond] == null ? null : dp[m][cond] * 1e4)), marker: { color: condColor(j) } }));
+  traces.push({ type: "scatter", mode: "markers", name: "mean over conditions", x: models.map(modelLabel), y: models.map((m) => c.delta_paths_mean_cm2?.[m] ?? null), marker: { color: MEASURED, symbol: "diamond", size: 11 } });
+  figure(panel, {
+    id: `${prefix}fig8-dpaths`,
+    title: "Area between predicted and measured paths Δpaths (Fig. 8)",
+    caption: "Exact polygon area between each model's path and the measured mean path, per condition (bars) and averaged (diamonds). Lower is better.",
+    traces,
+    layout: { barmode: "group", yaxis: { title: { text: "Δpaths (cm²)" }, rangemode: "tozero" }, margin: { l: 60, r: 20, t: 30, b: 110 } },
+    height: 460,
+    csv: () => [["model", ...conds, "mean_cm2"], models.map((m) => [m, ...conds.map((cond) => (dp[m]?.[cond] == null ? null : dp[m][cond] * 1e4)), c.delta_paths_mean_cm2?.[m]])],
+  });
+  const rows = models.map((m) => ({
+    model: m,
+    mean: c.delta_paths_mean_cm2?.[m],
+    converged: conds.filter((cond) => c.predicted?.[m]?.[cond]?.converged).length,
+    ...Object.fromEntries(conds.map((cond) => [cond, dp[m]?.[cond] == null ? null : dp[m][cond] * 1e4])),
+  }));
+  rows.sort((a, b) => (a.mean ?? Infinity) - (b.mean ?? Infinity));
+  panel.append(
+    h(
+      "section",
+      { class: "card" },
+      table(
+        [
+          { key: "model", label: "model", fmt: modelLabel },
+          { key: "mean", label: "mean Δpaths (cm²)", num: true, fmt: (v) => fmt(v, 1) },
+          ...conds.map((cond) => ({ key: cond, label: `${cond} (cm²)`, num: true, fmt: (v) => fmt(v, 1) })),
+          { key: "converged", label: "converged solves", num: true, fmt: (v) => `${v} / ${conds.length}` },
+        ],
+        rows,
+        { csvName: `${prefix}delta_paths`, caption: "Models ranked by mean Δpaths" },
+      ),
+    ),
+  );
+}
+
+const PARAMS = ["rp", "mv_deg", "sipc", "joint_coupling_r2"];
+
+function drawParams(panel, c, { models, conds, prefix }) {
+  const sp = subplots(2, 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: 0.1, vgap: 0.16 });
+  const traces = [];
+  PARAMS.forEach((p, i) => {
+    const ax = sp.axis(i);
+    traces.push({ ...ax, x: conds, y: conds.map((cond) => c.measured?.[cond]?.parameters?.[p] ?? null), mode: "markers", name: "measured", legendgroup: "measured", showlegend: i === 0, marker: { color: MEASURED, size: 12, symbol: "circle-open", line: { width: 2.5 } } });
+    for (const m of models) {
+      const pr = c.parameters?.[p]?.[m];
+      const pred = pr?.predicted || conds.map((cond) => c.predicted?.[m]?.[cond]?.parameters?.[p] ?? null);
+      traces.push({ ...ax, x: conds, y: pred, mode: conds.length > 1 ? "lines+markers" : "markers", name: modelLabel(m), legendgroup: m, showlegend: i === 0, line: { color: MODEL_COLORS[m], width: 1.5 }, marker: { color: MODEL_COLORS[m], size: 7 } });
+    }
+  });
+  figure(panel, {
+    id: `${prefix}fig9-params`,
+    title: "Task parameters per posture: measured vs predicted (Fig. 9)",
+    caption: "RP = end height / L, MV = angle of the start→end vector, sIPC > 0 for a concave path, r² = shoulder–elbow coupling. Open black circles: measured (mean over trials).",
+    traces,
+    layout: { ...sp.layout, legend: { orientation: "v", x: 1.02, y: 1 }, margin: { l: 60, r: 180, t: 40, b: 40 } },
+    height: 640,
+  });
+  const rows = models.map((m) => {
+    const row = { model: m };
+    for (const p of PARAMS) {
+      row[`${p}_d`] = c.parameters?.[p]?.[m]?.d;
+      row[`${p}_r`] = c.parameters?.[p]?.[m]?.r;
+    }
+    return row;
+  });
+  panel.append(
+    h(
+      "section",
+      { class: "card" },
+      table(
+        [
+          { key: "model", label: "model", fmt: modelLabel },
+          ...PARAMS.flatMap((p) => [
+            { key: `${p}_d`, label: `${p === "joint_coupling_r2" ? "r²" : p === "mv_deg" ? "MV" : p.toUpperCase()} d`, num: true, title: "cumulative squared error over the conditions" },
+            { key: `${p}_r`, label: `${p === "joint_coupling_r2" ? "r²" : p === "mv_deg" ? "MV" : p.toUpperCase()} r`, num: true, title: "correlation across conditions (needs ≥ 3)" },
+          ]),
+        ],
+        rows,
+        { csvName: `${prefix}fig9_d_r`, caption: "The paper's d (Σ over conditions of (predicted − measured)²) and r (correlation across conditions; – with fewer than 3)" },
+      ),
+    ),
+  );
+}
+
+function band(ax, t, mean, sd, color, name, showlegend, group) {
+  const up = mean.map((v, k) => v + sd[k]);
+  const lo = mean.map((v, k) => v - sd[k]);
+  return [
+    { ...ax, x: t, y: up, mode: "lines", line: { width: 0 }, showlegend: false, hoverinfo: "skip", legendgroup: group, name: `${name} +1 sd` },
+    { ...ax, x: t, y: lo, mode: "lines", line: { width: 0 }, fill: "tonexty", fillcolor: "rgba(80,80,80,0.18)", showlegend: false, hoverinfo: "skip", legendgroup: group, name: `${name} −1 sd` },
+    { ...ax, x: t, y: mean, mode: "lines", line: { color, width: 2 }, name, showlegend, legendgroup: group },
+  ];
+}
+
+function drawProfiles(panel, c, { models, conds, query, base, prefix }) {
+  const model = models.includes(query.model) ? query.model : models.includes("hybrid") ? "hybrid" : models[0];
+  const sel = h("select", { id: "fig10-model" }, models.map((m) => h("option", { value: m, selected: m === model }, modelLabel(m))));
+  sel.addEventListener("change", () => {
+    location.hash = href(base, { ...query, view: "profiles", model: sel.value });
+  });
+  panel.append(h("div", { class: "row", style: { marginBottom: "0.6rem" } }, h("label", { class: "field" }, h("span", {}, "model"), sel)));
+  const sp = subplots(conds.length, 3, { titles: conds.flatMap((cond) => [`${cond} · θ1 shoulder (°)`, `${cond} · θ2 elbow (°)`, `${cond} · speed (m/s)`]), gap: 0.07, vgap: conds.length > 1 ? 0.1 : 0.2, xtitle: "normalised time" });
+  const traces = [];
+  conds.forEach((cond, r) => {
+    const meas = c.measured?.[cond] || {};
+    const t = meas.t || (meas.mean_path || []).map((_, k, a) => k / (a.length - 1));
+    const pred = c.predicted?.[model]?.[cond] || {};
+    const tp = (pred.hand || []).map((_, k, a) => k / (a.length - 1));
+    const panels = [
+      [column(meas.theta_mean, 0).map(deg), column(meas.theta_sd, 0).map(deg), column(pred.theta, 0).map(deg)],
+      [column(meas.theta_mean, 1).map(deg), column(meas.theta_sd, 1).map(deg), column(pred.theta, 1).map(deg)],
+      [meas.speed_mean || [], meas.speed_sd || [], pred.speed || []],
+    ];
+    panels.forEach(([m, s, p], k) => {
+      const ax = sp.axis(r * 3 + k);
+      const first = r === 0 && k === 0;
+      traces.push(...band(ax, t, m, s.length ? s : m.map(() => 0), MEASURED, "measured mean ± 1 sd", first, "meas"));
+      traces.push({ ...ax, x: tp, y: p, mode: "lines", line: { color: MODEL_COLORS[model] || COLORS[1], width: 2.5 }, name: modelLabel(model), showlegend: first, legendgroup: "model" });
+    });
+  });
+  figure(panel, {
+    id: `${prefix}fig10-profiles`,
+    title: `Joint angles and speed: ${modelLabel(model)} against the data (Fig. 10)`,
+    caption: "Grey band: measured mean ± 1 sd over the trials of each condition, time-normalised.",
+    traces,
+    layout: { ...sp.layout, margin: { l: 50, r: 20, t: 40, b: 50 } },
+    height: Math.max(360, 260 * conds.length + 60),
+  });
+}
+
+export function clearAndError(el, err) {
+  clear(el, errorBox(err));
+}

@@ -1,0 +1,260 @@
+// Across subjects: contributions per subject (Fig. 6B), Table 3's IOC errors, Table 2's movement
+// features with the ANOVA of posture, Figs. 8-9 over subjects. From a study job's aggregate
+// (reachlab.study.aggregate); without one, assembled from the subjects' IOC jobs and trials.
+import { api, items, listAll } from "../api.js";
+import { href } from "../app.js";
+import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table } from "../ui.js";
+import { MODEL_COLORS, modelLabel } from "./results.js";
+
+const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
+const COST_SHORT = ["C1 hand jerk", "C2 angle jerk", "C3 angle acc.", "C4 torque change", "C5 torque", "C6 geodesic", "C7 energy", "C8 effort"];
+const TABLE2 = [
+  ["md", "MD (s)"],
+  ["pv", "PV (m/s)"],
+  ["mean_velocity", "mean velocity (m/s)"],
+  ["tpv", "TPV"],
+  ["vpeak_vmean", "Vpeak/Vmean"],
+  ["cd", "CD (m)"],
+  ["rp", "RP (/L)"],
+  ["mv_deg", "MV (°)"],
+  ["sipc", "sIPC"],
+];
+const PARAM_LABELS = { rp: "RP", mv_deg: "MV", sipc: "sIPC", joint_coupling_r2: "r²" };
+
+function aggregateOf(result) {
+  const its = Array.isArray(result?.items) ? result.items : [];
+  for (const it of its) {
+    const p = it.payload || {};
+    if (p.table2 || p.contributions) return p.aggregate || p;
+    if (p.aggregate) return p.aggregate;
+  }
+  return null;
+}
+
+export async function renderStudy(body, result, { prefix = "" } = {}) {
+  const agg = aggregateOf(result);
+  if (!agg) {
+    body.append(errorBox("The study job has no aggregate result yet."));
+    return;
+  }
+  drawStudy(body, agg, prefix);
+}
+
+function pm(stat, digits = 3) {
+  if (!stat || stat.mean == null) return "–";
+  return `${fmt(stat.mean, digits)} ± ${fmt(stat.sd ?? 0, digits)}`;
+}
+
+function anovaText(a) {
+  if (!a) return "–";
+  const F = a.F ?? a.f ?? a.statistic;
+  const p = a.p ?? a.p_value ?? a.pvalue;
+  return `F = ${fmt(F, 2)}, p = ${p == null ? "–" : p < 1e-4 ? p.toExponential(1) : fmt(p, 4)}${p != null && p < 0.05 ? " *" : ""}`;
+}
+
+function posthocText(a) {
+  const ph = a?.posthoc ?? a?.scheffe ?? a?.post_hoc;
+  if (!ph) return "";
+  if (Array.isArray(ph)) {
+    return ph
+      .filter((x) => (x.p ?? x.p_value ?? 1) < 0.05)
+      .map((x) => `${x.a ?? x.group1 ?? x[0]}–${x.b ?? x.group2 ?? x[1]}`)
+      .join(", ");
+  }
+  if (typeof ph === "object") {
+    const pairs = [];
+    const keys = Object.keys(ph);
+    for (const i of keys) {
+      for (const j of Object.keys(ph[i] || {})) {
+        if (i < j && typeof ph[i][j] === "number" && ph[i][j] < 0.05) pairs.push(`${i}–${j}`);
+      }
+    }
+    return pairs.join(", ");
+  }
+  return String(ph);
+}
+
+export function drawStudy(body, agg, prefix = "") {
+  const subjects = agg.subjects || Object.keys(agg.contributions || {});
+  const conds = agg.conditions || [];
+  const grid = h("div", { class: "grid2" });
+  body.append(grid);
+
+  // Fig. 6B: mean contributions per subject
+  const contrib = agg.contributions || {};
+  figure(grid, {
+    id: `${prefix}fig6b-contributions`,
+    title: "Cost contributions per subject (Fig. 6B)",
+    caption: "αᵢCᵢ / C(α), averaged over the subject's conditions, from each subject's IOC.",
+    traces: COSTS.map((c, i) => ({ type: "bar", name: COST_SHORT[i], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COLORS[i] } })),
+    layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] }, margin: { l: 60, r: 20, t: 30, b: 90 } },
+    height: 420,
+    csv: () => [["subject", ...COSTS], subjects.map((s) => [s, ...COSTS.map((c) => contrib[s]?.[c])])],
+  });
+
+  // Table 3
+  const t3 = agg.table3_error_cm || {};
+  const t3vals = subjects.map((s) => t3[s]).filter((v) => v != null);
+  figure(grid, {
+    id: `${prefix}table3-errors`,
+    title: "IOC error per subject (Table 3)",
+    caption: `(1/n) Σ ½ (E_Cart + E_Curv) over the conditions; mean ${fmt(mean(t3vals), 2)} ± ${fmt(sd(t3vals), 2)} cm (paper: 1.7 – 6.5 cm).`,
+    traces: [{ type: "bar", x: subjects, y: subjects.map((s) => t3[s] ?? null), marker: { color: COLORS[0] }, name: "error (cm)" }],
+    layout: { yaxis: { title: { text: "error (cm)" }, rangemode: "tozero" }, showlegend: false, margin: { l: 60, r: 20, t: 30, b: 90 } },
+    height: 420,
+    csv: () => [["subject", "error_cm"], subjects.map((s) => [s, t3[s]])],
+  });
+
+  // Table 2 with the ANOVA
+  const t2 = agg.table2 || {};
+  const t2rows = TABLE2.filter(([k]) => t2[k]).map(([k, label]) => ({
+    k,
+    label,
+    ...Object.fromEntries(conds.map((c) => [c, t2[k].by_condition?.[c]])),
+    anova: t2[k].anova,
+  }));
+  body.append(
+    h(
+      "section",
+      { class: "card", id: `${prefix}table2` },
+      h("h2", {}, "Movement features per posture (Table 2)"),
+      table(
+        [
+          { key: "label", label: "feature" },
+          ...conds.map((c) => ({ key: c, label: `${c} (mean ± sd)`, num: true, fmt: (v) => pm(v, 3), csv: (r) => (r[c] ? `${r[c].mean} ± ${r[c].sd}` : "") })),
+          { key: "anova", label: "one-way ANOVA of posture", fmt: anovaText, csv: (r) => anovaText(r.anova) },
+          { key: "anova", label: "Scheffé p < 0.05", fmt: (v) => posthocText(v) || "–", csv: (r) => posthocText(r.anova) },
+        ],
+        t2rows,
+        { csvName: `${prefix}table2`, caption: `n = ${subjects.length} subjects; * p < 0.05`, empty: "No feature table in this result." },
+      ),
+    ),
+  );
+
+  // Figs. 8-9 over subjects
+  const dp = agg.delta_paths_cm2 || {};
+  const models = Object.keys(dp);
+  if (models.length) {
+    const g2 = h("div", { class: "grid2" });
+    body.append(g2);
+    figure(g2, {
+      id: `${prefix}fig8-study`,
+      title: "Δpaths per model over subjects (Fig. 8)",
+      traces: [{ type: "bar", x: models.map(modelLabel), y: models.map((m) => dp[m]?.mean ?? null), error_y: { type: "data", array: models.map((m) => dp[m]?.sd ?? 0), visible: true }, marker: { color: models.map((m) => MODEL_COLORS[m]) }, name: "Δpaths" }],
+      layout: { yaxis: { title: { text: "Δpaths (cm², mean ± sd)" }, rangemode: "tozero" }, showlegend: false, margin: { l: 60, r: 20, t: 30, b: 110 } },
+      height: 420,
+    });
+    const f9 = agg.fig9 || {};
+    const params = Object.keys(f9);
+    figure(g2, {
+      id: `${prefix}fig9-study`,
+      title: "Error d per model and parameter over subjects (Fig. 9)",
+      caption: "Mean over subjects of the cumulative squared error d, each parameter scaled by its largest model value.",
+      traces: params.map((p, i) => {
+        const vals = models.map((m) => f9[p]?.[m]?.d?.mean ?? null);
+        const top = Math.max(...vals.filter((v) => v != null), 1e-12);
+        return { type: "bar", name: PARAM_LABELS[p] || p, x: models.map(modelLabel), y: vals.map((v) => (v == null ? null : v / top)), customdata: vals, hovertemplate: "%{x}: d = %{customdata:.3g}<extra></extra>", marker: { color: COLORS[i] } };
+      }),
+      layout: { barmode: "group", yaxis: { title: { text: "d / max d" } }, margin: { l: 60, r: 20, t: 30, b: 110 } },
+      height: 420,
+      csv: () => [["model", ...params.flatMap((p) => [`${p}_d_mean`, `${p}_r_mean`])], models.map((m) => [m, ...params.flatMap((p) => [f9[p]?.[m]?.d?.mean, f9[p]?.[m]?.r?.mean])])],
+    });
+  }
+
+  if (agg.recovery) {
+    const rec = agg.recovery;
+    body.append(
+      h(
+        "section",
+        { class: "card" },
+        h("h2", {}, "Was the generating mix recovered?"),
+        h("p", {}, `${rec.typical_recovered} of ${rec.typical_total} typical subjects within 5 percentage points; median largest gap ${fmt(rec.median_max_abs_difference_pp, 1)} pp.`),
+        table(
+          [
+            { key: "s", label: "subject" },
+            { key: "gap", label: "largest |Δ contribution| (pp)", num: true, fmt: (v) => fmt(v, 1) },
+            { key: "ok", label: "within 5 pp", fmt: (v) => (v ? "yes" : "no") },
+            { key: "atypical", label: "atypical mix", fmt: (v) => (v ? "yes" : "") },
+          ],
+          Object.entries(rec.per_subject || {}).map(([s, v]) => ({ s, gap: v.max_abs_difference_pp, ok: v.recovered_within_5pp, atypical: v.atypical })),
+          { csvName: `${prefix}recovery` },
+        ),
+      ),
+    );
+  }
+}
+
+// Without a study job: each subject's latest succeeded IOC job and its trials' features.
+async function assembled(subjects) {
+  const jobs = items(await api("/jobs?kind=ioc&status=succeeded"));
+  const latest = new Map();
+  for (const j of jobs.sort((a, b) => a.id - b.id)) if (j.subject_id != null) latest.set(String(j.subject_id), j);
+  const names = new Map(subjects.map((s) => [String(s.id), s.name]));
+  const agg = { subjects: [], conditions: [], contributions: {}, table3_error_cm: {}, table2: {} };
+  for (const [sid, job] of latest) {
+    const res = await api(`/jobs/${job.id}/result`);
+    const p = (res.items || []).map((i) => i.payload).find((x) => x && x.weights);
+    if (!p) continue;
+    const name = names.get(sid) || `#${sid}`;
+    agg.subjects.push(name);
+    agg.contributions[name] = p.mean_contributions || {};
+    agg.table3_error_cm[name] = p.table3_error_cm;
+  }
+  // Table 2: per-subject means of the trials' features, then mean ± sd across subjects
+  const trials = await listAll("/trials");
+  const per = {}; // feature -> condition -> subject -> [values]
+  for (const t of trials) {
+    if (!t.condition) continue;
+    for (const [k] of TABLE2) {
+      const v = t.features?.[k];
+      if (v == null) continue;
+      (((per[k] ||= {})[t.condition] ||= {})[t.subject_id] ||= []).push(v);
+    }
+  }
+  const conds = new Set();
+  for (const [k, byCond] of Object.entries(per)) {
+    agg.table2[k] = { by_condition: {}, anova: null };
+    for (const [c, bySubj] of Object.entries(byCond)) {
+      conds.add(c);
+      const means = Object.values(bySubj).map((v) => mean(v));
+      agg.table2[k].by_condition[c] = { mean: mean(means), sd: sd(means), n: means.length };
+    }
+  }
+  agg.conditions = [...conds].sort();
+  return agg;
+}
+
+export async function studyView(ctx) {
+  const { main, query } = ctx;
+  const studies = items(await api("/jobs?kind=study")).sort((a, b) => b.id - a.id);
+  const done = studies.filter((j) => j.status === "succeeded");
+  const chosen = query.job ? studies.find((j) => String(j.id) === query.job) : done[0];
+  const sel = h(
+    "select",
+    { id: "study-job" },
+    h("option", { value: "" }, "assembled from the subjects' IOC jobs"),
+    studies.map((j) => h("option", { value: j.id, selected: chosen && j.id === chosen.id }, `study job ${j.id} (${j.status})`)),
+  );
+  sel.addEventListener("change", () => {
+    location.hash = href("/study", sel.value ? { job: sel.value } : { job: "none" });
+  });
+  const body = h("div", { id: "study-body" });
+  clear(main, h("h1", {}, "Across subjects"), h("div", { class: "row card" }, h("label", { class: "field" }, h("span", {}, "source"), sel), chosen ? h("a", { href: href(`/jobs/${chosen.id}`) }, `open job ${chosen.id} →`) : null), body);
+  if (chosen && query.job !== "none") {
+    if (chosen.status !== "succeeded") {
+      body.append(h("div", { class: "notice" }, `Study job ${chosen.id} is ${chosen.status} (${Math.round(100 * (chosen.progress?.fraction || 0))} %).`));
+      return;
+    }
+    await renderStudy(body, await api(`/jobs/${chosen.id}/result`));
+  } else {
+    sel.value = "";
+    const subjects = items(await api("/subjects"));
+    const agg = await assembled(subjects);
+    if (!agg.subjects.length && !agg.conditions.length) {
+      body.append(h("div", { class: "notice" }, "No study job and no finished IOC job yet: launch one from the Jobs page."));
+      return;
+    }
+    body.append(h("p", { class: "muted" }, "Assembled in the browser from each subject's latest IOC job and the stored trials (no ANOVA: run a study job for it)."));
+    drawStudy(body, agg);
+  }
+}
