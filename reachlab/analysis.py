@@ -1,0 +1,380 @@
+"""Motion analysis of a recorded reach, as in the paper's Materials and Methods (science.md §7).
+
+read -> landmarks (marker map, static-trial clusters) -> zero-phase low-pass -> movement plane
+-> onset/offset at a fraction of the peak fingertip speed -> 200-point spline resampling ->
+features (reachlab.features, shared with the OCP results).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.signal import butter, sosfiltfilt
+
+from reachlab.arm import BOUNDS, Subject
+from reachlab.errors import InputError, ParameterError
+from reachlab.features import PathFeatures, path_features
+from reachlab.io import MarkerData, read_markers
+from reachlab.io._common import DEFAULT_MAX_GAP
+from reachlab.io.markers import Landmark, require_complete, resolve_landmarks
+from reachlab.planar import PlanarArm, planar_arm
+
+FILTER_ORDER = 5
+MIN_FRAMES = 32  # a 5th-order filtfilt needs a few times its order of samples, and a movement
+
+
+@dataclass
+class TrialAnalysis:
+    t: np.ndarray  # (n,) s from onset
+    hand: np.ndarray  # (n, 2) m, shoulder at the origin, x forward, y up
+    elbow: np.ndarray  # (n, 2)
+    theta: np.ndarray  # (n, 2) rad
+    speed: np.ndarray  # (n,) fingertip tangential speed in the plane, shoulder fixed, m/s
+    features: PathFeatures
+    onset_s: float  # from the first analysed frame
+    offset_s: float
+    rate: float
+    n_frames: int
+    plane: dict[str, Any]
+    segment_lengths: dict[str, float | None]
+    marker_map: dict[str, str]
+    gaps: dict[str, dict[str, int]]
+    fmt: str
+    theta0: np.ndarray  # start posture, within the model's joint bounds
+    source: str = ""
+    arm_length: float = 0.0  # L used for RP and CI, m
+    threshold: float = 0.05
+    cutoff_hz: float = 10.0
+    notes: list[str] = field(default_factory=list)
+    finger_speed_lab: np.ndarray | None = None  # (n,) 3-D fingertip speed in the lab frame, m/s
+    onset_from: str = "lab"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: lists and floats, None for what is unknown (never NaN)."""
+        return _jsonable(
+            {
+                "source": self.source,
+                "fmt": self.fmt,
+                "rate": self.rate,
+                "n_frames": self.n_frames,
+                "onset_s": self.onset_s,
+                "offset_s": self.offset_s,
+                "threshold": self.threshold,
+                "cutoff_hz": self.cutoff_hz,
+                "arm_length": self.arm_length,
+                "features": self.features.to_dict(),
+                "plane": self.plane,
+                "segment_lengths": self.segment_lengths,
+                "marker_map": self.marker_map,
+                "gaps": self.gaps,
+                "theta0": self.theta0,
+                "notes": self.notes,
+                "trajectory": {
+                    "t": self.t,
+                    "hand": self.hand,
+                    "elbow": self.elbow,
+                    "theta": self.theta,
+                    "speed": self.speed,
+                    "finger_speed_lab": self.finger_speed_lab,
+                },
+                "onset_from": self.onset_from,
+            }
+        )
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    return obj
+
+
+def lowpass(x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along axis 0 (filtfilt doubles the order's roll-off)."""
+    sos = butter(order, cutoff_hz, fs=rate, output="sos")
+    return sosfiltfilt(sos, x, axis=0)
+
+
+def movement_bounds(speed: np.ndarray, rate: float, threshold: float) -> tuple[float, float]:
+    """Onset and offset (s): where the speed crosses ``threshold`` × peak around the peak.
+
+    The crossing times are interpolated linearly between frames, so the duration is not
+    quantised to the frame period.
+    """
+    i_peak = int(np.argmax(speed))
+    level = threshold * speed[i_peak]
+    below = speed < level
+    before = np.flatnonzero(below[:i_peak])
+    after = np.flatnonzero(below[i_peak:]) + i_peak
+    i0 = int(before[-1]) if before.size else None
+    i1 = int(after[0]) if after.size else None
+
+    def cross(a: int, b: int) -> float:
+        va, vb = speed[a], speed[b]
+        return (a + (level - va) / (vb - va)) / rate if vb != va else a / rate
+
+    onset = cross(i0, i0 + 1) if i0 is not None else 0.0
+    offset = cross(i1 - 1, i1) if i1 is not None else (len(speed) - 1) / rate
+    return onset, offset
+
+
+def analyse_landmarks(
+    landmarks: Mapping[str, np.ndarray],
+    rate: float,
+    *,
+    source: str = "<landmarks>",
+    subject: Subject | None = None,
+    bar_distance: float | None = None,
+    cutoff_hz: float = 10.0,
+    threshold: float = 0.05,
+    n_samples: int = 200,
+    up: str | np.ndarray = "z",
+    onset_from: str = "lab",
+) -> tuple[TrialAnalysis, PlanarArm]:
+    """The analysis proper, from shoulder/elbow/finger trajectories (n, 3) in metres.
+
+    ``onset_from="lab"`` finds onset and offset on the fingertip's speed in the lab frame (the
+    hand starting and stopping, as motion-capture labs define it; trunk motion included);
+    ``"shoulder"`` on its speed relative to the shoulder in the movement plane.
+    """
+    if onset_from not in ("lab", "shoulder"):
+        raise ParameterError(f"onset_from must be 'lab' or 'shoulder', not {onset_from!r}")
+    if not 0.0 < threshold < 1.0:
+        raise ParameterError(
+            f"threshold must be a fraction of the peak speed in (0, 1), not {threshold}"
+        )
+    if n_samples < 10:
+        raise ParameterError(f"n_samples must be at least 10, not {n_samples}")
+    if not 0.0 < cutoff_hz < rate / 2:
+        raise InputError(
+            source,
+            f"a {cutoff_hz:g} Hz low-pass needs a sampling rate above {2 * cutoff_hz:g} Hz "
+            f"(the file says {rate:g} Hz)",
+        )
+    n = len(landmarks["finger"])
+    if n < MIN_FRAMES:
+        raise InputError(
+            source, f"{n} frame(s): too short to filter and analyse (needs {MIN_FRAMES})"
+        )
+    smooth = {
+        role: lowpass(np.asarray(p, dtype=float), rate, cutoff_hz) for role, p in landmarks.items()
+    }
+    arm = planar_arm(smooth["shoulder"], smooth["elbow"], smooth["finger"], up)
+    frame_t = np.arange(n) / rate
+    speed_frames = np.linalg.norm(np.gradient(arm.hand, 1.0 / rate, axis=0), axis=1)
+    if not np.isfinite(speed_frames).all() or speed_frames.max() <= 0:
+        raise InputError(source, "the fingertip does not move")
+    lab_frames = np.linalg.norm(np.gradient(smooth["finger"], 1.0 / rate, axis=0), axis=1)
+    onset, offset = movement_bounds(
+        lab_frames if onset_from == "lab" else speed_frames, rate, threshold
+    )
+    if offset - onset < 3.0 / rate:
+        raise InputError(source, "no movement found: the speed peak lasts under three frames")
+
+    t_new = np.linspace(onset, offset, n_samples)
+    hand_spline = CubicSpline(frame_t, arm.hand, axis=0)
+    hand = hand_spline(t_new)
+    speed = np.linalg.norm(hand_spline(t_new, 1), axis=1)
+    elbow = CubicSpline(frame_t, arm.elbow, axis=0)(t_new)
+    theta = CubicSpline(frame_t, arm.theta, axis=0)(t_new)
+    t = t_new - onset
+    lab_speed = np.linalg.norm(CubicSpline(frame_t, smooth["finger"], axis=0)(t_new, 1), axis=1)
+
+    upper, fore = float(arm.upper_arm.mean()), float(arm.forearm_hand.mean())
+    lengths: dict[str, float | None] = {
+        "upper_arm": upper,
+        "forearm_hand": fore,
+        "upper_arm_sd": float(arm.upper_arm.std()),
+        "forearm_hand_sd": float(arm.forearm_hand.std()),
+        "anthropometric_upper_arm": subject.l1 if subject else None,
+        "anthropometric_forearm_hand": subject.l2 if subject else None,
+    }
+    arm_length = subject.L if subject is not None else upper + fore
+    features = path_features(t, hand, arm_length, theta=theta, speed=speed, bar_x=bar_distance)
+    theta0 = np.clip(
+        theta[0],
+        [BOUNDS["theta1"][0], BOUNDS["theta2"][0]],
+        [BOUNDS["theta1"][1], BOUNDS["theta2"][1]],
+    )
+    notes = []
+    if arm.theta2_clipped:
+        notes.append(f"planar elbow angle below 0 in {arm.theta2_clipped} frames, set to 0")
+    if arm.plane.horizontal:
+        notes.append("the movement plane is horizontal: y is lateral, not up")
+    result = TrialAnalysis(
+        t=t,
+        hand=hand,
+        elbow=elbow,
+        theta=theta,
+        speed=speed,
+        features=features,
+        onset_s=float(onset),
+        offset_s=float(offset),
+        rate=float(rate),
+        n_frames=int(n),
+        plane={
+            "variance_explained": arm.plane.variance_explained,
+            "tilt_deg": arm.plane.tilt_deg,
+            "normal": arm.plane.normal,
+            "x_axis": arm.plane.x_axis,
+            "y_axis": arm.plane.y_axis,
+            "horizontal": arm.plane.horizontal,
+        },
+        segment_lengths=lengths,
+        marker_map={},
+        gaps={},
+        fmt="",
+        theta0=theta0,
+        source=source,
+        arm_length=float(arm_length),
+        threshold=threshold,
+        cutoff_hz=cutoff_hz,
+        notes=notes,
+        finger_speed_lab=lab_speed,
+        onset_from=onset_from,
+    )
+    return result, arm
+
+
+def load_trial(
+    source: str | Path | bytes | MarkerData,
+    *,
+    filename: str | None = None,
+    fmt: str | None = None,
+    static: str | Path | bytes | MarkerData | None = None,
+    static_filename: str | None = None,
+    marker_map: Mapping[str, str] | str | None = None,
+    subject: Subject | None = None,
+    bar_distance: float | None = None,
+    cutoff_hz: float = 10.0,
+    threshold: float = 0.05,
+    n_samples: int = 200,
+    units: str | None = None,
+    up: str | np.ndarray = "z",
+    onset_from: str = "lab",
+    max_gap: int = DEFAULT_MAX_GAP,
+    max_bytes: int | None = None,
+) -> TrialAnalysis:
+    """Read, reconstruct and analyse one trial.  Any problem with the files is an InputError."""
+    kw: dict[str, Any] = {"max_gap": max_gap}
+    if max_bytes is not None:
+        kw["max_bytes"] = max_bytes
+    data = (
+        source
+        if isinstance(source, MarkerData)
+        else read_markers(source, filename=filename, fmt=fmt, units=units, **kw)
+    )
+    static_data = (
+        static
+        if static is None or isinstance(static, MarkerData)
+        else read_markers(static, filename=static_filename, units=units, **kw)
+    )
+    landmarks = resolve_landmarks(data, static_data, marker_map)
+    frames = require_complete(landmarks, data.source, max_gap)
+    series = {
+        role: lm.positions[frames]
+        for role, lm in landmarks.items()
+        if role in ("shoulder", "elbow", "finger")
+    }
+    result, _ = analyse_landmarks(
+        series,
+        data.rate,
+        source=data.source,
+        subject=subject,
+        bar_distance=bar_distance,
+        cutoff_hz=cutoff_hz,
+        threshold=threshold,
+        n_samples=n_samples,
+        up=up,
+        onset_from=onset_from,
+    )
+    result.marker_map = {role: _describe(lm) for role, lm in landmarks.items()}
+    result.gaps = data.gaps
+    result.fmt = data.fmt
+    result.notes = data.notes + result.notes
+    if frames.start or frames.stop != data.n_frames:
+        result.notes.append(
+            f"frames {frames.start}..{frames.stop - 1} analysed (markers missing outside)"
+        )
+    result.onset_s += frames.start / data.rate
+    result.offset_s += frames.start / data.rate
+    return result
+
+
+def _describe(lm: Landmark) -> str:
+    text = f"{lm.spec} ({lm.method}"
+    if lm.fit_rms is not None and math.isfinite(lm.fit_rms):
+        text += f", fit rms {lm.fit_rms * 1e3:.1f} mm"
+    return text + ")"
+
+
+# ---------------------------------------------------------------- per subject and condition
+
+
+@dataclass
+class ConditionSummary:
+    n_trials: int
+    mean_path: np.ndarray  # (n_samples, 2)
+    mean_features: dict[str, float | None]
+    sd_features: dict[str, float | None]
+    variable_error: float  # RMS distance of the end points from their mean, m
+    end_height_sd: float  # m
+    consistency_index: float | None  # end-height sd / length of the reachable bar
+
+    def to_dict(self) -> dict[str, Any]:
+        return _jsonable(self.__dict__)
+
+
+def summarise_condition(
+    trials: Sequence[TrialAnalysis], arm_length: float | None = None, bar_fraction: float = 0.85
+) -> ConditionSummary:
+    """Mean path, variable error and consistency index CI of the trials of one condition.
+
+    CI = sd of the end height / length of the reachable part of the bar, 2 L √(1 − 0.85²);
+    L defaults to the mean arm length of the trials.
+    """
+    if not trials:
+        raise ParameterError("no trials to summarise")
+    shapes = {tr.hand.shape for tr in trials}
+    if len(shapes) != 1:
+        raise ParameterError(f"trials have different numbers of samples: {sorted(shapes)}")
+    paths = np.stack([tr.hand for tr in trials])
+    ends = paths[:, -1, :]
+    ve = float(np.sqrt(((ends - ends.mean(axis=0)) ** 2).sum(axis=1).mean()))
+    sd_y = float(ends[:, 1].std(ddof=1)) if len(trials) > 1 else 0.0
+    L = arm_length if arm_length is not None else float(np.mean([tr.arm_length for tr in trials]))
+    reach = 2 * L * math.sqrt(1 - bar_fraction**2)
+    names = [k for k, v in trials[0].features.to_dict().items()]
+    mean_f: dict[str, float | None] = {}
+    sd_f: dict[str, float | None] = {}
+    for name in names:
+        vals = [tr.features.to_dict()[name] for tr in trials]
+        if any(v is None for v in vals):
+            mean_f[name] = sd_f[name] = None
+            continue
+        arr = np.asarray(vals, dtype=float)
+        mean_f[name] = float(arr.mean())
+        sd_f[name] = float(arr.std(ddof=1)) if len(arr) > 1 else 0.0
+    return ConditionSummary(
+        n_trials=len(trials),
+        mean_path=paths.mean(axis=0),
+        mean_features=mean_f,
+        sd_features=sd_f,
+        variable_error=ve,
+        end_height_sd=sd_y,
+        consistency_index=sd_y / reach if reach > 0 else None,
+    )

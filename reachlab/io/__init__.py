@@ -1,0 +1,108 @@
+"""Marker recordings in: C3D, Vicon Nexus CSV, TRC and plain CSV, all to one MarkerData.
+
+``read_markers`` never lets a parser's own exception escape: anything wrong with the file is an
+InputError naming the file and the problem, so the API can answer 4xx.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from reachlab.errors import InputError, ReachlabError
+from reachlab.io import c3d, plain_csv, trc, vicon_csv
+from reachlab.io._common import DEFAULT_MAX_BYTES, DEFAULT_MAX_GAP, MarkerData, source_name
+from reachlab.io.c3d import write_c3d
+from reachlab.io.trc import write_trc
+
+FORMATS = ("c3d", "vicon_csv", "trc", "csv")
+
+__all__ = ["FORMATS", "MarkerData", "detect_format", "read_markers", "write_c3d", "write_trc"]
+
+
+def detect_format(head: bytes, name: str) -> str:
+    """The format from the content first (extensions lie), the extension second."""
+    suffix = Path(name).suffix.lower()
+    if c3d.looks_like(head[:2]) and (suffix == ".c3d" or b"\x00" in head[:512]):
+        return "c3d"
+    text = head.decode("utf-8", errors="replace")
+    if trc.looks_like(text):
+        return "trc"
+    if vicon_csv.looks_like(text):
+        return "vicon_csv"
+    if suffix == ".c3d":
+        return "c3d"
+    if suffix in (".csv", ".txt") and "," in text:
+        return "csv"
+    raise InputError(
+        name,
+        "unknown file format (expected C3D, Vicon Nexus CSV, TRC or a CSV with "
+        "time and <marker>_x/_y/_z columns)",
+    )
+
+
+def read_markers(
+    source: str | Path | bytes,
+    *,
+    filename: str | None = None,
+    fmt: str | None = None,
+    units: str | None = None,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+    max_gap: int = DEFAULT_MAX_GAP,
+) -> MarkerData:
+    """Read a marker recording from a path or bytes (give ``filename`` with bytes).
+
+    ``fmt`` in {"c3d", "vicon_csv", "trc", "csv"} or None to detect; ``units`` overrides or
+    supplies the file's length units; files above ``max_bytes`` are refused before reading;
+    interior gaps up to ``max_gap`` frames are filled by spline interpolation.
+    """
+    name = source_name(source, filename)
+    try:
+        return _read(source, name, fmt, units, max_bytes, max_gap)
+    except ReachlabError:
+        raise
+    except MemoryError:
+        raise InputError(name, "the recording does not fit in memory") from None
+    except Exception as exc:  # a parser bug or an exotic file: still the user's 4xx
+        raise InputError(name, f"unreadable file ({type(exc).__name__}: {exc})") from None
+
+
+def _read(
+    source: str | Path | bytes,
+    name: str,
+    fmt: str | None,
+    units: str | None,
+    max_bytes: int,
+    max_gap: int,
+) -> MarkerData:
+    path: Path | None = None
+    if isinstance(source, bytes | bytearray | memoryview):
+        data = bytes(source)
+        if len(data) > max_bytes:
+            raise InputError(name, f"file of {len(data)} bytes exceeds the limit of {max_bytes}")
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise InputError(name, "no such file")
+        size = path.stat().st_size
+        if size > max_bytes:
+            raise InputError(name, f"file of {size} bytes exceeds the limit of {max_bytes}")
+        data = path.read_bytes()
+    if not data.strip():
+        raise InputError(name, "empty file (0 bytes of data)")
+    if fmt is None:
+        fmt = detect_format(data[:4096], name)
+    elif fmt not in FORMATS:
+        raise InputError(name, f"unknown format {fmt!r}; expected one of {', '.join(FORMATS)}")
+    if fmt == "c3d":
+        return c3d.read(data, name, path=path, units=units, max_gap=max_gap)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        try:
+            text = data.decode("latin-1")
+        except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes every byte
+            raise InputError(name, "not a text file") from None
+    if "\x00" in text:
+        raise InputError(name, f"binary content in a {fmt} file")
+    reader = {"vicon_csv": vicon_csv.read, "trc": trc.read, "csv": plain_csv.read}[fmt]
+    return reader(text, name, units=units, max_gap=max_gap)

@@ -1,0 +1,117 @@
+"""C3D through ezc3d.
+
+ezc3d accepts some damaged files silently (a truncated file comes back with fewer frames), so
+the header's frame count and the file size are checked against what was read.
+"""
+
+from __future__ import annotations
+
+import struct
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from reachlab.errors import InputError
+from reachlab.io._common import MarkerData, check_labels, check_rate, finish, unit_scale
+
+
+def looks_like(head: bytes) -> bool:
+    # word 1: pointer to the parameter section (>= 2) and the C3D key 0x50
+    return len(head) >= 2 and head[1] == 0x50 and head[0] >= 2
+
+
+def read(
+    data: bytes,
+    source: str,
+    *,
+    path: Path | None = None,
+    units: str | None = None,
+    max_gap: int = 10,
+) -> MarkerData:
+    import ezc3d
+
+    if len(data) < 512 or not looks_like(data[:2]):
+        raise InputError(source, "not a C3D file (no C3D header in the first 512 bytes)")
+    try:
+        if path is not None:
+            c3d = ezc3d.c3d(str(path))
+        else:
+            with tempfile.NamedTemporaryFile(suffix=".c3d") as tmp:
+                tmp.write(data)
+                tmp.flush()
+                c3d = ezc3d.c3d(tmp.name)
+    except (RuntimeError, OSError, ValueError, IndexError) as exc:
+        raise InputError(source, f"corrupt C3D ({str(exc).splitlines()[0][:120]})") from None
+
+    header = c3d["header"]["points"]
+    params = c3d["parameters"]["POINT"]
+    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
+    expected = int(header["last_frame"]) - int(header["first_frame"]) + 1
+    if points.shape[2] != expected:
+        raise InputError(
+            source,
+            f"truncated C3D: the header announces {expected} frames, the file holds "
+            f"{points.shape[2]}",
+        )
+    _check_size(data, source, expected)
+    labels_raw = list(params["LABELS"]["value"])
+    n_markers = points.shape[1]
+    if len(labels_raw) < n_markers:  # long label lists continue in LABELS2, LABELS3 ...
+        for extra in ("LABELS2", "LABELS3", "LABELS4"):
+            if extra in params:
+                labels_raw += list(params[extra]["value"])
+    labels_raw = labels_raw[:n_markers]
+    if len(labels_raw) != n_markers:
+        raise InputError(source, f"{n_markers} markers but {len(labels_raw)} labels")
+    labels = check_labels(labels_raw, source)
+    rate = check_rate(params["RATE"]["value"][0] if len(params["RATE"]["value"]) else 0, source)
+    declared = params["UNITS"]["value"][0] if len(params.get("UNITS", {}).get("value", [])) else ""
+    unit_name = units or declared
+    scale = unit_scale(unit_name, source)
+
+    xyz = points[:3].transpose(2, 1, 0).copy()  # (n_frames, n_markers, 3)
+    residuals = c3d["data"]["meta_points"]["residuals"]
+    if residuals.size:
+        invalid = np.asarray(residuals[0]).T < 0  # C3D marks unseen points by a negative residual
+        xyz[invalid] = np.nan
+    return finish(labels, xyz, scale, rate, source, "c3d", unit_name, max_gap=max_gap)
+
+
+def _check_size(data: bytes, source: str, n_frames: int) -> None:
+    """The data section must hold every announced frame (a cut file fails here)."""
+    try:
+        n_points, n_analog, _, _, _, scale, data_start = struct.unpack("<HHHHHfH", data[2:18])
+    except struct.error:
+        return
+    if not (np.isfinite(scale) and data_start >= 2) or n_points > 65000:
+        return  # non-Intel layouts: trust ezc3d's own checks
+    word = 4 if scale < 0 else 2
+    need = (data_start - 1) * 512 + n_frames * (4 * n_points + n_analog) * word
+    if len(data) < need:
+        raise InputError(
+            source, f"truncated C3D: {len(data)} bytes where the header needs {need} bytes"
+        )
+
+
+def write_c3d(path: str | Path, labels: list[str], positions: np.ndarray, rate: float) -> Path:
+    """Write markers (n, m, 3) in metres as a C3D in millimetres; NaN -> residual -1."""
+    import ezc3d
+
+    path = Path(path)
+    positions = np.asarray(positions, dtype=float)
+    n, m, _ = positions.shape
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [float(rate)]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = list(labels)
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    pts = np.ones((4, m, n))
+    mm = positions.transpose(2, 1, 0) * 1e3
+    seen = np.isfinite(mm).all(axis=0)
+    pts[:3] = np.where(seen[None], mm, 0.0)
+    c3d["data"]["points"] = pts
+    residuals = np.where(seen, 0.0, -1.0)[None]
+    c3d["data"]["meta_points"]["residuals"] = residuals
+    c3d["data"]["meta_points"]["camera_masks"] = np.zeros((7, m, n), dtype=bool)
+    c3d.write(str(path))
+    return path

@@ -1,0 +1,116 @@
+"""The movement plane and the planar shoulder–elbow–fingertip arm (science.md §1, §7).
+
+The plane is the PCA plane of the arm markers.  In it, ``y`` is the direction closest to the lab
+vertical (the vertical's projection) and ``x`` is perpendicular to it, pointing where the
+fingertip is relative to the shoulder (forward).  The shoulder is the origin in every frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reachlab.errors import InputError
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def lab_vertical(up: str | np.ndarray = "z") -> np.ndarray:
+    """``"z"``, ``"-y"``... or a 3-vector -> unit vector of the lab's up direction."""
+    if isinstance(up, str):
+        key = up.strip().lower()
+        sign = -1.0 if key.startswith("-") else 1.0
+        key = key.lstrip("+-")
+        if key not in AXES:
+            raise InputError(
+                None, f"vertical axis must be x, y or z (optionally signed), not {up!r}"
+            )
+        v = np.zeros(3)
+        v[AXES[key]] = sign
+        return v
+    v = np.asarray(up, dtype=float)
+    if v.shape != (3,) or not np.isfinite(v).all() or np.linalg.norm(v) == 0:
+        raise InputError(None, "the vertical must be a non-zero 3-vector")
+    return v / np.linalg.norm(v)
+
+
+@dataclass
+class Plane:
+    origin: np.ndarray  # a point of the plane (centroid of the arm markers)
+    x_axis: np.ndarray  # unit 3-vectors: forward, up, normal (right-handed)
+    y_axis: np.ndarray
+    normal: np.ndarray
+    variance_explained: float  # share of the variance in the first two components
+    tilt_deg: float  # angle between the plane and the lab vertical (0 = vertical plane)
+    horizontal: bool  # the plane is within 10° of horizontal: y is then lateral, not up
+
+
+@dataclass
+class PlanarArm:
+    plane: Plane
+    elbow: np.ndarray  # (n, 2), shoulder at the origin
+    hand: np.ndarray  # (n, 2)
+    theta: np.ndarray  # (n, 2) rad: θ1 from +x CCW, θ2 elbow flexion
+    theta2_clipped: int  # frames where the planar elbow angle was < 0 and set to 0
+    upper_arm: np.ndarray  # (n,) 3-D shoulder–elbow distance, m
+    forearm_hand: np.ndarray  # (n,) 3-D elbow–fingertip distance, m
+
+
+def fit_plane(shoulder: np.ndarray, elbow: np.ndarray, finger: np.ndarray, up: np.ndarray) -> Plane:
+    cloud = np.concatenate([shoulder, elbow, finger])
+    origin = cloud.mean(axis=0)
+    _, s, vt = np.linalg.svd(cloud - origin, full_matrices=False)
+    var = s**2
+    explained = float(var[:2].sum() / var.sum()) if var.sum() > 0 else 0.0
+    normal = vt[2]
+    sin_tilt = float(abs(normal @ up))
+    tilt = float(np.degrees(np.arcsin(min(1.0, sin_tilt))))
+    reach = (finger - shoulder).mean(axis=0)
+    horizontal = tilt > 80.0
+    if not horizontal:
+        y = up - (up @ normal) * normal
+        y /= np.linalg.norm(y)
+        x = np.cross(y, normal)
+        if reach @ x < 0:
+            x = -x
+    else:  # horizontal-plane movement: x forward (towards the hand), y to its left
+        x = reach - (reach @ normal) * normal
+        if np.linalg.norm(x) < 1e-12:
+            raise InputError(None, "the fingertip does not move away from the shoulder")
+        x /= np.linalg.norm(x)
+        normal = normal if normal @ up >= 0 else -normal
+        y = np.cross(normal, x)
+    normal = np.cross(x, y)
+    return Plane(origin, x, y, normal, explained, tilt, horizontal)
+
+
+def planar_arm(
+    shoulder: np.ndarray,
+    elbow: np.ndarray,
+    finger: np.ndarray,
+    up: str | np.ndarray = "z",
+) -> PlanarArm:
+    """Project the three landmarks (n, 3) on the movement plane and compute the joint angles."""
+    shoulder, elbow, finger = (np.asarray(a, dtype=float) for a in (shoulder, elbow, finger))
+    plane = fit_plane(shoulder, elbow, finger, lab_vertical(up))
+    basis = np.stack([plane.x_axis, plane.y_axis])  # (2, 3)
+    e2 = (elbow - shoulder) @ basis.T
+    h2 = (finger - shoulder) @ basis.T
+    th1 = np.unwrap(np.arctan2(e2[:, 1], e2[:, 0]))
+    th1 -= 2 * np.pi * np.round(np.median(th1) / (2 * np.pi))  # keep it within (-π, π]
+    fore = h2 - e2
+    th2 = np.angle(np.exp(1j * (np.arctan2(fore[:, 1], fore[:, 0]) - th1)))
+    negative = th2 < 0
+    # A right arm seen with x forward and y up flexes counter-clockwise; a slightly negative
+    # planar angle is hyperextension or projection noise at a straight elbow.
+    th2 = np.where(negative, 0.0, th2)
+    return PlanarArm(
+        plane=plane,
+        elbow=e2,
+        hand=h2,
+        theta=np.column_stack([th1, th2]),
+        theta2_clipped=int(negative.sum()),
+        upper_arm=np.linalg.norm(elbow - shoulder, axis=1),
+        forearm_hand=np.linalg.norm(finger - elbow, axis=1),
+    )
