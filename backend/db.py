@@ -69,3 +69,10 @@ def get_session() -> Iterator[Session]:
 
 
 SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def dispose_inherited() -> None:
+    """Forget (without closing) engines created by a parent process before a fork."""
+    pid = os.getpid()
+    for key in [k for k in _engines if k[0] != pid]:
+        _engines.pop(key).dispose(close=False)

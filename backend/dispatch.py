@@ -1,0 +1,54 @@
+"""Job planning and enqueueing, shared by the API (new jobs) and the sweeper (lost jobs)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.models import JobPart
+
+log = logging.getLogger("reachlab.dispatch")
+RUN_PART = "reachlab.run_part"
+
+
+def plan_parts(kind: str, params: dict[str, Any]) -> list[tuple[str, str | None, str | None]]:
+    """(part key, model, condition) of each unit of work; a simulation fans out per pair."""
+    if kind == "simulate":
+        return [(f"{m}/{c}", m, c) for m in params["models"] for c in params["conditions"]]
+    return [(kind, None, None)]
+
+
+def enqueue(job_id: int, parts: Iterable[str]) -> bool:
+    """Send one task per part as a Celery group (no chord: the DB counts finished parts).
+
+    Called only after the job row is committed.  Returns False when the broker is unreachable:
+    the job stays queued in the table and the sweeper sends it again later.
+    """
+    from celery import group
+
+    from worker.celery_app import app
+
+    sigs = [
+        app.signature(RUN_PART, args=(job_id, p), queue=app.conf.task_default_queue) for p in parts
+    ]
+    if not sigs:
+        return True
+    try:
+        group(sigs).apply_async()
+    except Exception as exc:  # broker down: not fatal, the row is the job
+        log.warning("could not enqueue job %s (%s); the sweeper will retry", job_id, exc)
+        return False
+    return True
+
+
+def unfinished_parts(session: Session, job_id: int) -> list[str]:
+    rows = session.scalars(
+        select(JobPart.part).where(
+            JobPart.job_id == job_id, JobPart.status.in_(("queued", "running"))
+        )
+    )
+    return list(rows)

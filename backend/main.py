@@ -1,0 +1,124 @@
+"""The ASGI app: ``uvicorn backend.main:app``.
+
+Serves the API (no prefix), the OpenAPI schema at ``/openapi.json`` and, when ``frontend/`` is
+present, the dashboard: ``GET /`` is ``frontend/index.html`` and ``/static/*`` the folder.
+Migrations are not run here: ``alembic upgrade head`` runs before the app (serve.sh, compose).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from backend import problems
+from backend.problems import PayloadTooLarge
+from backend.routes import health, jobs, subjects, trials
+from backend.schemas import Problem
+from backend.settings import get_settings
+
+ROOT = Path(__file__).resolve().parents[1]
+FRONTEND = ROOT / "frontend"
+
+
+class UploadLimit:
+    """Refuses request bodies over ``max_upload_bytes``: by Content-Length up front, and by
+    counting streamed bytes (chunked uploads carry no length)."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        length = headers.get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > self.limit:
+            await self._refuse(scope, send)
+            return
+        received = 0
+
+        async def counted() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.limit:
+                    raise PayloadTooLarge(self.limit)
+            return message
+
+        await self.app(scope, counted, send)
+
+    async def _refuse(self, scope: Scope, send: Send) -> None:
+        from starlette.requests import Request
+
+        exc = PayloadTooLarge(self.limit)
+        response = problems.problem(
+            Request(scope), 413, exc.detail, type_=exc.type_, title=exc.title
+        )
+        response.headers["Connection"] = "close"
+        await response(scope, _drain, send)
+
+
+async def _drain() -> Message:
+    return {"type": "http.disconnect"}
+
+
+def create_app() -> FastAPI:
+    settings = get_settings()
+    app = FastAPI(
+        title="reachlab",
+        version="0.1.0",
+        description="Optimal control and inverse optimal control of arm reaching, as a service.",
+    )
+    problems.install(app)
+    for router in (health.router, subjects.router, trials.router, jobs.router):
+        app.include_router(router)
+
+    @app.get("/", include_in_schema=False, response_model=None)
+    def index() -> FileResponse | HTMLResponse:
+        page = FRONTEND / "index.html"
+        if page.is_file():
+            return FileResponse(page)
+        return HTMLResponse("<p>reachlab API: see <a href='/docs'>/docs</a></p>")
+
+    @app.get("/static/plotly.min.js", include_in_schema=False)
+    def plotly_js() -> FileResponse:
+        # Served from the plotly package itself when the dashboard does not ship a copy.
+        local = FRONTEND / "plotly.min.js"
+        if local.is_file():
+            return FileResponse(local, media_type="text/javascript")
+        import plotly
+
+        bundled = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+        return FileResponse(bundled, media_type="text/javascript")
+
+    app.mount("/static", StaticFiles(directory=FRONTEND, check_dir=False), name="static")
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = get_openapi(
+                title=app.title,
+                version=app.version,
+                description=app.description,
+                routes=app.routes,
+            )
+            schema.setdefault("components", {}).setdefault("schemas", {})["Problem"] = (
+                Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+            )
+            app.openapi_schema = problems.document(schema)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+    app.add_middleware(UploadLimit, limit=settings.max_upload_bytes)
+    return app
+
+
+app = create_app()

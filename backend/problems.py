@@ -1,0 +1,153 @@
+"""RFC 9457 ``application/problem+json`` for every error the API returns."""
+
+from __future__ import annotations
+
+import logging
+from http import HTTPStatus
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from reachlab.errors import ReachlabError
+
+log = logging.getLogger("reachlab.api")
+PROBLEM_JSON = "application/problem+json"
+
+
+class ProblemResponse(JSONResponse):
+    media_type = PROBLEM_JSON
+
+
+class ApiProblem(StarletteHTTPException):
+    """An error with a problem type; raise it from routes and dependencies."""
+
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        *,
+        type_: str = "about:blank",
+        title: str | None = None,
+        headers: dict[str, str] | None = None,
+    ) -> None:
+        super().__init__(status_code=status, detail=detail, headers=headers)
+        self.type_ = type_
+        self.title = title or HTTPStatus(status).phrase
+
+
+def not_found(what: str, ident: object) -> ApiProblem:
+    return ApiProblem(404, f"{what} {ident} not found", type_="urn:reachlab:problem:not-found")
+
+
+class PayloadTooLarge(ApiProblem):
+    # An HTTPException subclass on purpose: FastAPI re-raises those from form parsing as they are
+    # instead of turning them into a generic 400.
+    def __init__(self, limit: int) -> None:
+        super().__init__(
+            413,
+            f"request body exceeds the upload limit of {limit} bytes",
+            type_="urn:reachlab:problem:too-large",
+        )
+
+
+def problem(
+    request: Request,
+    status: int,
+    detail: str | None,
+    *,
+    type_: str = "about:blank",
+    title: str | None = None,
+    errors: list[dict[str, Any]] | None = None,
+    headers: dict[str, str] | None = None,
+) -> ProblemResponse:
+    body: dict[str, Any] = {
+        "type": type_,
+        "title": title or HTTPStatus(status).phrase,
+        "status": status,
+        "detail": detail,
+        "instance": request.url.path,
+    }
+    if errors is not None:
+        body["errors"] = errors
+    return ProblemResponse(body, status_code=status, headers=headers)
+
+
+def _validation_errors(exc: RequestValidationError) -> list[dict[str, Any]]:
+    out = []
+    for err in exc.errors():
+        # ``input`` may echo bytes or huge bodies and ``ctx`` may hold exceptions: keep it small.
+        item = {"loc": list(err.get("loc", ())), "msg": err.get("msg", ""), "type": err.get("type")}
+        out.append(jsonable_encoder(item))
+    return out
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> ProblemResponse:
+        errors = _validation_errors(exc)
+        detail = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'] if p != 'body')}: {e['msg']}" for e in errors
+        )
+        return problem(
+            request,
+            422,
+            detail or "invalid request",
+            type_="urn:reachlab:problem:validation",
+            title="Invalid request",
+            errors=errors,
+        )
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> ProblemResponse:
+        if isinstance(exc, ApiProblem):
+            return problem(
+                request,
+                exc.status_code,
+                exc.detail,
+                type_=exc.type_,
+                title=exc.title,
+                headers=exc.headers,
+            )
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        return problem(request, exc.status_code, detail, headers=exc.headers)
+
+    @app.exception_handler(ReachlabError)
+    async def _reachlab(request: Request, exc: ReachlabError) -> ProblemResponse:
+        return problem(
+            request,
+            422,
+            str(exc),
+            type_="urn:reachlab:problem:unreadable-input",
+            title="Unprocessable input",
+        )
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> ProblemResponse:
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return problem(request, 500, "internal server error; see the server log")
+
+
+def document(openapi: dict[str, Any]) -> dict[str, Any]:
+    """Declare the problem+json error responses on every operation of the OpenAPI schema."""
+    schemas = openapi.setdefault("components", {}).setdefault("schemas", {})
+    schemas.pop("HTTPValidationError", None)
+    schemas.pop("ValidationError", None)
+    ref = {"$ref": "#/components/schemas/Problem"}
+    for path_item in openapi.get("paths", {}).values():
+        for op in path_item.values():
+            if not isinstance(op, dict) or "responses" not in op:
+                continue
+            responses = op["responses"]
+            codes = ["400", "401", "404", "405", "413", "422"]
+            if op.get("operationId", "").endswith(("cancel_job", "delete_subject")):
+                codes.append("409")
+            for code in codes:
+                responses[code] = {
+                    "description": HTTPStatus(int(code)).phrase,
+                    "content": {PROBLEM_JSON: {"schema": ref}},
+                }
+    return openapi

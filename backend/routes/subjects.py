@@ -1,0 +1,71 @@
+"""Subjects: anthropometry and measured segment lengths."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response, status
+from sqlalchemy import func, select
+
+from backend.deps import SessionDep, WriteAccess
+from backend.models import Subject
+from backend.problems import not_found
+from backend.schemas import MAX_ID, SubjectCreate, SubjectList, SubjectOut, SubjectUpdate
+
+router = APIRouter(prefix="/subjects", tags=["subjects"])
+SubjectId = Annotated[int, Path(ge=1, le=MAX_ID)]
+
+
+def get_subject_or_404(session: SessionDep, subject_id: int) -> Subject:
+    subject = session.get(Subject, subject_id)
+    if subject is None:
+        raise not_found("subject", subject_id)
+    return subject
+
+
+@router.post(
+    "", status_code=status.HTTP_201_CREATED, response_model=SubjectOut, dependencies=[WriteAccess]
+)
+def create_subject(body: SubjectCreate, session: SessionDep, response: Response) -> Subject:
+    subject = Subject(**body.model_dump())
+    session.add(subject)
+    session.commit()
+    response.headers["Location"] = f"/subjects/{subject.id}"
+    return subject
+
+
+@router.get("", response_model=SubjectList)
+def list_subjects(
+    session: SessionDep,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+) -> dict:
+    total = session.scalar(select(func.count()).select_from(Subject)) or 0
+    rows = session.scalars(select(Subject).order_by(Subject.id).limit(limit).offset(offset)).all()
+    return {"items": rows, "total": total, "limit": limit, "offset": offset}
+
+
+@router.get("/{subject_id}", response_model=SubjectOut)
+def get_subject(subject_id: SubjectId, session: SessionDep) -> Subject:
+    return get_subject_or_404(session, subject_id)
+
+
+@router.patch("/{subject_id}", response_model=SubjectOut, dependencies=[WriteAccess])
+def update_subject(subject_id: SubjectId, body: SubjectUpdate, session: SessionDep) -> Subject:
+    subject = get_subject_or_404(session, subject_id)
+    changes = body.model_dump(exclude_unset=True)
+    for required in ("name", "mass", "height"):
+        if required in changes and changes[required] is None:
+            changes.pop(required)  # null cannot clear a required field; treat it as "unchanged"
+    for key, value in changes.items():
+        setattr(subject, key, value)
+    session.commit()
+    return subject
+
+
+@router.delete("/{subject_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[WriteAccess])
+def delete_subject(subject_id: SubjectId, session: SessionDep) -> Response:
+    """Deletes the subject and its trials; its jobs stay, detached (subject_id null)."""
+    session.delete(get_subject_or_404(session, subject_id))
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,342 @@
+"""Thin Celery tasks: load from the database, call reachlab, store the result and the progress.
+
+One task runs one part of a job (``run_part(job_id, part)``).  It is idempotent on
+``(job_id, part)``: a part already done is skipped, and the unique constraint on results makes a
+second row impossible when two deliveries race (a redelivery after ``kill -9``, a sweep).
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import time
+from collections.abc import Callable
+from typing import Any
+
+from celery.exceptions import SoftTimeLimitExceeded
+from sqlalchemy import case, func, select, update
+from sqlalchemy.exc import IntegrityError, OperationalError
+from sqlalchemy.orm import Session, undefer
+
+from backend.db import new_session
+from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
+from backend.science import jsonable, reanalyse, subject_model
+from backend.settings import get_settings
+from reachlab.errors import ReachlabError
+from worker.celery_app import app
+
+log = logging.getLogger("reachlab.worker")
+HOST = socket.gethostname()
+
+
+class Cancelled(Exception):
+    """The job row asks to stop."""
+
+
+class JobFailed(Exception):
+    """A permanent failure of the job (bad parameters, missing data): no retry."""
+
+
+# --- small database helpers (each its own short transaction) -----------------------------
+
+
+def _cancelled(session: Session, job_id: int) -> bool:
+    row = session.execute(select(Job.status, Job.cancel_requested).where(Job.id == job_id)).first()
+    return row is None or row.cancel_requested or row.status in TERMINAL
+
+
+def _fail_job(job_id: int, part: str, message: str) -> None:
+    with new_session() as s:
+        now = utcnow()
+        s.execute(
+            update(JobPart)
+            .where(JobPart.job_id == job_id, JobPart.part == part)
+            .values(status="failed", finished_at=now)
+        )
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status.in_(("queued", "running")))
+            .values(status="failed", error=message[:10_000], finished_at=now, heartbeat_at=now)
+        )
+        s.commit()
+
+
+def _set_progress(job_id: int, progress: dict[str, Any]) -> None:
+    with new_session() as s:
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status == "running")
+            .values(progress=jsonable(progress), heartbeat_at=utcnow())
+        )
+        s.commit()
+
+
+class _Throttle:
+    """Calls ``fn`` at most every ``interval`` seconds (progress writes, cancellation reads)."""
+
+    def __init__(self, interval: float) -> None:
+        self.interval = interval
+        self.last = float("-inf")
+
+    def due(self) -> bool:
+        now = time.monotonic()
+        if now - self.last >= self.interval:
+            self.last = now
+            return True
+        return False
+
+
+# --- the kinds of work --------------------------------------------------------------------
+
+
+def _subject_row(session: Session, job: Job) -> Subject | None:
+    return session.get(Subject, job.subject_id) if job.subject_id is not None else None
+
+
+def _simulate(session: Session, job: Job, part: JobPart, **_: Any) -> dict[str, Any]:
+    from reachlab.ocp import simulate
+
+    p = job.params
+    target: Any = tuple(p["end_point"]) if p.get("target") == "point" else "bar"
+    solution = simulate(
+        part.model or "hybrid",
+        part.condition or "P1",
+        subject=subject_model(_subject_row(session, job)),
+        duration=p.get("duration"),
+        target=target,
+        nodes=p.get("nodes"),
+        energy=p.get("energy", "smooth"),
+    )
+    return solution.to_dict()
+
+
+def _job_trials(session: Session, job: Job) -> list[Trial]:
+    ids = job.params.get("trial_ids")
+    query = select(Trial).where(Trial.subject_id == job.subject_id)
+    # Explicit ids, or every trial that carries a condition label.
+    query = query.where(Trial.id.in_(ids)) if ids else query.where(Trial.condition.is_not(None))
+    trials = list(
+        session.scalars(
+            query.order_by(Trial.id).options(undefer(Trial.content), undefer(Trial.static_content))
+        )
+    )
+    if not trials:
+        raise JobFailed(f"subject {job.subject_id} has no trials to fit (label them by condition)")
+    return trials
+
+
+def _ioc(
+    session: Session,
+    job: Job,
+    part: JobPart,
+    *,
+    progress: Callable[[dict], None],
+    should_stop: Callable[[], bool],
+) -> dict[str, Any]:
+    from reachlab.ioc import conditions_from_trials, run_ioc
+
+    p = job.params
+    subject_row = _subject_row(session, job)
+    trials = _job_trials(session, job)
+    analyses = [reanalyse(t, subject_row) for t in trials]
+    labels = [t.condition or "all" for t in trials]
+    conditions = conditions_from_trials(analyses, labels)
+    kwargs: dict[str, Any] = {
+        "metric": p["metric"],
+        "method": p["method"],
+        "fixed": p["fixed"],
+        "starts": p["starts"],
+        "target": p["target"],
+        "progress": progress,
+        "should_stop": should_stop,
+    }
+    if p.get("costs"):
+        kwargs["costs"] = p["costs"]
+    for limit in ("max_iterations", "max_solves"):
+        if p.get(limit) is not None:
+            kwargs[limit] = p[limit]
+    result = run_ioc(subject_model(subject_row), conditions, **kwargs)
+    out = result.to_dict()
+    out["trial_ids"] = [t.id for t in trials]
+    return out
+
+
+def _compare(session: Session, job: Job, part: JobPart, **_: Any) -> dict[str, Any]:
+    from reachlab.compare import compare_models
+
+    p = job.params
+    subject_row = _subject_row(session, job)
+    trials = _job_trials(session, job)
+    analyses = [reanalyse(t, subject_row) for t in trials]
+    labels = [t.condition or "all" for t in trials]
+    kwargs: dict[str, Any] = {}
+    if p.get("models"):
+        kwargs["models"] = p["models"]
+    if p.get("nodes") is not None:
+        kwargs["nodes"] = p["nodes"]
+    result = compare_models(subject_model(subject_row), analyses, labels, **kwargs)
+    out = result.to_dict() if hasattr(result, "to_dict") else result
+    out["trial_ids"] = [t.id for t in trials]
+    return out
+
+
+KINDS: dict[str, Callable[..., dict[str, Any]]] = {
+    "simulate": _simulate,
+    "ioc": _ioc,
+    "compare": _compare,
+}
+
+
+# --- the task -------------------------------------------------------------------------------
+
+
+def _claim(session: Session, job_id: int, part: str, max_attempts: int) -> int | None:
+    """Mark the part running and count the attempt; None when there is nothing to do."""
+    now = utcnow()
+    claimed = session.execute(
+        update(JobPart)
+        .where(
+            JobPart.job_id == job_id,
+            JobPart.part == part,
+            JobPart.status.in_(("queued", "running")),
+        )
+        .values(attempts=JobPart.attempts + 1, status="running", worker=HOST, started_at=now)
+    )
+    if claimed.rowcount == 0:
+        session.rollback()
+        return None
+    attempts = session.scalar(
+        select(JobPart.attempts).where(JobPart.job_id == job_id, JobPart.part == part)
+    )
+    session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.status.in_(("queued", "running")))
+        .values(
+            status="running",
+            started_at=func.coalesce(Job.started_at, now),
+            worker=HOST,
+            heartbeat_at=now,
+            attempts=case((Job.attempts < attempts, attempts), else_=Job.attempts),
+        )
+    )
+    session.commit()
+    return attempts
+
+
+def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any]) -> None:
+    """Result row + part done + job counter in one transaction; a duplicate is a no-op."""
+    with new_session() as s:
+        now = utcnow()
+        if _cancelled(s, job_id):
+            return
+        s.add(
+            Result(
+                job_id=job_id,
+                part=part.part,
+                kind=kind,
+                model=part.model,
+                condition=part.condition,
+                payload=jsonable(payload),
+                worker=HOST,
+            )
+        )
+        try:
+            s.flush()
+        except IntegrityError:
+            s.rollback()  # another delivery stored it first: keep that one
+            log.info("job %s part %s: result already stored", job_id, part.part)
+        s.execute(
+            update(JobPart)
+            .where(JobPart.job_id == job_id, JobPart.part == part.part)
+            .values(status="done", finished_at=now)
+        )
+        done = (
+            select(func.count())
+            .select_from(JobPart)
+            .where(JobPart.job_id == job_id, JobPart.status == "done")
+            .scalar_subquery()
+        )
+        s.execute(update(Job).where(Job.id == job_id).values(parts_done=done, heartbeat_at=now))
+        job = s.get(Job, job_id)
+        assert job is not None
+        s.refresh(job)
+        fraction = job.parts_done / job.parts_total if job.parts_total else 1.0
+        if job.status == "running":
+            job.progress = {
+                **(job.progress or {}),
+                "fraction": fraction,
+                "message": f"{job.parts_done}/{job.parts_total} parts done (last: {part.part})",
+            }
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status == "running", Job.parts_done >= Job.parts_total)
+            .values(status="succeeded", finished_at=now, error=None)
+        )
+        s.commit()
+
+
+@app.task(
+    name="reachlab.run_part",
+    bind=True,
+    autoretry_for=(OperationalError,),
+    retry_backoff=2,
+    max_retries=3,
+)
+def run_part(self: Any, job_id: int, part_key: str) -> str:
+    settings = get_settings()
+    with new_session() as session:
+        job = session.get(Job, job_id)
+        if job is None or job.status in TERMINAL or job.cancel_requested:
+            return "skipped"
+        attempts = _claim(session, job_id, part_key, settings.max_attempts)
+        if attempts is None:
+            return "already done"
+        if attempts > settings.max_attempts:
+            _fail_job(
+                job_id,
+                part_key,
+                f"part {part_key} was started {attempts - 1} times without finishing "
+                "(worker lost each time); giving up",
+            )
+            return "gave up"
+        session.refresh(job)
+        part = session.scalars(
+            select(JobPart).where(JobPart.job_id == job_id, JobPart.part == part_key)
+        ).one()
+        runner = KINDS.get(job.kind)
+        if runner is None:
+            _fail_job(job_id, part_key, f"job kind {job.kind!r} is not available in this worker")
+            return "failed"
+
+        write_due, stop_due = _Throttle(0.5), _Throttle(1.0)
+        stop_flag = False
+
+        def progress(info: dict[str, Any]) -> None:
+            if write_due.due():
+                _set_progress(job_id, info)
+
+        def should_stop() -> bool:
+            nonlocal stop_flag
+            if not stop_flag and stop_due.due():
+                with new_session() as s:
+                    stop_flag = _cancelled(s, job_id)
+            return stop_flag
+
+        try:
+            payload = runner(session, job, part, progress=progress, should_stop=should_stop)
+        except (ReachlabError, JobFailed) as exc:
+            _fail_job(job_id, part_key, f"{part_key}: {exc}")
+            return "failed"
+        except SoftTimeLimitExceeded:
+            _fail_job(job_id, part_key, f"{part_key}: exceeded the task time limit")
+            return "failed"
+        except OperationalError:
+            raise  # the database went away: Celery retries (bounded)
+        except Exception as exc:
+            log.exception("job %s part %s crashed", job_id, part_key)
+            _fail_job(job_id, part_key, f"{part_key}: internal error {type(exc).__name__}: {exc}")
+            return "failed"
+    if stop_flag:
+        return "cancelled"
+    _store(job_id, part, job.kind, payload)
+    return "done"
