@@ -44,17 +44,17 @@ def read(
     except (RuntimeError, OSError, ValueError, IndexError) as exc:
         raise InputError(source, f"corrupt C3D ({str(exc).splitlines()[0][:120]})") from None
 
-    header = c3d["header"]["points"]
     params = c3d["parameters"]["POINT"]
     points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
-    expected = int(header["last_frame"]) - int(header["first_frame"]) + 1
-    if points.shape[2] != expected:
+    # ezc3d rewrites its header to the frames it managed to read: use the file's own words
+    expected = _announced_frames(data)
+    if expected is not None and points.shape[2] < expected:
         raise InputError(
             source,
             f"truncated C3D: the header announces {expected} frames, the file holds "
             f"{points.shape[2]}",
         )
-    _check_size(data, source, expected)
+    _check_size(data, source, points.shape[2])
     labels_raw = list(params["LABELS"]["value"])
     n_markers = points.shape[1]
     if len(labels_raw) < n_markers:  # long label lists continue in LABELS2, LABELS3 ...
@@ -78,8 +78,27 @@ def read(
     return finish(labels, xyz, scale, rate, source, "c3d", unit_name, max_gap=max_gap)
 
 
+def _big_endian(data: bytes) -> bool:
+    # byte 4 of the parameter section: 84 Intel, 85 DEC (both little-endian integers), 86 MIPS
+    at = (data[0] - 1) * 512 + 3
+    return len(data) > at and data[at] == 86
+
+
+def _announced_frames(data: bytes) -> int | None:
+    """Frame count from header words 4-5, None when implausible or big-endian (MIPS)."""
+    if _big_endian(data):
+        return None
+    try:
+        first, last = struct.unpack("<HH", data[6:10])
+    except struct.error:
+        return None
+    return last - first + 1 if last >= first >= 1 else None
+
+
 def _check_size(data: bytes, source: str, n_frames: int) -> None:
     """The data section must hold every announced frame (a cut file fails here)."""
+    if _big_endian(data):
+        return
     try:
         n_points, n_analog, _, _, _, scale, data_start = struct.unpack("<HHHHHfH", data[2:18])
     except struct.error:

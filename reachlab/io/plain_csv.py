@@ -108,7 +108,8 @@ def _rate_from_time(t: np.ndarray, source: str, first_line: int) -> float:
     step = float(np.median(dt))
     if np.abs(dt - step).max() > 0.05 * step:
         raise InputError(source, "time steps are not uniform (resample the recording first)")
-    return check_rate(1.0 / step, source)
+    # the whole span averages out the rounding of the printed times
+    return check_rate((len(t) - 1) / float(t[-1] - t[0]), source)
 
 
 def _infer_units(raw: np.ndarray, source: str) -> str:

@@ -1,0 +1,100 @@
+"""One-way ANOVA of the starting posture on a movement parameter, Scheffé post-hoc (§7).
+
+scipy.stats.f_oneway gives the omnibus test; scikit-posthocs' posthoc_scheffe the pairwise
+comparisons (α = 0.05 in the paper).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from reachlab.errors import ParameterError
+
+
+@dataclass
+class AnovaResult:
+    parameter: str
+    groups: list[str]
+    means: dict[str, float]
+    sds: dict[str, float]
+    n: dict[str, int]
+    f: float
+    p: float
+    df_between: int
+    df_within: int
+    posthoc: dict[str, dict[str, float]]  # Scheffé p-values, symmetric, 1 on the diagonal
+    alpha: float = 0.05
+
+    @property
+    def significant(self) -> bool:
+        return self.p < self.alpha
+
+    def different_pairs(self) -> list[tuple[str, str]]:
+        """Pairs whose Scheffé p-value is below α."""
+        g = self.groups
+        return [
+            (a, b) for i, a in enumerate(g) for b in g[i + 1 :] if self.posthoc[a][b] < self.alpha
+        ]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "parameter": self.parameter,
+            "groups": self.groups,
+            "means": self.means,
+            "sds": self.sds,
+            "n": self.n,
+            "f": self.f,
+            "p": self.p,
+            "df_between": self.df_between,
+            "df_within": self.df_within,
+            "alpha": self.alpha,
+            "significant": self.significant,
+            "posthoc_scheffe": self.posthoc,
+            "different_pairs": [list(p) for p in self.different_pairs()],
+        }
+
+
+def posture_anova(
+    values: Mapping[str, Sequence[float]], parameter: str = "", alpha: float = 0.05
+) -> AnovaResult:
+    """ANOVA of ``values`` = {posture: one value per subject (or trial)} and Scheffé post-hoc."""
+    import pandas as pd
+    import scikit_posthocs as sp
+
+    groups = [str(k) for k in values]
+    data = {str(k): np.asarray(v, dtype=float) for k, v in values.items()}
+    if len(groups) < 2:
+        raise ParameterError("an ANOVA needs at least two postures")
+    for g, v in data.items():
+        if v.ndim != 1 or len(v) < 2:
+            raise ParameterError(f"posture {g!r} needs at least two values, got {v.size}")
+        if not np.isfinite(v).all():
+            raise ParameterError(f"posture {g!r} has non-finite values")
+    f, p = stats.f_oneway(*data.values())
+    total = sum(len(v) for v in data.values())
+    frame = pd.DataFrame(
+        {
+            "value": np.concatenate(list(data.values())),
+            "group": np.repeat(groups, [len(data[g]) for g in groups]),
+        }
+    )
+    table = sp.posthoc_scheffe(frame, val_col="value", group_col="group")
+    posthoc = {a: {b: float(table.loc[a, b]) for b in groups} for a in groups}
+    return AnovaResult(
+        parameter=parameter,
+        groups=groups,
+        means={g: float(v.mean()) for g, v in data.items()},
+        sds={g: float(v.std(ddof=1)) for g, v in data.items()},
+        n={g: len(v) for g, v in data.items()},
+        f=float(f),
+        p=float(p),
+        df_between=len(groups) - 1,
+        df_within=total - len(groups),
+        posthoc=posthoc,
+        alpha=alpha,
+    )
