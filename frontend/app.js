@@ -50,12 +50,15 @@ async function render() {
   }
   const { path, query } = parseHash();
   const main = document.getElementById("main");
+  delete main.dataset.rendered;
+  const requested = location.hash || "#/";
   const route = ROUTES.find(([re]) => re.test(path));
   for (const a of document.querySelectorAll("#nav a")) {
     a.classList.toggle("active", route ? a.dataset.route === route[1] : false);
   }
   if (!route) {
     clear(main, h("h1", {}, "Not found"), h("p", {}, `No view at ${path}.`));
+    main.dataset.rendered = requested;
     return;
   }
   const params = path.match(route[0]).slice(1);
@@ -82,7 +85,11 @@ async function render() {
     console.warn(err);
     clear(main, errorBox(err));
   }
-  if (gen === generation) main.dataset.view = route[1];
+  if (gen === generation) {
+    main.dataset.view = route[1];
+    // the hash this render drew (tests and scripts wait for it)
+    main.dataset.rendered = requested;
+  }
 }
 
 async function health() {

@@ -149,6 +149,18 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
     ...CONFIG,
     toImageButtonOptions: { format: "png", filename: fname, width: 1000, height },
   });
+  // Plotly sizes a figure once; the grid around it may still change as later cards arrive.
+  let pending = false;
+  let lastWidth = gd.clientWidth;
+  new ResizeObserver(() => {
+    if (pending || !gd.isConnected || gd.clientWidth === lastWidth) return;
+    pending = true;
+    requestAnimationFrame(() => {
+      pending = false;
+      lastWidth = gd.clientWidth;
+      if (gd.isConnected) window.Plotly.Plots.resize(gd);
+    });
+  }).observe(gd);
   return gd;
 }
 

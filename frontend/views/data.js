@@ -356,22 +356,27 @@ function armLength(trial, subject) {
   return null;
 }
 
-// The processed trajectory may sit at the top level or under "analysis"/"trajectory".
+// TrialDetail.analysis is TrialAnalysis.to_dict(): the trajectory sits under "trajectory",
+// its time runs from the onset (0) to the offset (MD); onset_s / offset_s are recording times.
 export function trialData(trial) {
-  const a = trial.analysis || trial.trajectory || trial.processed || trial;
+  const a = trial.analysis || {};
+  const tr = a.trajectory || a;
   return {
-    t: a.t || [],
-    hand: a.hand || [],
-    elbow: a.elbow || [],
-    theta: a.theta || [],
-    speed: a.speed || [],
-    onset: a.onset_s ?? trial.onset_s,
-    offset: a.offset_s ?? trial.offset_s,
+    t: tr.t || [],
+    hand: tr.hand || [],
+    elbow: tr.elbow || [],
+    theta: tr.theta || [],
+    speed: tr.speed || [],
+    speedLab: tr.finger_speed_lab || null,
+    onset: a.onset_s,
+    offset: a.offset_s,
+    threshold: a.threshold,
     features: trial.features || a.features || {},
-    segment_lengths: a.segment_lengths || trial.segment_lengths,
-    plane: a.plane || trial.plane,
-    raw: a.raw || null,
-    bar_x: a.bar_x ?? trial.bar_distance ?? a.bar_distance,
+    segment_lengths: a.segment_lengths,
+    plane: a.plane,
+    armLength: a.arm_length,
+    notes: a.notes || [],
+    bar_x: trial.bar_distance ?? null,
   };
 }
 
@@ -386,8 +391,7 @@ export async function trialView(ctx) {
     // the trial view still works without its subject's record
   }
   const d = trialData(trial);
-  d.segment_lengths = d.segment_lengths || trial.segment_lengths;
-  const L = armLength({ segment_lengths: d.segment_lengths }, subject);
+  const L = d.armLength || armLength({ segment_lengths: d.segment_lengths }, subject);
   const barX = d.bar_x ?? (L ? BAR_FRACTION * L : null);
   const n = d.t.length;
   const hx = col(d.hand, 0);
@@ -401,11 +405,13 @@ export async function trialView(ctx) {
     h("dt", {}, "subject"), h("dd", {}, subject ? h("a", { href: href("/trials", { subject_id: subject.id }) }, `${subject.name} (#${subject.id})`) : trial.subject_id),
     h("dt", {}, "condition"), h("dd", {}, fmt(trial.condition)),
     h("dt", {}, "file"), h("dd", {}, h("a", { href: `/trials/${id}/file` }, trial.filename || trial.file_name || "original file")),
-    h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt ?? trial.format)} · ${fmt(trial.rate ?? trial.analysis?.rate)} Hz · ${fmt(trial.n_frames ?? trial.analysis?.n_frames)} frames`),
+    h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt)} · ${fmt(trial.rate)} Hz · ${fmt(trial.n_frames)} frames`),
+    trial.static_filename ? [h("dt", {}, "static trial"), h("dd", {}, trial.static_filename)] : null,
     h("dt", {}, "onset / offset"), h("dd", {}, `${fmt(d.onset)} s / ${fmt(d.offset)} s`),
     d.plane ? [h("dt", {}, "movement plane"), h("dd", {}, `variance explained ${fmt(100 * (d.plane.variance_explained ?? NaN), 1)} % · tilt ${fmt(d.plane.tilt_deg, 1)}°`)] : null,
     d.segment_lengths ? [h("dt", {}, "segments (measured)"), h("dd", {}, `upper arm ${fmt(d.segment_lengths.upper_arm)} m · forearm+hand ${fmt(d.segment_lengths.forearm_hand)} m`)] : null,
     L ? [h("dt", {}, "arm length L"), h("dd", {}, `${fmt(L)} m · bar at x = ${fmt(barX)} m`)] : null,
+    d.notes.length ? [h("dt", {}, "notes"), h("dd", {}, d.notes.join(" · "))] : null,
   );
 
   const top = h("div", { class: "grid2" });
@@ -461,25 +467,30 @@ export async function trialView(ctx) {
     height: 460,
   });
 
-  // Speed profile with onset / offset (on the raw timeline when the API gives it).
-  const speedT = d.raw?.t || d.t;
-  const speedV = d.raw?.speed || d.speed;
-  const shapes = [];
-  for (const [tt, label] of [[d.onset, "onset"], [d.offset, "offset"]]) {
-    if (tt != null) shapes.push({ type: "line", x0: tt, x1: tt, yref: "paper", y0: 0, y1: 1, line: { color: COLORS[1], dash: "dash", width: 1.5 }, name: label });
-  }
+  // Speed between onset (t = 0) and offset (t = MD), found where the lab-frame fingertip speed
+  // crosses the threshold fraction of its peak.
+  const md = d.t[n - 1];
+  const shapes = [
+    { type: "line", x0: 0, x1: 0, yref: "paper", y0: 0, y1: 1, line: { color: COLORS[1], dash: "dash", width: 1.5 } },
+    { type: "line", x0: md, x1: md, yref: "paper", y0: 0, y1: 1, line: { color: COLORS[1], dash: "dash", width: 1.5 } },
+  ];
+  const labels = [
+    { x: 0, y: 1, yref: "paper", text: `onset ${fmt(d.onset, 2)} s`, showarrow: false, xanchor: "left", yanchor: "bottom", font: { color: COLORS[1], size: 11 } },
+    { x: md, y: 1, yref: "paper", text: `offset ${fmt(d.offset, 2)} s`, showarrow: false, xanchor: "right", yanchor: "bottom", font: { color: COLORS[1], size: 11 } },
+  ];
   const cursor = (t) => ({ type: "line", x0: t, x1: t, yref: "paper", y0: 0, y1: 1, line: { color: "#888", width: 1 } });
+  const speedTraces = [{ x: d.t, y: d.speed, mode: "lines", name: "planar fingertip speed", line: { color: COLORS[0], width: 2 } }];
+  if (d.speedLab && d.speedLab.length === n) {
+    speedTraces.push({ x: d.t, y: d.speedLab, mode: "lines", name: "3-D speed (lab frame)", line: { color: COLORS[4], width: 1.5, dash: "dot" } });
+    const thr = (d.threshold ?? 0.05) * Math.max(...d.speedLab);
+    speedTraces.push({ x: [d.t[0], md], y: [thr, thr], mode: "lines", name: `${Math.round(100 * (d.threshold ?? 0.05))} % of peak`, line: { color: "#999", width: 1, dash: "dash" } });
+  }
   const speedGd = figure(bottom, {
     id: "fig-speed",
-    title: "Fingertip speed",
-    caption: "Onset and offset (dashed) where the speed crosses 5 % of its peak.",
-    traces: [{ x: speedT, y: speedV, mode: "lines", name: "tangential speed", line: { color: COLORS[0], width: 2 } }],
-    layout: {
-      xaxis: { title: { text: "t (s)" } },
-      yaxis: { title: { text: "speed (m/s)" } },
-      shapes: [...shapes, cursor(d.t[0])],
-      annotations: shapes.map((s) => ({ x: s.x0, y: 1, yref: "paper", text: s.name, showarrow: false, yanchor: "bottom", font: { color: COLORS[1], size: 11 } })),
-    },
+    title: "Fingertip speed profile",
+    caption: `Between onset and offset (dashed): MD = ${fmt(md)} s, PV = ${fmt(d.features.pv)} m/s at TPV = ${fmt(d.features.tpv)}.`,
+    traces: speedTraces,
+    layout: { xaxis: { title: { text: "t from onset (s)" } }, yaxis: { title: { text: "speed (m/s)" }, rangemode: "tozero" }, shapes: [...shapes, cursor(d.t[0])], annotations: labels },
     height: 340,
   });
   const deg = (r) => (r * 180) / Math.PI;

@@ -1,0 +1,179 @@
+"""The dashboard in a real browser against a real service: create a subject, upload a UE-ADL
+reach with its static trial through the page, launch a short model comparison from the page,
+follow it to 100 % and check the Fig. 7/8/9/10 views draw one trace per model and condition, with
+no console error.  Screenshots of every view go to test-artifacts/screenshots/."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import pytest
+
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "screenshots"
+
+pytestmark = [pytest.mark.browser, pytest.mark.service, pytest.mark.slow]
+
+MODELS = ["angle_acceleration", "hand_jerk"]  # two cheap smooth costs keep the job short
+NODES = 20
+BAR_COST_MODELS = ["angle_acceleration"]
+
+
+def shot(pg, name: str) -> None:
+    pg.wait_for_timeout(300)  # let Plotly finish its transitions
+    pg.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+
+
+def traces(pg, selector: str) -> int:
+    pg.wait_for_selector(f"{selector}.js-plotly-plot")
+    return pg.evaluate(f"document.querySelector('{selector}').data.length")
+
+
+def goto(pg, hash_: str) -> None:
+    pg.goto(f"/{hash_}")
+    pg.wait_for_function("h => document.getElementById('main').dataset.rendered === h", arg=hash_)
+
+
+def adl001(shared_data) -> dict[str, str]:
+    with open(shared_data / "ue_adl" / "subjects.csv", newline="") as f:
+        return next(r for r in csv.DictReader(f) if r["participant"] == "ADL001")
+
+
+def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
+    pg, console = page
+    api = service.client()
+    info = adl001(shared_data)
+    adl = shared_data / "ue_adl" / "ADL001"
+
+    # --- subjects: create one through the form
+    goto(pg, "#/subjects")
+    pg.fill("#subject-form [name=name]", "ADL001")
+    pg.fill("#subject-form [name=mass]", info["mass_kg"])
+    pg.fill("#subject-form [name=height]", info["height_m"])
+    pg.click("#subject-form button[type=submit]")
+    pg.wait_for_selector(".notice >> text=Created subject ADL001")
+    subjects = api.get("/subjects").json()["items"]
+    (subject,) = [s for s in subjects if s["name"] == "ADL001"]
+    assert subject["mass"] == pytest.approx(float(info["mass_kg"]))
+    assert pg.locator("table.data tbody tr").count() == len(subjects)
+    shot(pg, "01-subjects")
+
+    # --- trials: a bad file dropped on the drop zone gives the API's problem detail
+    goto(pg, f"#/trials?subject_id={subject['id']}")
+    console.allowed.append("status of 4")  # chromium logs the provoked 4xx answer
+    pg.evaluate(
+        """() => {
+        const dt = new DataTransfer();
+        dt.items.add(new File(["Trajectories\\n100\\nnot,a,vicon,file\\n"], "broken.csv"));
+        const dz = document.getElementById('dropzone');
+        dz.dispatchEvent(new DragEvent('drop', {dataTransfer: dt, bubbles: true}));
+    }"""
+    )
+    pg.click("#upload-button")
+    err = pg.wait_for_selector(".upload-error")
+    text = err.inner_text()
+    assert "broken.csv" in text and "✗" in text, text
+    assert api.get("/trials", params={"subject_id": subject["id"]}).json()["total"] == 0
+
+    # --- the real reach with its static trial, labelled with a condition
+    pg.reload()
+    pg.wait_for_selector("#upload-files", state="attached")
+    pg.set_input_files("#upload-files", str(adl / "ADL001FR1.csv"))
+    pg.set_input_files("#upload-static", str(adl / "ADL001_static.csv"))
+    pg.fill("#upload-condition", "FR")
+    pg.click("#upload-button")
+    link = pg.wait_for_selector(".uploaded-link", timeout=60_000)
+    trial_id = int(link.inner_text().split()[-1])
+    stored = api.get(f"/trials/{trial_id}").json()
+    assert stored["condition"] == "FR" and stored["static_filename"] == "ADL001_static.csv"
+    pg.wait_for_selector(f"table.data a[href='#/trials/{trial_id}']")
+    shot(pg, "02-trials")
+
+    # --- the trial view: stick figure, path, speed, angles, parameter table
+    goto(pg, f"#/trials/{trial_id}")
+    assert traces(pg, "#fig-stick") >= 3
+    assert traces(pg, "#fig-speed") >= 1
+    assert traces(pg, "#fig-angles") == 2
+    trajectory = stored["analysis"]["trajectory"]
+    n = len(trajectory["t"])
+    pg.fill("#time-slider", str(n // 2))
+    pg.dispatch_event("#time-slider", "input")
+    arm = pg.evaluate("document.querySelector('#fig-stick').data[2]")
+    hand = trajectory["hand"][n // 2]
+    assert arm["x"][2] == pytest.approx(hand[0]) and arm["y"][2] == pytest.approx(hand[1])
+    md = stored["features"]["md"]
+    assert pg.locator("td.num", has_text=f"{md:.3f}").count() >= 1
+    shot(pg, "03-trial")
+
+    # --- launch a short comparison from the jobs page
+    goto(pg, "#/jobs?launch=compare")
+    pg.select_option("#compare-subject", str(subject["id"]))
+    for box in pg.query_selector_all("#form-compare input[name=models]"):
+        if box.get_attribute("value") not in MODELS:
+            box.uncheck()
+    pg.fill("#compare-nodes", str(NODES))
+    if pg.locator("#form-compare input[name=bar_cost_models]").count():
+        for box in pg.query_selector_all("#form-compare input[name=bar_cost_models]"):
+            box.set_checked(box.get_attribute("value") in BAR_COST_MODELS)
+    pg.click("#launch-button")
+    pg.wait_for_selector("#launched-link")
+    href = pg.get_attribute("#launched-link", "href")
+    job_id = int(href.rsplit("/", 1)[-1])
+    pg.wait_for_selector(f"#jobs-table a[href='#/jobs/{job_id}']")
+    shot(pg, "04-jobs")
+
+    # --- follow it to 100 %
+    goto(pg, f"#/jobs/{job_id}")
+    fractions = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        f = float(pg.get_attribute("#job-progress", "data-fraction") or 0)
+        fractions.append(f)
+        if pg.locator("#job-result[data-ready='1']").count():
+            break
+        status = api.get(f"/jobs/{job_id}").json()["status"]
+        assert status in ("queued", "running", "succeeded"), api.get(f"/jobs/{job_id}").json()
+        pg.wait_for_timeout(500)
+    job = api.get(f"/jobs/{job_id}").json()
+    assert job["status"] == "succeeded", job
+    assert pg.inner_text("#job-progress .pct").strip() == "100 %"
+    assert fractions == sorted(fractions)  # the bar never goes back
+
+    result = api.get(f"/jobs/{job_id}/result").json()
+    payload = next(i["payload"] for i in result["items"] if "predicted" in i["payload"])
+    models, conds = payload["models"], payload["conditions"]
+    assert sorted(models) == sorted(MODELS) and conds == ["FR"]
+    m, c = len(models), len(conds)
+
+    # Fig. 7 paths: per model panel, measured + predicted per condition, and the bar
+    goto(pg, f"#/jobs/{job_id}?view=paths")
+    assert traces(pg, "#fig7-paths") == m * (2 * c + 1)
+    shot(pg, "05-compare-fig7-paths")
+    # Fig. 7 cost along the bar: a line and its near-optimal points per model and condition
+    goto(pg, f"#/jobs/{job_id}?view=bar")
+    bar_models = list(payload.get("bar_costs") or {})
+    if bar_models:
+        assert traces(pg, "#fig7-bar") == 2 * len(bar_models) * c
+    else:
+        pg.wait_for_selector("#no-bar-costs")
+    shot(pg, "06-compare-fig7-bar")
+    # Fig. 8: one bar series per condition and the mean
+    goto(pg, f"#/jobs/{job_id}?view=dpaths")
+    assert traces(pg, "#fig8-dpaths") == c + 1
+    shot(pg, "07-compare-fig8")
+    # Fig. 9: four panels, measured and every model
+    goto(pg, f"#/jobs/{job_id}?view=params")
+    assert traces(pg, "#fig9-params") == 4 * (m + 1)
+    shot(pg, "08-compare-fig9")
+    # Fig. 10: θ1, θ2, speed per condition, each a ±1 sd band (3 traces) and the model
+    goto(pg, f"#/jobs/{job_id}?view=profiles&model={MODELS[0]}")
+    assert traces(pg, "#fig10-profiles") == 3 * 4 * c
+    shot(pg, "09-compare-fig10")
+
+    # --- across subjects (no study yet: assembled, or the notice)
+    goto(pg, "#/study")
+    pg.wait_for_selector("#study-body")
+    shot(pg, "10-study")
+
+    assert console.unexpected() == [], console.errors
