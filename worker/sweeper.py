@@ -17,7 +17,7 @@ from sqlalchemy import select, update
 
 from backend.db import new_session
 from backend.dispatch import enqueue, unfinished_parts
-from backend.models import Job, utcnow
+from backend.models import Job, JobPart, utcnow
 from backend.settings import get_settings
 
 log = logging.getLogger("reachlab.sweeper")
@@ -53,11 +53,41 @@ def sweep() -> list[int]:
     return swept
 
 
-def start_sweeper_thread(app: Any) -> threading.Thread:
+def recover_own(hostname: str) -> list[int]:
+    """At start-up: parts still 'running' under this worker's node name died with its previous
+    incarnation (kill -9, power loss); send them again now instead of waiting for the sweep."""
+    with new_session() as session:
+        rows = session.execute(
+            select(JobPart.job_id, JobPart.part)
+            .join(Job, Job.id == JobPart.job_id)
+            .where(
+                JobPart.status == "running",
+                JobPart.worker == hostname,
+                Job.status.in_(("queued", "running")),
+                Job.cancel_requested.is_(False),
+            )
+        ).all()
+        jobs: dict[int, list[str]] = {}
+        for job_id, part in rows:
+            jobs.setdefault(job_id, []).append(part)
+        for job_id, parts in jobs.items():
+            session.execute(update(Job).where(Job.id == job_id).values(heartbeat_at=utcnow()))
+            session.commit()
+            if enqueue(job_id, parts):
+                log.warning("recovered job %s parts %s from a previous %s", job_id, parts, hostname)
+    return list(jobs)
+
+
+def start_sweeper_thread(app: Any, hostname: str | None = None) -> threading.Thread:
     interval = get_settings().sweep_interval
 
     def loop() -> None:
         stop = threading.Event()
+        if hostname:
+            try:
+                recover_own(hostname)
+            except Exception:
+                log.exception("recovery of %s's parts failed", hostname)
         while not stop.wait(interval):
             try:
                 sweep()

@@ -8,7 +8,6 @@ second row impossible when two deliveries race (a redelivery after ``kill -9``, 
 from __future__ import annotations
 
 import logging
-import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,7 +25,6 @@ from reachlab.errors import ReachlabError
 from worker.celery_app import app
 
 log = logging.getLogger("reachlab.worker")
-HOST = socket.gethostname()
 
 
 class Cancelled(Exception):
@@ -190,7 +188,7 @@ KINDS: dict[str, Callable[..., dict[str, Any]]] = {
 # --- the task -------------------------------------------------------------------------------
 
 
-def _claim(session: Session, job_id: int, part: str, max_attempts: int) -> int | None:
+def _claim(session: Session, job_id: int, part: str, host: str) -> int | None:
     """Mark the part running and count the attempt; None when there is nothing to do."""
     now = utcnow()
     claimed = session.execute(
@@ -200,7 +198,7 @@ def _claim(session: Session, job_id: int, part: str, max_attempts: int) -> int |
             JobPart.part == part,
             JobPart.status.in_(("queued", "running")),
         )
-        .values(attempts=JobPart.attempts + 1, status="running", worker=HOST, started_at=now)
+        .values(attempts=JobPart.attempts + 1, status="running", worker=host, started_at=now)
     )
     if claimed.rowcount == 0:
         session.rollback()
@@ -214,7 +212,7 @@ def _claim(session: Session, job_id: int, part: str, max_attempts: int) -> int |
         .values(
             status="running",
             started_at=func.coalesce(Job.started_at, now),
-            worker=HOST,
+            worker=host,
             heartbeat_at=now,
             attempts=case((Job.attempts < attempts, attempts), else_=Job.attempts),
         )
@@ -223,7 +221,7 @@ def _claim(session: Session, job_id: int, part: str, max_attempts: int) -> int |
     return attempts
 
 
-def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any]) -> None:
+def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any], host: str) -> None:
     """Result row + part done + job counter in one transaction; a duplicate is a no-op."""
     with new_session() as s:
         now = utcnow()
@@ -237,7 +235,7 @@ def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any]) -> No
                 model=part.model,
                 condition=part.condition,
                 payload=jsonable(payload),
-                worker=HOST,
+                worker=host,
             )
         )
         try:
@@ -284,11 +282,14 @@ def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any]) -> No
 )
 def run_part(self: Any, job_id: int, part_key: str) -> str:
     settings = get_settings()
+    # The Celery node name (unique per worker): a restarted worker of the same name knows that
+    # parts still marked running under it died with its previous incarnation.
+    host = self.request.hostname or "unknown"
     with new_session() as session:
         job = session.get(Job, job_id)
         if job is None or job.status in TERMINAL or job.cancel_requested:
             return "skipped"
-        attempts = _claim(session, job_id, part_key, settings.max_attempts)
+        attempts = _claim(session, job_id, part_key, host)
         if attempts is None:
             return "already done"
         if attempts > settings.max_attempts:
@@ -338,5 +339,5 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
             return "failed"
     if stop_flag:
         return "cancelled"
-    _store(job_id, part, job.kind, payload)
+    _store(job_id, part, job.kind, payload, host)
     return "done"

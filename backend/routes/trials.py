@@ -56,6 +56,48 @@ def _load_trial_or_422(content: bytes, filename: str, **kwargs: Any) -> Any:
         raise _unprocessable(f"{filename}: cannot be read ({type(exc).__name__}: {exc})") from None
 
 
+def build_trial(
+    subject: Subject,
+    content: bytes,
+    filename: str,
+    *,
+    static: tuple[bytes, str] | None = None,
+    condition: str | None = None,
+    marker_map: dict[str, str] | None = None,
+    bar_distance: float | None = None,
+) -> Trial:
+    """Analyse the file with reachlab and make its row (not added to any session yet)."""
+    static_content, static_name = static if static is not None else (None, None)
+    result = _load_trial_or_422(
+        content,
+        filename,
+        static=static_content,
+        static_filename=static_name,
+        marker_map=marker_map,
+        subject=subject,
+        bar_distance=bar_distance,
+    )
+    analysis = jsonable(result.to_dict())
+    return Trial(
+        subject_id=subject.id,
+        condition=(condition.strip() or None) if condition else None,
+        filename=filename,
+        size=len(content),
+        sha256=hashlib.sha256(content).hexdigest(),
+        content=content,
+        static_filename=static_name,
+        static_sha256=hashlib.sha256(static_content).hexdigest() if static_content else None,
+        static_content=static_content,
+        fmt=str(result.fmt),
+        rate=float(result.rate),
+        n_frames=int(result.n_frames),
+        bar_distance=bar_distance,
+        marker_map=marker_map,
+        analysis=analysis,
+        features=analysis.get("features") or {},
+    )
+
+
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
@@ -79,35 +121,17 @@ def upload_trial(
         raise _unprocessable(f"subject_id {subject_id} does not exist")
     mapping = _marker_map(marker_map)
     filename = (file.filename or "upload").rsplit("/", 1)[-1][:255]
-    content = file.file.read()
-    static_content = static.file.read() if static is not None else None
-    static_name = (static.filename or "static")[:255] if static is not None else None
-    result = _load_trial_or_422(
-        content,
+    static_pair = None
+    if static is not None:
+        static_pair = (static.file.read(), (static.filename or "static").rsplit("/", 1)[-1][:255])
+    trial = build_trial(
+        subject,
+        file.file.read(),
         filename,
-        static=static_content,
+        static=static_pair,
+        condition=condition,
         marker_map=mapping,
-        subject=subject,
         bar_distance=bar_distance,
-    )
-    analysis = jsonable(result.to_dict())
-    trial = Trial(
-        subject_id=subject.id,
-        condition=condition.strip() or None if condition else None,
-        filename=filename,
-        size=len(content),
-        sha256=hashlib.sha256(content).hexdigest(),
-        content=content,
-        static_filename=static_name,
-        static_sha256=hashlib.sha256(static_content).hexdigest() if static_content else None,
-        static_content=static_content,
-        fmt=str(result.fmt),
-        rate=float(result.rate),
-        n_frames=int(result.n_frames),
-        bar_distance=bar_distance,
-        marker_map=mapping,
-        analysis=analysis,
-        features=analysis.get("features") or {},
     )
     session.add(trial)
     session.commit()

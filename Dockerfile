@@ -1,0 +1,19 @@
+# One image for the api, the worker and the one-shot migration (docker-compose.yml).
+FROM python:3.11-slim
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
+WORKDIR /app
+# curl for the compose health checks.
+RUN apt-get update && apt-get install -y --no-install-recommends curl \
+    && rm -rf /var/lib/apt/lists/*
+COPY pyproject.toml README.md ./
+COPY reachlab ./reachlab
+COPY backend ./backend
+COPY worker ./worker
+RUN pip install ".[service]"
+COPY migrations ./migrations
+COPY alembic.ini ./
+COPY frontend ./frontend
+RUN useradd --create-home reachlab && mkdir -p /app/var && chown reachlab /app/var
+USER reachlab
+EXPOSE 8000
+CMD ["uvicorn", "backend.main:app", "--host", "0.0.0.0", "--port", "8000"]
