@@ -1,0 +1,235 @@
+"""A fast inverse optimal control beyond the paper: a trust-region method on the exact
+first-order model of the inner solution.
+
+The bi-level search treats α ↦ Φ as a black box and needs ~2n+1 OCP rounds just to build its
+first quadratic model.  Here every OCP round also returns d(fingertip path)/dα from the inner
+problem's KKT system (``reachlab.ioc.sensitivity``, one sparse factorisation per condition), so
+the simulated paths are modelled as ``h(α) ≈ h(αk) + J (α − αk)`` and the *exact* metric is
+minimised over that model within a trust region:
+
+- Φ1 (a sum of two maxima of absolute values) linearised per path sample is an LP, solved by
+  HiGHS (scipy.optimize.linprog): the minimax structure is kept, not smoothed away;
+- Φ2 is evaluated on the modelled paths and minimised by Py-BOBYQA (cheap: no OCP solve).
+
+Each iteration costs one OCP round; steps are accepted on the real Φ (ratio test), as in any
+composite trust-region method.  The same α = r ⊙ x parametrisation and fixed-weight handling as
+the bi-level method keep the two comparable.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.optimize import linprog
+
+from reachlab.costs import COST_NAMES
+from reachlab.features import point_to_polyline_distance, signed_chord_distance
+from reachlab.ioc.bilevel import RELEASE_SHARE, X_MAX, Evaluation, Search, Tracker, _mean_shares
+from reachlab.ioc.metrics import Phi1
+
+
+def _nearest_direction(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Unit vectors from each point's nearest polyline point to the point (normal if on it)."""
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    ab2 = np.maximum((ab**2).sum(axis=1), 1e-300)
+    ap = points[:, None, :] - a[None]
+    s = np.clip((ap * ab[None]).sum(axis=2) / ab2[None], 0.0, 1.0)
+    nearest = a[None] + s[..., None] * ab[None]
+    dist = np.linalg.norm(points[:, None, :] - nearest, axis=2)
+    j = dist.argmin(axis=1)
+    k = np.arange(len(points))
+    vec = points - nearest[k, j]
+    norm = np.linalg.norm(vec, axis=1)
+    seg = ab[j] / np.sqrt(ab2[j])[:, None]
+    normal = np.column_stack([-seg[:, 1], seg[:, 0]])
+    out = np.where(norm[:, None] > 1e-12, vec / np.maximum(norm, 1e-300)[:, None], normal)
+    return out
+
+
+def _chord_distance_jacobian(path: np.ndarray) -> np.ndarray:
+    """∂ d_s(k) / ∂ path, as (K, K, 2) with only the k-th, first and last points non-zero."""
+    p0, pn = path[0], path[-1]
+    c = pn - p0
+    length = float(np.hypot(*c))
+    sign = -1.0 if (c[0] < 0 or (c[0] == 0 and c[1] < 0)) else 1.0
+    k = len(path)
+    jac = np.zeros((k, k, 2))
+    if length == 0.0:
+        return jac
+    r = path - p0
+    cross = c[0] * r[:, 1] - c[1] * r[:, 0]
+    d_pk = sign * np.array([-c[1], c[0]]) / length
+    d_c = sign * (np.column_stack([r[:, 1], -r[:, 0]]) / length - np.outer(cross, c) / length**3)
+    idx = np.arange(k)
+    jac[idx, idx] += d_pk
+    jac[:, -1] += d_c
+    jac[:, 0] -= d_c + d_pk  # r and c both start at p0
+    return jac
+
+
+def _linear_terms(
+    ev: Evaluation, search: Search, metrics: list[Phi1]
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Per condition: (d, A, v, B) with E_Cart ≈ max|d + A dx|, E_Curv ≈ max|v + B dx|."""
+    free = search.free
+    scale = search.r[free]
+    out = []
+    for rec, metric in zip(ev.records, metrics, strict=True):
+        jac = rec.jacobian[:, :, free] * scale  # (K, 2, n): d path / d x
+        sim, ref = rec.hand, metric.reference
+        u = _nearest_direction(sim, ref)
+        d = point_to_polyline_distance(sim, ref)
+        a = np.einsum("ka,kan->kn", u, jac)
+        v = signed_chord_distance(sim) - signed_chord_distance(ref)
+        cj = _chord_distance_jacobian(sim)  # (K, K, 2)
+        b = np.einsum("kja,jan->kn", cj, jac)
+        out.append((d, a, v, b))
+    return out
+
+
+def _lp_step(
+    ev: Evaluation,
+    search: Search,
+    metrics: list[Phi1],
+    x: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """Minimise the linearised Φ1 over the box [lo, hi] (an LP in dx, T_c, Z_c)."""
+    terms = _linear_terms(ev, search, metrics)
+    n, nc = len(x), len(terms)
+    rows, rhs = [], []
+    for c, (d, a, v, b) in enumerate(terms):
+        for vals, grad, slot in ((d, a, n + c), (v, b, n + nc + c)):
+            e = np.zeros((len(vals), n + 2 * nc))
+            e[:, slot] = -1.0
+            for sgn in (1.0, -1.0):  # ±(vals + grad dx) ≤ slack
+                m = e.copy()
+                m[:, :n] = sgn * grad
+                rows.append(m)
+                rhs.append(-sgn * vals)
+    cost = np.concatenate([np.zeros(n), np.full(2 * nc, 1.0 / nc)])
+    bounds = [(lo[i] - x[i], hi[i] - x[i]) for i in range(n)] + [(0, None)] * (2 * nc)
+    res = linprog(cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), bounds=bounds,
+                  method="highs")  # fmt: skip
+    if res.status != 0:
+        return x.copy(), ev.phi
+    return x + res.x[:n], float(res.fun)
+
+
+def _dfo_step(
+    ev: Evaluation,
+    search: Search,
+    metrics: list[Phi1],
+    x: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """Minimise the metric on the linearised paths over the box (Py-BOBYQA, no OCP solve)."""
+    import pybobyqa
+
+    alpha0 = search.alpha(x)
+
+    def model(z: np.ndarray) -> float:
+        dalpha = search.alpha(z) - alpha0
+        return float(
+            np.mean(
+                [
+                    m.errors(rec.hand + rec.jacobian @ dalpha).phi
+                    for rec, m in zip(ev.records, metrics, strict=True)
+                ]
+            )
+        )
+
+    width = float(np.min(hi - lo))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        soln = pybobyqa.solve(
+            model, x, bounds=(lo, hi), rhobeg=0.45 * width, rhoend=1e-3 * width,
+            maxfun=40 * (len(x) + 1), do_logging=False,
+        )  # fmt: skip
+    if soln.x is None:
+        return x.copy(), ev.phi
+    return np.asarray(soln.x, dtype=float), float(soln.f)
+
+
+def trust_region(
+    tracker: Tracker,
+    search: Search,
+    metrics: list[Phi1],
+    x0: np.ndarray,
+    *,
+    max_iterations: int = 25,
+    radius: float = 0.5,
+    min_radius: float = 1e-3,
+    ftol: float = 1e-4,
+) -> tuple[np.ndarray, str]:
+    """Composite trust-region search from x0; returns (best x, status)."""
+    n = len(search.free)
+    x = np.clip(np.asarray(x0, dtype=float), 0.0, X_MAX)
+    ev = tracker(search.alpha(x), sensitivity=n > 0)
+    if n == 0:
+        return x, "converged"
+    if ev.failed:
+        return x, "failed"
+    step_fn = _lp_step if tracker.metric == "phi1" else _dfo_step
+    for _ in range(max_iterations):
+        lo = np.maximum(0.0, x - radius)
+        hi = np.minimum(X_MAX, x + radius)
+        x_new, predicted = step_fn(ev, search, metrics, x, lo, hi)
+        pred = ev.phi - predicted
+        if pred <= ftol * max(abs(ev.phi), 1e-12):
+            return x, "converged"
+        new = tracker(search.alpha(x_new), sensitivity=True)
+        rho = (ev.phi - new.phi) / pred if not new.failed else -np.inf
+        step = float(np.max(np.abs(x_new - x)))
+        if rho >= 0.1:
+            x, ev = x_new, new
+        if rho < 0.25:
+            radius = 0.4 * max(step, 1e-12) if step < radius else 0.4 * radius
+        elif rho > 0.75 and step >= 0.8 * radius:
+            radius = min(2.0 * radius, X_MAX)
+        if radius < min_radius:
+            return x, "converged"
+    return x, "max_evaluations"
+
+
+def fast_search_from(
+    tracker: Tracker,
+    search: Search,
+    metrics: list[Phi1],
+    x0: np.ndarray,
+    *,
+    max_iterations: int,
+    radius: float,
+    min_radius: float,
+    auto_fixed: bool,
+) -> tuple[Search, np.ndarray, str, list[str]]:
+    """The trust-region search, with the same release of a share-less fixed cost as bi-level."""
+    notes: list[str] = []
+    released: set[int] = set()
+    while True:
+        x, status = trust_region(
+            tracker, search, metrics, x0, max_iterations=max_iterations, radius=radius,
+            min_radius=min_radius,
+        )  # fmt: skip
+        ev = tracker.start_best
+        if not auto_fixed or ev is None or status == "failed":
+            return search, x, status, notes
+        shares = _mean_shares(ev)
+        at_bound = len(search.free) > 0 and np.max(search.x_of(ev.alpha)) >= 0.98 * X_MAX
+        candidates = [i for i in search.free if i not in released]
+        if (shares[search.fixed] >= RELEASE_SHARE and not at_bound) or not candidates:
+            return search, search.x_of(ev.alpha), status, notes
+        new_fixed = max(candidates, key=lambda i: shares[i])
+        notes.append(
+            f"fixed cost {COST_NAMES[search.fixed]} had a share of {100 * shares[search.fixed]:.2g}"
+            f" %: released (started at 0), {COST_NAMES[new_fixed]} fixed instead"
+        )
+        released.add(search.fixed)
+        alpha = ev.alpha.copy()
+        alpha[search.fixed] = 0.0
+        search = Search(search.searched, new_fixed, search.r)
+        x0 = search.x_of(alpha)

@@ -1,0 +1,198 @@
+"""``run_ioc``: the inverse optimal control of one subject, bi-level or fast."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from reachlab.arm import Subject
+from reachlab.costs import COST_NAMES, N_COSTS
+from reachlab.errors import ParameterError
+from reachlab.ioc import bilevel as bl
+from reachlab.ioc.conditions import Condition
+from reachlab.ioc.fast import fast_search_from
+from reachlab.ioc.inner import InnerConfig, InnerPool
+from reachlab.ioc.metrics import make_metric
+from reachlab.ioc.result import IocResult
+
+METHODS = ("bilevel", "fast")
+
+
+def run_ioc(
+    subject: Subject,
+    conditions: list[Condition],
+    *,
+    metric: str = "phi1",
+    method: str = "bilevel",
+    costs: Sequence[str] = COST_NAMES,
+    fixed: str = "auto",
+    starts: int = 1,
+    processes: int = 1,
+    target: str = "bar",
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    rescaling: str | Sequence[float] | np.ndarray = "paper",
+    max_evaluations: int | None = None,
+    rhobeg: float = 0.5,
+    rhoend: float = 2e-3,
+    nodes: int | None = None,
+    energy: str = "smooth",
+    seed: int = 0,
+    initial_weights: Sequence[float] | np.ndarray | None = None,
+    basin_check: bool = True,
+) -> IocResult:
+    """Find the weights α of ``costs`` whose optimal movements best reproduce ``conditions``.
+
+    ``method``: "bilevel" (the paper: Py-BOBYQA over α, every evaluation one OCP per condition)
+    or "fast" (trust region on the exact first-order model of the inner solutions).
+    ``fixed``: the cost held at x = 1 ("auto": angle acceleration, swapped automatically when it
+    turns out to have no share).  ``rescaling``: "paper", "sensitivity" (Text S2 §4.2) or a
+    vector.  ``starts``: the r-start plus ``starts − 1`` random non-negative starts, with a
+    stability report.  ``initial_weights`` replaces the r-start.  ``target``: "bar", "point"
+    (every condition needs an end point) or "auto" (point when all conditions have one).
+    """
+    t0 = time.perf_counter()
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+    if not conditions:
+        raise ParameterError("no condition to fit")
+    names = [c.name for c in conditions]
+    if len(set(names)) != len(names):
+        raise ParameterError("condition names must be unique")
+    if target == "auto":
+        target = "point" if all(c.end_point is not None for c in conditions) else "bar"
+    if target == "point" and any(c.end_point is None for c in conditions):
+        raise ParameterError("the point target needs an end point for every condition")
+    if starts < 1:
+        raise ParameterError("starts must be >= 1")
+    searched = bl.resolve_costs(costs)
+    fixed_idx, auto_fixed = bl.resolve_fixed(fixed, searched)
+    r = bl.resolve_rescaling(rescaling)
+    n_free = len(searched) - 1
+    if max_evaluations is None:
+        # BOBYQA: 2n+1 points for its first model, then about 10 rounds per free weight
+        max_evaluations = (2 * n_free + 1) + 12 * n_free if method == "bilevel" else 30
+    metrics = [make_metric(metric, c.paths) for c in conditions]
+    config = InnerConfig(target=target, nodes=nodes, energy=energy, basin_check=basin_check)
+    notes: list[str] = []
+    with InnerPool(subject, conditions, metrics, config, processes) as pool:
+        tracker = bl.Tracker(
+            pool, metric, progress, should_stop, budget=max_evaluations * starts, t0=t0
+        )
+        status = "converged"
+        final_fixed = fixed_idx
+        start_reports: list[dict[str, Any]] = []
+        try:
+            if isinstance(r, str):  # sensitivity re-scaling at the paper's r-start
+                tracker.label = "sensitivity"
+                r = bl.sensitivity_rescaling(
+                    tracker,
+                    searched,
+                    bl.Search(searched, fixed_idx, _paper()).alpha(np.ones(n_free)),
+                )
+                notes.append("re-scaling from the sensitivity of C*(α) at the paper's r-start")
+            r_full = np.where(r > 0, r, 1.0)
+            search0 = bl.Search(searched, fixed_idx, r_full)
+            points = bl.starting_points(n_free, starts, seed)
+            if initial_weights is not None:
+                a0 = np.asarray(initial_weights, dtype=float)
+                if a0.shape != (N_COSTS,) or np.any(a0 < 0) or a0[fixed_idx] <= 0:
+                    raise ParameterError("initial weights: 8 non-negative values, fixed one > 0")
+                points[0] = search0.x_of(a0)
+            for k, x0 in enumerate(points):
+                tracker.label = f"start {k + 1}/{len(points)}"
+                tracker.start_best = None
+                used = tracker.evaluations
+                if k > 0:
+                    pool.reset()  # each start from the standard inner starts
+                if method == "bilevel":
+                    search, _, st, nts = bl.search_from(
+                        tracker, search0, x0, maxfun=max_evaluations, rhobeg=rhobeg,
+                        rhoend=rhoend, auto_fixed=auto_fixed,
+                    )  # fmt: skip
+                else:
+                    _search, _, st, nts = fast_search_from(
+                        tracker, search0, metrics, x0, max_iterations=max_evaluations,
+                        radius=rhobeg, min_radius=rhoend, auto_fixed=auto_fixed,
+                    )  # fmt: skip
+                notes += [f"start {k + 1}: {n}" for n in nts]
+                best = tracker.start_best
+                start_reports.append(_start_report(k, x0, search0, best, st, tracker, used))
+                start_reports[-1]["fixed"] = COST_NAMES[search.fixed]
+                if best is not None and best is tracker.best:
+                    final_fixed = search.fixed
+                if k == 0:
+                    status = st
+        except bl.Stopped:
+            status = "stopped"
+        best = tracker.best
+        result = IocResult(
+            cost_names=COST_NAMES,
+            weights=np.zeros(N_COSTS) if best is None else best.alpha,
+            phi=float("nan") if best is None else best.phi,
+            status=status if best is not None else ("stopped" if status == "stopped" else "failed"),
+            method=method,
+            metric=metric,
+            n_solves=pool.n_solves,
+            wall_time_s=time.perf_counter() - t0,
+            outer_iterations=tracker.evaluations,
+            history=tracker.history,
+            searched=tuple(COST_NAMES[i] for i in searched),
+            fixed=COST_NAMES[final_fixed],
+            rescaling=None if isinstance(r, str) else np.asarray(r, dtype=float),
+            starts=start_reports,
+            stability=bl.stability_report(start_reports),
+            failed_solves=tracker.failed_solves,
+            basin_checks=tracker.basin_checks,
+            basin_jumps=tracker.basin_jumps,
+            notes=notes,
+            extra={"processes": pool.processes, "target": target},
+        )
+        if best is not None:
+            for rec in best.records:
+                result.contributions[rec.name] = rec.contributions
+                result.e_cart[rec.name] = rec.e_cart
+                result.e_curv[rec.name] = rec.e_curv
+                result.phi_conditions[rec.name] = rec.phi
+                result.fitted[rec.name] = rec.fitted
+    if progress is not None:
+        progress(
+            {
+                "fraction": 1.0,
+                "message": f"{method} IOC {result.status}: Φ = {result.phi:.5g}",
+                "iteration": result.outer_iterations,
+                "phi": None if best is None else result.phi,
+            }
+        )
+    return result
+
+
+def _paper() -> np.ndarray:
+    from reachlab.costs import PAPER_RESCALING
+
+    return PAPER_RESCALING.astype(float)
+
+
+def _start_report(
+    k: int, x0: np.ndarray, search: bl.Search, best: Any, status: str, tracker: Any, used: int
+) -> dict[str, Any]:
+    rep: dict[str, Any] = {
+        "start": k + 1,
+        "kind": "r-start" if k == 0 else "random",
+        "initial_weights": dict(zip(COST_NAMES, search.alpha(x0).tolist(), strict=True)),
+        "status": status,
+        "evaluations": tracker.evaluations - used,
+        "phi": None,
+    }
+    if best is not None:
+        w = best.alpha / max(float(best.alpha.sum()), 1e-300)
+        shares = np.mean([r.contributions for r in best.records], axis=0)
+        rep.update(
+            phi=best.phi,
+            weights_normalised=dict(zip(COST_NAMES, w.tolist(), strict=True)),
+            mean_contributions=dict(zip(COST_NAMES, shares.tolist(), strict=True)),
+        )
+    return rep

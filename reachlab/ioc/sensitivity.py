@@ -1,0 +1,143 @@
+"""Exact first-order sensitivity of an inner OCP solution with respect to the weights α.
+
+At a KKT point of ``min_w f(w, p)  s.t.  g(w, p) = 0 (+ active inequalities and bounds)`` the
+implicit function theorem gives dw/dp from
+
+    [H   Jᵀ] [dw]     [∂(∇w f)/∂p · dp]
+    [J   0 ] [dλ] = − [      0        ]      (g does not depend on the weights)
+
+with H the Hessian of the Lagrangian f + λᵀg and the variables at an active bound held fixed.
+The weights enter p directly and through the objective normalisation 1/Σ αi typical(Ci).
+The states are interpolated linearly from w, so dθ(t)/dα follows from the same interpolation and
+the fingertip path's Jacobian from the arm's kinematic Jacobian.  One sparse factorisation per
+condition replaces 8 finite-difference OCP solves.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from reachlab.arm import Subject
+from reachlab.costs import N_COSTS, TYPICAL_COST
+
+
+def _functions(solver: Any) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """The NLP's own derivative functions (built by nlpsol already: nothing to compile)."""
+    nlp = solver._cold
+    return (
+        nlp.get_function("nlp_hess_l"),
+        nlp.get_function("nlp_jac_g"),
+        nlp.get_function("nlp_grad_f"),
+    )
+
+
+def _scipy(m: ca.DM) -> sp.csc_matrix:
+    m = ca.DM(m)
+    rows, cols = m.sparsity().get_triplet()
+    return sp.csc_matrix((np.asarray(m.nonzeros()).ravel(), (rows, cols)), shape=m.shape)
+
+
+def _state_rows(tr: Any) -> np.ndarray:
+    """Indices into w of the states at node_times order, (3N+1, 8)."""
+    from reachlab.ocp.collocation import DEGREE
+
+    rows = []
+    for k in range(tr.nodes):
+        rows.append(tr.index("X", k))
+        rows.extend(tr.index("Z", k, j) for j in range(1, DEGREE))
+    rows.append(tr.index("X", tr.nodes))
+    return np.array(rows)
+
+
+def _angles(tr: Any, w: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
+    """θ(t) (len(t), 2, ...) interpolated by the collocation polynomials; linear in w.
+
+    ``w`` may carry trailing columns (then each column is interpolated).
+    """
+    from reachlab.ocp import problem as pb
+    from reachlab.ocp.collocation import DEGREE, lagrange_basis
+
+    n, d = tr.nodes, DEGREE
+    h = duration / n
+    k = np.minimum((t / h).astype(int), n - 1)
+    basis = lagrange_basis(tr.tau, t / h - k)  # (len(t), d + 1)
+    rows = _state_rows(tr)[:, 0:2]  # (3N+1, 2)
+    nodes = w[rows] * pb.Q_SCALE[0:2].reshape((1, 2) + (1,) * (w.ndim - 1))
+    pts = nodes[k[:, None] * d + np.arange(d + 1)[None, :]]  # (len(t), d + 1, 2, ...)
+    return np.einsum("tr,tr...->t...", basis, pts)
+
+
+def path_jacobian(
+    solver: Any,
+    sol: Any,
+    subject: Subject,
+    theta0: np.ndarray,
+    duration: float,
+    end_point: tuple[float, float] | None,
+    n: int = 200,
+) -> np.ndarray:
+    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T]."""
+    from reachlab.ocp import problem as pb
+
+    tr = solver.tr
+    weights = np.asarray(sol.weights, dtype=float)
+    p = pb.parameter_vector(weights, subject, duration, end_point)
+    lbx, ubx = tr.bounds(pb.equilibrium_state(subject, np.asarray(theta0, dtype=float)))
+    w, lam_g = np.asarray(sol._w, dtype=float), np.asarray(sol._lam_g, dtype=float)
+    hess_fn, jac_fn, grad_fn = _functions(solver)
+    triu = _scipy(hess_fn(w, p, 1.0, lam_g))
+    hess = (triu + triu.T - sp.diags(triu.diagonal())).tocsc()
+    jac_g = _scipy(jac_fn(w, p)[1])
+
+    # ∇f = s Σ αi ∇Ti + ∇(regulariser), linear in α at fixed s = p[inv_scale]: its derivatives
+    # are exact differences of ∇f at unit weight vectors.
+    lay = pb.LAYOUT
+    s = p[lay.inv_scale]
+
+    def grad(alpha: np.ndarray) -> np.ndarray:
+        q = p.copy()
+        q[lay.weights] = alpha
+        return np.asarray(grad_fn(w, q)[1]).ravel()
+
+    g_zero = grad(np.zeros(N_COSTS))
+    d_alpha = np.column_stack([grad(np.eye(N_COSTS)[i]) - g_zero for i in range(N_COSTS)])
+    d_scale = (grad(weights) - g_zero) / s
+    # total derivative along α, with s = 1/Σ αi typ_i moving too
+    rhs_w = -(d_alpha + np.outer(d_scale, -(s**2) * TYPICAL_COST))  # (n_w, 8)
+
+    tol = 1e-7
+    with np.errstate(invalid="ignore"):
+        lo = np.isfinite(lbx) & (w - lbx <= tol * (1 + np.abs(lbx)))
+        hi = np.isfinite(ubx) & (ubx - w <= tol * (1 + np.abs(ubx)))
+    at_bound = lo | hi
+    free = np.flatnonzero(~at_bound)
+    eq = tr.lbg == tr.ubg
+    active = eq | (np.abs(lam_g) > 1e-8)
+    rows = np.flatnonzero(active)
+    h_ff = hess[free][:, free]
+    j_af = jac_g[rows][:, free]
+    kkt = sp.bmat([[h_ff, j_af.T], [j_af, None]], format="csc")
+    rhs = np.vstack([rhs_w[free], np.zeros((len(rows), N_COSTS))])
+    try:
+        sol_kkt = spla.splu(kkt).solve(rhs)
+    except RuntimeError:  # singular (redundant active rows): least squares
+        sol_kkt = np.linalg.lstsq(kkt.toarray(), rhs, rcond=None)[0]
+    dw = np.zeros((tr.n_w, N_COSTS))
+    dw[free] = sol_kkt[: len(free)]
+
+    t = np.linspace(0.0, duration, n)
+    theta = _angles(tr, w, duration, t)
+    th1, th12 = theta[:, 0], theta[:, 0] + theta[:, 1]
+    l1, l2 = subject.l1, subject.l2
+    jk = np.empty((n, 2, 2))  # fingertip Jacobian ∂(x, y)/∂(θ1, θ2)
+    jk[:, 0, 0] = -l1 * np.sin(th1) - l2 * np.sin(th12)
+    jk[:, 0, 1] = -l2 * np.sin(th12)
+    jk[:, 1, 0] = l1 * np.cos(th1) + l2 * np.cos(th12)
+    jk[:, 1, 1] = l2 * np.cos(th12)
+    dtheta = _angles(tr, dw, duration, t)  # (n, 2, 8)
+    return np.einsum("kab,kbi->kai", jk, dtheta)
