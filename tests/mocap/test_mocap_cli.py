@@ -1,0 +1,29 @@
+"""``reachlab analyze`` end to end."""
+
+from __future__ import annotations
+
+import json
+
+from reachlab.cli import main
+
+
+def test_analyze_json_and_text(shared_data, capsys):
+    folder = shared_data / "ue_adl" / "ADL002"
+    args = ["analyze", str(folder / "ADL002FR1.csv"), "--static", str(folder / "ADL002_static.csv")]
+    assert main([*args, "--json", "--height", "1.56", "--mass", "48.1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["trajectory"]["hand"]) == 200
+    assert out["features"]["md"] > 0.3 and out["fmt"] == "vicon_csv"
+    assert out["segment_lengths"]["anthropometric_upper_arm"] == 0.186 * 1.56
+    assert main([*args, "--markers", "shoulder=RSHO,elbow=RLEP+RMEP@RLAR,finger=RFTP"]) == 0
+    text = capsys.readouterr().out
+    assert "MD" in text and "rigid:RLAR" in text and "RSHO (centroid)" in text
+
+
+def test_analyze_bad_file_is_one_line_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.trc"
+    bad.write_text("PathFileType\t4\n")
+    assert main(["analyze", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("reachlab:") and "bad.trc" in err and "\n" not in err
+    assert main(["analyze", str(bad), "--height", "1.7"]) == 2
