@@ -1,0 +1,47 @@
+"""`reachlab study DIR`: per-subject IOC and model comparison, then the study-level report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("study", help="run the IOC and model comparison of a whole study")
+    p.add_argument("study_dir", help="a folder written by `reachlab synth` (with study.json)")
+    p.add_argument("--method", choices=("bilevel", "fast"), default="fast")
+    p.add_argument("--metric", choices=("phi1", "phi2"), default="phi1")
+    p.add_argument("--target", choices=("bar", "point"), default="bar")
+    p.add_argument("--processes", type=int, default=1)
+    p.add_argument("--subjects", default=None, help="comma-separated subset, e.g. S01,S02")
+    p.add_argument("--report", default=None, help="folder for report.html and the CSV tables")
+    p.add_argument("--json", action="store_true", help="print the study result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reachlab.study import run_study_dir, write_report
+
+    result = run_study_dir(
+        args.study_dir,
+        processes=args.processes,
+        subjects=None if args.subjects is None else args.subjects.split(","),
+        progress=lambda message: print(message, file=sys.stderr),
+        ioc_method=args.method,
+        metric=args.metric,
+        target=args.target,
+    )
+    if args.report:
+        for path in write_report(result, args.report):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({k: v for k, v in result.items() if k != "per_subject"}))
+    else:
+        for subject, error in result["table3_error_cm"].items():
+            contrib = result["contributions"][subject]
+            top = sorted(contrib, key=contrib.get, reverse=True)[:3]
+            mix = ", ".join(f"{n} {100 * contrib[n]:.0f}%" for n in top)
+            err = "n/a" if error is None else f"{error:.1f} cm"
+            print(f"{subject}: error {err}; {mix}")
+    return 0

@@ -1,0 +1,329 @@
+"""Model comparison: every cost model against a subject's recorded movements (paper Figs. 7-10).
+
+For each condition (starting posture) the measured trials are averaged; each model's optimal
+movement from the same start posture and duration is predicted; then the paper's measures:
+the area between predicted and mean measured paths Δpaths (Fig. 8), the task parameters RP, MV,
+sIPC and joint coupling r² with the cumulative squared error d and the correlation r across
+conditions (Fig. 9), the cost of reaching each point of the bar (Fig. 7), and mean ± sd joint
+angles and speed profiles for Fig. 10.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from reachlab.arm import Subject
+from reachlab.costs import MODELS
+from reachlab.errors import ParameterError
+from reachlab.features import (
+    area_between_paths,
+    joint_coupling_r2,
+    movement_vector_deg,
+    resample_uniform,
+    sipc,
+    tangential_speed,
+)
+from reachlab.ocp import OcpSolution, get_solver
+
+PARAMETERS = ("rp", "mv_deg", "sipc", "joint_coupling_r2")
+N_SAMPLES = 200
+
+
+@dataclass
+class MeasuredCondition:
+    """The recorded trials of one condition, each time-normalised to ``N_SAMPLES`` points."""
+
+    name: str
+    theta0: np.ndarray  # mean start posture (θ1, θ2), rad
+    duration: float  # mean movement duration, s
+    paths: np.ndarray  # (n_trials, N, 2) fingertip, shoulder at the origin
+    theta: np.ndarray | None = None  # (n_trials, N, 2) joint angles, rad
+    speed: np.ndarray | None = None  # (n_trials, N) fingertip speed, m/s
+    end_point: tuple[float, float] | None = None  # for the point-to-point variant
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mean_path(self) -> np.ndarray:
+        return self.paths.mean(axis=0)
+
+    def parameter_values(self, arm_length: float) -> dict[str, float | None]:
+        """Trial-averaged RP, MV, sIPC and r² (each computed per trial, then averaged)."""
+        per_trial = [
+            _parameters(p, arm_length, None if self.theta is None else th)
+            for p, th in zip(self.paths, self._thetas(), strict=True)
+        ]
+        out: dict[str, float | None] = {}
+        for name in PARAMETERS:
+            values = [v[name] for v in per_trial if v[name] is not None]
+            out[name] = float(np.mean(values)) if values else None
+        return out
+
+    def _thetas(self) -> list[np.ndarray | None]:
+        return [None] * len(self.paths) if self.theta is None else list(self.theta)
+
+
+def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> MeasuredCondition:
+    """Build a condition from stored trial analyses (``TrialAnalysis.to_dict()`` objects)."""
+    if not trials:
+        raise ParameterError(f"condition {name!r} has no trials")
+    paths, thetas, speeds, t0s, durations = [], [], [], [], []
+    for trial in trials:
+        traj = trial.get("trajectory", trial)
+        t = np.asarray(traj["t"], dtype=float)
+        hand = np.asarray(traj["hand"], dtype=float)
+        theta = np.asarray(traj["theta"], dtype=float)
+        speed = np.asarray(traj["speed"], dtype=float)
+        if len(t) != N_SAMPLES:
+            (_, hand), (_, theta), (t, speed) = (
+                resample_uniform(t, hand, N_SAMPLES),
+                resample_uniform(t, theta, N_SAMPLES),
+                resample_uniform(t, speed, N_SAMPLES),
+            )
+        paths.append(hand)
+        thetas.append(theta)
+        speeds.append(speed)
+        t0s.append(theta[0])
+        durations.append(float(t[-1] - t[0]))
+    paths_arr = np.array(paths)
+    return MeasuredCondition(
+        name=name,
+        theta0=np.mean(t0s, axis=0),
+        duration=float(np.mean(durations)),
+        paths=paths_arr,
+        theta=np.array(thetas),
+        speed=np.array(speeds),
+        end_point=(float(paths_arr[:, -1, 0].mean()), float(paths_arr[:, -1, 1].mean())),
+    )
+
+
+def _parameters(path: np.ndarray, arm_length: float, theta: np.ndarray | None) -> dict:
+    return {
+        "rp": float(path[-1, 1] / arm_length),
+        "mv_deg": movement_vector_deg(path),
+        "sipc": sipc(path),
+        "joint_coupling_r2": None if theta is None else joint_coupling_r2(theta),
+    }
+
+
+def _time_normalised(solution: OcpSolution) -> dict[str, np.ndarray]:
+    t = np.asarray(solution.t, dtype=float)
+    speed = tangential_speed(t, solution.hand)
+    tn, hand = resample_uniform(t, solution.hand, N_SAMPLES)
+    _, theta = resample_uniform(t, solution.theta, N_SAMPLES)
+    _, speed_n = resample_uniform(t, speed, N_SAMPLES)
+    return {"t": tn, "hand": hand, "theta": theta, "speed": speed_n}
+
+
+def d_and_r(predicted: Sequence[float | None], measured: Sequence[float | None]) -> dict:
+    """The paper's d = Σ (p_sim − p_meas)² over conditions and r, their correlation."""
+    pairs = [
+        (p, m)
+        for p, m in zip(predicted, measured, strict=True)
+        if p is not None and m is not None and math.isfinite(p) and math.isfinite(m)
+    ]
+    if not pairs:
+        return {"d": None, "r": None}
+    p, m = np.array(pairs).T
+    d = float(((p - m) ** 2).sum())
+    r = None
+    if len(pairs) >= 3 and p.std() > 0 and m.std() > 0:
+        r = float(np.corrcoef(p, m)[0, 1])
+    return {"d": d, "r": r}
+
+
+def bar_costs(
+    weights: np.ndarray,
+    subject: Subject,
+    condition: MeasuredCondition,
+    *,
+    step: float = 0.03,
+    nodes: int | None = None,
+    near_optimal: float = 0.10,
+) -> dict[str, Any]:
+    """Fig. 7: the optimal cost of a point-to-point movement to each point of the bar.
+
+    The reachable part of the bar is sampled every ``step`` metres; points whose cost is within
+    ``near_optimal`` (10 %) of the minimum form the near-optimal region.
+    """
+    solver = get_solver(target="point", nodes=nodes)
+    reach = subject.bar_reach * 0.98  # the very edge needs a straight elbow: stay inside
+    ys = np.arange(-reach, reach + 1e-9, step)
+    costs: list[float | None] = []
+    warm: OcpSolution | None = None
+    for y in ys:
+        sol = solver.solve(
+            weights,
+            subject,
+            condition.theta0,
+            condition.duration,
+            end_point=(subject.bar_x, float(y)),
+            warm_start=warm,
+        )
+        if sol.converged:
+            warm = sol
+            costs.append(float(sol.cost))
+        else:
+            costs.append(None)
+    finite = [c for c in costs if c is not None]
+    c_min = min(finite) if finite else None
+    return {
+        "y": ys.tolist(),
+        "cost": costs,
+        "minimum_y": None if c_min is None else float(ys[costs.index(c_min)]),
+        "near_optimal": [
+            c is not None and c_min is not None and c <= (1 + near_optimal) * c_min for c in costs
+        ],
+    }
+
+
+def compare_models(
+    subject: Subject,
+    conditions: Sequence[MeasuredCondition],
+    *,
+    models: Sequence[str] | None = None,
+    target: str = "bar",
+    nodes: int | None = None,
+    bar_cost_models: Sequence[str] = (),
+    bar_step: float = 0.03,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """Predict every model's movement for every condition and compare with the measured ones.
+
+    ``target`` "bar" reaches the bar x = 0.85 L with a free height (the paper's task); "point"
+    gives each model the condition's mean measured end point (Text S2 §3).
+    Returns a JSON-able dict (see the module docstring for what it holds).
+    """
+    models = list(MODELS) if models is None else list(models)
+    unknown = [m for m in models + list(bar_cost_models) if m not in MODELS]
+    if unknown:
+        raise ParameterError(f"unknown model(s) {unknown}; expected some of {list(MODELS)}")
+    if target not in ("bar", "point"):
+        raise ParameterError(f"target must be 'bar' or 'point', not {target!r}")
+    if not conditions:
+        raise ParameterError("no conditions to compare with")
+    solver = get_solver(target=target, nodes=nodes)
+    arm_length = subject.L
+    total = len(models) * len(conditions) + len(bar_cost_models) * len(conditions)
+    done = 0
+
+    def report(message: str) -> None:
+        if progress is not None:
+            progress({"fraction": done / total, "message": message})
+
+    measured: dict[str, Any] = {}
+    for cond in conditions:
+        meas_params = cond.parameter_values(arm_length)
+        entry: dict[str, Any] = {
+            "n_trials": len(cond.paths),
+            "theta0_deg": np.degrees(cond.theta0).tolist(),
+            "duration": cond.duration,
+            "mean_path": cond.mean_path.tolist(),
+            "paths": cond.paths.tolist(),
+            "parameters": meas_params,
+            "t": np.linspace(0.0, 1.0, cond.paths.shape[1]).tolist(),
+        }
+        if cond.theta is not None:
+            entry["theta_mean"] = cond.theta.mean(axis=0).tolist()
+            entry["theta_sd"] = cond.theta.std(axis=0).tolist()
+        if cond.speed is not None:
+            entry["speed_mean"] = cond.speed.mean(axis=0).tolist()
+            entry["speed_sd"] = cond.speed.std(axis=0).tolist()
+        measured[cond.name] = entry
+
+    predicted: dict[str, dict[str, Any]] = {}
+    delta_paths: dict[str, dict[str, float | None]] = {}
+    cancelled = False
+    for model in models:
+        predicted[model], delta_paths[model] = {}, {}
+        for cond in conditions:
+            if should_stop is not None and should_stop():
+                cancelled = True
+                break
+            report(f"{model} from {cond.name}")
+            sol = solver.solve(
+                MODELS[model],
+                subject,
+                cond.theta0,
+                cond.duration,
+                end_point=cond.end_point if target == "point" else None,
+            )
+            done += 1
+            normalised = _time_normalised(sol)
+            params = _parameters(sol.hand, arm_length, sol.theta)
+            predicted[model][cond.name] = {
+                "converged": bool(sol.converged),
+                "status": sol.status,
+                "hand": normalised["hand"].tolist(),
+                "theta": normalised["theta"].tolist(),
+                "speed": normalised["speed"].tolist(),
+                "parameters": params,
+                "cost": float(sol.cost),
+                "contributions": dict(
+                    zip(sol.to_dict()["contributions"], sol.contributions.tolist(), strict=True)
+                ),
+            }
+            delta_paths[model][cond.name] = (
+                area_between_paths(sol.hand, cond.mean_path) if sol.converged else None
+            )
+        if cancelled:
+            break
+
+    parameters: dict[str, dict[str, Any]] = {}
+    for name in PARAMETERS:
+        parameters[name] = {}
+        meas_values = [measured[c.name]["parameters"][name] for c in conditions]
+        for model in predicted:
+            pred_values = [
+                predicted[model][c.name]["parameters"][name] if c.name in predicted[model] else None
+                for c in conditions
+            ]
+            parameters[name][model] = {
+                "measured": meas_values,
+                "predicted": pred_values,
+                **d_and_r(pred_values, meas_values),
+            }
+
+    bar: dict[str, dict[str, Any]] = {}
+    for model in bar_cost_models if not cancelled else ():
+        bar[model] = {}
+        for cond in conditions:
+            if should_stop is not None and should_stop():
+                cancelled = True
+                break
+            report(f"cost along the bar: {model} from {cond.name}")
+            bar[model][cond.name] = bar_costs(
+                MODELS[model], subject, cond, step=bar_step, nodes=nodes
+            )
+            done += 1
+
+    mean_area = {
+        model: (float(np.mean(v)) if (v := [a for a in areas.values() if a is not None]) else None)
+        for model, areas in delta_paths.items()
+    }
+    if progress is not None and not cancelled:
+        progress({"fraction": 1.0, "message": "done"})
+    return {
+        "status": "cancelled" if cancelled else "completed",
+        "target": target,
+        "subject": {
+            "mass": subject.mass,
+            "height": subject.height,
+            "L": arm_length,
+            "bar_x": subject.bar_x,
+            "bar_reach": subject.bar_reach,
+        },
+        "models": list(predicted),
+        "conditions": [c.name for c in conditions],
+        "measured": measured,
+        "predicted": predicted,
+        "delta_paths": delta_paths,
+        "delta_paths_mean_cm2": {m: None if a is None else a * 1e4 for m, a in mean_area.items()},
+        "parameters": parameters,
+        "bar_costs": bar,
+    }

@@ -1,0 +1,333 @@
+"""A whole study: per-subject IOC and model comparison, then the study-level results.
+
+``run_subject`` is the unit of work (one subject's trials -> IOC + comparison of all models); the
+service fans it out over workers.  ``aggregate`` turns the per-subject results into the paper's
+study-level results: Table 2 movement features with the one-way ANOVA of posture, Table 3 IOC
+errors, the contributions of Fig. 6B, Δpaths of Fig. 8 and the RP/MV/sIPC/r² of Fig. 9 over
+subjects, and — when the generating mix is known (a synthetic study) — whether it was recovered.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reachlab.arm import Subject
+from reachlab.compare import PARAMETERS, compare_models, measured_condition
+from reachlab.costs import COST_NAMES
+from reachlab.errors import ParameterError
+
+TABLE2_FEATURES = ("md", "pv", "mean_velocity", "tpv", "vpeak_vmean", "cd", "rp", "mv_deg", "sipc")
+
+
+def run_subject(
+    subject: Subject,
+    trials_by_condition: Mapping[str, Sequence[Mapping[str, Any]]],
+    *,
+    ioc_method: str = "fast",
+    metric: str = "phi1",
+    target: str = "bar",
+    models: Sequence[str] | None = None,
+    ioc_options: Mapping[str, Any] | None = None,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """IOC and model comparison of one subject from its trial analyses grouped by condition.
+
+    ``trials_by_condition`` maps a condition label to ``TrialAnalysis.to_dict()`` objects.
+    """
+    from reachlab.ioc import Condition, run_ioc
+
+    if not trials_by_condition:
+        raise ParameterError("the subject has no trials")
+    measured = [measured_condition(name, trials) for name, trials in trials_by_condition.items()]
+
+    def sub_progress(offset: float, share: float) -> Callable[[dict], None] | None:
+        if progress is None:
+            return None
+        return lambda p: progress({**p, "fraction": offset + share * float(p.get("fraction", 0))})
+
+    conditions = [
+        Condition(
+            name=m.name,
+            theta0=m.theta0,
+            duration=m.duration,
+            paths=list(m.paths),
+            end_point=m.end_point if target == "point" else None,
+        )
+        for m in measured
+    ]
+    ioc = run_ioc(
+        subject,
+        conditions,
+        metric=metric,
+        method=ioc_method,
+        target=target,
+        progress=sub_progress(0.0, 0.6),
+        should_stop=should_stop,
+        **dict(ioc_options or {}),
+    ).to_dict()
+    comparison = compare_models(
+        subject,
+        measured,
+        models=models,
+        target=target,
+        progress=sub_progress(0.6, 0.4),
+        should_stop=should_stop,
+    )
+    features = {
+        name: {
+            key: float(
+                np.mean([t["features"][key] for t in trials if t["features"].get(key) is not None])
+            )
+            for key in TABLE2_FEATURES
+        }
+        for name, trials in trials_by_condition.items()
+    }
+    return {"ioc": ioc, "compare": comparison, "features": features}
+
+
+def _anova(by_condition: Mapping[str, Sequence[float]], parameter: str) -> dict | None:
+    """One-way ANOVA of posture with Scheffé post-hoc; None where there is too little data."""
+    from reachlab.stats import posture_anova
+
+    try:
+        return posture_anova(by_condition, parameter=parameter).to_dict()
+    except ParameterError:
+        return None
+
+
+def _mean_sd(values: Sequence[float]) -> dict[str, float | None]:
+    arr = np.array([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if arr.size == 0:
+        return {"mean": None, "sd": None, "n": 0}
+    return {
+        "mean": float(arr.mean()),
+        "sd": float(arr.std(ddof=1)) if arr.size > 1 else 0.0,
+        "n": int(arr.size),
+    }
+
+
+def aggregate(
+    subject_results: Mapping[str, Mapping[str, Any]],
+    *,
+    generating: Mapping[str, Mapping[str, Any]] | None = None,
+) -> dict[str, Any]:
+    """Study-level results from ``{subject name: run_subject(...) output}``.
+
+    ``generating`` maps a subject to its manifest record (``reachlab.synth``), whose per-posture
+    ``optimal.contributions`` are the truth the IOC contributions are compared with.
+    """
+    subjects = list(subject_results)
+    conditions = sorted({c for r in subject_results.values() for c in r["features"]})
+
+    table2: dict[str, Any] = {}
+    for key in TABLE2_FEATURES:
+        by_condition = {
+            c: [
+                subject_results[s]["features"][c][key]
+                for s in subjects
+                if c in subject_results[s]["features"]
+            ]
+            for c in conditions
+        }
+        table2[key] = {
+            "by_condition": {c: _mean_sd(v) for c, v in by_condition.items()},
+            "anova": _anova(by_condition, key),
+        }
+
+    table3 = {}
+    contributions: dict[str, dict[str, float]] = {}
+    recovery: dict[str, Any] = {}
+    for s in subjects:
+        ioc = subject_results[s]["ioc"]
+        table3[s] = ioc.get("table3_error")
+        per_cond = ioc.get("contributions", {})
+        mean_contrib = {
+            name: float(np.mean([per_cond[c].get(name, 0.0) for c in per_cond]))
+            if per_cond
+            else 0.0
+            for name in COST_NAMES
+        }
+        contributions[s] = mean_contrib
+        if generating and s in generating:
+            optimal = generating[s]["optimal"]
+            truth = {
+                name: float(np.mean([optimal[c]["contributions"][name] for c in optimal]))
+                for name in COST_NAMES
+            }
+            gap = max(abs(mean_contrib[n] - truth[n]) for n in COST_NAMES)
+            recovery[s] = {
+                "true_contributions": truth,
+                "max_abs_difference_pp": 100 * gap,
+                "recovered_within_5pp": bool(gap <= 0.05),
+                "atypical": bool(generating[s].get("atypical", False)),
+            }
+
+    models = sorted({m for r in subject_results.values() for m in r["compare"]["models"]})
+    delta_paths = {
+        m: _mean_sd(
+            [subject_results[s]["compare"]["delta_paths_mean_cm2"].get(m) for s in subjects]
+        )
+        for m in models
+    }
+    fig9: dict[str, Any] = {}
+    for param in PARAMETERS:
+        fig9[param] = {}
+        for m in models:
+            ds = [
+                subject_results[s]["compare"]["parameters"][param][m]["d"]
+                for s in subjects
+                if m in subject_results[s]["compare"]["parameters"][param]
+            ]
+            rs = [
+                subject_results[s]["compare"]["parameters"][param][m]["r"]
+                for s in subjects
+                if m in subject_results[s]["compare"]["parameters"][param]
+            ]
+            fig9[param][m] = {"d": _mean_sd(ds), "r": _mean_sd(rs)}
+
+    out: dict[str, Any] = {
+        "subjects": subjects,
+        "conditions": conditions,
+        "table2": table2,
+        "table3_error_cm": {s: None if v is None else 100 * v for s, v in table3.items()},
+        "contributions": contributions,
+        "delta_paths_cm2": delta_paths,
+        "fig9": fig9,
+    }
+    if recovery:
+        typical = [r for r in recovery.values() if not r["atypical"]]
+        out["recovery"] = {
+            "per_subject": recovery,
+            "typical_recovered": sum(r["recovered_within_5pp"] for r in typical),
+            "typical_total": len(typical),
+            "median_max_abs_difference_pp": float(
+                np.median([r["max_abs_difference_pp"] for r in recovery.values()])
+            ),
+        }
+    return out
+
+
+def csv_tables(result: Mapping[str, Any]) -> dict[str, str]:
+    """The study's tables as CSV texts: table2, table3, contributions, delta_paths."""
+
+    def to_csv(header: list[str], rows: list[list[Any]]) -> str:
+        buf = io.StringIO()
+        writer = csv.writer(buf)
+        writer.writerow(header)
+        writer.writerows(rows)
+        return buf.getvalue()
+
+    t2_rows = []
+    for key, entry in result["table2"].items():
+        for cond, stats in entry["by_condition"].items():
+            anova = entry.get("anova") or {}
+            t2_rows.append(
+                [key, cond, stats["mean"], stats["sd"], stats["n"], anova.get("f"), anova.get("p")]
+            )
+    contrib_rows = [[s, *[c[n] for n in COST_NAMES]] for s, c in result["contributions"].items()]
+    return {
+        "table2": to_csv(
+            ["feature", "condition", "mean", "sd", "n", "anova_F", "anova_p"], t2_rows
+        ),
+        "table3": to_csv(
+            ["subject", "error_cm"], [[s, e] for s, e in result["table3_error_cm"].items()]
+        ),
+        "contributions": to_csv(["subject", *COST_NAMES], contrib_rows),
+        "delta_paths": to_csv(
+            ["model", "mean_cm2", "sd_cm2", "n"],
+            [[m, v["mean"], v["sd"], v["n"]] for m, v in result["delta_paths_cm2"].items()],
+        ),
+    }
+
+
+def html_report(result: Mapping[str, Any], title: str = "reachlab study") -> str:
+    """One self-contained HTML page: the study's figures (Plotly, inlined) and tables."""
+    import plotly.graph_objects as go
+    from plotly.io import to_html
+
+    figures = []
+    contrib = result["contributions"]
+    fig = go.Figure(
+        [
+            go.Bar(name=n, x=list(contrib), y=[100 * contrib[s][n] for s in contrib])
+            for n in COST_NAMES
+        ]
+    )
+    fig.update_layout(
+        barmode="stack",
+        title="Cost contributions per subject (Fig. 6B)",
+        yaxis_title="% of total cost",
+    )
+    figures.append(fig)
+    dp = result["delta_paths_cm2"]
+    figures.append(
+        go.Figure(
+            go.Bar(
+                x=list(dp),
+                y=[dp[m]["mean"] for m in dp],
+                error_y={"type": "data", "array": [dp[m]["sd"] or 0 for m in dp]},
+            ),
+            layout={
+                "title": "Area between predicted and measured paths (Fig. 8)",
+                "yaxis_title": "Δpaths (cm²)",
+            },
+        )
+    )
+    t3 = result["table3_error_cm"]
+    figures.append(
+        go.Figure(
+            go.Bar(x=list(t3), y=list(t3.values())),
+            layout={"title": "IOC error per subject (Table 3)", "yaxis_title": "cm"},
+        )
+    )
+    parts = [f"<h1>{title}</h1>"]
+    for i, f in enumerate(figures):
+        parts.append(to_html(f, include_plotlyjs="inline" if i == 0 else False, full_html=False))
+    for name, text in csv_tables(result).items():
+        rows = list(csv.reader(io.StringIO(text)))
+        cells = "".join(
+            "<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>" for row in rows[1:]
+        )
+        head = "".join(f"<th>{h}</th>" for h in rows[0])
+        parts.append(f"<h2>{name}</h2><table border=1 cellspacing=0><tr>{head}</tr>{cells}</table>")
+    if "recovery" in result:
+        rec = result["recovery"]
+        parts.append(
+            f"<h2>Recovery of the generating mix</h2><p>{rec['typical_recovered']} of "
+            f"{rec['typical_total']} typical subjects within 5 percentage points; median largest "
+            f"difference {rec['median_max_abs_difference_pp']:.1f} pp.</p>"
+        )
+    return (
+        "<!doctype html><html><head><meta charset='utf-8'><title>"
+        + title
+        + "</title></head><body>"
+        + "".join(parts)
+        + "</body></html>"
+    )
+
+
+def _fmt(cell: str) -> str:
+    try:
+        return f"{float(cell):.4g}"
+    except ValueError:
+        return cell
+
+
+def write_report(result: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "report.html", out / "study_result.json"]
+    paths[0].write_text(html_report(result))
+    paths[1].write_text(json.dumps(result, indent=1))
+    for name, text in csv_tables(result).items():
+        (out / f"{name}.csv").write_text(text)
+        paths.append(out / f"{name}.csv")
+    return paths
