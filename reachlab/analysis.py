@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -105,8 +106,12 @@ def _jsonable(obj: Any) -> Any:
 
 def lowpass(x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (filtfilt doubles the order's roll-off)."""
-    sos = butter(order, cutoff_hz, fs=rate, output="sos")
-    return sosfiltfilt(sos, x, axis=0)
+    return sosfiltfilt(_butter(order, cutoff_hz, rate), x, axis=0)
+
+
+@lru_cache(maxsize=32)
+def _butter(order: int, cutoff_hz: float, rate: float) -> np.ndarray:
+    return butter(order, cutoff_hz, fs=rate, output="sos")
 
 
 def movement_bounds(speed: np.ndarray, rate: float, threshold: float) -> tuple[float, float]:

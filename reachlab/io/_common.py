@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,6 +49,9 @@ class MarkerData:
     gaps: dict[str, dict[str, int]] = field(default_factory=dict)
     units: str = "mm"
     notes: list[str] = field(default_factory=list)
+    _lookup: dict[str, int] | None = field(default=None, init=False, repr=False, compare=False)
+    _seen: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+    _clusters: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def n_frames(self) -> int:
@@ -57,15 +59,18 @@ class MarkerData:
 
     def index(self, label: str) -> int | None:
         """Position of ``label`` (case-insensitive) or None."""
-        key = label.lower()
-        for i, name in enumerate(self.labels):
-            if name.lower() == key:
-                return i
-        return None
+        if self._lookup is None or len(self._lookup) != len(self.labels):
+            self._lookup = {name.lower(): i for i, name in enumerate(self.labels)}
+        return self._lookup.get(label.lower())
 
     def has_data(self, label: str) -> bool:
+        """The marker exists and is seen in at least one frame."""
         i = self.index(label)
-        return i is not None and bool(np.isfinite(self.positions[:, i]).all(axis=1).any())
+        if i is None:
+            return False
+        if self._seen is None or len(self._seen) != self.positions.shape[1]:
+            self._seen = np.isfinite(self.positions).all(axis=2).any(axis=0)
+        return bool(self._seen[i])
 
     def marker(self, label: str) -> np.ndarray:
         i = self.index(label)
@@ -131,10 +136,12 @@ def check_rate(rate: Any, source: str, *, line: int | None = None) -> float:
     return value
 
 
-_EMPTY_CELL = {
-    ",": re.compile(r"(?<=,)(?=,|$)|^(?=,)", re.M),
-    "\t": re.compile(r"(?<=\t)(?=\t|$)|^(?=\t)", re.M),
-}
+def _fill_empty(block: str, d: str) -> str:
+    """Write 'nan' into empty cells (plain replaces: much faster than a regex)."""
+    block = ("\n" + block + "\n").replace("\n" + d, "\nnan" + d).replace(d + "\n", d + "nan\n")
+    for _ in range(2):  # ",,," needs two passes: replaced pairs cannot overlap
+        block = block.replace(d + d, d + "nan" + d)
+    return block.strip("\n")
 
 
 def parse_numeric_rows(
@@ -149,8 +156,7 @@ def parse_numeric_rows(
     rows = [ln.rstrip("\r\n") for ln in lines]
     counts = {r.count(delimiter) + 1 for r in rows}
     if counts == {ncols}:
-        block = _EMPTY_CELL[delimiter].sub("nan", "\n".join(rows))
-        block = block.replace(" ", "")
+        block = _fill_empty("\n".join(rows).replace(" ", ""), delimiter)
         try:
             arr = np.loadtxt(block.splitlines(), delimiter=delimiter, ndmin=2, dtype=float)
         except ValueError:

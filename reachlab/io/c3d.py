@@ -29,23 +29,20 @@ def read(
     units: str | None = None,
     max_gap: int = 10,
 ) -> MarkerData:
-    import ezc3d
-
     if len(data) < 512 or not looks_like(data[:2]):
         raise InputError(source, "not a C3D file (no C3D header in the first 512 bytes)")
     try:
         if path is not None:
-            c3d = ezc3d.c3d(str(path))
+            points, residuals, params = _load(str(path))
         else:
             with tempfile.NamedTemporaryFile(suffix=".c3d") as tmp:
                 tmp.write(data)
                 tmp.flush()
-                c3d = ezc3d.c3d(tmp.name)
-    except (RuntimeError, OSError, ValueError, IndexError) as exc:
+                points, residuals, params = _load(tmp.name)
+    except (RuntimeError, OSError, ValueError, IndexError, KeyError) as exc:
         raise InputError(source, f"corrupt C3D ({str(exc).splitlines()[0][:120]})") from None
 
-    params = c3d["parameters"]["POINT"]
-    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
+    points = np.asarray(points, dtype=float)  # (4, n_markers, n_frames)
     # ezc3d rewrites its header to the frames it managed to read: use the file's own words
     expected = _announced_frames(data)
     if expected is not None and points.shape[2] < expected:
@@ -71,11 +68,24 @@ def read(
     scale = unit_scale(unit_name, source)
 
     xyz = points[:3].transpose(2, 1, 0).copy()  # (n_frames, n_markers, 3)
-    residuals = c3d["data"]["meta_points"]["residuals"]
     if residuals.size:
         invalid = np.asarray(residuals[0]).T < 0  # C3D marks unseen points by a negative residual
         xyz[invalid] = np.nan
     return finish(labels, xyz, scale, rate, source, "c3d", unit_name, max_gap=max_gap)
+
+
+def _load(path: str) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Points, residuals and the POINT parameters.  Through ezc3d's SWIG layer when it is
+    there, which skips converting the analog channels (most of a C3D's samples) to numpy."""
+    import ezc3d
+
+    swig = getattr(ezc3d, "ezc3d", None)
+    if swig is not None and hasattr(swig, "c3d") and hasattr(swig, "Options"):
+        c = swig.c3d(path, swig.Options(False, False))
+        params = ezc3d.c3d.Parameters(c.parameters())["POINT"]
+        return c.get_points(), c.get_point_residuals(), params
+    c = ezc3d.c3d(path)
+    return c["data"]["points"], c["data"]["meta_points"]["residuals"], c["parameters"]["POINT"]
 
 
 def _big_endian(data: bytes) -> bool:

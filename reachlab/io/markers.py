@@ -109,12 +109,17 @@ def parse_marker_map(text: str | Mapping[str, str] | None) -> dict[str, str]:
 
 def clusters(data: MarkerData) -> dict[str, list[str]]:
     """Rigid-cluster candidates: labels sharing a prefix and ending in a digit (RUAR1..RUAR4)."""
+    cached = getattr(data, "_clusters", None)
+    if cached is not None and cached[0] == len(data.labels):
+        return cached[1]
     groups: dict[str, list[str]] = {}
     for label in data.labels:
         m = re.fullmatch(r"(.*?[A-Za-z_])(\d+)", label)
         if m:
             groups.setdefault(m.group(1).lower(), []).append(label)
-    return {k: v for k, v in groups.items() if len(v) >= 3}
+    found = {k: v for k, v in groups.items() if len(v) >= 3}
+    data._clusters = (len(data.labels), found)
+    return found
 
 
 def resolve_landmarks(
@@ -227,7 +232,11 @@ def _nearest_clusters(data: MarkerData, static: MarkerData, target: np.ndarray) 
 
 def _static_pose(static: MarkerData, labels: list[str]) -> np.ndarray:
     """Median position of each label over the static trial, (k, 3)."""
-    return np.array([np.nanmedian(static.marker(lab), axis=0) for lab in labels])
+    out = []
+    for lab in labels:
+        p = static.marker(lab)
+        out.append(np.median(p[np.isfinite(p).all(axis=1)], axis=0))
+    return np.array(out)
 
 
 def _stack(data: MarkerData, labels: list[str]) -> np.ndarray:
@@ -253,8 +262,8 @@ def rigid_transfer(
     sq_err: list[np.ndarray] = []
     if full.any():
         rot, ca, cb = _kabsch(reference, frames[full])
-        out[full] = np.einsum("nij,pj->npi", rot, points - ca) + cb[:, None, :]
-        fitted = np.einsum("nij,kj->nki", rot, reference - ca) + cb[:, None, :]
+        out[full] = (points - ca) @ rot.transpose(0, 2, 1) + cb[:, None, :]
+        fitted = (reference - ca) @ rot.transpose(0, 2, 1) + cb[:, None, :]
         sq_err.append(((fitted - frames[full]) ** 2).sum(axis=2).ravel())
     for i in np.flatnonzero(~full & (seen.sum(axis=1) >= 3)):
         k = seen[i]
@@ -270,12 +279,11 @@ def _kabsch(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     cb = b.mean(axis=1)
     h = np.einsum("ki,nkj->nij", a - ca, b - cb[:, None, :])
     u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.einsum("nji,nkj->nik", vt, u)))
+    v, ut = vt.transpose(0, 2, 1), u.transpose(0, 2, 1)
+    d = np.sign(np.linalg.det(v @ ut))
     d[d == 0] = 1.0
-    fix = np.ones((len(b), 3))
-    fix[:, 2] = d
-    rot = np.einsum("nji,nj,nkj->nik", vt, fix, u)
-    return rot, ca, cb
+    v[:, :, 2] *= d[:, None]  # reflection fix: R = V diag(1, 1, d) Uᵀ
+    return v @ ut, ca, cb
 
 
 def require_complete(

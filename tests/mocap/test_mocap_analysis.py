@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import min_jerk, plane_basis
+from mocap_synth import min_jerk, plane_basis
 from scipy import stats
 
 from reachlab.analysis import analyse_landmarks, load_trial, movement_bounds, summarise_condition

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import reach_markers, synthetic_reach
+from mocap_synth import reach_markers, synthetic_reach
 
 from reachlab.analysis import load_trial
 from reachlab.errors import InputError, MarkerMapError

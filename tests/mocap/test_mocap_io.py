@@ -6,7 +6,7 @@ import csv
 
 import numpy as np
 import pytest
-from conftest import reach_markers, synthetic_reach
+from mocap_synth import reach_markers, synthetic_reach
 
 from reachlab.io import read_markers, write_c3d, write_trc
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import synthetic_reach
+from mocap_synth import synthetic_reach
 from scipy.spatial.transform import Rotation
 
 from reachlab.arm import Subject, elbow, fingertip

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:
@@ -66,8 +65,3 @@ def synthetic_reach(
 def reach_markers(reach: dict) -> tuple[list[str], np.ndarray]:
     labels = ["RSHO", "RELB", "RFTP"]
     return labels, np.stack([reach["shoulder"], reach["elbow"], reach["finger"]], axis=1)
-
-
-@pytest.fixture()
-def reach() -> dict:
-    return synthetic_reach()
