@@ -105,7 +105,7 @@ export function baseLayout(extra = {}) {
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff",
     plot_bgcolor: "#fff",
-    legend: { orientation: "h", y: -0.2 },
+    legend: { orientation: "h", y: -0.28, yanchor: "top" },
     hovermode: "closest",
     ...extra,
   };

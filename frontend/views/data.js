@@ -429,7 +429,12 @@ export async function trialView(ctx) {
   }
 
   // Stick figure: shoulder (origin) → elbow → fingertip at the slider's sample.
-  const reach = Math.max(...hx.map(Math.abs), ...hy.map(Math.abs), L || 0) * 1.1;
+  // A tight box around the arm's sweep and the bar, same scale on both axes.
+  const allX = [0, ...ex, ...hx, ...(barX ? [barX] : [])].filter(Number.isFinite);
+  const allY = [0, ...ey, ...hy, ...(barX && L ? [-0.527 * L, 0.527 * L] : [])].filter(Number.isFinite);
+  const pad = 0.08 * Math.max(Math.max(...allX) - Math.min(...allX), Math.max(...allY) - Math.min(...allY));
+  const xr = [Math.min(...allX) - pad, Math.max(...allX) + pad];
+  const yr = [Math.min(...allY) - pad, Math.max(...allY) + pad];
   const stickAt = (k) => ({ x: [[0, ex[k], hx[k]]], y: [[0, ey[k], hy[k]]] });
   const stickTraces = [
     { x: hx, y: hy, mode: "lines", name: "fingertip path", line: { color: "#9aa5b1", width: 1.5 } },
@@ -442,7 +447,7 @@ export async function trialView(ctx) {
     title: "Stick figure (shoulder at the origin)",
     caption: "Planar arm in the movement plane; drag the slider or press play.",
     traces: stickTraces,
-    layout: { xaxis: { title: { text: "x forward (m)" }, range: [-reach * 0.3, reach], zeroline: true }, yaxis: { title: { text: "y up (m)" }, range: [-reach, reach], scaleanchor: "x", scaleratio: 1 } },
+    layout: { xaxis: { title: { text: "x forward (m)" }, range: xr, constrain: "domain" }, yaxis: { title: { text: "y up (m)" }, range: yr, scaleanchor: "x", scaleratio: 1, constrain: "domain" } },
     height: 460,
   });
   const slider = h("input", { type: "range", min: 0, max: n - 1, value: 0, id: "time-slider" });

@@ -44,9 +44,9 @@ const ACTIVE = new Set(["queued", "running"]);
 export function progressText(p) {
   if (!p) return "";
   const bits = [];
-  if (p.message) bits.push(p.message);
   if (p.iteration != null) bits.push(`outer iteration ${p.iteration}`);
-  if (p.phi != null) bits.push(`Φ = ${fmt(p.phi, 4)}`);
+  if (p.phi != null && !(p.message || "").includes("Φ")) bits.push(`Φ = ${fmt(p.phi, 4)}`);
+  if (p.message) bits.push(p.message);
   return bits.join(" · ");
 }
 
@@ -107,7 +107,15 @@ export async function jobsView(ctx) {
           {
             key: (j) => jobProgress(j),
             label: "progress",
-            fmt: (v, j) => h("div", { class: "row", style: { flexWrap: "nowrap" } }, progressBar(v), h("span", { class: "muted" }, progressText(j.progress))),
+            fmt: (v, j) =>
+              h(
+                "div",
+                { class: "row nowrap" },
+                progressBar(v),
+                j.status === "failed" && j.error
+                  ? h("span", { class: "bad-text", title: j.error }, j.error.length > 90 ? `${j.error.slice(0, 90)}…` : j.error)
+                  : h("span", { class: "muted" }, progressText(j.progress)),
+              ),
             csv: (j) => jobProgress(j),
           },
           { key: "attempts", label: "attempts", num: true },
@@ -120,7 +128,7 @@ export async function jobsView(ctx) {
             fmt: (v, j) =>
               h(
                 "span",
-                { class: "row" },
+                { class: "row nowrap" },
                 h("a", { href: href(`/jobs/${v}`) }, j.status === "succeeded" ? "result" : "open"),
                 ACTIVE.has(j.status) ? h("button", { class: "small danger", onclick: () => cancelJob(v, load) }, "cancel") : null,
               ),
@@ -152,17 +160,52 @@ export async function jobsView(ctx) {
 }
 
 // ---------------- launch forms ----------------
+// Each input carries the name of the job parameter it sets. The forms read the API's own
+// OpenAPI schema and show (and send) only the parameters this server accepts, so they follow
+// the API as it grows instead of provoking 422s for unknown fields.
+
+// What backend/schemas.py accepts today, used when /openapi.json does not describe the params.
+const KNOWN_PARAMS = {
+  simulate: ["models", "conditions", "target", "end_point", "nodes", "energy", "duration"],
+  ioc: ["trial_ids", "metric", "method", "costs", "fixed", "starts", "target", "max_iterations", "max_solves"],
+  compare: ["models", "trial_ids", "nodes"],
+  study: null, // free-form
+};
+let schemaCache = null;
+async function paramSchemas() {
+  if (!schemaCache) {
+    schemaCache = api("/openapi.json")
+      .then((doc) => doc?.components?.schemas || {})
+      .catch(() => ({}))
+      .then((all) => {
+        const pick = (kind, name) =>
+          all[name] ? new Set(Object.keys(all[name].properties || {})) : KNOWN_PARAMS[kind] && new Set(KNOWN_PARAMS[kind]);
+        return { simulate: pick("simulate", "SimulateParams"), ioc: pick("ioc", "IocParams"), compare: pick("compare", "CompareParams"), study: pick("study", "StudyParams") };
+      });
+  }
+  return schemaCache;
+}
 
 function checks(name, values, checked, labels = {}) {
-  return h(
+  const box = h(
     "div",
     { class: "checks", "data-name": name },
     values.map((v) => h("label", {}, h("input", { type: "checkbox", name, value: v, checked: checked.includes(v) }), labels[v] || v)),
   );
+  return box;
 }
 
-function checkedValues(form, name) {
-  return [...form.querySelectorAll(`input[name="${name}"]:checked`)].map((i) => i.value);
+const checkedIn = (el) => [...el.querySelectorAll("input[type=checkbox]:checked")].map((i) => i.value);
+const num = (el) => (el.value === "" ? undefined : Number(el.value));
+const text = (el) => (el.value === "" ? undefined : el.value);
+
+// A labelled input bound to job parameter `key`; `read` turns the input into the value sent.
+function param(key, label, input, { hint, read = text, legend = false } = {}) {
+  const wrap = legend
+    ? h("fieldset", { "data-param": key }, h("legend", {}, label), input, hint ? h("small", { class: "muted" }, hint) : null)
+    : h("label", { class: "field", "data-param": key }, h("span", {}, label), input, hint ? h("small", {}, hint) : null);
+  wrap.read = () => read(input);
+  return wrap;
 }
 
 function subjectSelect(subjects, current, id) {
@@ -174,117 +217,116 @@ function subjectSelect(subjects, current, id) {
   );
 }
 
-function numberOrUndefined(v) {
-  return v === "" || v == null ? undefined : Number(v);
+// The subject's trials as checkboxes; all ticked means "the API's default" (every labelled trial).
+function trialPicker(id) {
+  const box = h("div", { class: "checks", id }, h("span", { class: "muted" }, "choose a subject"));
+  box.load = async (subjectId) => {
+    if (!subjectId) return clear(box, h("span", { class: "muted" }, "choose a subject"));
+    const trials = items(await api(`/trials?subject_id=${subjectId}&limit=1000`));
+    const labelled = trials.filter((t) => t.condition);
+    clear(
+      box,
+      labelled.length
+        ? labelled.map((t) => h("label", {}, h("input", { type: "checkbox", value: t.id, checked: true }), `#${t.id} ${t.condition} · ${t.filename}`))
+        : h("span", { class: "muted" }, "this subject has no trial with a condition label"),
+    );
+  };
+  return box;
 }
+const pickedTrials = (box) => {
+  const all = box.querySelectorAll("input[type=checkbox]");
+  const ids = checkedIn(box).map(Number);
+  return ids.length === all.length ? undefined : ids;
+};
 
 function launchForms(subjects, currentSubject, which) {
   const msg = h("div", { id: "launch-msg" });
+  const numberInput = (attrs) => h("input", { type: "number", step: "any", ...attrs });
+  const select = (attrs, options) => h("select", attrs, options.map(([v, l]) => h("option", { value: v }, l)));
   const forms = {
     simulate: () => {
-      const f = h(
-        "form",
-        { id: "form-simulate" },
-        h("div", { class: "row" }, field("subject", subjectSelect(subjects, currentSubject, "simulate-subject"), "optional: default anthropometry"), field("nodes", h("input", { name: "nodes", type: "number", min: "5", step: "1", placeholder: "default" })), field("target", h("select", { name: "target" }, h("option", { value: "bar" }, "bar"), h("option", { value: "point" }, "point")))),
-        h("fieldset", {}, h("legend", {}, "models"), checks("models", MODEL_NAMES, ["hybrid"])),
-        h("fieldset", {}, h("legend", {}, "postures"), checks("conditions", POSTURES, POSTURES)),
-      );
-      f.collect = () => {
-        const d = new FormData(f);
-        return {
-          kind: "simulate",
-          subject_id: numberOrUndefined(d.get("subject_id")),
-          params: { models: checkedValues(f, "models"), conditions: checkedValues(f, "conditions"), nodes: numberOrUndefined(d.get("nodes")), target: d.get("target") },
-        };
+      const subj = subjectSelect(subjects, currentSubject, "simulate-subject");
+      return {
+        subject: subj,
+        params: [
+          param("models", "models", checks("models", MODEL_NAMES, ["hybrid"]), { legend: true, read: checkedIn }),
+          param("conditions", "start postures", checks("conditions", POSTURES, POSTURES), { legend: true, read: checkedIn }),
+          param("target", "target", select({}, [["bar", "the bar x = 0.85 L"], ["point", "a point"]])),
+          param("end_point", "end point x, y (m)", h("input", { placeholder: "0.55, 0.10", style: { width: "9rem" } }), { hint: "for target = point", read: (el) => (el.value.trim() ? el.value.split(",").map(Number) : undefined) }),
+          param("duration", "duration (s)", numberInput({ min: "0.1", placeholder: "Table 2" })),
+          param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default" }), { read: num }),
+          param("energy", "|work| in C7", select({}, [["smooth", "tanh smoothing"], ["exact", "exact (slacks)"]])),
+        ],
       };
-      return f;
     },
     ioc: () => {
-      const f = h(
-        "form",
-        { id: "form-ioc" },
-        h(
-          "div",
-          { class: "row" },
-          field("subject", subjectSelect(subjects, currentSubject, "ioc-subject"), "its trials, labelled by condition"),
-          field("metric", h("select", { name: "metric" }, h("option", { value: "phi1" }, "Φ1 (E_Cart + E_Curv)"), h("option", { value: "phi2" }, "Φ2 (GMM likelihood)"))),
-          field("method", h("select", { name: "method" }, h("option", { value: "bilevel" }, "bi-level"), h("option", { value: "single_level" }, "single-level"))),
-          field("starts", h("input", { name: "starts", type: "number", min: "1", step: "1", value: "1" })),
-          field("max outer iterations", h("input", { name: "max_iterations", type: "number", min: "1", step: "1", placeholder: "default" })),
-          field("nodes", h("input", { name: "nodes", type: "number", min: "5", step: "1", placeholder: "default" })),
-        ),
-        h("fieldset", {}, h("legend", {}, "costs in the search"), checks("costs", COST_NAMES, COST_NAMES, COST_LABELS)),
-      );
-      f.collect = () => {
-        const d = new FormData(f);
-        return {
-          kind: "ioc",
-          subject_id: numberOrUndefined(d.get("subject_id")),
-          params: {
-            metric: d.get("metric"),
-            method: d.get("method"),
-            costs: checkedValues(f, "costs"),
-            starts: numberOrUndefined(d.get("starts")),
-            max_iterations: numberOrUndefined(d.get("max_iterations")),
-            nodes: numberOrUndefined(d.get("nodes")),
-          },
-        };
+      const subj = subjectSelect(subjects, currentSubject, "ioc-subject");
+      const picker = trialPicker("ioc-trials");
+      subj.addEventListener("change", () => picker.load(subj.value));
+      picker.load(subj.value);
+      return {
+        subject: subj,
+        params: [
+          param("trial_ids", "trials to fit (labelled by condition)", picker, { legend: true, read: pickedTrials }),
+          param("metric", "metric", select({}, [["phi1", "Φ1 = E_Cart + E_Curv"], ["phi2", "Φ2 GMM likelihood"]])),
+          param("method", "method", select({}, [["bilevel", "bi-level (paper)"], ["fast", "fast"]])),
+          param("target", "target", select({}, [["bar", "bar"], ["point", "measured end point"]])),
+          param("starts", "starts", numberInput({ min: "1", step: "1", value: "1" }), { read: num }),
+          param("max_iterations", "max outer iterations", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
+          param("max_solves", "max OCP solves", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
+          param("costs", "costs in the search", checks("costs", COST_NAMES, COST_NAMES, COST_LABELS), { legend: true, read: (el) => (checkedIn(el).length === COST_NAMES.length ? undefined : checkedIn(el)) }),
+        ],
       };
-      return f;
     },
     compare: () => {
-      const f = h(
-        "form",
-        { id: "form-compare" },
-        h(
-          "div",
-          { class: "row" },
-          field("subject", subjectSelect(subjects, currentSubject, "compare-subject"), "the measured trials"),
-          field("nodes", h("input", { name: "nodes", type: "number", min: "5", step: "1", placeholder: "default", id: "compare-nodes" }), "fewer = faster"),
-          field("bar step (m)", h("input", { name: "bar_step", type: "number", min: "0.005", step: "any", placeholder: "0.03", id: "compare-bar-step" }), "Fig. 7 cost along the bar"),
-        ),
-        h("fieldset", {}, h("legend", {}, "models"), checks("models", MODEL_NAMES, MODEL_NAMES)),
-        h("fieldset", {}, h("legend", {}, "conditions (empty: all of the subject's)"), h("input", { name: "conditions", id: "compare-conditions", placeholder: "e.g. P1,P2", style: { width: "20rem" } })),
-      );
-      f.collect = () => {
-        const d = new FormData(f);
-        const conds = String(d.get("conditions") || "").split(",").map((s) => s.trim()).filter(Boolean);
-        return {
-          kind: "compare",
-          subject_id: numberOrUndefined(d.get("subject_id")),
-          params: { models: checkedValues(f, "models"), conditions: conds.length ? conds : undefined, nodes: numberOrUndefined(d.get("nodes")), bar_step: numberOrUndefined(d.get("bar_step")) },
-        };
+      const subj = subjectSelect(subjects, currentSubject, "compare-subject");
+      const picker = trialPicker("compare-trials");
+      subj.addEventListener("change", () => picker.load(subj.value));
+      picker.load(subj.value);
+      return {
+        subject: subj,
+        params: [
+          param("models", "models", checks("models", MODEL_NAMES, MODEL_NAMES), { legend: true, read: checkedIn }),
+          param("trial_ids", "measured trials", picker, { legend: true, read: pickedTrials }),
+          param("target", "target", select({}, [["bar", "the bar (free height)"], ["point", "measured end point"]])),
+          param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default", id: "compare-nodes" }), { hint: "fewer = faster", read: num }),
+          param("bar_cost_models", "cost along the bar (Fig. 7) for", checks("bar_cost_models", MODEL_NAMES, []), { legend: true, read: (el) => (checkedIn(el).length ? checkedIn(el) : undefined) }),
+          param("bar_step", "bar step (m)", numberInput({ min: "0.005", placeholder: "0.03", id: "compare-bar-step" }), { read: num }),
+        ],
       };
-      return f;
     },
-    study: () => {
-      const f = h(
-        "form",
-        { id: "form-study" },
-        h("p", { class: "muted" }, "Every subject: the per-subject IOC and the comparison of all nine models, then the study-level tables."),
-        h("div", { class: "row" }, field("nodes", h("input", { name: "nodes", type: "number", min: "5", step: "1", placeholder: "default" }))),
-      );
-      f.collect = () => ({ kind: "study", params: { nodes: numberOrUndefined(new FormData(f).get("nodes")) } });
-      return f;
-    },
+    study: () => ({
+      subject: null,
+      params: [param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default" }), { read: num, hint: "every subject: IOC + all nine models, then the study tables" })],
+    }),
   };
   const body = h("div");
   const submit = h("button", { class: "primary", id: "launch-button", type: "button" }, "Launch");
   let current = forms[which] ? which : "compare";
   let form;
   const tabBar = h("div", { class: "tabs" });
-  function show(kind) {
+  async function show(kind) {
     current = kind;
     form = forms[kind]();
+    const accepted = (await paramSchemas())[kind];
+    form.params = form.params.filter((p) => !accepted || accepted.has(p.dataset.param));
     clear(tabBar, Object.keys(forms).map((k) => h("a", { href: "javascript:void 0", class: k === kind ? "active" : "", id: `launch-tab-${k}`, onclick: (e) => { e.preventDefault(); show(k); } }, k)));
-    clear(body, form);
+    const inline = form.params.filter((p) => p.tagName === "LABEL");
+    const blocks = form.params.filter((p) => p.tagName !== "LABEL");
+    clear(
+      body,
+      h("form", { id: `form-${kind}`, onsubmit: (e) => e.preventDefault() }, h("div", { class: "row" }, form.subject ? field("subject", form.subject) : null, inline), blocks),
+    );
     clear(msg);
   }
   submit.addEventListener("click", async () => {
-    const payload = form.collect();
-    // drop the fields left empty so the API applies its own defaults
-    for (const k of Object.keys(payload.params)) if (payload.params[k] === undefined) delete payload.params[k];
-    if (payload.subject_id === undefined) delete payload.subject_id;
+    const params = {};
+    for (const p of form.params) {
+      const v = p.read();
+      if (v !== undefined && !(typeof v === "number" && Number.isNaN(v))) params[p.dataset.param] = v;
+    }
+    const payload = { kind: current, params };
+    if (form.subject && form.subject.value) payload.subject_id = Number(form.subject.value);
     submit.disabled = true;
     try {
       const job = await api("/jobs", { method: "POST", json: payload });
@@ -324,7 +366,7 @@ export async function jobView(ctx) {
     const f = jobProgress(job);
     clear(
       head,
-      h("div", { class: "row" }, h("h1", {}, `Job ${job.id} · ${job.kind}`), statusBadge(job.status), h("span", { class: "spacer" }), ACTIVE.has(job.status) ? h("button", { class: "danger", id: "cancel-job", onclick: () => cancelJob(id, tick) }, "Cancel") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result.csv`, download: `job_${id}.csv` }, "Result CSV") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result`, target: "_blank" }, "Result JSON") : null),
+      h("div", { class: "row head-row" }, h("h1", {}, `Job ${job.id} · ${job.kind}`), statusBadge(job.status), h("span", { class: "spacer" }), ACTIVE.has(job.status) ? h("button", { class: "danger", id: "cancel-job", onclick: () => cancelJob(id, tick) }, "Cancel") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result.csv`, download: `job_${id}.csv` }, "Result CSV") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result`, target: "_blank" }, "Result JSON") : null),
       h(
         "section",
         { class: "card" },

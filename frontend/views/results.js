@@ -16,7 +16,17 @@ const COST_SHORT = {
   effort: "C8 effort",
 };
 const MODEL_ORDER = [...COSTS, "hybrid"];
-export const MODEL_COLORS = Object.fromEntries(MODEL_ORDER.map((m, i) => [m, COLORS[i % COLORS.length]]));
+export const MODEL_COLORS = {
+  hand_jerk: "#1f77b4",
+  angle_jerk: "#17becf",
+  angle_acceleration: "#2ca02c",
+  torque_change: "#9467bd",
+  torque: "#8c564b",
+  geodesic: "#bcbd22",
+  energy: "#ff7f0e",
+  effort: "#7f7f7f",
+  hybrid: "#d62728",
+};
 const COST_COLORS = Object.fromEntries(COSTS.map((c, i) => [c, COLORS[i]]));
 const PARAM_LABELS = { rp: "RP (end height / L)", mv_deg: "MV (°)", sipc: "sIPC", joint_coupling_r2: "joint coupling r²" };
 const MEASURED = "#111";
@@ -118,7 +128,7 @@ export async function renderSimulate(body, result) {
   figure(grid, {
     id: "fig-sim-contrib",
     title: "Cost contributions αᵢCᵢ / C(α)",
-    traces: COSTS.map((c) => ({ type: "bar", name: COST_SHORT[c], x: sols.map(key), y: sols.map((s) => 100 * (s.contributions?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
+    traces: COSTS.map((c) => ({ type: "bar", name: COST_SHORT[c], x: sols.map((s) => `${modelLabel(s.model)}<br>${s.condition}`), y: sols.map((s) => 100 * (s.contributions?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
     layout: { barmode: "stack", yaxis: { title: { text: "%" }, range: [0, 100] } },
     height: 460,
   });
@@ -357,25 +367,38 @@ const condColor = (i) => ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e",
 function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
   const cols = Math.min(3, models.length) || 1;
   const rows = Math.ceil(models.length / cols);
-  const sp = subplots(rows, cols, { titles: models.map(modelLabel), equal: true, gap: 0.05, vgap: 0.08 });
+  const sp = subplots(rows, cols, { titles: models.map(modelLabel), equal: true, gap: 0.06, vgap: 0.1, xtitle: "x (m)", ytitle: "y (m)" });
+  // one scale for every panel, so the models compare at a glance
+  const px = [];
+  const py = [];
+  for (const cond of conds) {
+    for (const p of c.measured?.[cond]?.mean_path || []) px.push(p[0]), py.push(p[1]);
+    for (const m of models) for (const p of c.predicted?.[m]?.[cond]?.hand || []) px.push(p[0]), py.push(p[1]);
+  }
+  if (barX != null) px.push(barX); // the bar's x, but only its stretch near the paths
+  const span = Math.max(Math.max(...px) - Math.min(...px), Math.max(...py) - Math.min(...py));
+  const pad = 0.06 * span;
   const traces = [];
   models.forEach((m, i) => {
     const ax = sp.axis(i);
+    const n = i === 0 ? "" : String(i + 1);
+    Object.assign(sp.layout[`xaxis${n}`], { range: [Math.min(...px) - pad, Math.max(...px) + pad], constrain: "domain" });
+    Object.assign(sp.layout[`yaxis${n}`], { range: [Math.min(...py) - pad, Math.max(...py) + pad], constrain: "domain" });
     conds.forEach((cond, j) => {
       const meas = c.measured?.[cond]?.mean_path;
-      traces.push({ ...ax, x: xs(meas), y: ys(meas), mode: "lines", name: `measured ${cond}`, legendgroup: `m-${cond}`, showlegend: i === 0, line: { color: MEASURED, width: 2, dash: "dot" } });
+      traces.push({ ...ax, x: xs(meas), y: ys(meas), mode: "lines", name: `measured ${cond}`, legendgroup: `m-${cond}`, showlegend: i === 0, line: { color: condColor(j), width: 2, dash: "dot" } });
       const pred = c.predicted?.[m]?.[cond];
-      traces.push({ ...ax, x: xs(pred?.hand), y: ys(pred?.hand), mode: "lines", name: `predicted ${cond}`, legendgroup: `p-${cond}`, showlegend: i === 0, line: { color: condColor(j), width: 2.5 }, opacity: pred && pred.converged === false ? 0.4 : 1 });
+      traces.push({ ...ax, x: xs(pred?.hand), y: ys(pred?.hand), mode: "lines", name: `predicted ${cond}`, legendgroup: `p-${cond}`, showlegend: i === 0, line: { color: condColor(j), width: 2.5 }, opacity: pred && pred.converged === false ? 0.35 : 1 });
     });
     if (barX != null) traces.push({ ...ax, x: [barX, barX], y: [-reach, reach], mode: "lines", name: "bar", legendgroup: "bar", showlegend: i === 0, line: { color: "#888", width: 3 }, hoverinfo: "skip" });
   });
   figure(panel, {
     id: `${prefix}fig7-paths`,
     title: "Hand paths of every model beside the measured ones (Fig. 7)",
-    caption: "Dotted black: the measured mean path of each condition; colour: the model's prediction from the same start posture and duration (faded if the solver did not converge). Shoulder at the origin, metres.",
+    caption: "Dotted: the measured mean path of each condition; solid: the model's prediction from the same start posture and duration (faded if the solver did not converge). Shoulder at the origin.",
     traces,
-    layout: { ...sp.layout, legend: { orientation: "h", y: -0.04 }, margin: { l: 40, r: 10, t: 40, b: 30 } },
-    height: 330 * rows + 80,
+    layout: { ...sp.layout, legend: { orientation: "h", y: -0.03, yanchor: "top" }, margin: { l: 50, r: 10, t: 40, b: 40 } },
+    height: 320 * rows + 90,
   });
 }
 
@@ -401,14 +424,20 @@ function drawBar(panel, c, { conds, prefix }) {
         const ylo = Math.min(...near.map((k) => b.y[k]));
         const yhi = Math.max(...near.map((k) => b.y[k]));
         const n = i === 0 ? "" : String(i + 1);
-        shapes.push({ type: "rect", xref: `x${n} domain`, yref: `y${n}`, x0: 0, x1: 0.04 + 0.04 * j, y0: ylo - 0.01, y1: yhi + 0.01, fillcolor: condColor(j), opacity: 0.3, line: { width: 0 } });
+        shapes.push({ type: "rect", xref: `x${n} domain`, yref: `y${n}`, x0: 0.03 * j, x1: 0.03 * (j + 1), y0: ylo - 0.01, y1: yhi + 0.01, fillcolor: condColor(j), opacity: 0.45, line: { width: 0 } });
+      }
+      // where the subject actually ended: the measured mean end height
+      const end = c.measured?.[cond]?.mean_path?.at(-1);
+      if (end) {
+        const n = i === 0 ? "" : String(i + 1);
+        shapes.push({ type: "line", xref: `x${n} domain`, yref: `y${n}`, x0: 0, x1: 1, y0: end[1], y1: end[1], line: { color: condColor(j), width: 1.5, dash: "dot" } });
       }
     });
   });
   figure(panel, {
     id: `${prefix}fig7-bar`,
     title: "Cost of reaching each point of the bar (Fig. 7)",
-    caption: "The bar sampled every few cm; the coloured band on the left of each panel and the squares mark the near-optimal region, where the cost is within 10 % of its minimum.",
+    caption: "The bar sampled every few cm. Squares and the band at the left edge: the near-optimal region, cost within 10 % of the minimum. Dotted line: the measured mean end height of the condition.",
     traces,
     layout: { ...sp.layout, shapes, margin: { l: 60, r: 20, t: 40, b: 80 } },
     height: 480,
@@ -520,7 +549,7 @@ function drawProfiles(panel, c, { models, conds, query, base, prefix }) {
     location.hash = href(base, { ...query, view: "profiles", model: sel.value });
   });
   panel.append(h("div", { class: "row", style: { marginBottom: "0.6rem" } }, h("label", { class: "field" }, h("span", {}, "model"), sel)));
-  const sp = subplots(conds.length, 3, { titles: conds.flatMap((cond) => [`${cond} · θ1 shoulder (°)`, `${cond} · θ2 elbow (°)`, `${cond} · speed (m/s)`]), gap: 0.07, vgap: conds.length > 1 ? 0.1 : 0.2, xtitle: "normalised time" });
+  const sp = subplots(conds.length, 3, { titles: conds.flatMap((cond) => [`${cond} · θ1 shoulder (°)`, `${cond} · θ2 elbow (°)`, `${cond} · speed (m/s)`]), gap: 0.07, vgap: conds.length > 1 ? 0.16 : 0.2, xtitle: "normalised time" });
   const traces = [];
   conds.forEach((cond, r) => {
     const meas = c.measured?.[cond] || {};
@@ -544,8 +573,8 @@ function drawProfiles(panel, c, { models, conds, query, base, prefix }) {
     title: `Joint angles and speed: ${modelLabel(model)} against the data (Fig. 10)`,
     caption: "Grey band: measured mean ± 1 sd over the trials of each condition, time-normalised.",
     traces,
-    layout: { ...sp.layout, margin: { l: 50, r: 20, t: 40, b: 50 } },
-    height: Math.max(360, 260 * conds.length + 60),
+    layout: { ...sp.layout, legend: { orientation: "h", y: conds.length > 1 ? -0.08 : -0.25, yanchor: "top" }, margin: { l: 50, r: 20, t: 40, b: 50 } },
+    height: Math.max(380, 280 * conds.length + 80),
   });
 }
 
