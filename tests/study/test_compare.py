@@ -1,0 +1,73 @@
+"""Model comparison on movements whose planning cost is known: the true model must win."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reachlab.analysis import load_trial
+from reachlab.arm import Subject
+from reachlab.compare import bar_costs, compare_models, d_and_r, measured_condition
+from reachlab.costs import MODELS
+from reachlab.ocp import get_solver
+from reachlab.synth import write_study
+
+
+@pytest.fixture(scope="module")
+def angle_acceleration_study(tmp_path_factory: pytest.TempPathFactory) -> tuple:
+    out = tmp_path_factory.mktemp("aa-study")
+    manifest = write_study(
+        out, n_subjects=1, trials=3, postures=("P1", "P2", "P4"), model="angle_acceleration"
+    )
+    record = manifest["subjects"][0]
+    subject = Subject.from_anthropometry(record["mass"], record["height"])
+    grouped: dict[str, list[dict]] = {}
+    for trial in manifest["trials"]:
+        analysis = load_trial(Path(out) / trial["file"], subject=subject)
+        grouped.setdefault(trial["condition"], []).append(analysis.to_dict())
+    return subject, [measured_condition(name, trials) for name, trials in grouped.items()]
+
+
+def test_the_generating_model_fits_best(angle_acceleration_study: tuple) -> None:
+    subject, conditions = angle_acceleration_study
+    models = ["angle_acceleration", "energy", "torque"]
+    result = compare_models(subject, conditions, models=models)
+    assert result["status"] == "completed"
+    areas = result["delta_paths_mean_cm2"]
+    assert min(areas, key=areas.get) == "angle_acceleration"
+    rp = result["parameters"]["rp"]
+    assert min(models, key=lambda m: rp[m]["d"]) == "angle_acceleration"
+    # angle acceleration plans nearly straight joint-space paths (r² = 1 but where the bound on
+    # μ is active at the very start and end); energy's single-joint strategies are far from it
+    r2 = result["parameters"]["joint_coupling_r2"]
+    assert min(r2["angle_acceleration"]["predicted"]) > 0.99
+    assert min(r2["energy"]["predicted"]) < min(r2["angle_acceleration"]["predicted"])
+    measured = result["measured"]["P1"]
+    assert measured["n_trials"] == 3 and len(measured["speed_mean"]) == 200
+
+
+def test_free_end_point_optimum_sits_at_the_bottom_of_the_bar_cost_curve(
+    angle_acceleration_study: tuple,
+) -> None:
+    """Fig. 7: the point-to-point costs along the bar are bounded below by the free-height
+    optimum, and their minimum lies where the free-height solution ends."""
+    subject, conditions = angle_acceleration_study
+    cond = conditions[0]
+    weights = MODELS["hybrid"]
+    free = get_solver(target="bar").solve(weights, subject, cond.theta0, cond.duration)
+    assert free.converged
+    curve = bar_costs(weights, subject, cond, step=0.03)
+    costs = np.array([np.inf if c is None else c for c in curve["cost"]])
+    assert np.isfinite(costs).sum() >= 0.8 * len(costs)
+    assert costs.min() >= free.cost * (1 - 1e-3)
+    assert abs(curve["minimum_y"] - free.hand[-1, 1]) <= 0.03 + 1e-9
+    assert curve["near_optimal"][int(np.argmin(costs))]
+
+
+def test_d_is_the_cumulative_squared_error_and_r_the_correlation() -> None:
+    out = d_and_r([1.0, 2.0, 4.0], [1.0, 2.0, 3.0])
+    assert out["d"] == pytest.approx(1.0)
+    assert out["r"] == pytest.approx(np.corrcoef([1, 2, 4], [1, 2, 3])[0, 1])
+    assert d_and_r([None, 1.0], [1.0, None]) == {"d": None, "r": None}
