@@ -19,10 +19,10 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from reachlab.arm import BOUNDS, Subject
-from reachlab.errors import InputError, ParameterError
+from reachlab.errors import InputError, ParameterError, ReachlabError
 from reachlab.features import PathFeatures, path_features
 from reachlab.io import MarkerData, read_markers
-from reachlab.io._common import DEFAULT_MAX_GAP
+from reachlab.io._common import DEFAULT_MAX_GAP, source_name
 from reachlab.io.markers import Landmark, require_complete, resolve_landmarks
 from reachlab.planar import PlanarArm, planar_arm
 
@@ -178,7 +178,12 @@ def analyse_landmarks(
     smooth = {
         role: lowpass(np.asarray(p, dtype=float), rate, cutoff_hz) for role, p in landmarks.items()
     }
-    arm = planar_arm(smooth["shoulder"], smooth["elbow"], smooth["finger"], up)
+    try:
+        arm = planar_arm(smooth["shoulder"], smooth["elbow"], smooth["finger"], up)
+    except InputError as exc:
+        raise InputError(source, exc.problem) from None
+    if min(arm.upper_arm.mean(), arm.forearm_hand.mean()) < 1e-3:
+        raise InputError(source, "a segment has zero length: two landmarks coincide")
     frame_t = np.arange(n) / rate
     speed_frames = np.linalg.norm(np.gradient(arm.hand, 1.0 / rate, axis=0), axis=1)
     if not np.isfinite(speed_frames).all() or speed_frames.max() <= 0:
@@ -274,7 +279,59 @@ def load_trial(
     max_gap: int = DEFAULT_MAX_GAP,
     max_bytes: int | None = None,
 ) -> TrialAnalysis:
-    """Read, reconstruct and analyse one trial.  Any problem with the files is an InputError."""
+    """Read, reconstruct and analyse one trial.  Any problem with the files is an InputError.
+
+    ``static`` is the static calibration trial whose landmarks (epicondyles, humeral head) are
+    carried by rigid clusters; ``marker_map`` overrides the auto-detected roles; ``up`` is the
+    lab's vertical axis; ``onset_from`` chooses the speed that defines onset and offset.
+    """
+    name = source.source if isinstance(source, MarkerData) else source_name(source, filename)
+    try:
+        return _load_trial(
+            source,
+            filename=filename,
+            fmt=fmt,
+            static=static,
+            static_filename=static_filename,
+            marker_map=marker_map,
+            subject=subject,
+            bar_distance=bar_distance,
+            cutoff_hz=cutoff_hz,
+            threshold=threshold,
+            n_samples=n_samples,
+            units=units,
+            up=up,
+            onset_from=onset_from,
+            max_gap=max_gap,
+            max_bytes=max_bytes,
+        )
+    except ReachlabError:
+        raise
+    except Exception as exc:  # degenerate geometry the checks missed: still the file's fault
+        raise InputError(
+            name, f"cannot analyse the recording ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def _load_trial(
+    source: str | Path | bytes | MarkerData,
+    *,
+    filename: str | None,
+    fmt: str | None,
+    static: str | Path | bytes | MarkerData | None,
+    static_filename: str | None,
+    marker_map: Mapping[str, str] | str | None,
+    subject: Subject | None,
+    bar_distance: float | None,
+    cutoff_hz: float,
+    threshold: float,
+    n_samples: int,
+    units: str | None,
+    up: str | np.ndarray,
+    onset_from: str,
+    max_gap: int,
+    max_bytes: int | None,
+) -> TrialAnalysis:
     kw: dict[str, Any] = {"max_gap": max_gap}
     if max_bytes is not None:
         kw["max_bytes"] = max_bytes

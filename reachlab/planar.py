@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reachlab.errors import InputError
+from reachlab.errors import InputError, ParameterError
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -31,7 +31,7 @@ def lab_vertical(up: str | np.ndarray = "z") -> np.ndarray:
         return v
     v = np.asarray(up, dtype=float)
     if v.shape != (3,) or not np.isfinite(v).all() or np.linalg.norm(v) == 0:
-        raise InputError(None, "the vertical must be a non-zero 3-vector")
+        raise ParameterError("the vertical must be a non-zero 3-vector")
     return v / np.linalg.norm(v)
 
 

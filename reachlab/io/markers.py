@@ -9,6 +9,7 @@ are tried in order; when none fits, MarkerMapError lists the labels present.
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -83,6 +84,13 @@ def parse_marker_map(text: str | Mapping[str, str] | None) -> dict[str, str]:
     """``"shoulder=RSHO,elbow=RLEP+RMEP@RUAR,finger=RFTP"`` or a dict -> {role: spec}."""
     if text is None:
         return {}
+    if isinstance(text, str) and text.strip().startswith("{"):
+        try:
+            text = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise MarkerMapError(None, f"marker map is not valid JSON ({exc})") from None
+        if not isinstance(text, Mapping):
+            raise MarkerMapError(None, "a JSON marker map is an object {role: spec}")
     if isinstance(text, Mapping):
         items = list(text.items())
     else:
@@ -132,7 +140,10 @@ def resolve_landmarks(
     Required roles (shoulder, elbow, finger) must resolve; optional ones are included when
     found.  Raises MarkerMapError listing the labels present when a role cannot be decided.
     """
-    explicit = parse_marker_map(marker_map)
+    try:
+        explicit = parse_marker_map(marker_map)
+    except MarkerMapError as exc:
+        raise MarkerMapError(data.source, exc.problem) from None
     found: dict[str, Landmark] = {}
     for role in ROLES:
         if role in explicit:

@@ -273,6 +273,19 @@ def test_needed_marker_without_data_lists_the_labels(tmp_path):
         )
 
 
+def test_degenerate_recordings(tmp_path):
+    _, pos = reach_markers(synthetic_reach())
+    still = np.repeat(pos[:1], len(pos), axis=0)
+    with pytest.raises(InputError, match=r"still\.c3d.*does not move"):
+        load_trial(_write_reach(tmp_path, "still.c3d", still))
+    same = pos.copy()
+    same[:, 1] = same[:, 0]  # the elbow marker on the shoulder
+    with pytest.raises(InputError, match=r"same\.c3d.*zero length"):
+        load_trial(_write_reach(tmp_path, "same.c3d", same))
+    with pytest.raises(MarkerMapError, match=r"map\.c3d.*unknown role"):
+        load_trial(_write_reach(tmp_path, "map.c3d", pos), marker_map='{"knee": "RKNE"}')
+
+
 def test_rate_too_low_for_the_filter(tmp_path):
     _, pos = reach_markers(synthetic_reach())
     with pytest.raises(InputError, match=r"slow\.c3d.*rate"):
