@@ -27,7 +27,8 @@ export const MODEL_COLORS = {
   effort: "#7f7f7f",
   hybrid: "#d62728",
 };
-const COST_COLORS = Object.fromEntries(COSTS.map((c, i) => [c, COLORS[i]]));
+// a single cost has the same colour as the single-cost model made of it
+export const COST_COLORS = Object.fromEntries(COSTS.map((c) => [c, MODEL_COLORS[c]]));
 const PARAM_LABELS = { rp: "RP (end height / L)", mv_deg: "MV (°)", sipc: "sIPC", joint_coupling_r2: "joint coupling r²" };
 const MEASURED = "#111";
 const BAR_REACH = Math.sqrt(1 - 0.85 ** 2); // reachable part of the bar, in units of L
@@ -305,8 +306,12 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
     figure(g2, {
       id: `${prefix}fig-phi`,
       title: "Φ per outer iteration",
-      traces: [{ x: hist.map((e, i) => e.iteration ?? i + 1), y: hist.map((e) => e.phi), mode: "lines+markers", name: "Φ", line: { color: COLORS[0] } }],
-      layout: { xaxis: { title: { text: "outer iteration" } }, yaxis: { title: { text: "Φ" } }, showlegend: false },
+      caption: "Φ of every evaluation of the outer search and the best so far.",
+      traces: [
+        { x: hist.map((e, i) => e.iteration ?? i + 1), y: hist.map((e) => e.phi), mode: "lines+markers", name: "Φ of the evaluation", line: { color: COLORS[0], width: 1 }, marker: { size: 5 } },
+        ...(hist.some((e) => e.best_phi != null) ? [{ x: hist.map((e, i) => e.iteration ?? i + 1), y: hist.map((e) => e.best_phi), mode: "lines", name: "best Φ so far", line: { color: COLORS[1], width: 2.5, shape: "hv" } }] : []),
+      ],
+      layout: { xaxis: { title: { text: "outer iteration" } }, yaxis: { title: { text: "Φ" } } },
       height: 320,
     });
   }

@@ -4,7 +4,7 @@
 import { api, items, listAll } from "../api.js";
 import { href } from "../app.js";
 import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table } from "../ui.js";
-import { MODEL_COLORS, modelLabel } from "./results.js";
+import { COST_COLORS, MODEL_COLORS, modelLabel } from "./results.js";
 
 const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
 const COST_SHORT = ["C1 hand jerk", "C2 angle jerk", "C3 angle acc.", "C4 torque change", "C5 torque", "C6 geodesic", "C7 energy", "C8 effort"];
@@ -45,33 +45,27 @@ function pm(stat, digits = 3) {
   return `${fmt(stat.mean, digits)} ± ${fmt(stat.sd ?? 0, digits)}`;
 }
 
+// reachlab.stats.AnovaResult.to_dict(): f, p, df_between, df_within, different_pairs (Scheffé)
 function anovaText(a) {
   if (!a) return "–";
-  const F = a.F ?? a.f ?? a.statistic;
-  const p = a.p ?? a.p_value ?? a.pvalue;
-  return `F = ${fmt(F, 2)}, p = ${p == null ? "–" : p < 1e-4 ? p.toExponential(1) : fmt(p, 4)}${p != null && p < 0.05 ? " *" : ""}`;
+  const F = a.f ?? a.F;
+  const p = a.p;
+  const df = a.df_between != null ? `(${a.df_between}, ${a.df_within})` : "";
+  const pText = p == null ? "–" : p < 1e-4 ? p.toExponential(1) : fmt(p, 4);
+  return `F${df} = ${fmt(F, 2)}, p = ${pText}${p != null && p < (a.alpha ?? 0.05) ? " *" : ""}`;
 }
 
 function posthocText(a) {
-  const ph = a?.posthoc ?? a?.scheffe ?? a?.post_hoc;
-  if (!ph) return "";
-  if (Array.isArray(ph)) {
-    return ph
-      .filter((x) => (x.p ?? x.p_value ?? 1) < 0.05)
-      .map((x) => `${x.a ?? x.group1 ?? x[0]}–${x.b ?? x.group2 ?? x[1]}`)
-      .join(", ");
-  }
-  if (typeof ph === "object") {
-    const pairs = [];
-    const keys = Object.keys(ph);
-    for (const i of keys) {
-      for (const j of Object.keys(ph[i] || {})) {
-        if (i < j && typeof ph[i][j] === "number" && ph[i][j] < 0.05) pairs.push(`${i}–${j}`);
-      }
-    }
-    return pairs.join(", ");
-  }
-  return String(ph);
+  if (!a) return "";
+  if (Array.isArray(a.different_pairs)) return a.different_pairs.map((pr) => pr.join("–")).join(", ");
+  const ph = a.posthoc_scheffe || a.posthoc;
+  if (!ph || typeof ph !== "object") return "";
+  const pairs = [];
+  const keys = Object.keys(ph);
+  keys.forEach((i, k) => {
+    for (const j of keys.slice(k + 1)) if (ph[i]?.[j] < 0.05) pairs.push(`${i}–${j}`);
+  });
+  return pairs.join(", ");
 }
 
 export function drawStudy(body, agg, prefix = "") {
@@ -86,7 +80,7 @@ export function drawStudy(body, agg, prefix = "") {
     id: `${prefix}fig6b-contributions`,
     title: "Cost contributions per subject (Fig. 6B)",
     caption: "αᵢCᵢ / C(α), averaged over the subject's conditions, from each subject's IOC.",
-    traces: COSTS.map((c, i) => ({ type: "bar", name: COST_SHORT[i], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COLORS[i] } })),
+    traces: COSTS.map((c, i) => ({ type: "bar", name: COST_SHORT[i], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
     layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] }, margin: { l: 60, r: 20, t: 30, b: 90 } },
     height: 420,
     csv: () => [["subject", ...COSTS], subjects.map((s) => [s, ...COSTS.map((c) => contrib[s]?.[c])])],
