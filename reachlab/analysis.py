@@ -225,6 +225,11 @@ def analyse_landmarks(
         notes.append(f"planar elbow angle below 0 in {arm.theta2_clipped} frames, set to 0")
     if arm.plane.horizontal:
         notes.append("the movement plane is horizontal: y is lateral, not up")
+    elif arm.plane.tilt_deg > 45.0:
+        notes.append(
+            f"the movement plane is {arm.plane.tilt_deg:.0f}° from vertical: check the lab's "
+            "vertical axis (up=...; OpenSim files are usually Y-up)"
+        )
     result = TrialAnalysis(
         t=t,
         hand=hand,

@@ -61,6 +61,7 @@ CANDIDATES: dict[str, tuple[str, ...]] = {
         "RWRA+RWRB",
         "WRA+WRB",
         "RWRI",
+        "RWRA",
         "WRIST",
         "RWR",
         "R_WRIST",

@@ -93,6 +93,26 @@ def test_min_jerk_reach_features_match_closed_form(threshold):
     assert result.t[-1] == pytest.approx(f.md)
 
 
+def test_onset_from_lab_or_shoulder_speed():
+    reach = straight_reach((0.15, -0.45), (0.55, -0.10))
+    series = {k: reach[k] for k in ("shoulder", "elbow", "finger")}
+    lab, _ = analyse_landmarks(series, 100.0, onset_from="lab")
+    rel, _ = analyse_landmarks(series, 100.0, onset_from="shoulder")
+    assert lab.features.md == pytest.approx(rel.features.md)  # a still shoulder: the same
+    np.testing.assert_allclose(lab.finger_speed_lab, lab.speed, rtol=1e-6, atol=1e-6)
+    # the trunk carries the shoulder forward as the hand stops: the relative speed
+    # sees a movement back, the lab speed does not
+    drift = np.clip((np.arange(len(reach["finger"])) / 100 - 1.15) / 0.5, 0, 1)[:, None]
+    moved = {k: v + 0.1 * drift * np.array([0, 1.0, 0]) for k, v in series.items()}
+    moved["finger"] = series["finger"]
+    lab, _ = analyse_landmarks(moved, 100.0, onset_from="lab")
+    rel, _ = analyse_landmarks(moved, 100.0, onset_from="shoulder")
+    assert lab.features.md == pytest.approx(0.7 * 0.881, abs=0.01)
+    assert rel.features.md > lab.features.md + 0.1
+    with pytest.raises(ParameterError):
+        analyse_landmarks(series, 100.0, onset_from="hip")
+
+
 def test_movement_bounds_interpolates_crossings():
     speed = np.array([0, 0, 1, 3, 10, 3, 1, 0, 0], dtype=float)
     onset, offset = movement_bounds(speed, 10.0, 0.2)
