@@ -331,3 +331,133 @@ def write_report(result: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
         (out / f"{name}.csv").write_text(text)
         paths.append(out / f"{name}.csv")
     return paths
+
+
+def ue_adl_manifest(data_dir: str | Path) -> dict[str, Any]:
+    """A study manifest for the UE-ADL layout (``subjects.csv`` + ``ADLxxx/ADLxxxFRn.csv``).
+
+    Each participant's forward reaches form one condition ("FR"), read with the participant's
+    static trial; the arm's segment lengths are measured from the markers.
+    """
+    root = Path(data_dir)
+    subjects, trials = [], []
+    with (root / "subjects.csv").open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            name = row["participant"]
+            static = root / name / f"{name}_static.csv"
+            reaches = sorted((root / name).glob(f"{name}FR[0-9].csv"))
+            if not reaches:
+                continue
+            subjects.append(
+                {
+                    "name": name,
+                    "mass": float(row["mass_kg"]),
+                    "height": float(row["height_m"]),
+                    "lengths": "measured",
+                }
+            )
+            trials += [
+                {
+                    "file": str(f),
+                    "static": str(static),
+                    "subject": name,
+                    "condition": "FR",
+                    "trial": k + 1,
+                }
+                for k, f in enumerate(reaches)
+            ]
+    if not subjects:
+        raise ParameterError(f"{root}: no UE-ADL participants with forward-reach trials")
+    return {"format": "vicon_csv", "source": str(root), "subjects": subjects, "trials": trials}
+
+
+def load_manifest(study_dir: str | Path) -> dict[str, Any]:
+    """``study.json`` of a synthetic study, or a manifest made for the UE-ADL layout."""
+    root = Path(study_dir)
+    if (root / "study.json").is_file():
+        return json.loads((root / "study.json").read_text())
+    if (root / "subjects.csv").is_file():
+        return ue_adl_manifest(root)
+    raise ParameterError(
+        f"{root}: neither a study.json manifest (write one with `reachlab synth`) nor the UE-ADL "
+        "layout (subjects.csv and ADLxxx folders)"
+    )
+
+
+def _analyse_file(job: tuple[str, str | None, str, float, float]) -> tuple[str, dict]:
+    from reachlab.analysis import load_trial
+
+    path, static, name, mass, height = job
+    subject = Subject.from_anthropometry(mass, height)
+    return name, load_trial(path, static=static, subject=subject).to_dict()
+
+
+def subject_from_record(record: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> Subject:
+    """The model arm of a manifest subject: Winter's table, or the marker-measured lengths."""
+    if record.get("lengths") != "measured":
+        return Subject.from_anthropometry(record["mass"], record["height"])
+    lengths = [t["segment_lengths"] for t in trials if t.get("segment_lengths")]
+    return Subject.from_anthropometry(
+        record["mass"],
+        record["height"],
+        upper_arm_length=float(np.median([seg["upper_arm"] for seg in lengths])),
+        forearm_hand_length=float(np.median([seg["forearm_hand"] for seg in lengths])),
+    )
+
+
+def _subject_job(job: tuple[str, Mapping[str, Any], dict, dict]) -> tuple[str, dict]:
+    name, record, trials, options = job
+    subject = subject_from_record(record, [t for ts in trials.values() for t in ts])
+    return name, run_subject(subject, trials, **options)
+
+
+def run_study_dir(
+    study_dir: str | Path,
+    *,
+    processes: int = 1,
+    subjects: Sequence[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+    **options: Any,
+) -> dict[str, Any]:
+    """Run a study: a folder written by ``reachlab.synth.write_study`` or in the UE-ADL layout.
+
+    Trials are read through the same readers as any upload; subjects run in ``processes``
+    worker processes (CasADi solvers are not thread-safe).
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    root = Path(study_dir)
+    manifest = load_manifest(root)
+    records = {r["name"]: r for r in manifest["subjects"]}
+    chosen = list(records) if subjects is None else [s for s in subjects if s in records]
+    if not chosen:
+        raise ParameterError(f"{root}: none of the requested subjects is in the study")
+    file_jobs = [
+        (
+            str(root / t["file"]),
+            t.get("static"),
+            t["file"],
+            records[t["subject"]]["mass"],
+            records[t["subject"]]["height"],
+        )
+        for t in manifest["trials"]
+        if t["subject"] in chosen
+    ]
+    condition_of = {t["file"]: (t["subject"], t["condition"]) for t in manifest["trials"]}
+    grouped: dict[str, dict[str, list[dict]]] = {s: {} for s in chosen}
+    with ProcessPoolExecutor(max_workers=max(1, processes)) as pool:
+        for name, analysis in pool.map(_analyse_file, file_jobs, chunksize=8):
+            subject_name, condition = condition_of[name]
+            grouped[subject_name].setdefault(condition, []).append(analysis)
+        if progress is not None:
+            progress(f"read {len(file_jobs)} trials of {len(chosen)} subjects")
+        results: dict[str, dict] = {}
+        jobs = [(s, records[s], grouped[s], options) for s in chosen]
+        for name, result in pool.map(_subject_job, jobs):
+            results[name] = result
+            if progress is not None:
+                progress(f"{name}: IOC and model comparison done")
+    generating = {s: r for s, r in records.items() if "optimal" in r}
+    study = aggregate(results, generating=generating or None)
+    study["per_subject"] = results
+    return study
