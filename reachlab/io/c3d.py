@@ -71,6 +71,8 @@ def read(
     if residuals.size:
         invalid = np.asarray(residuals[0]).T < 0  # C3D marks unseen points by a negative residual
         xyz[invalid] = np.nan
+    # some systems write an unseen marker as exactly (0, 0, 0) with a valid residual
+    xyz[(xyz == 0.0).all(axis=2)] = np.nan
     return finish(labels, xyz, scale, rate, source, "c3d", unit_name, max_gap=max_gap)
 
 

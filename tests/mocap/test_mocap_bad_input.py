@@ -50,6 +50,13 @@ def case_corrupt_c3d(tmp_path, shared_data):
     return tmp_path / "noise.c3d", "c3d"
 
 
+def case_zeroed_c3d(tmp_path, shared_data):
+    data = (shared_data / C3D).read_bytes()
+    start = (int.from_bytes(data[16:18], "little") - 1) * 512  # header word 9: data block
+    (tmp_path / "zeros.c3d").write_bytes(data[:start] + bytes(len(data) - start))
+    return tmp_path / "zeros.c3d", "no marker"
+
+
 def case_c3d_header_only(tmp_path, shared_data):
     (tmp_path / "head.c3d").write_bytes((shared_data / C3D).read_bytes()[:600])
     return tmp_path / "head.c3d", "c3d"
