@@ -40,6 +40,13 @@ class InputError(ReachlabError):
             where += f", marker {marker!r}"
         super().__init__(f"{where}: {problem}")
 
+    def __reduce__(self) -> tuple:
+        # picklable with its keywords, so errors cross process pools and Celery intact
+        return (
+            _rebuild_input_error,
+            (type(self), self.source, self.problem, self.line, self.marker),
+        )
+
 
 class MarkerMapError(InputError):
     """The shoulder/elbow/fingertip markers cannot be identified."""
@@ -47,3 +54,9 @@ class MarkerMapError(InputError):
 
 class ParameterError(ReachlabError, ValueError):
     """An argument (model name, posture, weight, ...) that is not valid."""
+
+
+def _rebuild_input_error(
+    cls: type[InputError], source: str | None, problem: str, line: int | None, marker: str | None
+) -> InputError:
+    return cls(source, problem, line=line, marker=marker)

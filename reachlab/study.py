@@ -339,7 +339,7 @@ def ue_adl_manifest(data_dir: str | Path) -> dict[str, Any]:
     Each participant's forward reaches form one condition ("FR"), read with the participant's
     static trial; the arm's segment lengths are measured from the markers.
     """
-    root = Path(data_dir)
+    root = Path(data_dir).resolve()
     subjects, trials = [], []
     with (root / "subjects.csv").open(newline="") as fh:
         for row in csv.DictReader(fh):
