@@ -1,0 +1,75 @@
+"""Benchmark: the full synthetic study (IOC + model comparison per subject) with 1 and 2 workers.
+
+Prints JSON: wall time per worker count, OCP solves per second, the share of failed solves, the
+speed-up of 2 workers over 1, and the recovery of the generating mix.  Workers are processes
+running ``reachlab.study.run_subject`` (what a Celery worker runs per subject).
+
+    .venv/bin/python bench/study.py [--subjects 20] [--trials 20] [--workers 1,2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+
+from reachlab.study import run_study_dir
+from reachlab.synth import write_study
+
+
+def count_solves(study: dict) -> tuple[int, int]:
+    solves = failed = 0
+    for result in study["per_subject"].values():
+        solves += int(result["ioc"].get("n_solves", 0))
+        failed += int(result["ioc"].get("failed_solves", 0) or 0)
+        for per_condition in result["compare"]["predicted"].values():
+            for prediction in per_condition.values():
+                solves += 1
+                failed += not prediction["converged"]
+    return solves, failed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--subjects", type=int, default=20)
+    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--workers", default="1,2")
+    parser.add_argument("--method", default="fast", choices=("fast", "bilevel"))
+    args = parser.parse_args()
+    out: dict = {
+        "subjects": args.subjects,
+        "trials_per_condition": args.trials,
+        "ioc_method": args.method,
+        "runs": {},
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        write_study(tmp, n_subjects=args.subjects, trials=args.trials)
+        out["synthesis_s"] = time.perf_counter() - t0
+        for workers in (int(w) for w in args.workers.split(",")):
+            t0 = time.perf_counter()
+            study = run_study_dir(tmp, processes=workers, ioc_method=args.method)
+            wall = time.perf_counter() - t0
+            solves, failed = count_solves(study)
+            out["runs"][str(workers)] = {
+                "wall_s": wall,
+                "ocp_solves": solves,
+                "solves_per_s": solves / wall,
+                "failed_share": failed / max(solves, 1),
+            }
+            rec = study.get("recovery", {})
+            out["recovery"] = {
+                k: rec.get(k)
+                for k in ("typical_recovered", "typical_total", "median_max_abs_difference_pp")
+            }
+            print(f"{workers} worker(s): {wall:.0f} s", file=sys.stderr)
+    runs = out["runs"]
+    if "1" in runs and "2" in runs:
+        out["speedup_2_over_1"] = runs["1"]["wall_s"] / runs["2"]["wall_s"]
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
