@@ -186,7 +186,7 @@ def analyse_landmarks(
         raise InputError(source, "a segment has zero length: two landmarks coincide")
     frame_t = np.arange(n) / rate
     speed_frames = np.linalg.norm(np.gradient(arm.hand, 1.0 / rate, axis=0), axis=1)
-    if not np.isfinite(speed_frames).all() or speed_frames.max() <= 0:
+    if not np.isfinite(speed_frames).all() or speed_frames.max() < 1e-4:  # < 0.1 mm/s
         raise InputError(source, "the fingertip does not move")
     lab_frames = np.linalg.norm(np.gradient(smooth["finger"], 1.0 / rate, axis=0), axis=1)
     onset, offset = movement_bounds(
@@ -201,6 +201,7 @@ def analyse_landmarks(
     speed = np.linalg.norm(hand_spline(t_new, 1), axis=1)
     elbow = CubicSpline(frame_t, arm.elbow, axis=0)(t_new)
     theta = CubicSpline(frame_t, arm.theta, axis=0)(t_new)
+    theta[:, 1] = np.clip(theta[:, 1], 0.0, np.pi)  # the spline may overshoot a clipped 0
     t = t_new - onset
     lab_speed = np.linalg.norm(CubicSpline(frame_t, smooth["finger"], axis=0)(t_new, 1), axis=1)
 

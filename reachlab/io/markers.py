@@ -160,7 +160,7 @@ def resolve_landmarks(
             found[role] = lm
             continue
         for spec in CANDIDATES[role]:
-            lm = _resolve_spec(role, spec, data, static)
+            lm = _resolve_spec(role, spec, data, static, prefer_direct=True)
             if lm is not None:
                 found[role] = lm
                 break
@@ -182,13 +182,21 @@ def _present(data: MarkerData) -> str:
 
 
 def _resolve_spec(
-    role: str, spec: str, data: MarkerData, static: MarkerData | None
+    role: str,
+    spec: str,
+    data: MarkerData,
+    static: MarkerData | None,
+    *,
+    prefer_direct: bool = False,
 ) -> Landmark | None:
+    """A landmark from the trial's own markers or, failing that (or when a carrier cluster is
+    named explicitly), carried from the static trial.  Auto-detection (``prefer_direct``)
+    always takes markers tracked in the trial over carried ones."""
     body, _, carrier = spec.partition("@")
     terms = [t.strip() for t in body.split("+") if t.strip()]
     if not terms:
         return None
-    if not carrier and all(_trial_series(data, t) is not None for t in terms):
+    if (not carrier or prefer_direct) and all(_trial_series(data, t) is not None for t in terms):
         series = [_trial_series(data, t) for t in terms]
         method = "marker" if len(terms) == 1 and data.index(terms[0]) is not None else "centroid"
         if len(terms) > 1:

@@ -114,6 +114,11 @@ def test_landmarks_from_a_static_trial_and_auto_detection():
     assert found["elbow"].method == "rigid:RUAR"
     np.testing.assert_allclose(found["elbow"].positions, reach["elbow"], atol=1e-9)
     assert np.ptp(th1) > 0.5  # the arm really rotated
+    tracked = trial.copy()
+    tracked[:, 5], tracked[:, 6] = lep, mep  # epicondyles tracked in the trial: used directly
+    found = resolve_landmarks(_data(labels, tracked), _data(labels, static))
+    assert found["elbow"].method == "midpoint"
+    np.testing.assert_allclose(found["elbow"].positions, reach["elbow"], atol=1e-12)
     with pytest.raises(MarkerMapError) as info:
         resolve_landmarks(_data(labels, trial))  # no static: the elbow cannot be decided
     assert "RUAR1" in str(info.value) and "static" in str(info.value)
