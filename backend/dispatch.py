@@ -16,10 +16,20 @@ RUN_PART = "reachlab.run_part"
 
 
 def plan_parts(kind: str, params: dict[str, Any]) -> list[tuple[str, str | None, str | None]]:
-    """(part key, model, condition) of each unit of work; a simulation fans out per pair."""
+    """(part key, model, condition) of each unit of work.  A simulation fans out per model x
+    condition, a study per subject (then one aggregate part, sent when those are done)."""
     if kind == "simulate":
         return [(f"{m}/{c}", m, c) for m in params["models"] for c in params["conditions"]]
+    if kind == "study":
+        return [(f"subject/{i}", None, None) for i in params["subject_ids"]] + [
+            ("aggregate", None, None)
+        ]
     return [(kind, None, None)]
+
+
+def initial_parts(kind: str, parts: list[str]) -> list[str]:
+    """The parts sent at once (a study's aggregate waits for its subjects)."""
+    return [p for p in parts if not (kind == "study" and p == "aggregate")] or parts
 
 
 def enqueue(job_id: int, parts: Iterable[str]) -> bool:

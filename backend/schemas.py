@@ -174,54 +174,87 @@ class SimulateParams(BaseModel):
         return self
 
 
+TrialIds = list[Annotated[int, Field(ge=1, le=MAX_ID)]]
+
+
+def _check_costs(v: list[str] | None) -> list[str] | None:
+    if v is None:
+        return v
+    from reachlab.costs import COST_NAMES
+
+    unknown = [c for c in v if c not in COST_NAMES]
+    if unknown:
+        raise ValueError(f"unknown cost(s) {unknown}; expected some of {list(COST_NAMES)}")
+    return v
+
+
+def _check_models(v: list[str] | None) -> list[str] | None:
+    if v is None:
+        return v
+    from reachlab.costs import MODELS
+
+    unknown = [m for m in v if m not in MODELS]
+    if unknown:
+        raise ValueError(f"unknown model(s) {unknown}; expected some of {sorted(MODELS)}")
+    return v
+
+
 class IocParams(BaseModel):
-    """Inverse optimal control on a subject's labelled trials."""
+    """Inverse optimal control (reachlab.ioc.run_ioc) on a subject's labelled trials."""
 
     model_config = ConfigDict(extra="forbid")
 
-    trial_ids: list[Annotated[int, Field(ge=1, le=MAX_ID)]] | None = Field(
+    trial_ids: TrialIds | None = Field(
         default=None,
         max_length=500,
         description="trials to fit (default: all the subject's trials with a condition label)",
     )
-    metric: str = Field(default="phi1", max_length=20)
-    method: str = Field(default="bilevel", max_length=20)
-    costs: list[str] | None = Field(default=None, min_length=1, max_length=8)
+    metric: Literal["phi1", "phi2"] = "phi1"
+    method: Literal["bilevel", "fast"] = "bilevel"
+    costs: list[str] | None = Field(default=None, min_length=2, max_length=8)
     fixed: str = Field(default="auto", max_length=40)
     starts: int = Field(default=1, ge=1, le=20)
     target: Literal["bar", "point"] = "bar"
-    max_iterations: int | None = Field(
-        default=None, ge=1, le=100_000, description="cap on outer IOC iterations"
+    max_evaluations: int | None = Field(
+        default=None,
+        ge=1,
+        le=100_000,
+        description="cap on outer evaluations (each: 1 OCP/condition)",
     )
-    max_solves: int | None = Field(default=None, ge=1, le=1_000_000)
+    nodes: int | None = Field(default=None, ge=10, le=400)
 
-    @field_validator("costs")
-    @classmethod
-    def _known_costs(cls, v: list[str] | None) -> list[str] | None:
-        if v is None:
-            return v
-        from reachlab.costs import COST_NAMES
-
-        unknown = [c for c in v if c not in COST_NAMES]
-        if unknown:
-            raise ValueError(f"unknown cost(s) {unknown}; expected some of {list(COST_NAMES)}")
-        return v
+    _costs = field_validator("costs")(classmethod(lambda cls, v: _check_costs(v)))
 
 
 class CompareParams(BaseModel):
-    """All (or some) models against a subject's trials."""
+    """Every model (or the ones named) against a subject's trials (reachlab.compare)."""
 
     model_config = ConfigDict(extra="forbid")
 
     models: list[str] | None = Field(default=None, min_length=1, max_length=20)
-    trial_ids: list[Annotated[int, Field(ge=1, le=MAX_ID)]] | None = Field(
-        default=None, max_length=500
-    )
+    trial_ids: TrialIds | None = Field(default=None, max_length=500)
+    target: Literal["bar", "point"] = "bar"
     nodes: int | None = Field(default=None, ge=10, le=400)
+
+    _models = field_validator("models")(classmethod(lambda cls, v: _check_models(v)))
 
 
 class StudyParams(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    """Per-subject IOC + comparison (reachlab.study.run_subject, one part per subject), then
+    the study-level aggregate."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    subject_ids: list[Annotated[int, Field(ge=1, le=MAX_ID)]] | None = Field(
+        default=None, min_length=1, max_length=200, description="default: every subject"
+    )
+    ioc_method: Literal["bilevel", "fast"] = "fast"
+    metric: Literal["phi1", "phi2"] = "phi1"
+    target: Literal["bar", "point"] = "bar"
+    models: list[str] | None = Field(default=None, min_length=1, max_length=20)
+    max_evaluations: int | None = Field(default=None, ge=1, le=100_000)
+
+    _models = field_validator("models")(classmethod(lambda cls, v: _check_models(v)))
 
 
 PARAMS_BY_KIND: dict[str, type[BaseModel]] = {

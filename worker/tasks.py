@@ -59,6 +59,20 @@ def _fail_job(job_id: int, part: str, message: str) -> None:
         s.commit()
 
 
+def _mark_part(job_id: int, part: str, status: str) -> None:
+    with new_session() as s:
+        s.execute(
+            update(JobPart)
+            .where(
+                JobPart.job_id == job_id,
+                JobPart.part == part,
+                JobPart.status.in_(("queued", "running")),
+            )
+            .values(status=status, finished_at=utcnow())
+        )
+        s.commit()
+
+
 def _set_progress(job_id: int, progress: dict[str, Any]) -> None:
     with new_session() as s:
         s.execute(
@@ -113,6 +127,7 @@ def _job_trials(session: Session, job: Job) -> list[Trial]:
     query = select(Trial).where(Trial.subject_id == job.subject_id)
     # Explicit ids, or every trial that carries a condition label.
     query = query.where(Trial.id.in_(ids)) if ids else query.where(Trial.condition.is_not(None))
+    query = query.options(undefer(Trial.analysis))
     trials = list(
         session.scalars(
             query.order_by(Trial.id).options(undefer(Trial.content), undefer(Trial.static_content))
@@ -136,9 +151,10 @@ def _ioc(
     p = job.params
     subject_row = _subject_row(session, job)
     trials = _job_trials(session, job)
+    # TrialAnalysis objects, rebuilt from the stored original files (the library's contract).
     analyses = [reanalyse(t, subject_row) for t in trials]
     labels = [t.condition or "all" for t in trials]
-    conditions = conditions_from_trials(analyses, labels)
+    conditions = conditions_from_trials(analyses, labels, point_to_point=p["target"] == "point")
     kwargs: dict[str, Any] = {
         "metric": p["metric"],
         "method": p["method"],
@@ -148,40 +164,110 @@ def _ioc(
         "progress": progress,
         "should_stop": should_stop,
     }
-    if p.get("costs"):
-        kwargs["costs"] = p["costs"]
-    for limit in ("max_iterations", "max_solves"):
-        if p.get(limit) is not None:
-            kwargs[limit] = p[limit]
+    for key in ("costs", "max_evaluations", "nodes"):
+        if p.get(key) is not None:
+            kwargs[key] = p[key]
     result = run_ioc(subject_model(subject_row), conditions, **kwargs)
     out = result.to_dict()
     out["trial_ids"] = [t.id for t in trials]
     return out
 
 
-def _compare(session: Session, job: Job, part: JobPart, **_: Any) -> dict[str, Any]:
+def _measured(trials: list[Trial]) -> list[Any]:
+    from reachlab.compare import measured_condition
+
+    groups: dict[str, list[dict]] = {}
+    for t in trials:
+        groups.setdefault(t.condition or "all", []).append(t.analysis)
+    return [measured_condition(name, analyses) for name, analyses in groups.items()]
+
+
+def _compare(
+    session: Session,
+    job: Job,
+    part: JobPart,
+    *,
+    progress: Callable[[dict], None],
+    should_stop: Callable[[], bool],
+) -> dict[str, Any]:
     from reachlab.compare import compare_models
 
     p = job.params
-    subject_row = _subject_row(session, job)
     trials = _job_trials(session, job)
-    analyses = [reanalyse(t, subject_row) for t in trials]
-    labels = [t.condition or "all" for t in trials]
-    kwargs: dict[str, Any] = {}
-    if p.get("models"):
-        kwargs["models"] = p["models"]
-    if p.get("nodes") is not None:
-        kwargs["nodes"] = p["nodes"]
-    result = compare_models(subject_model(subject_row), analyses, labels, **kwargs)
-    out = result.to_dict() if hasattr(result, "to_dict") else result
+    out = compare_models(
+        subject_model(_subject_row(session, job)),
+        _measured(trials),
+        models=p.get("models"),
+        target=p["target"],
+        nodes=p.get("nodes"),
+        progress=progress,
+        should_stop=should_stop,
+    )
     out["trial_ids"] = [t.id for t in trials]
     return out
+
+
+def _study(
+    session: Session,
+    job: Job,
+    part: JobPart,
+    *,
+    progress: Callable[[dict], None],
+    should_stop: Callable[[], bool],
+) -> dict[str, Any]:
+    from reachlab.study import aggregate, run_subject
+
+    p = job.params
+    if part.part == "aggregate":
+        rows = session.scalars(
+            select(Result).where(Result.job_id == job.id, Result.part != "aggregate")
+        ).all()
+        others = session.scalar(
+            select(func.count())
+            .select_from(JobPart)
+            .where(JobPart.job_id == job.id, JobPart.part != "aggregate")
+        )
+        if len(rows) < (others or 0):
+            raise NotReady
+        return aggregate({r.payload["subject"]["name"]: r.payload for r in rows})
+    subject_id = int(part.part.split("/", 1)[1])
+    subject_row = session.get(Subject, subject_id)
+    if subject_row is None:
+        raise JobFailed(f"subject {subject_id} was deleted")
+    trials = session.scalars(
+        select(Trial)
+        .where(Trial.subject_id == subject_id, Trial.condition.is_not(None))
+        .order_by(Trial.id)
+        .options(undefer(Trial.analysis))
+    ).all()
+    by_condition: dict[str, list[dict]] = {}
+    for t in trials:
+        by_condition.setdefault(t.condition or "all", []).append(t.analysis)
+    options = {"max_evaluations": p["max_evaluations"]} if p.get("max_evaluations") else None
+    out = run_subject(
+        subject_model(subject_row),
+        by_condition,
+        ioc_method=p["ioc_method"],
+        metric=p["metric"],
+        target=p["target"],
+        models=p.get("models"),
+        ioc_options=options,
+        progress=progress,
+        should_stop=should_stop,
+    )
+    out["subject"] = {"id": subject_id, "name": subject_row.name}
+    return out
+
+
+class NotReady(Exception):
+    """The study's aggregate ran before every subject part finished: it runs again later."""
 
 
 KINDS: dict[str, Callable[..., dict[str, Any]]] = {
     "simulate": _simulate,
     "ioc": _ioc,
     "compare": _compare,
+    "study": _study,
 }
 
 
@@ -226,6 +312,8 @@ def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any], host:
     with new_session() as s:
         now = utcnow()
         if _cancelled(s, job_id):
+            s.rollback()
+            _mark_part(job_id, part.part, "cancelled")
             return
         s.add(
             Result(
@@ -287,7 +375,11 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
     host = self.request.hostname or "unknown"
     with new_session() as session:
         job = session.get(Job, job_id)
-        if job is None or job.status in TERMINAL or job.cancel_requested:
+        if job is None:
+            return "no such job"
+        if job.status in TERMINAL or job.cancel_requested:
+            if job.status == "cancelled" or job.cancel_requested:
+                _mark_part(job_id, part_key, "cancelled")
             return "skipped"
         attempts = _claim(session, job_id, part_key, host)
         if attempts is None:
@@ -325,6 +417,15 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
 
         try:
             payload = runner(session, job, part, progress=progress, should_stop=should_stop)
+        except NotReady:
+            with new_session() as s:  # back to the queue: the last subject part sends it
+                s.execute(
+                    update(JobPart)
+                    .where(JobPart.job_id == job_id, JobPart.part == part_key)
+                    .values(status="queued", attempts=JobPart.attempts - 1)
+                )
+                s.commit()
+            return "not ready"
         except (ReachlabError, JobFailed) as exc:
             _fail_job(job_id, part_key, f"{part_key}: {exc}")
             return "failed"
@@ -338,6 +439,26 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
             _fail_job(job_id, part_key, f"{part_key}: internal error {type(exc).__name__}: {exc}")
             return "failed"
     if stop_flag:
+        _mark_part(job_id, part_key, "cancelled")
         return "cancelled"
     _store(job_id, part, job.kind, payload, host)
+    if job.kind == "study" and part_key != "aggregate":
+        _maybe_send_aggregate(job_id)
     return "done"
+
+
+def _maybe_send_aggregate(job_id: int) -> None:
+    from backend.dispatch import enqueue
+
+    with new_session() as s:
+        pending = s.scalar(
+            select(func.count())
+            .select_from(JobPart)
+            .where(
+                JobPart.job_id == job_id,
+                JobPart.part != "aggregate",
+                JobPart.status != "done",
+            )
+        )
+    if pending == 0:  # two last parts may both send it: the part is idempotent
+        enqueue(job_id, ["aggregate"])

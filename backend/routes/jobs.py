@@ -16,7 +16,7 @@ from fastapi import APIRouter, Path, Query, Response, status
 from sqlalchemy import func, select, update
 
 from backend.deps import SessionDep, WriteAccess
-from backend.dispatch import enqueue, plan_parts
+from backend.dispatch import enqueue, initial_parts, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
 from backend.schemas import MAX_ID, JobCreate, JobKind, JobList, JobOut, JobResult, JobStatus
@@ -62,6 +62,20 @@ def _check_trials(session: SessionDep, body: JobCreate) -> None:
         )
 
 
+def _check_study(session: SessionDep, body: JobCreate) -> None:
+    labelled = select(Trial.subject_id).where(Trial.condition.is_not(None)).distinct()
+    have = set(session.scalars(labelled))
+    ids = body.params.get("subject_ids")
+    if ids is None:
+        ids = sorted(have)
+        if not ids:
+            raise _unprocessable("no subject has trials with a condition label")
+    missing = sorted(set(ids) - have)
+    if missing:
+        raise _unprocessable(f"subjects {missing} do not exist or have no labelled trials")
+    body.params["subject_ids"] = list(dict.fromkeys(ids))
+
+
 def _get_job(session: SessionDep, job_id: int) -> Job:
     job = session.get(Job, job_id)
     if job is None:
@@ -82,6 +96,8 @@ def create_job(body: JobCreate, session: SessionDep, response: Response) -> Job:
         raise _unprocessable(f"subject_id {body.subject_id} does not exist")
     if body.kind in ("ioc", "compare"):
         _check_trials(session, body)
+    if body.kind == "study":
+        _check_study(session, body)
     parts = plan_parts(body.kind, body.params)
     job = Job(
         kind=body.kind,
@@ -95,7 +111,7 @@ def create_job(body: JobCreate, session: SessionDep, response: Response) -> Job:
     job.parts = [JobPart(part=key, model=model, condition=cond) for key, model, cond in parts]
     session.add(job)
     session.commit()  # the row first, then the message
-    enqueue(job.id, [key for key, _, _ in parts])
+    enqueue(job.id, initial_parts(job.kind, [key for key, _, _ in parts]))
     response.headers["Location"] = f"/jobs/{job.id}"
     return job
 

@@ -1,0 +1,141 @@
+"""Jobs end to end: a uvicorn server and a Celery worker (processes, as docker-compose.yml runs
+them) on PostgreSQL and Redis.  Results are checked against the library run in this process."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.service.conftest import (
+    db_rows,
+    poll_job,
+    problem_ok,
+    ue_adl_files,
+    ue_adl_subject,
+    wait_for,
+)
+
+pytestmark = [pytest.mark.service, pytest.mark.slow]
+
+
+def upload_subject(client: httpx.Client, shared: Path, n: int = 1, condition: str = "FR"):
+    subject = client.post("/subjects", json=ue_adl_subject(shared)).json()
+    files = ue_adl_files(shared, n=n)
+    ids = []
+    for path in files["trials"]:
+        r = client.post(
+            "/trials",
+            data={"subject_id": str(subject["id"]), "condition": condition},
+            files={
+                "file": (path.name, path.read_bytes()),
+                "static": (files["static"].name, files["static"].read_bytes()),
+            },
+        )
+        assert r.status_code == 201, r.text
+        ids.append(r.json()["id"])
+    return subject, ids
+
+
+def test_simulate_job(server, running_worker, shared_data) -> None:
+    from reachlab.arm import Subject
+    from reachlab.ocp import simulate
+
+    with server.client() as client:
+        subject, _ = upload_subject(client, shared_data)
+        params = {"models": ["hybrid", "angle_jerk"], "conditions": ["P2"]}
+        r = client.post(
+            "/jobs", json={"kind": "simulate", "subject_id": subject["id"], "params": params}
+        )
+        assert r.status_code == 202, r.text
+        assert r.headers["location"] == f"/jobs/{r.json()['id']}"
+        job = poll_job(client, r.json()["id"])
+        assert job["status"] == "succeeded", job
+        assert job["parts_total"] == job["parts_done"] == 2
+        assert job["progress"]["fraction"] == 1.0 and job["attempts"] == 1
+        assert job["worker"].startswith(running_worker.name)
+
+        result = client.get(f"/jobs/{job['id']}/result").json()
+        assert result["complete"] and len(result["items"]) == 2
+        by_model = {item["model"]: item for item in result["items"]}
+        arm = Subject.from_anthropometry(subject["mass"], subject["height"])
+        for model in params["models"]:
+            payload = by_model[model]["payload"]
+            direct = simulate(model, "P2", subject=arm)  # the library, in this process
+            assert payload["converged"] is direct.converged is True
+            assert payload["cost"] == pytest.approx(direct.cost, rel=1e-5)
+            assert payload["endpoint"]["y"] == pytest.approx(direct.endpoint[1], abs=1e-5)
+            assert len(payload["trajectory"]["t"]) == len(direct.t)
+
+        table = list(csv.DictReader(io.StringIO(client.get(f"/jobs/{job['id']}/result.csv").text)))
+        assert sorted(row["model"] for row in table) == sorted(params["models"])
+        for row in table:
+            assert float(row["cost"]) == pytest.approx(by_model[row["model"]]["payload"]["cost"])
+
+        listed = client.get("/jobs", params={"kind": "simulate", "status": "succeeded"}).json()
+        assert job["id"] in [j["id"] for j in listed["items"]]
+        # A finished job cannot be cancelled.
+        problem_ok(client.delete(f"/jobs/{job['id']}"), 409)
+
+
+def test_ioc_job(server, running_worker, shared_data) -> None:
+    with server.client() as client:
+        subject, trial_ids = upload_subject(client, shared_data, n=2)
+        params = {
+            "method": "bilevel",
+            "target": "point",
+            "costs": ["angle_acceleration", "energy"],
+            "max_evaluations": 6,
+        }
+        r = client.post(
+            "/jobs", json={"kind": "ioc", "subject_id": subject["id"], "params": params}
+        )
+        assert r.status_code == 202, r.text
+        job_id = r.json()["id"]
+        seen: list[dict] = []
+
+        def finished() -> dict | None:
+            job = client.get(f"/jobs/{job_id}").json()
+            seen.append(job["progress"])
+            return job if job["status"] in ("succeeded", "failed", "cancelled") else None
+
+        job = wait_for(finished, 180, "the IOC job", every=0.3)
+        assert job["status"] == "succeeded", job
+        payload = client.get(f"/jobs/{job_id}/result").json()["items"][0]["payload"]
+        assert payload["trial_ids"] == trial_ids
+        assert payload["method"] == "bilevel" and payload["n_solves"] >= 1
+        phis = [h["phi"] for h in payload["history"] if h.get("phi") is not None]
+        assert phis and payload["phi"] == pytest.approx(min(phis))  # the best evaluation kept
+        assert set(payload["weights"]) >= {"angle_acceleration", "energy"}
+        # Progress came from the library's callback through the jobs table while it ran.
+        assert any(p.get("message") and p.get("fraction", 0) > 0 for p in seen[:-1]), seen[-3:]
+
+
+def test_cancel_stops_between_solves(server, running_worker, pg_url) -> None:
+    with server.client() as client:
+        params = {
+            "models": ["hybrid", "energy", "torque", "angle_jerk"],
+            "conditions": ["P1", "P3", "P4", "P5"],
+        }
+        job = client.post("/jobs", json={"kind": "simulate", "params": params}).json()
+        wait_for(
+            lambda: client.get(f"/jobs/{job['id']}").json()["parts_done"] >= 1, 120, "a first part"
+        )
+        r = client.delete(f"/jobs/{job['id']}")
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        at_cancel = r.json()["parts_done"]
+        assert client.delete(f"/jobs/{job['id']}").json()["status"] == "cancelled"  # idempotent
+
+        def stopped_parts() -> bool:  # queued parts are skipped, not solved
+            rows = db_rows(pg_url, "SELECT status FROM job_parts WHERE job_id = :j", j=job["id"])
+            return all(s in ("done", "cancelled") for (s,) in rows)
+
+        wait_for(stopped_parts, 30, "the worker to drop the cancelled job's parts")
+        results = db_rows(pg_url, "SELECT count(*) FROM results WHERE job_id = :j", j=job["id"])
+        assert results[0][0] <= at_cancel + 1  # at most the solve that was running
+        assert results[0][0] < 16
+        final = client.get(f"/jobs/{job['id']}").json()
+        assert final["status"] == "cancelled" and final["finished_at"]
