@@ -167,9 +167,9 @@ export async function jobsView(ctx) {
 // What backend/schemas.py accepts today, used when /openapi.json does not describe the params.
 const KNOWN_PARAMS = {
   simulate: ["models", "conditions", "target", "end_point", "nodes", "energy", "duration"],
-  ioc: ["trial_ids", "metric", "method", "costs", "fixed", "starts", "target", "max_iterations", "max_solves"],
-  compare: ["models", "trial_ids", "nodes"],
-  study: null, // free-form
+  ioc: ["trial_ids", "metric", "method", "costs", "fixed", "starts", "target", "max_evaluations", "nodes"],
+  compare: ["models", "trial_ids", "target", "nodes"],
+  study: ["subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations"],
 };
 let schemaCache = null;
 async function paramSchemas() {
@@ -272,8 +272,8 @@ function launchForms(subjects, currentSubject, which) {
           param("method", "method", select({}, [["bilevel", "bi-level (paper)"], ["fast", "fast"]])),
           param("target", "target", select({}, [["bar", "bar"], ["point", "measured end point"]])),
           param("starts", "starts", numberInput({ min: "1", step: "1", value: "1" }), { read: num }),
-          param("max_iterations", "max outer iterations", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
-          param("max_solves", "max OCP solves", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
+          param("max_evaluations", "max outer evaluations", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
+          param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default" }), { read: num }),
           param("costs", "costs in the search", checks("costs", COST_NAMES, COST_NAMES, COST_LABELS), { legend: true, read: (el) => (checkedIn(el).length === COST_NAMES.length ? undefined : checkedIn(el)) }),
         ],
       };
@@ -297,7 +297,14 @@ function launchForms(subjects, currentSubject, which) {
     },
     study: () => ({
       subject: null,
-      params: [param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default" }), { read: num, hint: "every subject: IOC + all nine models, then the study tables" })],
+      params: [
+        param("subject_ids", "subjects (none ticked: every subject)", checks("subject_ids", subjects.map((x) => String(x.id)), [], Object.fromEntries(subjects.map((x) => [String(x.id), x.name]))), { legend: true, read: (el) => (checkedIn(el).length ? checkedIn(el).map(Number) : undefined) }),
+        param("ioc_method", "IOC method", select({}, [["fast", "fast"], ["bilevel", "bi-level (paper)"]])),
+        param("metric", "metric", select({}, [["phi1", "Φ1"], ["phi2", "Φ2"]])),
+        param("target", "target", select({}, [["bar", "bar"], ["point", "measured end point"]])),
+        param("max_evaluations", "max IOC evaluations", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
+        param("models", "models compared", checks("models", MODEL_NAMES, MODEL_NAMES), { legend: true, read: (el) => (checkedIn(el).length === MODEL_NAMES.length ? undefined : checkedIn(el)) }),
+      ],
     }),
   };
   const body = h("div");

@@ -201,6 +201,9 @@ export async function renderIoc(body, result, { job }) {
 
 export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
   const conds = Object.keys(r.contributions || r.fitted || {});
+  if (r.status === "failed") {
+    body.append(h("div", { class: "error" }, `The IOC search failed: ${r.n_solves ?? 0} OCP solves, no weight vector found.${r.notes?.length ? ` ${r.notes.join(" · ")}` : ""}`));
+  }
   body.append(
     h(
       "section",

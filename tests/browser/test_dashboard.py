@@ -177,3 +177,85 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     shot(pg, "10-study")
 
     assert console.unexpected() == [], console.errors
+
+
+def subject_with_trials(api, shared_data) -> dict:
+    """ADL001 with two labelled reaches: the one the first test made, or a new one via the API."""
+    for s in api.get("/subjects").json()["items"]:
+        if (
+            s["name"] == "ADL001"
+            and api.get("/trials", params={"subject_id": s["id"]}).json()["total"]
+        ):
+            return s
+    info = adl001(shared_data)
+    s = api.post(
+        "/subjects",
+        json={"name": "ADL001", "mass": float(info["mass_kg"]), "height": float(info["height_m"])},
+    ).json()
+    adl = shared_data / "ue_adl" / "ADL001"
+    for name in ("ADL001FR1.csv", "ADL001FR2.csv"):
+        with open(adl / name, "rb") as f, open(adl / "ADL001_static.csv", "rb") as st:
+            r = api.post(
+                "/trials",
+                data={"subject_id": s["id"], "condition": "FR"},
+                files={"file": (name, f), "static": ("ADL001_static.csv", st)},
+            )
+        assert r.status_code == 201, r.text
+    return s
+
+
+def launch(pg, kind: str, subject_id: int, fields: dict[str, str]) -> int:
+    goto(pg, f"#/jobs?launch={kind}")
+    pg.select_option(f"#{kind}-subject", str(subject_id))
+    for name, value in fields.items():
+        sel = f"#form-{kind} [data-param={name}] select, #form-{kind} [data-param={name}] input"
+        if pg.locator(f"#form-{kind} [data-param={name}] select").count():
+            pg.select_option(sel, value)
+        else:
+            pg.fill(sel, value)
+    pg.click("#launch-button")
+    pg.wait_for_selector("#launched-link")
+    return int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
+
+
+def test_ioc_from_the_page(page, service, shared_data):
+    pg, console = page
+    api = service.client()
+    subject = subject_with_trials(api, shared_data)
+    trials = api.get("/trials", params={"subject_id": subject["id"]}).json()["items"]
+    conditions = sorted({t["condition"] for t in trials if t["condition"]})
+
+    # a full bi-level IOC: its page shows the outer iteration and Φ while it runs; cancel it
+    job_id = launch(pg, "ioc", subject["id"], {"method": "bilevel"})
+    goto(pg, f"#/jobs/{job_id}")
+    pg.wait_for_function(
+        "() => /outer iteration [1-9]\\d*.*Φ = /.test("
+        "document.getElementById('job-progress-text')?.textContent || '')",
+        timeout=90_000,
+    )
+    assert pg.locator(".badge.s-running").count() == 1
+    shot(pg, "11-ioc-running")
+    pg.click("#cancel-job")
+    pg.wait_for_selector(".badge.s-cancelled")
+    assert api.get(f"/jobs/{job_id}").json()["status"] == "cancelled"
+
+    # a short one to completion: Fig. 5A/5B/5C and Φ per outer iteration
+    job_id = launch(pg, "ioc", subject["id"], {"method": "bilevel", "max_evaluations": "20"})
+    goto(pg, f"#/jobs/{job_id}")
+    pg.wait_for_selector("#job-result[data-ready='1']", timeout=120_000)
+    job = api.get(f"/jobs/{job_id}").json()
+    assert job["status"] == "succeeded", job
+    result = next(i["payload"] for i in api.get(f"/jobs/{job_id}/result").json()["items"])
+    n_fit = len(result["fitted"])
+    assert sorted(result["fitted"]) == conditions
+    assert traces(pg, "#fig-weights") == 1
+    assert traces(pg, "#fig-contributions") == 8  # one stacked series per cost
+    # every measured trial of each condition, plus the fitted path
+    n_measured = sum(1 for t in trials if t["condition"] in result["fitted"])
+    assert traces(pg, "#fig-fit") == n_measured + n_fit
+    phi_plot = pg.evaluate("document.querySelector('#fig-phi').data[0].y")
+    assert phi_plot == pytest.approx([h["phi"] for h in result["history"]])
+    weights = pg.evaluate("document.querySelector('#fig-weights').data[0].y")
+    assert sum(weights) == pytest.approx(1.0)
+    shot(pg, "12-ioc-result")
+    assert console.unexpected() == [], console.errors
