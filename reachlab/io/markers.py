@@ -72,6 +72,16 @@ CANDIDATES: dict[str, tuple[str, ...]] = {
 }
 
 
+# Left-arm twins, tried only when no right-arm set fits; side-neutral labels are dropped so
+# the two passes never mix sides.
+LEFT_CANDIDATES: dict[str, tuple[str, ...]] = {
+    role: tuple(
+        _l for spec in specs if (_l := re.sub(r"(?<![A-Za-z])R(?=[A-Z])", "L", spec)) != spec
+    )
+    for role, specs in CANDIDATES.items()
+}
+
+
 @dataclass
 class Landmark:
     role: str
@@ -139,12 +149,29 @@ def resolve_landmarks(
     """Locate each role's landmark in every frame of ``data``.
 
     Required roles (shoulder, elbow, finger) must resolve; optional ones are included when
-    found.  Raises MarkerMapError listing the labels present when a role cannot be decided.
+    found.  Auto-detection tries the right-arm label sets, then their left-arm twins (never a
+    mix of sides).  Raises MarkerMapError listing the labels present when a role cannot be
+    decided.
     """
     try:
         explicit = parse_marker_map(marker_map)
     except MarkerMapError as exc:
         raise MarkerMapError(data.source, exc.problem) from None
+    try:
+        return _resolve(data, static, explicit, CANDIDATES)
+    except MarkerMapError as right_error:
+        try:
+            return _resolve(data, static, explicit, LEFT_CANDIDATES)
+        except MarkerMapError:
+            raise right_error from None
+
+
+def _resolve(
+    data: MarkerData,
+    static: MarkerData | None,
+    explicit: dict[str, str],
+    candidates: Mapping[str, tuple[str, ...]],
+) -> dict[str, Landmark]:
     found: dict[str, Landmark] = {}
     for role in ROLES:
         if role in explicit:
@@ -159,7 +186,7 @@ def resolve_landmarks(
                 )
             found[role] = lm
             continue
-        for spec in CANDIDATES[role]:
+        for spec in candidates[role]:
             lm = _resolve_spec(role, spec, data, static, prefer_direct=True)
             if lm is not None:
                 found[role] = lm

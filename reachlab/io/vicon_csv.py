@@ -39,7 +39,7 @@ def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10)
     names = lines[start + 2].split(",")
     comps = [c.strip().upper() for c in lines[start + 3].split(",")]
     ncols = len(comps)
-    if ncols < 5 or comps[0].lower() != "frame":
+    if ncols < 4 or not comps[0].lower().startswith(("frame", "field")):
         raise InputError(
             source, "expected the component row 'Frame,Sub Frame,X,Y,Z,...'", line=start + 4
         )

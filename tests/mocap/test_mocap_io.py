@@ -120,6 +120,20 @@ def test_plain_csv_units_declared_inferred_and_rate(tmp_path):
     assert any("inferred" in n for n in results[1].notes)
 
 
+def test_plain_csv_rate_declared_and_empty_cells(tmp_path):
+    labels, pos = reach_markers(synthetic_reach())
+    header = "frame," + ",".join(f"{lab}.{c.upper()}" for lab in labels for c in "xyz")
+    rows = [",".join([str(i)] + [f"{v:.6f}" for v in pos[i].ravel()]) for i in range(len(pos))]
+    cells = rows[30].split(",")
+    cells[7:10] = ["", "", ""]  # RFTP unseen for one frame: an empty triple
+    rows[30] = ",".join(cells)
+    (tmp_path / "r.csv").write_text("# rate: 250\n# units = m\n" + header + "\n" + "\n".join(rows))
+    data = read_markers(tmp_path / "r.csv")
+    assert data.rate == 250.0 and data.units == "m" and data.labels == labels
+    assert data.gaps["RFTP"]["filled_frames"] == 1
+    np.testing.assert_allclose(data.positions[30, 2], pos[30, 2], atol=1e-5)
+
+
 def test_prefixes_are_stripped(tmp_path):
     labels, pos = reach_markers(synthetic_reach())
     path = write_trc(tmp_path / "p.trc", [f"S01:{lab}" for lab in labels], pos, 100.0)

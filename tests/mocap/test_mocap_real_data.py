@@ -11,6 +11,8 @@ from ue_adl_agreement import measure
 
 from reachlab.analysis import load_trial, summarise_condition
 from reachlab.arm import Subject
+from reachlab.io import MarkerData, read_markers
+from reachlab.io.markers import resolve_landmarks
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +59,24 @@ def test_ue_adl_subject_summary_and_lengths(shared_data):
     summary = summarise_condition(trials)
     assert summary.variable_error < 0.1  # five reaches to one target end within centimetres
     assert summary.consistency_index is not None and summary.consistency_index < 0.2
+
+
+def _left_only(data):
+    keep = [i for i, lab in enumerate(data.labels) if not lab.startswith("R")]
+    return MarkerData(
+        [data.labels[i] for i in keep], data.positions[:, keep], data.rate, data.source, data.fmt
+    )
+
+
+def test_left_arm_labels_are_detected_without_mixing_sides(shared_data):
+    folder = shared_data / "ue_adl" / "ADL001"
+    trial = read_markers(folder / "ADL001FR1.csv")
+    static = read_markers(folder / "ADL001_static.csv")
+    found = resolve_landmarks(_left_only(trial), _left_only(static))
+    assert found["shoulder"].spec == "LGTH@LSHO" and found["finger"].spec == "LFTP"
+    assert found["elbow"].method == "rigid:LUAR"
+    right = resolve_landmarks(trial, static)
+    assert right["finger"].spec == "RFTP"  # both sides present: the right arm
 
 
 def test_c3d_and_trc_fixtures_analyse(shared_data):
