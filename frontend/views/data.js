@@ -63,7 +63,7 @@ export async function subjectsView(ctx) {
             fmt: (v, r) =>
               h(
                 "span",
-                { class: "row" },
+                { class: "row nowrap" },
                 h("a", { href: href("/trials", { subject_id: v }) }, "trials"),
                 h("a", { href: href("/jobs", { subject_id: v }) }, "jobs"),
                 h(
@@ -189,7 +189,7 @@ export async function trialsView(ctx) {
         fmt: (v) =>
           h(
             "span",
-            { class: "row" },
+            { class: "row nowrap" },
             h("a", { href: href(`/trials/${v}`) }, "view"),
             h(
               "button",

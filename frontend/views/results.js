@@ -383,7 +383,8 @@ function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
     for (const p of c.measured?.[cond]?.mean_path || []) px.push(p[0]), py.push(p[1]);
     for (const m of models) for (const p of c.predicted?.[m]?.[cond]?.hand || []) px.push(p[0]), py.push(p[1]);
   }
-  if (barX != null) px.push(barX); // the bar's x, but only its stretch near the paths
+  const showBar = barX != null && c.target !== "point"; // point-to-point: no bar in the task
+  if (showBar) px.push(barX); // the bar's x, but only its stretch near the paths
   const span = Math.max(Math.max(...px) - Math.min(...px), Math.max(...py) - Math.min(...py));
   const pad = 0.06 * span;
   const traces = [];
@@ -398,14 +399,14 @@ function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
       const pred = c.predicted?.[m]?.[cond];
       traces.push({ ...ax, x: xs(pred?.hand), y: ys(pred?.hand), mode: "lines", name: `predicted ${cond}`, legendgroup: `p-${cond}`, showlegend: i === 0, line: { color: condColor(j), width: 2.5 }, opacity: pred && pred.converged === false ? 0.35 : 1 });
     });
-    if (barX != null) traces.push({ ...ax, x: [barX, barX], y: [-reach, reach], mode: "lines", name: "bar", legendgroup: "bar", showlegend: i === 0, line: { color: "#888", width: 3 }, hoverinfo: "skip" });
+    if (showBar) traces.push({ ...ax, x: [barX, barX], y: [-reach, reach], mode: "lines", name: "bar", legendgroup: "bar", showlegend: i === 0, line: { color: "#888", width: 3 }, hoverinfo: "skip" });
   });
   figure(panel, {
     id: `${prefix}fig7-paths`,
     title: "Hand paths of every model beside the measured ones (Fig. 7)",
-    caption: "Dotted: the measured mean path of each condition; solid: the model's prediction from the same start posture and duration (faded if the solver did not converge). Shoulder at the origin.",
+    caption: `Dotted: the measured mean path of each condition; solid: the model's prediction from the same start posture and duration${c.target === "point" ? ", to the measured mean end point (point-to-point)" : ", to the bar at x = 0.85 L"} (faded if the solver did not converge). Shoulder at the origin.`,
     traces,
-    layout: { ...sp.layout, legend: { orientation: "h", y: -0.03, yanchor: "top" }, margin: { l: 50, r: 10, t: 40, b: 40 } },
+    layout: { ...sp.layout, legend: { orientation: "h", y: -0.1 / rows, yanchor: "top" }, margin: { l: 50, r: 10, t: 40, b: 40 } },
     height: 320 * rows + 90,
   });
 }

@@ -15,7 +15,11 @@ ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "screenshot
 
 pytestmark = [pytest.mark.browser, pytest.mark.service, pytest.mark.slow]
 
-MODELS = ["angle_acceleration", "hand_jerk"]  # two cheap smooth costs keep the job short
+MODELS = ["angle_acceleration", "hand_jerk"]
+MODEL_ORDER = [
+    "hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic",
+    "energy", "effort", "hybrid",
+]  # fmt: skip  # two cheap smooth costs keep the job short
 NODES = 20
 BAR_COST_MODELS = ["angle_acceleration"]
 
@@ -79,15 +83,19 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     # --- the real reach with its static trial, labelled with a condition
     pg.reload()
     pg.wait_for_selector("#upload-files", state="attached")
-    pg.set_input_files("#upload-files", str(adl / "ADL001FR1.csv"))
+    # two reaches at once, one static trial for both
+    pg.set_input_files("#upload-files", [str(adl / "ADL001FR1.csv"), str(adl / "ADL001FR2.csv")])
     pg.set_input_files("#upload-static", str(adl / "ADL001_static.csv"))
     pg.fill("#upload-condition", "FR")
     pg.click("#upload-button")
-    link = pg.wait_for_selector(".uploaded-link", timeout=60_000)
-    trial_id = int(link.inner_text().split()[-1])
+    pg.wait_for_selector("#upload-msg >> text=2 of 2 file(s) uploaded", timeout=60_000)
+    links = pg.locator(".uploaded-link").all_inner_texts()
+    assert len(links) == 2
+    trial_id = int(links[0].split()[-1])
     stored = api.get(f"/trials/{trial_id}").json()
     assert stored["condition"] == "FR" and stored["static_filename"] == "ADL001_static.csv"
     pg.wait_for_selector(f"table.data a[href='#/trials/{trial_id}']")
+    assert api.get("/trials", params={"subject_id": subject["id"]}).json()["total"] == 2
     shot(pg, "02-trials")
 
     # --- the trial view: stick figure, path, speed, angles, parameter table
@@ -113,6 +121,8 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
         if box.get_attribute("value") not in MODELS:
             box.uncheck()
     pg.fill("#compare-nodes", str(NODES))
+    # UE-ADL reaches end on a table target: the point-to-point variant (Text S2 §3)
+    pg.select_option("#form-compare [data-param=target] select", "point")
     if pg.locator("#form-compare input[name=bar_cost_models]").count():
         for box in pg.query_selector_all("#form-compare input[name=bar_cost_models]"):
             box.set_checked(box.get_attribute("value") in BAR_COST_MODELS)
@@ -146,9 +156,14 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     assert sorted(models) == sorted(MODELS) and conds == ["FR"]
     m, c = len(models), len(conds)
 
-    # Fig. 7 paths: per model panel, measured + predicted per condition, and the bar
+    # Fig. 7 paths: per model panel, measured + predicted per condition (no bar: point target)
+    assert payload["target"] == "point"
     goto(pg, f"#/jobs/{job_id}?view=paths")
-    assert traces(pg, "#fig7-paths") == m * (2 * c + 1)
+    assert traces(pg, "#fig7-paths") == m * 2 * c
+    # the predicted hand path drawn is the API's, sample for sample
+    drawn = pg.evaluate("document.querySelector('#fig7-paths').data[1].x")
+    first = payload["predicted"][sorted(models, key=MODEL_ORDER.index)[0]][conds[0]]["hand"]
+    assert drawn == pytest.approx([p[0] for p in first])
     shot(pg, "05-compare-fig7-paths")
     # Fig. 7 cost along the bar: a line and its near-optimal points per model and condition
     goto(pg, f"#/jobs/{job_id}?view=bar")
