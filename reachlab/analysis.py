@@ -20,7 +20,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from reachlab.arm import BOUNDS, Subject
 from reachlab.errors import InputError, ParameterError, ReachlabError
-from reachlab.features import PathFeatures, path_features
+from reachlab.features import PathFeatures, area_between_paths, path_features
 from reachlab.io import MarkerData, read_markers
 from reachlab.io._common import DEFAULT_MAX_GAP, source_name
 from reachlab.io.markers import Landmark, require_complete, resolve_landmarks
@@ -446,3 +446,10 @@ def summarise_condition(
         end_height_sd=sd_y,
         consistency_index=sd_y / reach if reach > 0 else None,
     )
+
+
+def delta_paths(a: TrialAnalysis | np.ndarray, b: TrialAnalysis | np.ndarray) -> float:
+    """Δpaths: the exact area (m²) between two planar paths (trials or (N, 2) arrays)."""
+    pa = a.hand if isinstance(a, TrialAnalysis) else np.asarray(a, dtype=float)
+    pb = b.hand if isinstance(b, TrialAnalysis) else np.asarray(b, dtype=float)
+    return area_between_paths(pa, pb)

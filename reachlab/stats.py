@@ -98,3 +98,23 @@ def posture_anova(
         posthoc=posthoc,
         alpha=alpha,
     )
+
+
+def posture_anova_from_trials(
+    trials: Sequence[tuple[str, str, Any]], parameter: str, alpha: float = 0.05
+) -> AnovaResult:
+    """ANOVA across subjects from (subject, posture, TrialAnalysis) triples.
+
+    Each subject contributes one value per posture, the mean of its trials' ``parameter``
+    (a PathFeatures field, e.g. "md", "rp", "sipc"), as in the paper's analysis.
+    """
+    cells: dict[str, dict[str, list[float]]] = {}
+    for subject, posture, trial in trials:
+        value = getattr(trial.features, parameter, None)
+        if value is None:
+            if not hasattr(trial.features, parameter):
+                raise ParameterError(f"unknown movement parameter {parameter!r}")
+            continue
+        cells.setdefault(str(posture), {}).setdefault(str(subject), []).append(float(value))
+    values = {p: [float(np.mean(v)) for v in by.values()] for p, by in sorted(cells.items())}
+    return posture_anova(values, parameter=parameter, alpha=alpha)

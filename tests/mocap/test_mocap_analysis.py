@@ -11,11 +11,17 @@ import pytest
 from mocap_synth import min_jerk, plane_basis
 from scipy import stats
 
-from reachlab.analysis import analyse_landmarks, load_trial, movement_bounds, summarise_condition
+from reachlab.analysis import (
+    analyse_landmarks,
+    delta_paths,
+    load_trial,
+    movement_bounds,
+    summarise_condition,
+)
 from reachlab.arm import BAR_FRACTION, Subject, elbow, inverse_kinematics
 from reachlab.errors import ParameterError
 from reachlab.io import write_c3d
-from reachlab.stats import posture_anova
+from reachlab.stats import posture_anova, posture_anova_from_trials
 
 L1, L2 = 0.31, 0.44
 SUBJECT = Subject.from_anthropometry(70.0, 1.75, upper_arm_length=L1, forearm_hand_length=L2)
@@ -180,3 +186,27 @@ def test_anova_and_scheffe_match_the_textbook_formulas():
     assert ("P1", "P3") in res.different_pairs() and ("P1", "P5") not in res.different_pairs()
     with pytest.raises(ParameterError):
         posture_anova({"P1": [1.0, 2.0]})
+
+
+def test_delta_paths_between_trials_is_the_polygon_area():
+    a, b = _trial(0.0), _trial(0.1)
+    # two straight paths: the area between them is the quadrilateral of their end points
+    x, y = np.array([a.hand[0], a.hand[-1], b.hand[-1], b.hand[0]]).T
+    area = 0.5 * abs(x @ np.roll(y, -1) - y @ np.roll(x, -1))
+    assert delta_paths(a, b) == pytest.approx(area, rel=2e-3)
+    assert delta_paths(a, a.hand) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_anova_from_trials_averages_per_subject():
+    trials = []
+    for subject, shift in (("S1", 0.0), ("S2", 0.01), ("S3", -0.01)):
+        for posture, y in (("P1", -0.05), ("P2", 0.1)):
+            for k in range(2):
+                trials.append((subject, posture, _trial(y + shift + 0.002 * k)))
+    res = posture_anova_from_trials(trials, "end_y")
+    assert res.n == {"P1": 3, "P2": 3}  # one mean per subject, not one value per trial
+    mean_p1 = np.mean([t.features.end_y for s, p, t in trials if p == "P1"])
+    assert res.means["P1"] == pytest.approx(mean_p1)
+    assert res.significant
+    with pytest.raises(ParameterError):
+        posture_anova_from_trials(trials, "no_such_feature")
