@@ -118,11 +118,14 @@ def joint_powers(q: Any) -> Any:
     return ca.vertcat(q[2] * q[4], q[3] * q[5])
 
 
-def integrands(p: arm.ArmParams, q: ca.SX, u: ca.SX, energy: str = "smooth") -> list[ca.SX]:
+def integrands(
+    p: arm.ArmParams, q: ca.SX, u: ca.SX, energy: str = "smooth", gain: Any = TANH_GAIN
+) -> list[ca.SX]:
     """The eight integrands (SX) in COST_NAMES order.
 
-    ``energy``: "smooth" gives the paper's Σ tanh(10 zi) zi, "exact" gives Σ |zi|, "none" gives
-    zero (the transcription then supplies the term itself, e.g. with power slacks).
+    ``energy``: "smooth" gives the paper's Σ tanh(k zi) zi (k = ``gain``, 10 in the paper),
+    "exact" gives Σ |zi|, "none" gives zero (the transcription then supplies the term itself,
+    e.g. with power slacks).
     """
     q_in, u_in = q, u
     # differentiate with respect to fresh symbols, then substitute the (possibly scaled) inputs
@@ -141,7 +144,7 @@ def integrands(p: arm.ArmParams, q: ca.SX, u: ca.SX, energy: str = "smooth") -> 
     kinetic2 = m11 * dth[0] ** 2 + 2 * m12 * dth[0] * dth[1] + m22 * dth[1] ** 2
     z = joint_powers(q)
     if energy == "smooth":
-        c7 = ca.sum1(ca.tanh(TANH_GAIN * z) * z)
+        c7 = ca.sum1(ca.tanh(gain * z) * z)
     elif energy == "exact":
         c7 = ca.sum1(ca.fabs(z))
     elif energy == "none":

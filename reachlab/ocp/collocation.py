@@ -85,7 +85,8 @@ class Transcription:
         q = q_s * pb.Q_SCALE
         u = u_s * pb.U_SCALE
         f_s = costs.dynamics(prm, q, u) / pb.Q_SCALE
-        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy)
+        gain = p[lay.gain]
+        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy, gain)
         terms_exact = costs.integrands(prm, q, u, "exact")
         terms_smooth = costs.integrands(prm, q, u, "smooth")
         slack = ca.SX.sym("s", 2)
@@ -293,6 +294,26 @@ class Transcription:
                     w[self.index("S", k, j)] = (np.abs(z) + 1e-3) / pb.POWER_SCALE
         w[self.index("X", n)] = q_nodes[n * d] / pb.Q_SCALE
         return w
+
+
+def transfer(
+    src: Transcription, dst: Transcription, w: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Primal and dual values of one structure mapped onto another of the same grid
+    (e.g. exact absolute work → smoothed): shared variables and rows are copied, slacks are
+    initialised from the powers."""
+    if src.nodes != dst.nodes or src.target != dst.target:
+        raise ValueError("transfer needs the same grid and target")
+    w2 = dst.pack_guess(src.states(w), src.controls(w))
+    lx2 = np.zeros(dst.n_w)
+    for key, idx in dst._index.items():
+        if key in src._index:
+            w2[idx] = w[src._index[key]]
+            lx2[idx] = lam_x[src._index[key]]
+    lg2 = np.zeros(dst.n_g)
+    lg2[dst.g_coll] = lam_g[src.g_coll]
+    lg2[dst.g_term] = lam_g[src.g_term]
+    return w2, lx2, lg2
 
 
 def costs_powers(q: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from reachlab import arm
-from reachlab.costs import N_COSTS, TYPICAL_COST
+from reachlab.costs import N_COSTS, TANH_GAIN, TYPICAL_COST
 
 N_STATES = 8
 N_CONTROLS = 2
@@ -67,7 +67,8 @@ class ParamLayout:
     duration: int = N_COSTS + _NA
     target: slice = slice(N_COSTS + _NA + 1, N_COSTS + _NA + 3)
     inv_scale: int = N_COSTS + _NA + 3
-    size: int = N_COSTS + _NA + 4
+    gain: int = N_COSTS + _NA + 4  # k of the tanh(k z) z smoothing
+    size: int = N_COSTS + _NA + 5
 
 
 LAYOUT = ParamLayout()
@@ -83,6 +84,7 @@ def parameter_vector(
     subject: arm.Subject,
     duration: float,
     end_point: tuple[float, float] | None,
+    gain: float = TANH_GAIN,
 ) -> np.ndarray:
     p = np.zeros(LAYOUT.size)
     p[LAYOUT.weights] = weights
@@ -90,6 +92,7 @@ def parameter_vector(
     p[LAYOUT.duration] = duration
     p[LAYOUT.target] = (0.0, 0.0) if end_point is None else end_point
     p[LAYOUT.inv_scale] = 1.0 / objective_scale(weights)
+    p[LAYOUT.gain] = gain
     return p
 
 

@@ -3,15 +3,20 @@
 Solve strategy (deterministic):
 
 1. Smooth costs (no absolute work): IPOPT from the default guess, a joint-space straight reach
-   with a 7th-order profile to the bar point at the start's height (dynamically consistent), or
-   from ``warm_start``.
-2. Costs with absolute work (energy, hybrid, any α7 > 0): the smoothed problem (tanh(10z)z) is
-   non-convex, so it is started from the minimum angle-acceleration solution of the same
-   condition (the smooth optimum closest in spirit: joint-space straight, well inside the bounds);
-   with ``multistart = m > 0`` it is also started from the default guess and from m − 1 guesses
-   ending at other bar heights, and the converged solution of least cost is kept.
-3. ``energy="exact"``: the exact |θ̇τ| problem (power slacks) is polished from the smoothed
-   solution; the difference (end point, cost) is reported in ``certificate["energy_exact"]``.
+   with a 7th-order profile to the bar point at the start's height (it satisfies the dynamics
+   and both equilibria exactly), or from ``warm_start``; ``multistart = m`` adds m guesses
+   ending at other bar heights and keeps the converged solution of least cost.
+2. Costs with absolute work (energy, hybrid, any α7 > 0).  The paper's smoothed problem
+   (tanh(10 z) z) is non-convex and IPOPT needs 200-1000 iterations on it from any start.  The
+   exact problem with power slacks (s ≥ ±θ̇i τi, integrand Σ s) is much better conditioned, so:
+   (a) seed: the minimum angle-acceleration solution of the same condition (joint-space
+   straight, well inside the bounds); (b) the exact problem from the seed; (c) the smoothed
+   problem warm-started (primal and dual) from the exact optimum, typically 10-40 iterations.
+   The result is (c) for ``energy="smooth"`` (the default, comparable with the paper) and (b)
+   for ``energy="exact"``; both are reported in ``certificate["energy_smoothing"]`` (costs, end
+   points and their distance).  Energy is non-convex (different starts can end at different
+   local optima): ``multistart = m > 0`` runs the pipeline also from the default guess and from
+   m − 1 guesses ending at other bar heights, keeping the converged solution of least cost.
 
 A failed solve is returned with ``converged=False`` and IPOPT's status; numerical failures
 never raise.
@@ -33,7 +38,7 @@ from reachlab.errors import ParameterError
 from reachlab.features import PathFeatures, path_features
 from reachlab.ocp import problem as pb
 from reachlab.ocp.certificate import certificate
-from reachlab.ocp.collocation import DEGREE, Transcription
+from reachlab.ocp.collocation import DEGREE, Transcription, transfer
 
 DEFAULT_NODES = 20
 N_SAMPLES = 201
@@ -162,7 +167,13 @@ class OcpSolver:
     Not thread-safe: parallelise with processes.
     """
 
-    def __init__(self, target: str = "bar", nodes: int | None = None, energy: str = "smooth"):
+    def __init__(
+        self,
+        target: str = "bar",
+        nodes: int | None = None,
+        energy: str = "smooth",
+        ipopt_options: dict[str, Any] | None = None,
+    ):
         if target not in pb.TARGETS:
             raise ParameterError(f"target must be 'bar' or 'point', not {target!r}")
         if energy not in ("smooth", "exact"):
@@ -175,12 +186,12 @@ class OcpSolver:
         tr = Transcription(target, nodes, energy)
         self.tr = tr
         nlp = {"x": tr.w, "p": tr.p, "f": tr.f, "g": tr.g}
-        opts = {"print_time": False, "ipopt": dict(_IPOPT_BASE)}
+        base = {**_IPOPT_BASE, **(ipopt_options or {})}
+        opts = {"print_time": False, "ipopt": base}
         self._cold = ca.nlpsol("ocp_cold", "ipopt", nlp, opts)
-        warm = {"print_time": False, "ipopt": {**_IPOPT_BASE, **_IPOPT_WARM}}
+        warm = {"print_time": False, "ipopt": {**base, **_IPOPT_WARM}}
         self._warm = ca.nlpsol("ocp_warm", "ipopt", nlp, warm)
         self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
-        self._smooth_partner: OcpSolver | None = None
 
     # ------------------------------------------------------------------------------------
 
@@ -218,61 +229,85 @@ class OcpSolver:
             raise ParameterError("multistart must be >= 0")
 
         t0 = time.perf_counter()
-        has_energy = weights[costs.ENERGY] > 0
-        if self.energy == "exact" and warm_start is None:
-            sol = self._solve_exact(weights, subject, theta0, duration, end_point, multistart)
-        elif warm_start is not None and warm_start._structure == self.structure:
-            sol = self._run(weights, subject, theta0, duration, end_point, warm=warm_start)
-        elif has_energy:
-            sol = self._solve_energy(weights, subject, theta0, duration, end_point, multistart)
+        args = (subject, theta0, duration, end_point)
+        if warm_start is not None and warm_start._structure == self.structure:
+            sol = self._run(weights, *args, warm=warm_start)
+            if not sol.converged:  # a warm start far from the new optimum: fall back
+                sol = _best(sol, self._solve_cold(weights, args, multistart))
         else:
-            sol = self._run(weights, subject, theta0, duration, end_point)
-            for guess in self._extra_guesses(subject, theta0, duration, end_point, multistart):
-                sol = _best(sol, self._run(weights, subject, theta0, duration, end_point, x0=guess))
+            sol = self._solve_cold(weights, args, multistart)
         sol.solve_time_s = time.perf_counter() - t0
         return sol
 
     # --- strategies ----------------------------------------------------------------------
 
-    def _solve_energy(self, weights, subject, theta0, duration, end_point, multistart):
-        seed = self._run(costs.MODELS["angle_acceleration"], subject, theta0, duration, end_point)
-        iters = seed.iterations
-        sol = self._run(weights, subject, theta0, duration, end_point, x0=seed._w)
-        iters += sol.iterations
-        if multistart > 0:
-            cold = self._run(weights, subject, theta0, duration, end_point)
-            iters += cold.iterations
-            sol = _best(sol, cold)
-            for guess in self._extra_guesses(subject, theta0, duration, end_point, multistart - 1):
-                other = self._run(weights, subject, theta0, duration, end_point, x0=guess)
-                iters += other.iterations
-                sol = _best(sol, other)
-        sol.iterations = iters
-        return sol
+    def _starts(self, args, multistart: int) -> list[np.ndarray | None]:
+        """Initial guesses: the default (None) and, with multistart, others spread on the bar."""
+        return [None, *self._extra_guesses(*args, multistart)]
 
-    def _solve_exact(self, weights, subject, theta0, duration, end_point, multistart):
-        smooth = get_solver(self.target, self.nodes, "smooth")
-        first = smooth.solve(
-            weights, subject, theta0, duration, end_point=end_point, multistart=multistart
-        )
+    def _solve_cold(self, weights, args, multistart: int) -> OcpSolution:
         if weights[costs.ENERGY] == 0:
-            x0 = self.tr.pack_guess(smooth.tr.states(first._w), smooth.tr.controls(first._w))
-            sol = self._run(weights, subject, theta0, duration, end_point, x0=x0)
-            sol.iterations += first.iterations
+            if self.energy == "exact":  # nothing to make exact: solve the smooth structure
+                smooth = get_solver(self.target, self.nodes, "smooth")
+                first = smooth._solve_cold(weights, args, multistart)
+                w, lx, lg = transfer(smooth.tr, self.tr, first._w, first._lam_x, first._lam_g)
+                sol = self._run(weights, *args, warm=_Warm(w, lx, lg))
+                sol.iterations += first.iterations
+                return sol
+            sol, iters = None, 0
+            for x0 in self._starts(args, multistart):
+                other = self._run(weights, *args, x0=x0)
+                iters += other.iterations
+                sol = other if sol is None else _best(sol, other)
+            sol.iterations = iters
             return sol
-        x0 = self.tr.pack_guess(smooth.tr.states(first._w), smooth.tr.controls(first._w))
-        sol = self._run(weights, subject, theta0, duration, end_point, x0=x0)
-        sol.iterations += first.iterations
-        d_end = float(np.hypot(*(sol.hand[-1] - first.hand[-1])))
-        sol.certificate["energy_exact"] = {
-            "smoothed_converged": first.converged,
-            "smoothed_cost": first.cost,
-            "smoothed_endpoint": list(first.endpoint),
+        # Absolute work: seed -> exact (power slacks) -> smoothed tanh(10 z) z, see module doc.
+        seeds: list[np.ndarray | None] = [None]  # None: the angle-acceleration seed
+        if multistart > 0:
+            seeds += self._starts(args, multistart - 1)
+            seeds[1] = self._guess(
+                *args[:3], pb.default_end_angles(args[0], args[1], self.target, args[3])
+            )
+        best, iters = None, 0
+        for x0 in seeds:
+            sol = self._energy_pipeline(weights, args, x0)
+            iters += sol.iterations
+            best = sol if best is None else _best(best, sol)
+        best.iterations = iters
+        return best
+
+    def _energy_pipeline(self, weights, args, x0: np.ndarray | None) -> OcpSolution:
+        smooth = self if self.energy == "smooth" else get_solver(self.target, self.nodes, "smooth")
+        exact = self if self.energy == "exact" else get_solver(self.target, self.nodes, "exact")
+        iters = 0
+        if x0 is None:
+            seed = smooth._run(costs.MODELS["angle_acceleration"], *args)
+            iters += seed.iterations
+            x0 = seed._w
+        x_ex = exact.tr.pack_guess(smooth.tr.states(x0), smooth.tr.controls(x0))
+        ex = exact._run(weights, *args, x0=x_ex)
+        iters += ex.iterations
+        w, lx, lg = transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
+        sm = smooth._run(weights, *args, warm=_Warm(w, lx, lg))
+        iters += sm.iterations
+        if not sm.converged:  # polishing failed: the smoothed problem from the seed itself
+            retry = smooth._run(weights, *args, x0=x0)
+            iters += retry.iterations
+            sm = _best(sm, retry)
+        sol, other = (sm, ex) if self.energy == "smooth" else (ex, sm)
+        d_end = float(np.hypot(*(ex.hand[-1] - sm.hand[-1])))
+        sol.certificate["energy_smoothing"] = {
+            "exact_converged": ex.converged,
+            "smoothed_converged": sm.converged,
+            "exact_cost": ex.cost,
+            "smoothed_cost": sm.cost,
+            "exact_endpoint": list(ex.endpoint),
+            "smoothed_endpoint": list(sm.endpoint),
             "endpoint_shift_m": d_end,
-            "cost_relative_difference": float(
-                (sol.cost - first.cost) / max(abs(first.cost), 1e-12)
-            ),
+            "cost_relative_difference": float((ex.cost - sm.cost) / max(abs(sm.cost), 1e-12)),
         }
+        del other
+        sol.iterations = iters
         return sol
 
     def _extra_guesses(self, subject, theta0, duration, end_point, count):
@@ -311,10 +346,11 @@ class OcpSolver:
         end_point,
         *,
         x0: np.ndarray | None = None,
-        warm: OcpSolution | None = None,
+        warm: OcpSolution | _Warm | None = None,
+        gain: float = costs.TANH_GAIN,
     ) -> OcpSolution:
         tr = self.tr
-        p = pb.parameter_vector(weights, subject, duration, end_point)
+        p = pb.parameter_vector(weights, subject, duration, end_point, gain)
         lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
         args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": tr.lbg, "ubg": tr.ubg}
         if warm is not None:
@@ -411,6 +447,15 @@ class OcpSolver:
             mu=u, hand=hand, features=feats, certificate=cert, target=self.target,
             energy=self.energy, _w=w, _lam_x=lam_x, _lam_g=lam_g, _structure=self.structure,
         )  # fmt: skip
+
+
+@dataclass
+class _Warm:
+    """Primal/dual values to warm-start from (a solution of this structure or a transfer)."""
+
+    _w: np.ndarray
+    _lam_x: np.ndarray
+    _lam_g: np.ndarray
 
 
 def _best(a: OcpSolution, b: OcpSolution) -> OcpSolution:
