@@ -14,7 +14,8 @@ from reachlab.io import read_markers, write_c3d, write_trc
 def test_vicon_csv_matches_an_independent_parse(shared_data):
     path = shared_data / "ue_adl" / "ADL003" / "ADL003FR2.csv"
     data = read_markers(path)
-    rows = list(csv.reader(path.open(encoding="utf-8-sig")))
+    with path.open(encoding="utf-8-sig") as fh:
+        rows = list(csv.reader(fh))
     names = rows[2]
     j = names.index("ADL003:RFTP")
     frames = [r for r in rows[5:] if r]
