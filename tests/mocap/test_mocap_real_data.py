@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from ue_adl_agreement import measure
+from ue_adl_agreement import measure, segment_agreement
 
 from reachlab.analysis import load_trial, summarise_condition
 from reachlab.arm import Subject
@@ -37,6 +37,22 @@ def test_ue_adl_agreement_with_the_database(agreement):
     # the reaches are close to planar, in a near-vertical plane
     assert agreement["median_plane_variance"] >= 0.99
     assert agreement["median_plane_tilt_deg"] <= 25.0
+
+
+def test_carried_landmarks_give_the_tape_measured_segment_lengths(shared_data):
+    """Independent check of the static-trial reconstruction (Kabsch-carried RGTH, epicondyles,
+    styloids) against the segment lengths measured on the participants."""
+    lengths = segment_agreement(shared_data / "ue_adl")
+    print(
+        "\nsegment lengths vs tape:",
+        json.dumps({k: v for k, v in lengths.items() if k != "subjects"}),
+    )
+    assert lengths["n_subjects"] == 8
+    assert abs(lengths["median_upper_arm_ratio"] - 1) <= 0.05
+    assert abs(lengths["median_lower_arm_ratio"] - 1) <= 0.05
+    # landmark vs tape conventions differ per subject; none is off by more than a quarter
+    assert abs(lengths["worst_upper_arm_ratio"] - 1) <= 0.25
+    assert abs(lengths["worst_lower_arm_ratio"] - 1) <= 0.25
 
 
 @pytest.mark.slow

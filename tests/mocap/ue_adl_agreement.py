@@ -4,11 +4,14 @@ For every forward reach ADLxxxFRn.csv (with its static trial) the database ships
 ADLxxxFRnangles.csv: a finger-velocity column and ISB joint angles between *their* onset and
 offset (3 % of peak finger velocity, 4th-order 10 Hz Butterworth).  We analyse the raw markers
 with threshold 0.03 and compare movement duration, the time-normalised speed profile and the
-elbow range.  Run ``python tests/mocap/ue_adl_agreement.py [DATA_DIR]`` to print the figures.
+elbow range; and the marker-based segment lengths against the tape measurements of
+subjects.csv.  Run ``python tests/mocap/ue_adl_agreement.py [DATA_DIR] [--all]`` to print
+the figures.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import sys
 from pathlib import Path
@@ -16,6 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from reachlab.analysis import load_trial
+from reachlab.io import read_markers
+from reachlab.io.markers import resolve_landmarks
 
 DEFAULT_DIR = Path(__file__).resolve().parents[3] / "shared" / "data" / "ue_adl"
 
@@ -79,9 +84,46 @@ def measure(data_dir: Path = DEFAULT_DIR) -> dict:
     }
 
 
+def segment_agreement(data_dir: Path = DEFAULT_DIR) -> dict:
+    """Marker-based segment lengths (landmarks carried by the clusters) against the tape
+    measurements of subjects.csv: upper arm (humeral head RGTH to the epicondyle midpoint) and
+    lower arm (epicondyle midpoint to the styloid midpoint), mean over each subject's FR1."""
+    with (data_dir / "subjects.csv").open() as fh:
+        table = {r["participant"]: r for r in csv.DictReader(fh)}
+    rows = []
+    for name, info in sorted(table.items()):
+        folder = data_dir / name
+        found = resolve_landmarks(
+            read_markers(folder / f"{name}FR1.csv"), read_markers(folder / f"{name}_static.csv")
+        )
+        upper = np.linalg.norm(found["elbow"].positions - found["shoulder"].positions, axis=1)
+        lower = np.linalg.norm(found["wrist"].positions - found["elbow"].positions, axis=1)
+        rows.append(
+            {
+                "subject": name,
+                "upper_arm_ratio": float(upper.mean() * 1e3 / float(info["right_upper_arm_mm"])),
+                "lower_arm_ratio": float(lower.mean() * 1e3 / float(info["right_lower_arm_mm"])),
+            }
+        )
+    up = np.array([r["upper_arm_ratio"] for r in rows])
+    lo = np.array([r["lower_arm_ratio"] for r in rows])
+    return {
+        "n_subjects": len(rows),
+        "median_upper_arm_ratio": float(np.median(up)),
+        "median_lower_arm_ratio": float(np.median(lo)),
+        "worst_upper_arm_ratio": float(up[np.argmax(np.abs(up - 1))]),
+        "worst_lower_arm_ratio": float(lo[np.argmax(np.abs(lo - 1))]),
+        "subjects": rows,
+    }
+
+
 if __name__ == "__main__":
-    figures = measure(Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_DIR)
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    figures = measure(Path(args[0]) if args else DEFAULT_DIR)
+    lengths = segment_agreement(Path(args[0]) if args else DEFAULT_DIR)
     brief = "--all" not in sys.argv
     if brief:
         figures.pop("trials")
+        lengths.pop("subjects")
+    figures["segment_lengths_vs_tape"] = lengths
     print(json.dumps(figures, indent=2))
