@@ -64,8 +64,11 @@ export function subplots(rows, cols, { titles = [], gap = 0.06, vgap = 0.12, equ
       layout[`xaxis${n}`] = { domain: [x0, x1], anchor: `y${n}`, zeroline: false, title: xtitle && r === rows - 1 ? { text: xtitle, standoff: 4 } : undefined };
       layout[`yaxis${n}`] = { domain: [y0, y1], anchor: `x${n}`, zeroline: false, title: ytitle && c === 0 ? { text: ytitle, standoff: 4 } : undefined };
       if (equal) {
+        // same metre on both axes; shrink the panel rather than pad the data range
         layout[`yaxis${n}`].scaleanchor = `x${n}`;
         layout[`yaxis${n}`].scaleratio = 1;
+        layout[`xaxis${n}`].constrain = "domain";
+        layout[`yaxis${n}`].constrain = "domain";
       }
       if (titles[i]) {
         layout.annotations.push({ text: `<b>${titles[i]}</b>`, x: (x0 + x1) / 2, y: y1, xref: "paper", yref: "paper", xanchor: "center", yanchor: "bottom", showarrow: false, font: { size: 12 } });

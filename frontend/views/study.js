@@ -3,8 +3,8 @@
 // (reachlab.study.aggregate); without one, assembled from the subjects' IOC jobs and trials.
 import { api, items, listAll } from "../api.js";
 import { href } from "../app.js";
-import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table } from "../ui.js";
-import { COST_COLORS, MODEL_COLORS, modelLabel } from "./results.js";
+import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table, tabs } from "../ui.js";
+import { COST_COLORS, MODEL_COLORS, modelLabel, renderCompare, renderIocPayload } from "./results.js";
 
 const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
 const COST_SHORT = ["C1 hand jerk", "C2 angle jerk", "C3 angle acc.", "C4 torque change", "C5 torque", "C6 geodesic", "C7 energy", "C8 effort"];
@@ -31,13 +31,43 @@ function aggregateOf(result) {
   return null;
 }
 
-export async function renderStudy(body, result, { prefix = "" } = {}) {
+// A study job: the aggregate, or (?subject=NAME) one subject's IOC and model comparison.
+export async function renderStudy(body, result, { id, query = {} } = {}) {
   const agg = aggregateOf(result);
+  const perSubject = (result?.items || []).map((it) => it.payload || {}).filter((p) => p.ioc && p.compare);
+  const names = perSubject.map((p) => p.subject?.name ?? "?");
+  const current = names.includes(query.subject) ? query.subject : "";
+  if (id != null && perSubject.length) {
+    const sel = h(
+      "select",
+      { id: "study-subject" },
+      h("option", { value: "" }, "study summary (all subjects)"),
+      names.map((n) => h("option", { value: n, selected: n === current }, `subject ${n}`)),
+    );
+    sel.addEventListener("change", () => {
+      location.hash = href(`/jobs/${id}`, sel.value ? { subject: sel.value, part: "ioc" } : {});
+    });
+    body.append(h("div", { class: "row card" }, h("label", { class: "field" }, h("span", {}, "show"), sel)));
+  }
+  if (current) {
+    const sub = perSubject[names.indexOf(current)];
+    const part = query.part === "compare" ? "compare" : "ioc";
+    tabs(body, [["ioc", "IOC (Fig. 5)"], ["compare", "model comparison (Figs. 7–10)"]], part, (k) => href(`/jobs/${id}`, { subject: current, part: k }));
+    const panel = h("div");
+    body.append(panel);
+    if (part === "ioc") {
+      const measured = Object.fromEntries(Object.entries(sub.compare.measured || {}).map(([c, m]) => [c, m.paths || [m.mean_path]]));
+      renderIocPayload(panel, sub.ioc, { measured });
+    } else {
+      await renderCompare(panel, { items: [{ payload: sub.compare }] }, { id, query, path: `/jobs/${id}` });
+    }
+    return;
+  }
   if (!agg) {
     body.append(errorBox("The study job has no aggregate result yet."));
     return;
   }
-  drawStudy(body, agg, prefix);
+  drawStudy(body, agg);
 }
 
 function pm(stat, digits = 3) {
@@ -155,6 +185,28 @@ export function drawStudy(body, agg, prefix = "") {
     });
   }
 
+  if (models.length && agg.fig9) {
+    const f9 = agg.fig9;
+    const params = Object.keys(f9);
+    body.append(
+      h(
+        "section",
+        { class: "card", id: `${prefix}fig9-table` },
+        table(
+          [
+            { key: "m", label: "model", fmt: modelLabel },
+            ...params.flatMap((p) => [
+              { key: (r) => f9[p]?.[r.m]?.d, label: `${PARAM_LABELS[p] || p} d`, num: true, fmt: (v) => pm(v, 3), csv: (r) => f9[p]?.[r.m]?.d?.mean },
+              { key: (r) => f9[p]?.[r.m]?.r, label: `${PARAM_LABELS[p] || p} r`, num: true, fmt: (v) => pm(v, 2), csv: (r) => f9[p]?.[r.m]?.r?.mean },
+            ]),
+          ],
+          models.map((m) => ({ m })),
+          { csvName: `${prefix}fig9_study`, caption: "d and r per model, mean ± sd over subjects (r needs ≥ 3 conditions per subject)" },
+        ),
+      ),
+    );
+  }
+
   if (agg.recovery) {
     const rec = agg.recovery;
     body.append(
@@ -239,7 +291,7 @@ export async function studyView(ctx) {
       body.append(h("div", { class: "notice" }, `Study job ${chosen.id} is ${chosen.status} (${Math.round(100 * (chosen.progress?.fraction || 0))} %).`));
       return;
     }
-    await renderStudy(body, await api(`/jobs/${chosen.id}/result`));
+    await renderStudy(body, await api(`/jobs/${chosen.id}/result`), { id: chosen.id });
   } else {
     sel.value = "";
     const subjects = items(await api("/subjects"));

@@ -240,6 +240,18 @@ def test_ioc_from_the_page(page, service, shared_data):
     trials = api.get("/trials", params={"subject_id": subject["id"]}).json()["items"]
     conditions = sorted({t["condition"] for t in trials if t["condition"]})
 
+    # a small study (fast IOC + two models, this subject only) runs meanwhile on the other
+    # worker process
+    goto(pg, "#/jobs?launch=study")
+    pg.check(f"#form-study [data-param=subject_ids] input[value='{subject['id']}']")
+    pg.select_option("#form-study [data-param=ioc_method] select", "fast")
+    pg.select_option("#form-study [data-param=target] select", "point")
+    for box in pg.query_selector_all("#form-study [data-param=models] input"):
+        box.set_checked(box.get_attribute("value") in MODELS)
+    pg.click("#launch-button")
+    pg.wait_for_selector("#launched-link")
+    study_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
+
     # a full bi-level IOC: its page shows the outer iteration and Φ while it runs; cancel it
     job_id = launch(pg, "ioc", subject["id"], {"method": "bilevel"})
     goto(pg, f"#/jobs/{job_id}")
@@ -273,4 +285,25 @@ def test_ioc_from_the_page(page, service, shared_data):
     weights = pg.evaluate("document.querySelector('#fig-weights').data[0].y")
     assert sum(weights) == pytest.approx(1.0)
     shot(pg, "12-ioc-result")
+
+    # the study's across-subjects view: Fig. 6B, Table 3, Table 2, Figs. 8-9 over subjects
+    deadline = time.monotonic() + 120
+    while api.get(f"/jobs/{study_id}").json()["status"] in ("queued", "running"):
+        assert time.monotonic() < deadline, "the study job did not finish"
+        time.sleep(1)
+    assert api.get(f"/jobs/{study_id}").json()["status"] == "succeeded"
+    agg = next(
+        i["payload"]
+        for i in api.get(f"/jobs/{study_id}/result").json()["items"]
+        if "table2" in i["payload"]
+    )
+    goto(pg, f"#/study?job={study_id}")
+    assert traces(pg, "#fig6b-contributions") == 8
+    drawn = pg.evaluate("document.querySelector('#table3-errors').data[0].y")
+    assert drawn == pytest.approx([agg["table3_error_cm"][s] for s in agg["subjects"]])
+    assert pg.locator("#table2 tbody tr").count() == len(agg["table2"])
+    assert traces(pg, "#fig8-study") == 1
+    shot(pg, "13-study")
+    goto(pg, f"#/jobs/{study_id}?subject={subject['name']}&part=compare&view=params")
+    assert traces(pg, "#fig9-params") == 4 * (len(MODELS) + 1)
     assert console.unexpected() == [], console.errors
