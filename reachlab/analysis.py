@@ -221,6 +221,10 @@ def analyse_landmarks(
         [BOUNDS["theta1"][0], BOUNDS["theta2"][0]],
         [BOUNDS["theta1"][1], BOUNDS["theta2"][1]],
     )
+    numbers = [hand, elbow, theta, speed, lab_speed, theta0]
+    numbers += [np.asarray(v, dtype=float) for v in features.to_dict().values() if v is not None]
+    if not all(np.isfinite(x).all() for x in numbers):  # never hand back a half-made result
+        raise InputError(source, "the analysis produced non-finite values (degenerate markers?)")
     notes = []
     if arm.theta2_clipped:
         notes.append(f"planar elbow angle below 0 in {arm.theta2_clipped} frames, set to 0")
