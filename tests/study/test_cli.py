@@ -1,0 +1,54 @@
+"""`reachlab synth` and `reachlab study` from the shell: files written, bad arguments refused."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "reachlab", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+def test_synth_writes_files_and_a_manifest(tmp_path: Path) -> None:
+    out = run(
+        "synth",
+        str(tmp_path),
+        "--subjects",
+        "1",
+        "--trials",
+        "2",
+        "--postures",
+        "P2",
+        "--format",
+        "c3d",
+        "--json",
+    )
+    assert out.returncode == 0, out.stderr
+    manifest = json.loads(out.stdout)
+    assert [t["file"] for t in manifest["trials"]] == ["S01_P2_01.c3d", "S01_P2_02.c3d"]
+    assert all((tmp_path / t["file"]).stat().st_size > 1000 for t in manifest["trials"])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("synth", "x", "--postures", "P9"), "unknown posture"),
+        (("synth", "x", "--model", "laziness"), "unknown model"),
+        (("synth", "x", "--trials", "0"), "at least one trial"),
+        (("study", "/nonexistent-folder"), "study.json"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_2(
+    args: tuple[str, ...], message: str, tmp_path: Path
+) -> None:
+    out = run(*[str(tmp_path / a) if a == "x" else a for a in args])
+    assert out.returncode == 2
+    assert message in out.stderr
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
