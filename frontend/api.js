@@ -58,7 +58,13 @@ export async function api(path, { method = "GET", json, form } = {}) {
   if (resp.status === 204) return null;
   const type = resp.headers.get("content-type") || "";
   const data = type.includes("json") ? await resp.json().catch(() => null) : await resp.text();
-  if (!resp.ok) throw new ApiError(resp.status, data);
+  if (!resp.ok) {
+    const err = new ApiError(resp.status, data);
+    if (resp.status === 401 || resp.status === 403) {
+      err.message += "\nSet the server's API token with the “API token” button at the top right.";
+    }
+    throw err;
+  }
   return data;
 }
 

@@ -105,7 +105,24 @@ async function health() {
   }
 }
 
+// Write routes need "Authorization: Bearer <token>" when the server has REACHLAB_API_TOKEN set.
+function tokenButton() {
+  const btn = document.getElementById("token-button");
+  const show = () => {
+    btn.textContent = localStorage.getItem("reachlab.token") ? "API token ✓" : "API token";
+  };
+  btn.addEventListener("click", () => {
+    const value = prompt("API token for write routes (empty to forget it):", localStorage.getItem("reachlab.token") || "");
+    if (value === null) return;
+    if (value.trim()) localStorage.setItem("reachlab.token", value.trim());
+    else localStorage.removeItem("reachlab.token");
+    show();
+  });
+  show();
+}
+
 window.addEventListener("hashchange", render);
+tokenButton();
 render();
 health();
 setInterval(health, 30000);

@@ -177,6 +177,20 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     goto(pg, f"#/jobs/{job_id}?view=dpaths")
     assert traces(pg, "#fig8-dpaths") == c + 1
     shot(pg, "07-compare-fig8")
+    # the figure's data as CSV and the figure as SVG, from its card's buttons
+    card = pg.locator("section.figure", has=pg.locator("#fig8-dpaths"))
+    with pg.expect_download() as dl:
+        card.locator("button", has_text="CSV").click()
+    rows = list(csv.reader(dl.value.path().read_text().splitlines()))
+    assert rows[0][0] == "model" and len(rows) == 1 + m
+    by_model = {r[0]: r for r in rows[1:]}
+    for model in models:
+        area = payload["delta_paths"][model][conds[0]]
+        assert float(by_model[model][1]) == pytest.approx(area * 1e4)  # m² -> cm²
+    with pg.expect_download() as dl:
+        card.locator("button", has_text="SVG").click()
+    assert dl.value.suggested_filename.endswith(".svg")
+    assert dl.value.path().read_text().lstrip().startswith("<svg")
     # Fig. 9: four panels, measured and every model
     goto(pg, f"#/jobs/{job_id}?view=params")
     assert traces(pg, "#fig9-params") == 4 * (m + 1)
@@ -185,6 +199,16 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     goto(pg, f"#/jobs/{job_id}?view=profiles&model={MODELS[0]}")
     assert traces(pg, "#fig10-profiles") == 3 * 4 * c
     shot(pg, "09-compare-fig10")
+
+    # --- delete one of the two trials from the table (after the confirm dialog)
+    goto(pg, f"#/trials?subject_id={subject['id']}")
+    pg.once("dialog", lambda d: d.accept())
+    pg.locator("table.data tbody tr", has_text="ADL001FR2.csv").locator("button").click()
+    pg.wait_for_function(
+        "() => !document.querySelector('table.data')?.textContent.includes('ADL001FR2.csv')"
+    )
+    left = api.get("/trials", params={"subject_id": subject["id"]}).json()["items"]
+    assert [t["filename"] for t in left] == ["ADL001FR1.csv"]
 
     # --- across subjects (no study yet: assembled, or the notice)
     goto(pg, "#/study")
