@@ -94,16 +94,15 @@ def planar_arm(
     """Project the three landmarks (n, 3) on the movement plane and compute the joint angles."""
     shoulder, elbow, finger = (np.asarray(a, dtype=float) for a in (shoulder, elbow, finger))
     plane = fit_plane(shoulder, elbow, finger, lab_vertical(up))
-    basis = np.stack([plane.x_axis, plane.y_axis])  # (2, 3)
-    e2 = (elbow - shoulder) @ basis.T
-    h2 = (finger - shoulder) @ basis.T
-    th1 = np.unwrap(np.arctan2(e2[:, 1], e2[:, 0]))
-    th1 -= 2 * np.pi * np.round(np.median(th1) / (2 * np.pi))  # keep it within (-π, π]
-    fore = h2 - e2
-    th2 = np.angle(np.exp(1j * (np.arctan2(fore[:, 1], fore[:, 0]) - th1)))
+    e2, h2, th1, th2 = _project(plane, shoulder, elbow, finger)
+    if plane.horizontal and np.median(th2) < 0:
+        # Seen from above, a right arm flexes counter-clockwise and a left arm clockwise: in a
+        # horizontal plane the side of y is chosen so that elbow flexion is positive.
+        plane.y_axis, plane.normal = -plane.y_axis, -plane.normal
+        e2, h2, th1, th2 = _project(plane, shoulder, elbow, finger)
     negative = th2 < 0
-    # A right arm seen with x forward and y up flexes counter-clockwise; a slightly negative
-    # planar angle is hyperextension or projection noise at a straight elbow.
+    # In a vertical plane with x forward and y up either arm flexes counter-clockwise; a
+    # slightly negative planar angle is hyperextension or projection noise at a straight elbow.
     th2 = np.where(negative, 0.0, th2)
     return PlanarArm(
         plane=plane,
@@ -114,3 +113,17 @@ def planar_arm(
         upper_arm=np.linalg.norm(elbow - shoulder, axis=1),
         forearm_hand=np.linalg.norm(finger - elbow, axis=1),
     )
+
+
+def _project(
+    plane: Plane, shoulder: np.ndarray, elbow: np.ndarray, finger: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """In-plane elbow and fingertip (shoulder at the origin), θ1 and the signed planar θ2."""
+    basis = np.stack([plane.x_axis, plane.y_axis])  # (2, 3)
+    e2 = (elbow - shoulder) @ basis.T
+    h2 = (finger - shoulder) @ basis.T
+    th1 = np.unwrap(np.arctan2(e2[:, 1], e2[:, 0]))
+    th1 -= 2 * np.pi * np.round(np.median(th1) / (2 * np.pi))  # keep it within (-π, π]
+    fore = h2 - e2
+    th2 = np.angle(np.exp(1j * (np.arctan2(fore[:, 1], fore[:, 0]) - th1)))
+    return e2, h2, th1, th2

@@ -46,6 +46,23 @@ def test_frame_signs_follow_the_lab_vertical_not_the_pca_signs():
     np.testing.assert_allclose(arm.theta, reach["theta"], atol=1e-9)
 
 
+@pytest.mark.parametrize("mirror", [False, True])
+def test_horizontal_plane_movement(mirror):
+    """Text S2's horizontal variant: y is lateral, chosen so that elbow flexion is positive;
+    θ1 is then measured from the mean reach direction (a constant offset)."""
+    reach = synthetic_reach(tilt_deg=90.0, yaw_deg=30.0)
+    pts = [reach[k] for k in ("shoulder", "elbow", "finger")]
+    if mirror:  # a left arm: the mirror image through the sagittal plane
+        flip = np.diag([-1.0, 1.0, 1.0])
+        pts = [p @ flip for p in pts]
+    arm = planar_arm(*pts, up="z")
+    assert arm.plane.horizontal and arm.plane.tilt_deg == pytest.approx(90.0)
+    np.testing.assert_allclose(arm.theta[:, 1], reach["theta"][:, 1], atol=1e-9)
+    offset = arm.theta[:, 0] - reach["theta"][:, 0]
+    assert np.ptp(offset) < 1e-9
+    assert arm.theta2_clipped == 0
+
+
 def test_noise_out_of_plane_lowers_explained_variance():
     reach = synthetic_reach()
     rng = np.random.default_rng(0)
