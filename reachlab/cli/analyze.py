@@ -34,6 +34,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--threshold", type=float, default=0.05, help="onset/offset fraction of peak speed (0.05)"
     )
+    p.add_argument(
+        "--onset-from",
+        choices=["lab", "shoulder"],
+        default="lab",
+        help="speed defining onset/offset: fingertip in the lab (default) or relative to the "
+        "shoulder",
+    )
+    p.add_argument("--max-gap", type=int, default=10, help="longest marker gap filled, frames (10)")
     p.add_argument("--samples", type=int, default=200, help="resampled points (200)")
     p.add_argument("--json", action="store_true", help="print the full result as JSON")
     p.set_defaults(func=run)
@@ -57,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         cutoff_hz=args.cutoff,
         threshold=args.threshold,
         n_samples=args.samples,
+        onset_from=args.onset_from,
+        max_gap=args.max_gap,
     )
     if args.json:
         json.dump(result.to_dict(), sys.stdout, allow_nan=False)

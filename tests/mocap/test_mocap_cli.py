@@ -15,6 +15,9 @@ def test_analyze_json_and_text(shared_data, capsys):
     assert len(out["trajectory"]["hand"]) == 200
     assert out["features"]["md"] > 0.3 and out["fmt"] == "vicon_csv"
     assert out["segment_lengths"]["anthropometric_upper_arm"] == 0.186 * 1.56
+    assert main([*args, "--json", "--threshold", "0.03", "--onset-from", "shoulder"]) == 0
+    other = json.loads(capsys.readouterr().out)
+    assert other["threshold"] == 0.03 and other["onset_from"] == "shoulder"
     assert main([*args, "--markers", "shoulder=RSHO,elbow=RLEP+RMEP@RLAR,finger=RFTP"]) == 0
     text = capsys.readouterr().out
     assert "MD" in text and "rigid:RLAR" in text and "RSHO (centroid)" in text
