@@ -1,5 +1,5 @@
 // Subjects, trials (table, filters, upload, delete) and the single-trial view.
-import { api, items, listAll } from "../api.js";
+import { api, items } from "../api.js";
 import { href, setQuery } from "../app.js";
 import { clear, COLORS, errorBox, field, figure, fmt, fmtTime, h, table } from "../ui.js";
 
@@ -27,13 +27,19 @@ export async function subjectMap() {
 export async function subjectsView(ctx) {
   const { main, query } = ctx;
   const subjects = items(await api("/subjects"));
-  let trialCounts = new Map();
-  try {
-    const trials = await listAll("/trials");
-    trialCounts = trials.reduce((m, t) => m.set(String(t.subject_id), (m.get(String(t.subject_id)) || 0) + 1), new Map());
-  } catch {
-    // counts are a convenience; the table works without them
-  }
+  // trials per subject from each list's total (one tiny request per subject, not every trial)
+  const trialCounts = new Map(
+    await Promise.all(
+      subjects.map(async (s) => {
+        try {
+          const page = await api(`/trials?subject_id=${s.id}&limit=1`);
+          return [String(s.id), page.total];
+        } catch {
+          return [String(s.id), null];
+        }
+      }),
+    ),
+  );
   const search = h("input", { type: "search", placeholder: "Search name or notes", value: query.q || "", id: "subject-search" });
   const holder = h("div");
   const msg = h("div");

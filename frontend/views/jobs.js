@@ -77,6 +77,12 @@ export async function jobsView(ctx) {
   const opt = (vals, cur, all) => [h("option", { value: "" }, all), vals.map((v) => h("option", { value: v, selected: v === cur }, v))];
   const statusSel = h("select", { id: "job-status-filter" }, opt(["queued", "running", "succeeded", "failed", "cancelled"], state.status, "any status"));
   const kindSel = h("select", { id: "job-kind-filter" }, opt(["simulate", "ioc", "compare", "study"], state.kind, "any kind"));
+  const subjSel = h(
+    "select",
+    { id: "job-subject-filter" },
+    h("option", { value: "" }, "any subject"),
+    subjects.map((x) => h("option", { value: x.id, selected: String(x.id) === state.subject_id }, x.name)),
+  );
   const auto = h("input", { type: "checkbox", checked: true, id: "auto-refresh" });
   const holder = h("div", { id: "jobs-table" });
   const stamp = h("span", { class: "muted" });
@@ -86,6 +92,7 @@ export async function jobsView(ctx) {
     const qs = new URLSearchParams();
     if (state.status) qs.set("status", state.status);
     if (state.kind) qs.set("kind", state.kind);
+    if (state.subject_id) qs.set("subject_id", state.subject_id);
     let jobs;
     try {
       jobs = items(await api(`/jobs${qs.size ? `?${qs}` : ""}`));
@@ -142,6 +149,7 @@ export async function jobsView(ctx) {
   }
   statusSel.addEventListener("change", () => { state.status = statusSel.value; load(); });
   kindSel.addEventListener("change", () => { state.kind = kindSel.value; load(); });
+  subjSel.addEventListener("change", () => { state.subject_id = subjSel.value; load(); });
   const timer = setInterval(() => { if (auto.checked) load(); }, 2000);
   onLeave(() => clearInterval(timer));
 
@@ -151,7 +159,7 @@ export async function jobsView(ctx) {
     h(
       "section",
       { class: "card" },
-      h("div", { class: "row" }, field("status", statusSel), field("kind", kindSel), h("label", { class: "checks" }, h("label", {}, auto, "auto-refresh (2 s)")), h("span", { class: "spacer" }), stamp),
+      h("div", { class: "row" }, field("status", statusSel), field("kind", kindSel), field("subject", subjSel), h("label", { class: "checks" }, h("label", {}, auto, "auto-refresh (2 s)")), h("span", { class: "spacer" }), stamp),
       h("div", { style: { marginTop: "0.6rem" } }, holder),
     ),
     launchForms(subjects, state.subject_id, query.launch || "compare"),

@@ -182,13 +182,18 @@ function iocPayload(result) {
   return it ? it.payload : null;
 }
 
+const MAX_DRAWN = 12;
+
 async function measuredByCondition(job) {
   if (job?.subject_id == null) return {};
   const ids = job.params?.trial_ids;
   const trials = (await listAll(`/trials?subject_id=${job.subject_id}`)).filter((t) => t.condition && (!ids || ids.includes(t.id)));
+  // at most MAX_DRAWN recorded paths per condition are fetched and drawn
+  const perCond = {};
+  const chosen = trials.filter((t) => (perCond[t.condition] = (perCond[t.condition] || 0) + 1) <= MAX_DRAWN);
   const out = {};
   await Promise.all(
-    trials.map(async (t) => {
+    chosen.map(async (t) => {
       const full = await api(`/trials/${t.id}`);
       (out[t.condition] ||= []).push(trialData(full).hand);
     }),
@@ -271,7 +276,7 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
     figure(fig, {
       id: `${prefix}fig-fit`,
       title: "Measured vs fitted hand paths (Fig. 5C)",
-      caption: "Grey: the recorded trials of the condition; red: the movement predicted with the recovered weights.",
+      caption: `Grey: the recorded trials of the condition (up to ${MAX_DRAWN}); red: the movement predicted with the recovered weights.`,
       traces,
       layout: { ...sp.layout, margin: { l: 50, r: 20, t: 40, b: 40 } },
       height: 300 * rows + 60,
