@@ -86,6 +86,7 @@ class Tracker:
     basin_checks: int = 0
     basin_jumps: int = 0
     worst: dict[str, float] = field(default_factory=dict)
+    failures: dict[str, int] = field(default_factory=dict)  # failed inner solves per condition
     label: str = ""
 
     def penalty(self, name: str) -> float:
@@ -116,10 +117,15 @@ class Tracker:
         phi = float(np.mean(phis))
         ev = Evaluation(np.asarray(alpha, dtype=float).copy(), phi, records, failed)
         self.evaluations += 1
-        if failed == 0 and (self.best is None or phi < self.best.phi):
+        # fewer failed conditions first, then lower Φ: a run where some condition never
+        # converges still reports its best (penalised) point instead of nothing
+        if self.best is None or (failed, phi) < (self.best.failed, self.best.phi):
             self.best = ev
-        if failed == 0 and (self.start_best is None or phi < self.start_best.phi):
+        if self.start_best is None or (failed, phi) < (self.start_best.failed, self.start_best.phi):
             self.start_best = ev
+        for rec in records:
+            if not rec.converged:
+                self.failures[rec.name] = self.failures.get(rec.name, 0) + 1
         best_phi = None if self.best is None else self.best.phi
         self.history.append(
             {
@@ -189,16 +195,6 @@ def _bobyqa(
     def f(x: np.ndarray) -> float:
         return tracker(search.alpha(x)).phi
 
-    if n == 1:  # Py-BOBYQA needs n >= 2: a bounded scalar search does the same job
-        from scipy.optimize import minimize_scalar
-
-        res = minimize_scalar(
-            lambda v: f(np.array([v])),
-            bounds=(0.0, min(X_MAX, max(4 * x0[0], 4.0))),
-            method="bounded",
-            options={"maxiter": maxfun, "xatol": rhoend},
-        )
-        return np.array([res.x]), "converged" if res.success else "max_evaluations"
     npt = min(2 * n + 1, (n + 1) * (n + 2) // 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -231,37 +227,53 @@ def search_from(
     rhobeg: float,
     rhoend: float,
     auto_fixed: bool,
+    restarts: int = 3,
 ) -> tuple[Search, np.ndarray, str, list[str]]:
-    """BOBYQA from x0, releasing the fixed cost (once per cost) when it has no share."""
+    """BOBYQA from x0, restarted from its best point while that still pays off, and releasing
+    the fixed cost (once per cost) when it has no share.
+
+    Φ1 is a sum of maxima, so BOBYQA's quadratic model can stall at a kink; a fresh model built
+    around the best point (a "hard restart", radius halved each time) often moves on.
+    """
     notes: list[str] = []
     released: set[int] = set()
     used0 = tracker.evaluations
+    status = "converged"
+    x = np.asarray(x0, dtype=float)
+    radius, runs = rhobeg, 0
     while True:
         remaining = maxfun - (tracker.evaluations - used0)
         n_free = len(search.free)
-        if remaining < (2 * n_free + 2 if n_free >= 2 else 3):
-            return search, x0, "max_evaluations", notes
-        x, status = _bobyqa(tracker, search, x0, remaining, rhobeg, rhoend)
-        if not auto_fixed or tracker.start_best is None:
-            return search, x, status, notes
+        if remaining < 2 * n_free + 2:
+            return search, x, "max_evaluations", notes
+        before = tracker.start_best.phi if tracker.start_best is not None else math.inf
+        x, status = _bobyqa(tracker, search, x, remaining, radius, rhoend)
+        runs += 1
         ev = tracker.start_best
-        shares = _mean_shares(ev)
-        at_bound = n_free > 0 and np.max(search.x_of(ev.alpha)) >= 0.98 * X_MAX
-        if shares[search.fixed] >= RELEASE_SHARE and not at_bound:
-            return search, search.x_of(ev.alpha), status, notes
-        candidates = [i for i in search.free if i not in released]
-        if not candidates:
-            return search, search.x_of(ev.alpha), status, notes
-        new_fixed = max(candidates, key=lambda i: shares[i])
-        notes.append(
-            f"fixed cost {COST_NAMES[search.fixed]} had a share of {100 * shares[search.fixed]:.2g}"
-            f" %: released (started at 0), {COST_NAMES[new_fixed]} fixed instead"
-        )
-        released.add(search.fixed)
-        alpha = ev.alpha.copy()
-        alpha[search.fixed] = 0.0
-        search = Search(search.searched, new_fixed, search.r)
-        x0 = search.x_of(alpha)
+        if ev is None:
+            return search, x, status, notes
+        x = search.x_of(ev.alpha)
+        if auto_fixed:
+            shares = _mean_shares(ev)
+            at_bound = n_free > 0 and np.max(x) >= 0.98 * X_MAX
+            candidates = [i for i in search.free if i not in released]
+            if (shares[search.fixed] < RELEASE_SHARE or at_bound) and candidates:
+                new_fixed = max(candidates, key=lambda i: shares[i])
+                notes.append(
+                    f"fixed cost {COST_NAMES[search.fixed]} had a share of "
+                    f"{100 * shares[search.fixed]:.2g} %: released (started at 0), "
+                    f"{COST_NAMES[new_fixed]} fixed instead"
+                )
+                released.add(search.fixed)
+                alpha = ev.alpha.copy()
+                alpha[search.fixed] = 0.0
+                search = Search(search.searched, new_fixed, search.r)
+                x, radius = search.x_of(alpha), rhobeg
+                continue
+        gain = (before - ev.phi) / max(abs(ev.phi), 1e-12)
+        if status != "converged" or runs > restarts or (runs > 1 and gain < 5e-3):
+            return search, x, status, notes
+        radius = max(0.5 * radius, 10 * rhoend)
 
 
 def resolve_costs(costs: Sequence[str]) -> list[int]:

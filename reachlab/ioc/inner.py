@@ -5,10 +5,12 @@ and the warm starts of its conditions.  ``InnerPool`` spreads the conditions ove
 processes (CasADi/IPOPT is not thread-safe), each keeping its conditions' warm starts, so a
 call sends only α and gets back small per-condition records.
 
-The inner solve must behave as a function of α: energy has local optima, so a warm start can
-land in another basin and make Φ jump.  When the condition's Φ moves by more than a tolerance
-from its previous value (or the warm solve fails), the condition is solved again from the
-solver's standard start and the solution with the lower OCP cost C(α) is kept.
+Each condition is warm-started from the archived solution whose weight direction is nearest to
+the new α (the outer search jumps between the points of its model, so the last solve is often
+not the nearest).  The inner solve must behave as a function of α: energy has local optima, so a
+warm start can land in another basin and make Φ jump.  When the condition's Φ moves by more than
+a tolerance from that neighbour's (or the warm solve fails), the condition is solved again from
+the solver's standard start and the solution with the lower OCP cost C(α) is kept.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ class InnerConfig:
     jump_abs: float = 0.015
     jump_rel: float = 0.5
     basin_check: bool = True
+    archive: int = 24  # converged solutions kept per condition for nearest-α warm starts
+    scale: tuple[float, ...] | None = None  # α is compared as α / scale, normalised to sum 1
 
 
 @dataclass
@@ -92,12 +96,25 @@ class InnerEvaluator:
         self.metrics = list(metrics)
         self.config = config
         self.solver = get_solver(target=config.target, nodes=config.nodes, energy=config.energy)
-        self.warm: dict[str, Any] = {}
-        self.last_phi: dict[str, float] = {}
+        # per condition: (normalised α, solution, Φc) of recent converged solves
+        self.warm: dict[str, list[tuple[np.ndarray, Any, float]]] = {}
 
     def reset(self) -> None:
         self.warm.clear()
-        self.last_phi.clear()
+
+    def _direction(self, alpha: np.ndarray) -> np.ndarray:
+        scale = np.ones_like(alpha) if self.config.scale is None else np.asarray(self.config.scale)
+        u = alpha / scale
+        return u / max(float(u.sum()), 1e-300)
+
+    def _nearest(self, name: str, alpha: np.ndarray) -> tuple[Any, float | None]:
+        """The archived solution whose weight direction is closest to α (warm start)."""
+        entries = self.warm.get(name)
+        if not entries:
+            return None, None
+        u = self._direction(alpha)
+        _, sol, phi = min(entries, key=lambda e: float(np.abs(e[0] - u).sum()))
+        return sol, phi
 
     def _solve(self, alpha: np.ndarray, cond: Condition, warm: Any) -> Any:
         end = cond.end_point if self.config.target == "point" else None
@@ -113,12 +130,11 @@ class InnerEvaluator:
     def solve_one(self, alpha: np.ndarray, index: int, sensitivity: bool = False) -> SolveRecord:
         cond, metric = self.conditions[index], self.metrics[index]
         start = time.perf_counter()
-        warm = self.warm.get(cond.name)
+        warm, prev = self._nearest(cond.name, alpha)
         sol = self._solve(alpha, cond, warm)
         n_solves, iterations = 1, int(sol.iterations)
         err, hand = self._record(metric, sol)
         checked = jumped = False
-        prev = self.last_phi.get(cond.name)
         suspicious = prev is not None and abs(err.phi - prev) > max(
             self.config.jump_abs, self.config.jump_rel * abs(prev)
         )
@@ -133,8 +149,9 @@ class InnerEvaluator:
                 err, hand = self._record(metric, sol)
         jac = None
         if sol.converged:
-            self.warm[cond.name] = sol
-            self.last_phi[cond.name] = err.phi
+            entries = self.warm.setdefault(cond.name, [])
+            entries.append((self._direction(alpha), sol, err.phi))
+            del entries[: max(0, len(entries) - self.config.archive)]
             if sensitivity:
                 from reachlab.ioc.sensitivity import path_jacobian
 

@@ -36,7 +36,7 @@ def run_ioc(
     should_stop: Callable[[], bool] | None = None,
     rescaling: str | Sequence[float] | np.ndarray = "paper",
     max_evaluations: int | None = None,
-    rhobeg: float = 0.5,
+    rhobeg: float | None = None,
     rhoend: float = 2e-3,
     nodes: int | None = None,
     energy: str = "smooth",
@@ -72,11 +72,18 @@ def run_ioc(
     fixed_idx, auto_fixed = bl.resolve_fixed(fixed, searched)
     r = bl.resolve_rescaling(rescaling)
     n_free = len(searched) - 1
+    if rhobeg is None:
+        # bi-level: wide first steps (x = 1 ± 2) let BOBYQA's model see past Φ1's kinks; the
+        # fast method's trust region starts at half a unit
+        rhobeg = 2.0 if method == "bilevel" else 0.5
     if max_evaluations is None:
         # BOBYQA: 2n+1 points for its first model, then about 10 rounds per free weight
         max_evaluations = (2 * n_free + 1) + 12 * n_free if method == "bilevel" else 30
     metrics = [make_metric(metric, c.paths) for c in conditions]
-    config = InnerConfig(target=target, nodes=nodes, energy=energy, basin_check=basin_check)
+    scale = tuple(float(v) for v in (bl.resolve_rescaling("paper") if isinstance(r, str) else r))
+    config = InnerConfig(
+        target=target, nodes=nodes, energy=energy, basin_check=basin_check, scale=scale
+    )
     notes: list[str] = []
     with InnerPool(subject, conditions, metrics, config, processes) as pool:
         tracker = bl.Tracker(
@@ -114,7 +121,7 @@ def run_ioc(
                         rhoend=rhoend, auto_fixed=auto_fixed,
                     )  # fmt: skip
                 else:
-                    _search, _, st, nts = fast_search_from(
+                    search, _, st, nts = fast_search_from(
                         tracker, search0, metrics, x0, max_iterations=max_evaluations,
                         radius=rhobeg, min_radius=rhoend, auto_fixed=auto_fixed,
                     )  # fmt: skip
@@ -149,7 +156,12 @@ def run_ioc(
             basin_checks=tracker.basin_checks,
             basin_jumps=tracker.basin_jumps,
             notes=notes,
-            extra={"processes": pool.processes, "target": target},
+            extra={
+                "processes": pool.processes,
+                "target": target,
+                "failures_by_condition": dict(tracker.failures),
+                "best_has_failed_conditions": bool(best is not None and best.failed),
+            },
         )
         if best is not None:
             for rec in best.records:
@@ -158,6 +170,8 @@ def run_ioc(
                 result.e_curv[rec.name] = rec.e_curv
                 result.phi_conditions[rec.name] = rec.phi
                 result.fitted[rec.name] = rec.fitted
+                result.fitted[rec.name]["converged"] = rec.converged
+                result.fitted[rec.name]["status"] = rec.status
     if progress is not None:
         progress(
             {

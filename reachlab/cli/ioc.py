@@ -1,0 +1,172 @@
+"""``reachlab ioc --trials FILE...``: recover the cost mix of a subject's recorded reaches."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reachlab.arm import Subject
+from reachlab.costs import COST_NAMES
+from reachlab.errors import ParameterError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "ioc",
+        help="inverse optimal control: fit the cost weights to recorded reaches",
+        description="Group the recordings into conditions by start posture (nearest of P1..P5, "
+        "or --condition), then find the weights of the eight costs whose optimal movements "
+        "best reproduce them (bi-level as in the paper, or the fast sensitivity method).",
+    )
+    p.add_argument("--trials", nargs="+", required=True, metavar="FILE", help="recordings")
+    p.add_argument("--static", help="static calibration trial (landmarks carried by clusters)")
+    p.add_argument("--markers", help="marker map, e.g. shoulder=RSHO,elbow=...,finger=RFTP")
+    p.add_argument("--height", type=float, required=True, help="subject height, m")
+    p.add_argument("--mass", type=float, required=True, help="subject mass, kg")
+    p.add_argument("--metric", choices=["phi1", "phi2"], default="phi1")
+    p.add_argument("--method", choices=["bilevel", "fast"], default="bilevel")
+    p.add_argument(
+        "--costs", default=",".join(COST_NAMES), help="costs to search, comma-separated (all 8)"
+    )
+    p.add_argument("--fixed", default="auto", help="cost fixed at x = 1 (auto: angle accel.)")
+    p.add_argument("--rescaling", choices=["paper", "sensitivity"], default="paper")
+    p.add_argument("--starts", type=int, default=1, help="r-start + random starts (1)")
+    p.add_argument("--processes", type=int, default=1, help="worker processes (1)")
+    p.add_argument("--max-evaluations", type=int, help="outer evaluations per start")
+    p.add_argument("--nodes", type=int, help="collocation intervals of the inner OCP")
+    p.add_argument(
+        "--condition",
+        action="append",
+        default=[],
+        metavar="FILE=LABEL,...",
+        help="explicit condition of each file (instead of the nearest start posture)",
+    )
+    p.add_argument(
+        "--target",
+        choices=["bar", "point"],
+        default="bar",
+        help="the bar (paper) or each condition's mean measured end point",
+    )
+    p.add_argument("--bar-distance", type=float, help="bar distance from the shoulder, m")
+    p.add_argument(
+        "--anthropometric",
+        action="store_true",
+        help="segment lengths from the height (default: measured, when the trials give them)",
+    )
+    p.add_argument("--json", action="store_true", help="print the full result as JSON")
+    p.set_defaults(func=run)
+
+
+def parse_mapping(items: list[str], files: list[str]) -> dict[str, str]:
+    """FILE=LABEL pairs (comma-separated, repeatable) keyed by the given file argument."""
+    out: dict[str, str] = {}
+    for item in items:
+        for pair in filter(None, (s.strip() for s in item.split(","))):
+            if "=" not in pair:
+                raise ParameterError(f"--condition expects FILE=LABEL, got {pair!r}")
+            name, label = (s.strip() for s in pair.rsplit("=", 1))
+            matches = [f for f in files if f == name or Path(f).name == name]
+            if not matches:
+                raise ParameterError(f"--condition names {name!r}, which is not among --trials")
+            if not label:
+                raise ParameterError(f"--condition gives {name!r} an empty label")
+            for f in matches:
+                out[f] = label
+    return out
+
+
+def _progress(msg: dict[str, Any]) -> None:
+    sys.stderr.write(f"[{100 * msg['fraction']:5.1f} %] {msg['message']}\n")
+    sys.stderr.flush()
+
+
+def run(args: argparse.Namespace) -> int:
+    from reachlab.analysis import load_trial
+    from reachlab.ioc import conditions_from_trials, nearest_posture, run_ioc
+
+    costs = [c.strip() for c in args.costs.split(",") if c.strip()]
+    mapping = parse_mapping(args.condition, args.trials)
+    prelim = Subject.from_anthropometry(args.mass, args.height)
+    trials = [
+        load_trial(
+            f,
+            static=args.static,
+            marker_map=args.markers,
+            subject=prelim,
+            bar_distance=args.bar_distance,
+        )
+        for f in args.trials
+    ]
+    subject = prelim
+    if not args.anthropometric:
+        ua = [t.segment_lengths.get("upper_arm") for t in trials]
+        fh = [t.segment_lengths.get("forearm_hand") for t in trials]
+        if all(v is not None for v in ua + fh):
+            subject = Subject.from_anthropometry(
+                args.mass, args.height, upper_arm_length=float(np.median(ua)),
+                forearm_hand_length=float(np.median(fh)),
+            )  # fmt: skip
+    labels = [
+        mapping.get(f) or nearest_posture(t.theta0)
+        for f, t in zip(args.trials, trials, strict=True)
+    ]
+    conditions = conditions_from_trials(trials, labels, point_to_point=args.target == "point")
+    for c in conditions:
+        files = [f for f, lab in zip(args.trials, labels, strict=True) if lab == c.name]
+        sys.stderr.write(
+            f"condition {c.name}: {len(files)} trial(s), start "
+            f"({np.degrees(c.theta0[0]):.0f}°, {np.degrees(c.theta0[1]):.0f}°), "
+            f"T = {c.duration:.2f} s\n"
+        )
+    result = run_ioc(
+        subject,
+        conditions,
+        metric=args.metric,
+        method=args.method,
+        costs=costs,
+        fixed=args.fixed,
+        starts=args.starts,
+        processes=args.processes,
+        target=args.target,
+        rescaling=args.rescaling,
+        max_evaluations=args.max_evaluations,
+        nodes=args.nodes,
+        progress=_progress,
+    )
+    out = result.to_dict()
+    out["subject"] = {"mass": subject.mass, "height": subject.height, "l1": subject.l1,
+                      "l2": subject.l2}  # fmt: skip
+    out["conditions"] = {
+        c.name: {
+            "files": [f for f, lab in zip(args.trials, labels, strict=True) if lab == c.name],
+            "theta0_deg": np.degrees(c.theta0).tolist(),
+            "duration": c.duration,
+            "end_point": None if c.end_point is None else list(c.end_point),
+        }
+        for c in conditions
+    }
+    if args.json:
+        json.dump(out, sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{result.method} IOC ({result.metric}): {result.status}, Φ = {result.phi:.5g}")
+    print(
+        f"{result.outer_iterations} outer evaluations, {result.n_solves} OCP solves, "
+        f"{result.wall_time_s:.1f} s"
+    )
+    print("weights (normalised):")
+    for name, w in out["weights_normalised"].items():
+        share = out["mean_contributions"][name]
+        print(f"  {name:20s} {w:10.4g}   mean contribution {100 * (share or 0):5.1f} %")
+    print("per condition: E_Cart, E_Curv (cm)")
+    for name in result.e_cart:
+        print(f"  {name}: {100 * result.e_cart[name]:.2f}, {100 * result.e_curv[name]:.2f}")
+    print(f"Table 3 error: {100 * result.table3_error:.2f} cm")
+    for note in result.notes:
+        print(f"note: {note}")
+    return 0

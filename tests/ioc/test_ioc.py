@@ -1,0 +1,231 @@
+"""Inverse optimal control on synthetic recordings with known weights.
+
+The data: OCP optima for the true weights from three postures, 20 trials each with start-posture
+and end-point variability, 2 mm marker noise, 10 Hz filtering (reachlab.ioc.synthetic).  The IOC
+must recover the cost contributions within 5 percentage points and fit at least as well (Φ1) as
+the true weights do.  The searched costs are restricted to a few (the full eight-cost recovery
+runs in bench/ioc.py) to keep the folder within its time budget.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from reachlab.arm import Subject, get_posture
+from reachlab.costs import COST_NAMES, weights_vector
+from reachlab.ioc import Condition, run_ioc
+from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
+from reachlab.ioc.inner import InnerConfig, InnerPool
+from reachlab.ioc.metrics import Phi1, time_normalised
+from reachlab.ioc.sensitivity import path_jacobian
+from reachlab.ioc.synthetic import synthetic_conditions
+from reachlab.ocp import get_solver
+
+POSTURES = ("P1", "P2", "P4")
+HYBRID = {"angle_acceleration": 0.1, "energy": 1.0}
+THREE = {"hand_jerk": 0.003, "angle_acceleration": 0.1, "energy": 1.0}
+NO_ACCELERATION = {"hand_jerk": 0.003, "energy": 1.0}
+
+
+@pytest.fixture(scope="module")
+def subject() -> Subject:
+    return Subject.from_anthropometry(70.0, 1.76)
+
+
+def _data(subject: Subject, weights: dict[str, float]):
+    conds, nominal = synthetic_conditions(
+        subject, weights_vector(weights=weights), POSTURES, trials=20, noise_mm=2.0,
+        endpoint_sd=0.003, posture_sd_deg=0.5, seed=1,
+    )  # fmt: skip
+    phi_true = np.mean(
+        [
+            Phi1(c.paths).errors(time_normalised(n.t, n.hand)).phi
+            for c, n in zip(conds, nominal, strict=True)
+        ]
+    )
+    return conds, nominal, float(phi_true)
+
+
+@pytest.fixture(scope="module")
+def hybrid(subject):
+    return _data(subject, HYBRID)
+
+
+def _check_recovery(result, nominal, phi_true: float, tol_pp: float = 5.0) -> None:
+    for sol in nominal:
+        found = result.contributions[sol.posture or ""] if sol.posture else None
+        assert found is not None
+    worst = max(
+        100 * np.max(np.abs(result.contributions[name] - sol.contributions))
+        for name, sol in zip(POSTURES, nominal, strict=True)
+    )
+    assert worst <= tol_pp, f"contributions off by {worst:.1f} pp"
+    assert result.phi <= phi_true * (1 + 1e-6)
+
+
+def _named_nominal(nominal):
+    for name, sol in zip(POSTURES, nominal, strict=True):
+        sol.posture = name
+    return nominal
+
+
+@pytest.mark.slow
+def test_bilevel_recovers_the_hybrid_and_a_zero_weight_stays_near_zero(subject, hybrid) -> None:
+    conds, nominal, phi_true = hybrid
+    progress: list[dict] = []
+    result = run_ioc(
+        subject, conds, method="bilevel", costs=["angle_acceleration", "energy", "geodesic"],
+        progress=progress.append,
+    )  # fmt: skip
+    _check_recovery(result, _named_nominal(nominal), phi_true)
+    assert result.mean_contributions()[COST_NAMES.index("geodesic")] < 0.05
+    # a report the worker can publish, and a JSON-able result
+    assert {"fraction", "message", "iteration", "phi"} <= set(progress[0])
+    assert progress[-1]["fraction"] == 1.0
+    d = json.loads(json.dumps(result.to_dict(), allow_nan=False))
+    assert d["table3_error"] == pytest.approx(
+        np.mean([(result.e_cart[c] + result.e_curv[c]) / 2 for c in POSTURES])
+    )
+    assert abs(sum(d["weights_normalised"].values()) - 1) < 1e-12
+    assert set(d["fitted"]["P1"]) >= {"t", "hand", "rp", "mv_deg", "sipc"}
+    best = [h["best_phi"] for h in d["history"]]
+    assert all(b2 <= b1 for b1, b2 in itertools.pairwise(best))
+    assert d["n_solves"] >= 3 * d["outer_iterations"]
+
+
+@pytest.mark.slow
+def test_fast_recovers_a_three_cost_mix_with_few_solves(subject) -> None:
+    conds, nominal, phi_true = _data(subject, THREE)
+    costs = ["hand_jerk", "angle_acceleration", "energy", "torque"]
+    result = run_ioc(subject, conds, method="fast", costs=costs)
+    _check_recovery(result, _named_nominal(nominal), phi_true)
+    assert result.mean_contributions()[COST_NAMES.index("torque")] < 0.03  # true weight 0
+    assert result.outer_iterations <= 20
+
+
+@pytest.mark.slow
+def test_a_mix_without_angle_acceleration_releases_the_fixed_weight(subject) -> None:
+    conds, nominal, phi_true = _data(subject, NO_ACCELERATION)
+    result = run_ioc(
+        subject, conds, method="fast", costs=["hand_jerk", "angle_acceleration", "energy"]
+    )
+    assert result.fixed != "angle_acceleration"
+    assert any("released" in n for n in result.notes)
+    _check_recovery(result, _named_nominal(nominal), phi_true)
+
+
+def test_scale_invariance(subject, hybrid) -> None:
+    solver = get_solver()
+    post = get_posture("P2")
+    alpha = weights_vector(weights={"angle_acceleration": 0.07, "energy": 1.0, "torque": 1e-3})
+    a = solver.solve(alpha, subject, post.theta, post.duration)
+    b = solver.solve(250.0 * alpha, subject, post.theta, post.duration)
+    assert a.converged and b.converged
+    assert np.abs(a.hand - b.hand).max() < 1e-6
+    assert np.allclose(a.contributions, b.contributions, atol=1e-6)
+    # the IOC started from α and from λα follows the same search to the same answer
+    conds = hybrid[0][:2]
+    kw = dict(method="bilevel", costs=["angle_acceleration", "energy"], max_evaluations=4)
+    r1 = run_ioc(subject, conds, initial_weights=alpha, **kw)
+    r2 = run_ioc(subject, conds, initial_weights=1e3 * alpha, **kw)
+    assert np.allclose(r1.weights_normalised, r2.weights_normalised, rtol=1e-8)
+    assert r1.phi == pytest.approx(r2.phi, rel=1e-8)
+
+
+def test_path_sensitivity_matches_finite_differences(subject) -> None:
+    solver = get_solver()
+    post = get_posture("P4")
+    alpha = weights_vector(
+        weights={"hand_jerk": 1e-3, "angle_acceleration": 0.1, "torque": 1e-3, "energy": 1.0}
+    )
+    sol = solver.solve(alpha, subject, post.theta, post.duration)
+    jac = path_jacobian(solver, sol, subject, post.theta, post.duration, None)
+    for name in ("hand_jerk", "energy", "torque"):
+        i = COST_NAMES.index(name)
+        eps = 1e-4 * alpha[i]
+        paths = []
+        for sign in (1, -1):
+            w = alpha.copy()
+            w[i] += sign * eps
+            s = solver.solve(w, subject, post.theta, post.duration, warm_start=sol)
+            assert s.converged
+            paths.append(time_normalised(s.t, s.hand))
+        fd = (paths[0] - paths[1]) / (2 * eps)
+        assert np.abs(jac[:, :, i] - fd).max() <= 1e-4 * np.abs(fd).max()
+
+
+def test_sensitivity_rescaling_is_the_gradient_of_the_optimal_cost(subject) -> None:
+    """Text S2 Eq. 7: finite differences of C*(α) against the envelope theorem ∂C*/∂αi = Ci."""
+    post = get_posture("P1")
+    cond = Condition("P1", post.theta, post.duration, [np.tile([0.5, 0.0], (200, 1))])
+    alpha = weights_vector(weights={"angle_jerk": 1e-3, "angle_acceleration": 0.1, "energy": 1.0})
+    solver = get_solver()
+    base = solver.solve(alpha, subject, post.theta, post.duration)
+    for name in ("angle_jerk", "energy"):
+        i = COST_NAMES.index(name)
+        eps = 1e-3 * alpha[i]
+        w = alpha.copy()
+        w[i] += eps
+        up = solver.solve(w, subject, post.theta, post.duration, warm_start=base)
+        assert (up.cost - base.cost) / eps == pytest.approx(base.costs[i], rel=2e-3)
+    with InnerPool(subject, [cond], [Phi1(cond.paths)], InnerConfig()) as pool:
+        r = sensitivity_rescaling(Tracker(pool, "phi1"), [1, 2, 6], alpha)
+    assert r[1] == pytest.approx(10.0)
+    assert r[6] / r[2] == pytest.approx(base.costs[2] / base.costs[6], rel=1e-6)
+    assert r[0] == 0.0
+
+
+def test_a_failed_inner_solve_is_penalised_and_recorded(subject, hybrid) -> None:
+    good = hybrid[0][0]
+    # P2 to the bar in 0.15 s needs joint speeds beyond the bounds: IPOPT reports infeasible
+    bad = Condition("fast", get_posture("P2").theta, 0.15, good.paths)
+    result = run_ioc(
+        subject, [good, bad], method="bilevel", costs=["angle_acceleration", "torque"],
+        max_evaluations=3,
+    )  # fmt: skip
+    assert result.failed_solves == result.outer_iterations == 3
+    assert result.extra["failures_by_condition"] == {"fast": 3}
+    assert all(h["failed"] == 1 for h in result.history)
+    assert np.isfinite(result.phi) and result.phi > result.phi_conditions["P1"] / 2
+    assert result.fitted["fast"]["converged"] is False
+    json.dumps(result.to_dict(), allow_nan=False)
+
+
+def test_two_processes_match_one_and_should_stop_ends_the_search(subject, hybrid) -> None:
+    conds = hybrid[0][:2]
+    metrics = [Phi1(c.paths) for c in conds]
+    alpha = weights_vector(weights=HYBRID)
+    with InnerPool(subject, conds, metrics, InnerConfig(), processes=1) as one:
+        a = one.evaluate(alpha)
+    seen: list[dict] = []
+    result = run_ioc(
+        subject, conds, method="bilevel", costs=["angle_acceleration", "energy"], processes=2,
+        initial_weights=alpha, progress=seen.append, should_stop=lambda: len(seen) >= 2,
+    )  # fmt: skip
+    assert result.status == "stopped"
+    assert result.outer_iterations == 2
+    assert result.extra["processes"] == 2
+    first = result.history[0]
+    assert first["phi"] == pytest.approx(np.mean([r.phi for r in a]), rel=1e-6)
+    assert first["solves"] == 2
+
+
+@pytest.mark.slow
+def test_phi2_and_multistart_recover_the_hybrid(subject, hybrid) -> None:
+    conds, nominal, _ = hybrid
+    result = run_ioc(
+        subject, conds, metric="phi2", method="bilevel", costs=["angle_acceleration", "energy"],
+        starts=2, max_evaluations=8,
+    )  # fmt: skip
+    worst = max(
+        100 * np.max(np.abs(result.contributions[n] - s.contributions))
+        for n, s in zip(POSTURES, nominal, strict=True)
+    )
+    assert worst <= 5.0
+    assert result.stability["compared"] == 2
+    assert result.stability["contribution_spread_pp"] <= 5.0
+    assert [s["kind"] for s in result.starts] == ["r-start", "random"]
