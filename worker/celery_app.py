@@ -50,8 +50,10 @@ def make_app(settings: Settings | None = None) -> Celery:
         result_backend=None,
         task_acks_late=True,
         task_reject_on_worker_lost=True,
+        # No soft limit: its exception can land in the middle of a database call (seen: a
+        # psycopg connection left mid-query).  Long library calls stop through should_stop at
+        # a deadline instead (worker.tasks); the hard limit is the backstop.
         task_time_limit=settings.task_time_limit,
-        task_soft_time_limit=max(1, settings.task_time_limit - 10),
         worker_prefetch_multiplier=1,
         worker_send_task_events=False,
         # Publishing while the broker is down must not hang an API request: the job row is

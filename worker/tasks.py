@@ -12,7 +12,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import case, func, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, undefer
@@ -403,13 +402,18 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
 
         write_due, stop_due = _Throttle(0.5), _Throttle(1.0)
         stop_flag = False
+        timed_out = False
+        limit = settings.task_time_limit
+        deadline = time.monotonic() + limit - max(2.0, 0.1 * limit)
 
         def progress(info: dict[str, Any]) -> None:
             if write_due.due():
                 _set_progress(job_id, info)
 
         def should_stop() -> bool:
-            nonlocal stop_flag
+            nonlocal stop_flag, timed_out
+            if not stop_flag and time.monotonic() > deadline:
+                stop_flag = timed_out = True  # stop cleanly before the hard time limit
             if not stop_flag and stop_due.due():
                 with new_session() as s:
                     stop_flag = _cancelled(s, job_id)
@@ -429,15 +433,15 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
         except (ReachlabError, JobFailed) as exc:
             _fail_job(job_id, part_key, f"{part_key}: {exc}")
             return "failed"
-        except SoftTimeLimitExceeded:
-            _fail_job(job_id, part_key, f"{part_key}: exceeded the task time limit")
-            return "failed"
         except OperationalError:
             raise  # the database went away: Celery retries (bounded)
         except Exception as exc:
             log.exception("job %s part %s crashed", job_id, part_key)
             _fail_job(job_id, part_key, f"{part_key}: internal error {type(exc).__name__}: {exc}")
             return "failed"
+    if timed_out:
+        _fail_job(job_id, part_key, f"{part_key}: stopped at the task time limit ({limit} s)")
+        return "failed"
     if stop_flag:
         _mark_part(job_id, part_key, "cancelled")
         return "cancelled"

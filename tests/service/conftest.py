@@ -12,10 +12,12 @@ import contextlib
 import os
 import re
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -236,8 +238,19 @@ def pg_url() -> Iterator[str]:
 
 
 @pytest.fixture(scope="session")
-def sqlite_url(tmp_path_factory: pytest.TempPathFactory) -> str:
-    url = f"sqlite:///{tmp_path_factory.mktemp('sqlite') / 'reachlab.sqlite'}"
+def work_dir() -> Iterator[Path]:
+    # Not pytest's tmp_path_factory: other test sessions on this machine rotate those folders
+    # away while a long session still uses them.
+    path = Path(tempfile.mkdtemp(prefix="reachlab-service-"))
+    try:
+        yield path
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def sqlite_url(work_dir: Path) -> str:
+    url = f"sqlite:///{work_dir / 'reachlab.sqlite'}"
     migrate(url)
     return url
 
@@ -286,7 +299,7 @@ def make_client(tmp_path: Path) -> Iterator[Callable[..., Any]]:
 
 
 @pytest.fixture(scope="session")
-def service_env(pg_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
+def service_env(pg_url: str, work_dir: Path) -> Iterator[dict]:
     if not redis_ping():
         pytest.fail("Redis is not running on 127.0.0.1:6379 (scripts/services.sh starts it)")
     queue = f"reachlab-test-{os.getpid()}-{secrets.token_hex(2)}"
@@ -296,7 +309,7 @@ def service_env(pg_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterat
             "REACHLAB_DATABASE_URL": pg_url,
             "REACHLAB_BROKER_URL": f"redis://127.0.0.1:6379/{REDIS_DB}",
             "REACHLAB_QUEUE": queue,
-            "REACHLAB_DATA_DIR": str(tmp_path_factory.mktemp("var")),
+            "REACHLAB_DATA_DIR": str(work_dir / "var"),
             "REACHLAB_MAX_UPLOAD_BYTES": str(UPLOAD_LIMIT),
             "PYTHONPATH": str(ROOT),
             **TEST_TIMEOUTS,
@@ -312,8 +325,12 @@ def service_env(pg_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterat
 
 
 @pytest.fixture(scope="session")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("logs")
+def logs() -> Path:
+    """Process logs, kept after the run for a look when a test fails."""
+    path = ROOT / "test-artifacts" / "service-logs"
+    shutil.rmtree(path, ignore_errors=True)
+    path.mkdir(parents=True)
+    return path
 
 
 @pytest.fixture(scope="session")

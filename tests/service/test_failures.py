@@ -1,0 +1,142 @@
+"""Failures of real parts: kill -9 of a worker (its pool process, or all of it) in the middle of
+a job, and a Redis restart that loses every message.  Each job still completes exactly once:
+one result row per part, the attempts counted in the jobs table."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import time
+
+import pytest
+
+from tests.service.conftest import (
+    ROOT,
+    db_rows,
+    ensure_redis,
+    poll_job,
+    redis_ping,
+    wait_for,
+)
+
+pytestmark = [pytest.mark.service, pytest.mark.slow]
+
+# Parts that take a few seconds: a structure (nodes) no other test uses makes each fresh
+# process build its NLP inside the part.
+SLOW = {"models": ["angle_jerk"], "conditions": ["P3", "P4"], "nodes": 40}
+
+
+def running_part(url: str, job_id: int) -> tuple[str, int] | None:
+    rows = db_rows(
+        url,
+        "SELECT part, attempts FROM job_parts WHERE job_id = :j AND status = 'running'",
+        j=job_id,
+    )
+    return rows[0] if rows else None
+
+
+def assert_exactly_once(url: str, job: dict) -> dict[str, int]:
+    assert job["status"] == "succeeded", job
+    rows = db_rows(url, "SELECT part FROM results WHERE job_id = :j", j=job["id"])
+    parts = [p for (p,) in rows]
+    assert len(parts) == len(set(parts)) == job["parts_total"], parts
+    return dict(db_rows(url, "SELECT part, attempts FROM job_parts WHERE job_id = :j", j=job["id"]))
+
+
+def test_kill9_pool_process_mid_job(server, running_worker, pg_url) -> None:
+    worker = running_worker
+    with server.client() as client:
+        job = client.post("/jobs", json={"kind": "simulate", "params": SLOW}).json()
+        part, attempts = wait_for(lambda: running_part(pg_url, job["id"]), 120, "a running part")
+        assert attempts == 1
+        (child,) = worker.children()
+        os.kill(child, signal.SIGKILL)  # kill -9 of the process solving the part
+        job = poll_job(client, job["id"], timeout=180)
+    attempts_by_part = assert_exactly_once(pg_url, job)
+    assert attempts_by_part[part] == 2  # redelivered (reject_on_worker_lost) and run again
+    assert job["attempts"] == 2
+    assert "SIGKILL" in worker.log_text() or "WorkerLostError" in worker.log_text()
+    assert worker.alive() and child not in worker.children()
+
+
+def test_kill9_whole_worker_then_restart(server, worker, worker_factory, pg_url) -> None:
+    worker.stop()  # this test's worker alone takes the job
+    victim = worker_factory("wkill").start()
+    try:
+        with server.client() as client:
+            job = client.post("/jobs", json={"kind": "simulate", "params": SLOW}).json()
+            part, _ = wait_for(lambda: running_part(pg_url, job["id"]), 120, "a running part")
+            victim.kill9()  # main process and pool: nothing acks, nothing rejects
+            assert not victim.alive()
+            time.sleep(1)
+            assert client.get(f"/jobs/{job['id']}").json()["status"] == "running"
+            victim.start()  # same node name: it re-sends the parts it was running
+            job = poll_job(client, job["id"], timeout=180)
+        attempts_by_part = assert_exactly_once(pg_url, job)
+        assert attempts_by_part[part] == 2
+
+        # The broker will deliver the killed task's message again (after its visibility
+        # timeout): a second delivery of every part is a no-op, no second row.
+        from celery import Celery
+
+        app = Celery(broker=victim.env["REACHLAB_BROKER_URL"])
+        offset = len(victim.log_text())
+        for key in attempts_by_part:
+            app.send_task(
+                "reachlab.run_part", args=(job["id"], key), queue=victim.env["REACHLAB_QUEUE"]
+            )
+        no_ops = re.compile(r"succeeded in [0-9.e-]+s: '(skipped|already done)'")
+        wait_for(
+            lambda: len(no_ops.findall(victim.log_text()[offset:])) >= len(attempts_by_part),
+            60,
+            "the duplicate deliveries",
+        )
+        app.close()
+        assert attempts_by_part == assert_exactly_once(pg_url, job)
+    finally:
+        victim.stop()
+
+
+def test_redis_restart_loses_no_job(server, worker, worker_factory, pg_url) -> None:
+    worker.stop()
+    try:
+        with server.client() as client:
+            params = {"models": ["hybrid", "angle_jerk"], "conditions": ["P1"]}
+            lost = client.post("/jobs", json={"kind": "simulate", "params": params}).json()
+            # Redis keeps nothing on disk here: the queued messages are gone with it.
+            subprocess.run(["redis-cli", "-p", "6379", "shutdown", "nosave"], check=False)
+            wait_for(lambda: not redis_ping(), 10, "Redis to stop")
+            t0 = time.monotonic()
+            r = client.post("/jobs", json={"kind": "simulate", "params": params})
+            assert r.status_code == 202  # the row is the job; the broker is not needed now
+            assert time.monotonic() - t0 < 15
+            while_down = r.json()
+            health = client.get("/health")
+            assert health.status_code == 503 and health.json()["broker"].startswith("error")
+            assert health.json()["database"] == "ok"
+            ensure_redis()  # scripts/services.sh starts it again, empty
+
+            # A worker with a short reliability chain: its sweeper re-sends silent jobs.
+            env = {
+                **worker.env,
+                "REACHLAB_TASK_TIME_LIMIT": "8",
+                "REACHLAB_VISIBILITY_TIMEOUT": "9",
+                "REACHLAB_STALE_AFTER": "10",
+            }
+            sweeper = worker_factory("wsweep")
+            sweeper.env = env
+            sweeper.start()
+            try:
+                for job in (lost, while_down):
+                    done = poll_job(client, job["id"], timeout=120)
+                    assert_exactly_once(pg_url, done)
+                    assert done["attempts"] == 1
+                assert "re-enqueued stale job" in sweeper.log_text()
+            finally:
+                sweeper.stop()
+    finally:
+        ensure_redis()
+        assert redis_ping()
+        assert (ROOT / "scripts" / "services.sh").exists()
