@@ -48,19 +48,23 @@ function column(arr, j) {
 }
 const deg = (r) => (r == null ? null : (r * 180) / Math.PI);
 
-// A rows × cols grid of independent axes with a title over each panel.
-export function subplots(rows, cols, { titles = [], gap = 0.06, vgap = 0.12, equal = false, xtitle, ytitle } = {}) {
+// A rows × cols grid of independent axes with a title over each panel. The gaps are fractions
+// of a cell, so a grid keeps its proportions whatever its number of rows.
+export function subplots(rows, cols, { titles = [], gap: gapCell = 0.18, vgap: vgapCell = 0.3, equal = false, xtitle, ytitle } = {}) {
   const layout = { annotations: [], showlegend: true };
-  const cellW = 1 / cols;
-  const cellH = 1 / rows;
+  // gaps only between panels; the first row's titles sit in the top margin
+  const gap = (gapCell * 1) / cols;
+  const vgap = (vgapCell * 1) / rows;
+  const cellW = (1 - gap * (cols - 1)) / cols;
+  const cellH = (1 - vgap * (rows - 1)) / rows;
   for (let r = 0; r < rows; r++) {
     for (let c = 0; c < cols; c++) {
       const i = r * cols + c;
       const n = i === 0 ? "" : String(i + 1);
-      const x0 = c * cellW + gap / 2;
-      const x1 = (c + 1) * cellW - gap / 2;
-      const y1 = 1 - r * cellH - vgap / 2;
-      const y0 = 1 - (r + 1) * cellH + vgap / 2;
+      const x0 = c * (cellW + gap);
+      const x1 = x0 + cellW;
+      const y1 = 1 - r * (cellH + vgap);
+      const y0 = y1 - cellH;
       layout[`xaxis${n}`] = { domain: [x0, x1], anchor: `y${n}`, zeroline: false, title: xtitle && r === rows - 1 ? { text: xtitle, standoff: 4 } : undefined };
       layout[`yaxis${n}`] = { domain: [y0, y1], anchor: `x${n}`, zeroline: false, title: ytitle && c === 0 ? { text: ytitle, standoff: 4 } : undefined };
       if (equal) {
@@ -257,9 +261,9 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
     const cols = Math.min(conds.length, 5);
     const rows = Math.ceil(conds.length / cols);
     const sp = subplots(rows, cols, {
-      titles: conds.map((c) => `${c} · E_Cart ${fmt(100 * (r.e_cart?.[c] ?? NaN), 1)} cm · E_Curv ${fmt(100 * (r.e_curv?.[c] ?? NaN), 1)} cm`),
+      titles: conds.map((c) => `${c}<br>E_Cart ${fmt(100 * (r.e_cart?.[c] ?? NaN), 1)} cm · E_Curv ${fmt(100 * (r.e_curv?.[c] ?? NaN), 1)} cm`),
       equal: true,
-      gap: 0.04,
+      gap: 0.15,
     });
     const traces = [];
     conds.forEach((c, i) => {
@@ -381,9 +385,9 @@ export async function renderCompare(body, result, { id, query, prefix = "", path
 const condColor = (i) => ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"][i % 6];
 
 function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
-  const cols = Math.min(3, models.length) || 1;
+  const cols = models.length <= 3 ? models.length || 1 : models.length === 4 ? 4 : 5;
   const rows = Math.ceil(models.length / cols);
-  const sp = subplots(rows, cols, { titles: models.map(modelLabel), equal: true, gap: 0.06, vgap: 0.1, xtitle: "x (m)", ytitle: "y (m)" });
+  const sp = subplots(rows, cols, { titles: models.map(modelLabel), equal: true, xtitle: "x (m)", ytitle: "y (m)" });
   // one scale for every panel, so the models compare at a glance
   const px = [];
   const py = [];
@@ -395,6 +399,10 @@ function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
   if (showBar) px.push(barX); // the bar's x, but only its stretch near the paths
   const span = Math.max(Math.max(...px) - Math.min(...px), Math.max(...py) - Math.min(...py));
   const pad = 0.06 * span;
+  // rows tall enough that a panel is as wide as its cell at one metre per metre
+  const aspect = (Math.max(...py) - Math.min(...py) + 2 * pad) / (Math.max(...px) - Math.min(...px) + 2 * pad);
+  const cellPx = ((panel.clientWidth || 1300) / cols) * 0.82;
+  const rowHeight = Math.max(260, Math.min(560, (cellPx * aspect) / 0.7));
   const traces = [];
   models.forEach((m, i) => {
     const ax = sp.axis(i);
@@ -415,7 +423,7 @@ function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
     caption: `Dotted: the measured mean path of each condition; solid: the model's prediction from the same start posture and duration${c.target === "point" ? ", to the measured mean end point (point-to-point)" : ", to the bar at x = 0.85 L"} (faded if the solver did not converge). Shoulder at the origin.`,
     traces,
     layout: { ...sp.layout, legend: { orientation: "h", y: -0.1 / rows, yanchor: "top" }, margin: { l: 50, r: 10, t: 40, b: 40 } },
-    height: 320 * rows + 90,
+    height: rowHeight * rows + 90,
   });
 }
 
@@ -426,7 +434,7 @@ function drawBar(panel, c, { conds, prefix }) {
     panel.append(h("div", { class: "notice", id: "no-bar-costs" }, "This comparison was run without the cost-along-the-bar computation (no bar-cost models in the job's parameters)."));
     return;
   }
-  const sp = subplots(1, bmodels.length, { titles: bmodels.map(modelLabel), gap: 0.08, xtitle: "cost C(α) of the point-to-point movement", ytitle: "height on the bar y (m)" });
+  const sp = subplots(1, bmodels.length, { titles: bmodels.map(modelLabel), gap: 0.2, vgap: 0.15, xtitle: "cost C(α) of the point-to-point movement", ytitle: "height on the bar y (m)" });
   const traces = [];
   const shapes = [];
   bmodels.forEach((m, i) => {
@@ -503,7 +511,7 @@ function drawDeltaPaths(panel, c, { models, conds, prefix }) {
 const PARAMS = ["rp", "mv_deg", "sipc", "joint_coupling_r2"];
 
 function drawParams(panel, c, { models, conds, prefix }) {
-  const sp = subplots(2, 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: 0.1, vgap: 0.16 });
+  const sp = subplots(2, 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: 0.2, vgap: 0.32 });
   const traces = [];
   PARAMS.forEach((p, i) => {
     const ax = sp.axis(i);
@@ -566,7 +574,7 @@ function drawProfiles(panel, c, { models, conds, query, base, prefix }) {
     location.hash = href(base, { ...query, view: "profiles", model: sel.value });
   });
   panel.append(h("div", { class: "row", style: { marginBottom: "0.6rem" } }, h("label", { class: "field" }, h("span", {}, "model"), sel)));
-  const sp = subplots(conds.length, 3, { titles: conds.flatMap((cond) => [`${cond} · θ1 shoulder (°)`, `${cond} · θ2 elbow (°)`, `${cond} · speed (m/s)`]), gap: 0.07, vgap: conds.length > 1 ? 0.16 : 0.2, xtitle: "normalised time" });
+  const sp = subplots(conds.length, 3, { titles: conds.flatMap((cond) => [`${cond} · θ1 shoulder (°)`, `${cond} · θ2 elbow (°)`, `${cond} · speed (m/s)`]), gap: 0.2, vgap: 0.35, xtitle: "normalised time" });
   const traces = [];
   conds.forEach((cond, r) => {
     const meas = c.measured?.[cond] || {};
@@ -590,7 +598,7 @@ function drawProfiles(panel, c, { models, conds, query, base, prefix }) {
     title: `Joint angles and speed: ${modelLabel(model)} against the data (Fig. 10)`,
     caption: "Grey band: measured mean ± 1 sd over the trials of each condition, time-normalised.",
     traces,
-    layout: { ...sp.layout, legend: { orientation: "h", y: conds.length > 1 ? -0.08 : -0.25, yanchor: "top" }, margin: { l: 50, r: 20, t: 40, b: 50 } },
+    layout: { ...sp.layout, legend: { orientation: "h", y: -0.25 / conds.length, yanchor: "top" }, margin: { l: 50, r: 20, t: 30, b: 50 } },
     height: Math.max(380, 280 * conds.length + 80),
   });
 }
