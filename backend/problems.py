@@ -141,6 +141,9 @@ def document(openapi: dict[str, Any]) -> dict[str, Any]:
         for op in path_item.values():
             if not isinstance(op, dict) or "responses" not in op:
                 continue
+            if "security" in op:
+                # The token is optional (only enforced when REACHLAB_API_TOKEN is set).
+                op["security"] = [{}, *op["security"]]
             responses = op["responses"]
             codes = ["400", "401", "404", "405", "413", "422"]
             if op.get("operationId", "").endswith(("cancel_job", "delete_subject")):
