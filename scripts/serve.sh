@@ -41,6 +41,7 @@ pids+=($!)
 setsid .venv/bin/uvicorn backend.main:app --host "$host" --port "$port" --log-level warning &
 pids+=($!)
 
+echo "${pids[@]}" > "$REACHLAB_DATA_DIR/serve.pids"  # process groups of the API and the worker
 url="http://${host}:${port}/"
 for _ in $(seq 120); do
   if .venv/bin/python -c "import sys, urllib.request; urllib.request.urlopen(sys.argv[1], timeout=2)" \

@@ -1,0 +1,159 @@
+"""Deployment files, read (Docker cannot run here): docker-compose.yml and the Dockerfile agree
+with the settings module and with the commands the other tests run; and README command 1
+(scripts/serve.sh) really starts the embedded service, runs a job and stops on Ctrl-C."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+from pathlib import Path
+
+import httpx
+import pytest
+import yaml
+
+from backend.settings import Settings
+from tests.service.conftest import COMPOSE, ROOT, free_port, wait_for
+
+pytestmark = pytest.mark.service
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict:
+    return yaml.safe_load(COMPOSE.read_text())
+
+
+def test_compose_services_and_order(compose: dict) -> None:
+    services = compose["services"]
+    assert {"api", "worker", "postgres", "redis", "migrate"} <= set(services)
+    for name in ("postgres", "redis", "api", "worker"):
+        assert services[name].get("healthcheck", {}).get("test"), f"{name} has no health check"
+    assert services["migrate"]["command"] == ["alembic", "upgrade", "head"]
+    api_deps = services["api"]["depends_on"]
+    assert api_deps["migrate"]["condition"] == "service_completed_successfully"
+    assert services["migrate"]["depends_on"]["postgres"]["condition"] == "service_healthy"
+    assert services["worker"]["depends_on"]["migrate"]["condition"] == (
+        "service_completed_successfully"
+    )
+    # Scalable: no fixed container name or host port on the worker, a per-container node name.
+    worker = services["worker"]
+    assert "container_name" not in worker and "ports" not in worker
+    cmd = worker["command"]
+    assert cmd[:4] == ["celery", "-A", "worker.celery_app", "worker"]
+    assert "%h" in cmd[cmd.index("--hostname") + 1]
+    assert services["api"]["command"][:2] == ["uvicorn", "backend.main:app"]
+    assert "/health" in " ".join(services["api"]["healthcheck"]["test"])
+
+
+def test_compose_environment_is_valid_settings(compose: dict) -> None:
+    fields = set(Settings.model_fields)
+    for name in ("api", "worker", "migrate"):
+        env = compose["services"][name]["environment"]
+        unknown = [k for k in env if not (k.startswith("REACHLAB_") and k[9:].lower() in fields)]
+        assert not unknown, f"{name}: {unknown} are not settings"
+        values = {k: v for k, v in env.items() if not str(v).startswith("${")}
+        saved = dict(os.environ)
+        try:
+            os.environ.update({k: str(v) for k, v in values.items()})
+            settings = Settings()  # validates types and the timeout ordering
+        finally:
+            os.environ.clear()
+            os.environ.update(saved)
+        assert settings.database_url.startswith("postgresql+psycopg://")
+        assert settings.broker_url.startswith("redis://redis:")
+        host = settings.database_url.split("@", 1)[1].split(":", 1)[0]
+        assert host in compose["services"]
+        pg = compose["services"]["postgres"]["environment"]
+        assert f"{pg['POSTGRES_USER']}:{pg['POSTGRES_PASSWORD']}@" in settings.database_url
+        assert settings.database_url.endswith("/" + pg["POSTGRES_DB"])
+        assert settings.task_time_limit < settings.visibility_timeout < settings.stale_after
+
+
+def test_dockerfile_has_what_the_commands_need() -> None:
+    text = (ROOT / "Dockerfile").read_text()
+    for path in ("reachlab", "backend", "worker", "migrations", "alembic.ini", "frontend"):
+        assert re.search(rf"^COPY {re.escape(path)}\b", text, re.M), path
+    assert re.search(r"pip install .*\[service\]", text)
+    assert "curl" in text  # the api health check uses it
+
+
+@pytest.mark.slow
+def test_serve_sh_embedded(tmp_path: Path) -> None:
+    """README command 1 on a fresh data folder: SQLite + filesystem broker, no servers."""
+    port = free_port()
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_") and k != "VIRTUAL_ENV"
+    }
+    env.update({"REACHLAB_DATA_DIR": str(tmp_path / "var"), "REACHLAB_PORT": str(port)})
+    log = tmp_path / "serve.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            ["bash", "scripts/serve.sh"], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )  # fmt: skip
+    url = f"http://127.0.0.1:{port}/"
+    children: list[int] = []
+    try:
+        wait_for(
+            lambda: url in log.read_text() or proc.poll() is not None,
+            300,
+            "serve.sh to print the URL",
+        )
+        assert proc.poll() is None, log.read_text()[-3000:]
+        children = [int(p) for p in (tmp_path / "var" / "serve.pids").read_text().split()]
+        assert len(children) == 2  # the worker and the API
+        with httpx.Client(base_url=url, timeout=30) as client:
+            health = client.get("/health").json()
+            assert health == {"status": "ok", "database": "ok", "broker": "ok"}
+            assert "<html" in client.get("/").text.lower()
+            assert client.get("/static/plotly.min.js").status_code == 200
+            if (ROOT.parent / "shared" / "data" / "ue_adl").is_dir():
+                assert client.get("/subjects").json()["total"] >= 2  # demo data loaded
+                assert client.get("/trials").json()["total"] >= 10
+            job = client.post(
+                "/jobs", json={"kind": "simulate", "params": {"models": ["angle_jerk"]}}
+            ).json()
+
+            def done() -> dict | None:
+                j = client.get(f"/jobs/{job['id']}").json()
+                return j if j["status"] in ("succeeded", "failed") else None
+
+            finished = wait_for(done, 120, "the job on the embedded worker", every=0.3)
+            assert finished["status"] == "succeeded", finished
+        assert (tmp_path / "var" / "reachlab.sqlite").exists()
+        assert list((tmp_path / "var" / "broker").iterdir())
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C goes to the foreground group
+        try:
+            proc.wait(timeout=30)
+        finally:
+            alive = _group_alive(proc.pid)
+            if alive:
+                os.killpg(proc.pid, signal.SIGKILL)
+    assert not alive, "serve.sh left processes behind"
+    assert "reachlab stopped" in log.read_text()
+    # Its API and worker ran in their own sessions: none of them may survive Ctrl-C.
+    leftovers = [pid for pid in children if _group_alive(pid)]
+    for pid in leftovers:
+        os.killpg(pid, signal.SIGKILL)
+    assert not leftovers, "the API or the worker survived Ctrl-C"
+    assert not _listening(port)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _listening(port: int) -> bool:
+    try:
+        httpx.get(f"http://127.0.0.1:{port}/health", timeout=1)
+    except httpx.HTTPError:
+        return False
+    return True
