@@ -158,7 +158,8 @@ export async function trialsView(ctx) {
     h("option", { value: "" }, "all subjects"),
     subjects.map((s) => h("option", { value: s.id, selected: String(s.id) === state.subject_id }, `${s.name} (#${s.id})`)),
   );
-  const condInput = h("input", { type: "search", placeholder: "condition (e.g. P1)", value: state.condition, id: "trial-condition-filter" });
+  const condInput = h("input", { type: "search", placeholder: "condition (e.g. P1)", value: state.condition, id: "trial-condition-filter", list: "known-conditions" });
+  const knownConditions = h("datalist", { id: "known-conditions" });
   const search = h("input", { type: "search", placeholder: "search file name", value: state.q, id: "trial-search" });
   const holder = h("div");
   const msg = h("div");
@@ -177,6 +178,10 @@ export async function trialsView(ctx) {
     }
     const all = items(data);
     const total = data && typeof data.total === "number" ? data.total : all.length;
+    const seen = new Set([...knownConditions.children].map((o) => o.value));
+    for (const c of new Set(all.map((t) => t.condition).filter(Boolean))) {
+      if (!seen.has(c)) knownConditions.append(h("option", { value: c }));
+    }
     const q = state.q.toLowerCase();
     const rows = all.filter((t) => !q || `${t.filename || t.file_name || ""} ${t.condition || ""}`.toLowerCase().includes(q));
     const feat = (k) => (r) => (r.features || {})[k];
@@ -306,7 +311,7 @@ export async function trialsView(ctx) {
     h(
       "section",
       { class: "card" },
-      h("div", { class: "row" }, field("subject", subjectSel), field("condition", condInput), field("search", search)),
+      h("div", { class: "row" }, field("subject", subjectSel), field("condition", condInput), field("search", search), knownConditions),
       h("div", { style: { marginTop: "0.6rem" } }, holder),
       msg,
     ),

@@ -80,6 +80,12 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     assert "broken.csv" in text and "✗" in text, text
     assert api.get("/trials", params={"subject_id": subject["id"]}).json()["total"] == 0
 
+    # a marker map that is not JSON is refused before anything is sent
+    pg.click("#upload summary")
+    pg.fill("#upload-marker-map", "{shoulder: RSHO")
+    pg.click("#upload-button")
+    assert "Marker map is not valid JSON" in pg.inner_text("#upload-msg")
+
     # --- the real reach with its static trial, labelled with a condition
     pg.reload()
     pg.wait_for_selector("#upload-files", state="attached")
@@ -110,6 +116,11 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     arm = pg.evaluate("document.querySelector('#fig-stick').data[2]")
     hand = trajectory["hand"][n // 2]
     assert arm["x"][2] == pytest.approx(hand[0]) and arm["y"][2] == pytest.approx(hand[1])
+    pg.click("#play")  # the animation moves the slider on from the middle
+    pg.wait_for_function(
+        "k => Number(document.getElementById('time-slider').value) !== k", arg=n // 2
+    )
+    pg.click("#play")  # pause
     md = stored["features"]["md"]
     assert pg.locator("td.num", has_text=f"{md:.3f}").count() >= 1
     shot(pg, "03-trial")
