@@ -1,5 +1,13 @@
 // reachlab dashboard: a hash-routed single page over the JSON API. Every view's state lives in
-// its URL (#/trials?subject_id=3, #/jobs/12?view=fig7), so a reload or a shared link shows it again.
+// its URL, so a reload or a shared link shows it again:
+//   #/subjects?q=            subjects table, search, create, delete
+//   #/trials?subject_id=&condition=&q=&offset=   trials table, filters, upload, delete
+//   #/trials/ID              one trial: stick figure, path, speed, angles, parameters
+//   #/jobs?status=&kind=&subject_id=&launch=     live job list, launch forms
+//   #/jobs/ID                one job: progress, then its result by kind; compare results take
+//                            ?view=paths|bar|dpaths|params|profiles (&model= for Fig. 10),
+//                            study results ?subject=NAME&part=ioc|compare
+//   #/study?job=ID           across subjects (a study job, or assembled from IOC jobs)
 import { api } from "./api.js";
 import { clear, errorBox, h } from "./ui.js";
 import { subjectsView, trialsView, trialView } from "./views/data.js";
