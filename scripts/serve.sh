@@ -30,6 +30,7 @@ stop() {
     sleep 0.1
   done
   for pid in "${pids[@]}"; do kill -KILL -- "-$pid" 2>/dev/null || true; done
+  wait 2>/dev/null || true
   echo "reachlab stopped"
 }
 trap stop INT TERM EXIT

@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import httpx
@@ -136,6 +137,9 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
     assert not alive, "serve.sh left processes behind"
     assert "reachlab stopped" in log.read_text()
     # Its API and worker ran in their own sessions: none of them may survive Ctrl-C.
+    deadline = time.monotonic() + 10
+    while any(_group_alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.2)
     leftovers = [pid for pid in children if _group_alive(pid)]
     for pid in leftovers:
         os.killpg(pid, signal.SIGKILL)
