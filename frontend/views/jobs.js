@@ -404,13 +404,18 @@ export async function jobView(ctx) {
       const xs = [...phiSeen.keys()].sort((a, b) => a - b);
       figure(body, { id: "fig-phi-live", title: "Φ per outer iteration (live)", traces: [{ x: xs, y: xs.map((k) => phiSeen.get(k)), mode: "lines+markers", name: "Φ" }], layout: { xaxis: { title: { text: "outer iteration" } }, yaxis: { title: { text: "Φ" } } }, height: 300 });
     }
-    if (job.status === "succeeded" && !rendered) {
+    if (!ACTIVE.has(job.status) && !rendered) {
       rendered = true;
       clear(body, h("p", { class: "muted" }, "Loading the result…"));
       try {
         const result = await api(`/jobs/${id}/result`);
         if (!alive()) return true;
         clear(body);
+        if (job.status !== "succeeded") {
+          // a failed or cancelled job may still have finished some parts: show those
+          if (!result.items?.length) return true;
+          body.append(h("div", { class: "notice" }, `The job ${job.status}: the results of the ${result.items.length} part(s) that finished.`));
+        }
         const render = { simulate: renderSimulate, ioc: renderIoc, compare: renderCompare, study: renderStudy }[job.kind];
         await render(body, result, { job, query, id });
         body.dataset.ready = "1";
