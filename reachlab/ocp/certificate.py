@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 def costates(tr: Transcription, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Unscaled costates at the collocation points, (N, d, 8)."""
     lay = pb.LAYOUT
-    h = p[lay.duration] / tr.nodes
+    h = (p[lay.duration] * tr.mesh).reshape(-1, 1, 1)
     sigma = p[lay.inv_scale]
     lam = lam_g[tr.g_coll]  # (N, d, 8)
     quad = tr.B[1:].reshape(1, -1, 1)
@@ -50,14 +50,16 @@ def certificate(
     u = tr.controls(w) / pb.U_SCALE
     s = tr.slack_values(w)
     ham = np.zeros((n, d))
+    size = np.zeros((n, d))  # magnitude of H's terms, the scale of its variation
     for k in range(n):
         for j in range(1, d + 1):
             sl = np.zeros(2) if s is None else s[k, j - 1] / pb.POWER_SCALE
             f, lagr = tr.lagrangian_fn(q_nodes[k * d + j], u[k, j - 1], sl, p)
-            ham[k, j - 1] = float(np.dot(costate[k, j - 1], np.asarray(f).ravel())) + float(lagr)
+            pf = costate[k, j - 1] * np.asarray(f).ravel()
+            ham[k, j - 1] = float(pf.sum()) + float(lagr)
+            size[k, j - 1] = float(np.abs(pf).sum()) + abs(float(lagr))
     ham = ham.ravel()
-    # Scale of H for a relative measure: the magnitude of its terms.
-    scale = float(np.max(np.abs(ham))) if ham.size else 1.0
+    scale = float(size.max())
     viol_g = np.maximum(tr.lbg - g_value, 0.0) + np.maximum(g_value - tr.ubg, 0.0)
     viol_x = np.maximum(lbx - w, 0.0) + np.maximum(w - ubx, 0.0)
     out = {
@@ -65,24 +67,31 @@ def certificate(
         "hamiltonian_mean": float(np.mean(ham)),
         "hamiltonian_variation": float(np.max(ham) - np.min(ham)),
         "hamiltonian_relative_variation": float((np.max(ham) - np.min(ham)) / max(scale, 1e-12)),
-        "hamiltonian_interior_relative_variation": _interior_variation(ham, scale),
+        "hamiltonian_interior_relative_variation": _interior_variation(
+            ham, tr.collocation_times(1.0).ravel(), scale
+        ),
         "transversality_residual": None,
     }
     if tr.target == "bar":
         jac = np.asarray(tr.manifold_fn(q_nodes[-1], p))  # (7, 8) in unscaled q
         # the tangent space of m at q(T) is one-dimensional: the null space of ∂m/∂q
-        _, _, vt = np.linalg.svd(jac)
+        # The tangent space of m at q(T) is one-dimensional (7 conditions in R^8): the null
+        # space of ∂m/∂q.  Measured in the NLP's scaled coordinates (p̃ = p S, t̃ = t / S), where
+        # all components are O(1), |cos(p̃, t̃)| is 0 for exact transversality and about
+        # 1/sqrt(8) for an unrelated vector.
+        scale_q = pb.Q_SCALE
+        _, _, vt = np.linalg.svd(jac * scale_q.reshape(1, -1))
         tangent = vt[-1]
-        p_end = costate[-1, -1]
+        p_end = costate[-1, -1] * scale_q
         out["transversality_residual"] = float(
             abs(p_end @ tangent) / max(np.linalg.norm(p_end) * np.linalg.norm(tangent), 1e-300)
         )
-        out["costate_end"] = p_end.tolist()
+        out["costate_end"] = costate[-1, -1].tolist()
     return out
 
 
-def _interior_variation(ham: np.ndarray, scale: float) -> float:
-    """Variation of H excluding the first and last 10 % of points (the short bang arcs of μ)."""
-    m = max(1, len(ham) // 10)
-    inner = ham[m:-m] if len(ham) > 2 * m else ham
+def _interior_variation(ham: np.ndarray, s: np.ndarray, scale: float) -> float:
+    """Variation of H over 0.1 T ≤ t ≤ 0.9 T, i.e. away from the short bang arcs of μ at the
+    ends (``s`` the collocation times over T)."""
+    inner = ham[(s >= 0.1) & (s <= 0.9)]
     return float((inner.max() - inner.min()) / max(scale, 1e-12))

@@ -25,6 +25,20 @@ from reachlab import arm, costs
 from reachlab.ocp import problem as pb
 
 DEGREE = 3
+# Mesh grading: interval boundaries at t/T = (1 − β) s + β (1 − cos π s) / 2, s uniform.  The
+# optimal μ has short bang arcs at both ends (the equilibrium conditions force θ⃛ = 0 there, and
+# |μ| ≤ 5000 limits how fast the jerk can build up).  Measured end-point change N = 20 -> 40
+# (mean participant, 5 postures): uniform mesh up to 4.2 mm (angle jerk); β = 0.5 up to 1.9 mm;
+# β = 1 (Chebyshev-like, end intervals ~0.6 % of T) ≤ 0.42 mm for every model except minimum
+# torque (≤ 1.8 mm, it rides the velocity bounds) and absolute work (≤ 3.2 mm).
+MESH_GRADING = 1.0
+
+
+def mesh_fractions(n: int, grading: float = MESH_GRADING) -> np.ndarray:
+    """Interval lengths as fractions of T, (n,), summing to 1."""
+    s = np.linspace(0.0, 1.0, n + 1)
+    edges = (1 - grading) * s + grading * (1 - np.cos(np.pi * s)) / 2
+    return np.diff(edges)
 
 
 def _radau_matrices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -78,7 +92,9 @@ class Transcription:
         duration = p[lay.duration]
         point = p[lay.target]
         inv_scale = p[lay.inv_scale]
-        h = duration / n
+        self.mesh = mesh_fractions(n)
+        self.edges = np.concatenate([[0.0], np.cumsum(self.mesh)])
+        self.edges[-1] = 1.0
 
         # Integrand and scaled dynamics as SX functions of one collocation point.
         q_s, u_s = ca.SX.sym("q", pb.N_STATES), ca.SX.sym("u", pb.N_CONTROLS)
@@ -138,6 +154,7 @@ class Transcription:
         cost_exact = 0
         cost_smooth = 0
         for k in range(n):
+            h = duration * self.mesh[k]
             pts = [xs[k], *zs[k], xs[k + 1]]
             for j in range(1, d + 1):
                 sl = ss[k][j - 1] if ss is not None else ca.SX.zeros(2)
@@ -226,9 +243,16 @@ class Transcription:
     def node_times(self, duration: float) -> np.ndarray:
         """Times of all state points: mesh points and interior collocation points, (3N+1,)."""
         n, d = self.nodes, DEGREE
-        h = duration / n
-        t = [k * h + self.tau[j] * h for k in range(n) for j in range(d)]
+        t = [
+            (self.edges[k] + self.tau[j] * self.mesh[k]) * duration
+            for k in range(n)
+            for j in range(d)
+        ]
         return np.array([*t, duration])
+
+    def collocation_times(self, duration: float) -> np.ndarray:
+        """Times of the collocation points (where the controls live), (N, d)."""
+        return duration * (self.edges[:-1, None] + self.tau[None, 1:] * self.mesh[:, None])
 
     def states(self, w: np.ndarray) -> np.ndarray:
         """Unscaled states at node_times order, (3N+1, 8)."""
@@ -263,18 +287,18 @@ class Transcription:
     ) -> tuple[np.ndarray, np.ndarray]:
         """States (interpolated by each interval's collocation polynomial) and controls at ``t``."""
         n, d = self.nodes, DEGREE
-        h = duration / n
         qn = self.states(w)
         un = self.controls(w)
-        k = np.minimum((t / h).astype(int), n - 1)
-        loc = t / h - k
+        s = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
+        k = np.clip(np.searchsorted(self.edges, s, side="right") - 1, 0, n - 1)
+        loc = (s - self.edges[k]) / self.mesh[k]
         lq = lagrange_basis(self.tau, loc)
         q = np.zeros((len(t), pb.N_STATES))
         for i, (ki, lqi) in enumerate(zip(k, lq, strict=True)):
             q[i] = lqi @ qn[ki * d : ki * d + d + 1]
         # controls: linear between collocation points (a polynomial would overshoot the bounds
         # on the short bang arcs); held constant before the first one
-        t_u = np.array([(ki + self.tau[j]) * h for ki in range(n) for j in range(1, d + 1)])
+        t_u = self.collocation_times(duration).ravel()
         flat = un.reshape(-1, pb.N_CONTROLS)
         u = np.column_stack([np.interp(t, t_u, flat[:, c]) for c in range(pb.N_CONTROLS)])
         return q, u

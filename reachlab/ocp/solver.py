@@ -186,12 +186,18 @@ class OcpSolver:
         tr = Transcription(target, nodes, energy)
         self.tr = tr
         nlp = {"x": tr.w, "p": tr.p, "f": tr.f, "g": tr.g}
-        base = {**_IPOPT_BASE, **(ipopt_options or {})}
-        opts = {"print_time": False, "ipopt": base}
-        self._cold = ca.nlpsol("ocp_cold", "ipopt", nlp, opts)
-        warm = {"print_time": False, "ipopt": {**base, **_IPOPT_WARM}}
-        self._warm = ca.nlpsol("ocp_warm", "ipopt", nlp, warm)
+        self._nlp = nlp
+        self._ipopt = {**_IPOPT_BASE, **(ipopt_options or {})}
+        self._instances: dict[str, Any] = {}
         self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
+
+    def _instance(self, kind: str) -> Any:
+        """The IPOPT instance for cold or warm starts, created on first use (~0.5 s each)."""
+        if kind not in self._instances:
+            ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
+            opts = {"print_time": False, "ipopt": ipopt}
+            self._instances[kind] = ca.nlpsol(f"ocp_{kind}", "ipopt", self._nlp, opts)
+        return self._instances[kind]
 
     # ------------------------------------------------------------------------------------
 
@@ -328,10 +334,7 @@ class OcpSolver:
         tr = self.tr
         t_nodes = tr.node_times(duration)
         q, _ = pb.guess_trajectory(subject, theta0, theta_end, duration, t_nodes)
-        h = duration / tr.nodes
-        t_coll = np.array(
-            [[k * h + tr.tau[j] * h for j in range(1, DEGREE + 1)] for k in range(tr.nodes)]
-        )
+        t_coll = tr.collocation_times(duration)
         _, u = pb.guess_trajectory(subject, theta0, theta_end, duration, t_coll.ravel())
         return tr.pack_guess(q, u.reshape(tr.nodes, DEGREE, 2))
 
@@ -354,10 +357,10 @@ class OcpSolver:
         lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
         args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": tr.lbg, "ubg": tr.ubg}
         if warm is not None:
-            solver = self._warm
+            solver = self._instance("warm")
             args.update(x0=warm._w, lam_x0=warm._lam_x, lam_g0=warm._lam_g)
         else:
-            solver = self._cold
+            solver = self._instance("cold")
             if x0 is None:
                 th_end = pb.default_end_angles(subject, theta0, self.target, end_point)
                 x0 = self._guess(subject, theta0, duration, th_end)
