@@ -1,0 +1,274 @@
+"""Service benchmark: prints one JSON object.
+
+- upload latency (median, p99) of a UE-ADL trial (POST /trials, processed by reachlab);
+- GET /trials/{id} and GET /jobs/{id} under 50 concurrent clients for 30 s (requests/s, p50,
+  p99, errors);
+- throughput (jobs per minute) of 50 short simulate jobs with 1 and with 2 Celery workers.
+
+Real parts: a fresh PostgreSQL database, Redis (its own database number and queue), uvicorn and
+Celery worker processes started here and stopped at the end.  ``--quick`` shortens every phase.
+Usage: .venv/bin/python bench/service.py [--quick] [--server-workers N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import csv
+import json
+import os
+import secrets
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import psycopg
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+UE_ADL = ROOT.parent / "shared" / "data" / "ue_adl"
+PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/postgres"
+
+
+def pct(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Proc:
+    def __init__(self, args: list[str], env: dict, log: Path) -> None:
+        with open(log, "ab") as out:
+            self.p = subprocess.Popen(
+                args, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )  # fmt: skip
+        self.log = log
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            os.killpg(self.p.pid, signal.SIGTERM)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.p.wait(timeout=20)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.p.pid, signal.SIGKILL)
+        self.p.wait(timeout=10)
+
+
+def wait_until(pred, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return
+        time.sleep(0.2)
+    raise SystemExit(f"bench: timed out waiting for {what}")
+
+
+def start_worker(env: dict, logs: Path, name: str) -> Proc:
+    log = logs / f"{name}.log"
+    args = [str(BIN / "celery"), "-A", "worker.celery_app", "worker", "--loglevel", "INFO",
+            "--concurrency", "1", "--hostname", f"{name}@%h"]  # fmt: skip
+    w = Proc(args, env, log)
+    wait_until(lambda: log.exists() and " ready." in log.read_text(errors="replace"), 120, name)
+    return w
+
+
+def subject_row() -> dict:
+    with open(UE_ADL / "subjects.csv", newline="") as fh:
+        row = next(r for r in csv.DictReader(fh) if r["participant"] == "ADL001")
+    return {"name": "ADL001", "mass": float(row["mass_kg"]), "height": float(row["height_m"])}
+
+
+def bench_uploads(client: httpx.Client, subject_id: int, n: int) -> tuple[dict, list[int]]:
+    folder = UE_ADL / "ADL001"
+    static = (folder / "ADL001_static.csv").read_bytes()
+    files = [(p.name, p.read_bytes()) for p in sorted(folder.glob("ADL001FR[0-9].csv"))]
+    times, ids = [], []
+    for i in range(n):
+        name, content = files[i % len(files)]
+        t0 = time.perf_counter()
+        r = client.post(
+            "/trials",
+            data={"subject_id": str(subject_id), "condition": "FR"},
+            files={"file": (name, content), "static": ("ADL001_static.csv", static)},
+        )
+        times.append(time.perf_counter() - t0)
+        r.raise_for_status()
+        ids.append(r.json()["id"])
+    return {
+        "n": n,
+        "file_bytes": len(files[0][1]),
+        "median_ms": round(1e3 * statistics.median(times), 1),
+        "p99_ms": round(1e3 * pct(times, 0.99), 1),
+    }, ids
+
+
+async def _reader(client, paths, deadline, lat, errors, i) -> None:
+    k = i
+    while time.perf_counter() < deadline:
+        path = paths[k % len(paths)]
+        k += 1
+        t0 = time.perf_counter()
+        try:
+            r = await client.get(path)
+            ok = r.status_code == 200
+        except httpx.HTTPError:
+            ok = False
+        dt = time.perf_counter() - t0
+        kind = "trial" if path.startswith("/trials") else "job"
+        if ok:
+            lat[kind].append(dt)
+        else:
+            errors[kind] += 1
+
+
+async def bench_reads(url: str, paths: list[str], clients: int, duration: float) -> dict:
+    lat: dict[str, list[float]] = {"trial": [], "job": []}
+    errors = {"trial": 0, "job": 0}
+    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
+    async with httpx.AsyncClient(base_url=url, limits=limits, timeout=30) as client:
+        for p in paths:  # warm the server's caches and connections
+            (await client.get(p)).raise_for_status()
+        t0 = time.perf_counter()
+        deadline = t0 + duration
+        await asyncio.gather(
+            *(_reader(client, paths, deadline, lat, errors, i) for i in range(clients))
+        )
+        wall = time.perf_counter() - t0
+    every = lat["trial"] + lat["job"]
+    out = {
+        "clients": clients,
+        "duration_s": round(wall, 1),
+        "requests": len(every) + sum(errors.values()),
+        "requests_per_s": round(len(every) / wall, 1),
+        "p50_ms": round(1e3 * pct(every, 0.5), 1),
+        "p99_ms": round(1e3 * pct(every, 0.99), 1),
+        "errors": sum(errors.values()),
+    }
+    for kind in ("trial", "job"):
+        out[kind] = {
+            "requests": len(lat[kind]),
+            "p50_ms": round(1e3 * pct(lat[kind], 0.5), 1),
+            "p99_ms": round(1e3 * pct(lat[kind], 0.99), 1),
+            "errors": errors[kind],
+        }
+    return out
+
+
+def run_jobs(client: httpx.Client, n: int, params: dict) -> float:
+    t0 = time.perf_counter()
+    ids = [client.post("/jobs", json={"kind": "simulate", "params": params}).json()["id"]
+           for _ in range(n)]  # fmt: skip
+    pending = set(ids)
+    while pending:
+        for job_id in list(pending):
+            status = client.get(f"/jobs/{job_id}").json()["status"]
+            if status in ("succeeded", "failed", "cancelled"):
+                if status != "succeeded":
+                    raise SystemExit(f"bench: job {job_id} {status}")
+                pending.discard(job_id)
+        time.sleep(0.1)
+    return time.perf_counter() - t0
+
+
+def bench_jobs(client: httpx.Client, env: dict, logs: Path, n: int, workers: int) -> dict:
+    params = {"models": ["angle_jerk"], "conditions": ["P1"]}
+    procs = [start_worker(env, logs, f"bench{workers}-{i}") for i in range(workers)]
+    try:
+        run_jobs(client, 4 * workers, params)  # every worker builds its NLP before the clock
+        wall = run_jobs(client, n, params)
+    finally:
+        for p in procs:
+            p.stop()
+    return {"workers": workers, "jobs": n, "wall_s": round(wall, 2),
+            "jobs_per_min": round(60 * n / wall, 1)}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short phases (a smoke run)")
+    ap.add_argument("--server-workers", type=int, default=1, help="uvicorn worker processes")
+    args = ap.parse_args()
+    n_uploads, duration, n_jobs = (5, 5.0, 10) if args.quick else (30, 30.0, 50)
+    if not UE_ADL.is_dir():
+        raise SystemExit(f"bench: {UE_ADL} is absent")
+
+    name = f"reachlab_bench_{secrets.token_hex(3)}"
+    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    work = Path(tempfile.mkdtemp(prefix="reachlab-bench-"))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_")}
+    env.update({
+        "REACHLAB_DATABASE_URL": f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}",
+        "REACHLAB_BROKER_URL": "redis://127.0.0.1:6379/12",
+        "REACHLAB_QUEUE": f"bench-{name}",
+        "REACHLAB_DATA_DIR": str(work / "var"),
+        "PYTHONPATH": str(ROOT),
+    })  # fmt: skip
+    procs: list[Proc] = []
+    result: dict = {"machine": {"cpus": os.cpu_count(), "loadavg_1m": os.getloadavg()[0]}}
+    try:
+        done = subprocess.run([str(BIN / "alembic"), "upgrade", "head"], cwd=ROOT, env=env,
+                              capture_output=True, text=True)  # fmt: skip
+        if done.returncode:
+            raise SystemExit(done.stderr)
+        port = free_port()
+        url = f"http://127.0.0.1:{port}"
+        api = Proc(
+            [str(BIN / "uvicorn"), "backend.main:app", "--host", "127.0.0.1", "--port", str(port),
+             "--log-level", "warning", "--no-access-log", "--workers", str(args.server_workers)],
+            env, work / "api.log",
+        )  # fmt: skip
+        procs.append(api)
+
+        def up() -> bool:
+            try:
+                return httpx.get(url + "/health", timeout=2).status_code == 200
+            except httpx.HTTPError:
+                return False
+
+        wait_until(up, 90, "the API")
+        with httpx.Client(base_url=url, timeout=120) as client:
+            subject = client.post("/subjects", json=subject_row()).json()
+            result["upload"], trial_ids = bench_uploads(client, subject["id"], n_uploads)
+            job = client.post("/jobs", json={"kind": "simulate"}).json()  # a job row to read
+            paths = [f"/trials/{trial_ids[0]}", f"/jobs/{job['id']}"]
+            result["reads"] = asyncio.run(bench_reads(url, paths, 50, duration))
+            result["reads"]["trial_bytes"] = len(client.get(paths[0]).content)
+            result["reads"]["server_workers"] = args.server_workers
+            one = bench_jobs(client, env, work, n_jobs, 1)
+            two = bench_jobs(client, env, work, n_jobs, 2)
+        result["jobs"] = {
+            "kind": "simulate angle_jerk P1 (one part each)",
+            "one_worker": one,
+            "two_workers": two,
+            "speedup": round(two["jobs_per_min"] / one["jobs_per_min"], 2),
+        }
+        result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
+    finally:
+        for p in procs:
+            p.stop()
+        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        import redis
+
+        r = redis.Redis(host="127.0.0.1", port=6379, db=12)
+        r.delete(env["REACHLAB_QUEUE"])
+        r.close()
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
