@@ -323,7 +323,7 @@ export async function trialsView(ctx) {
       h("div", { class: "row" }, field("subject", uploadSubject), field("condition label", condUpload), field("bar distance (m)", barInput, "optional"), field("static trial", staticInput, "optional calibration file")),
       h("div", { style: { margin: "0.6rem 0" } }, drop, fileInput, fileList),
       h("details", {}, h("summary", { class: "muted" }, "Marker map (optional JSON: role → marker label)"), mapInput),
-      h("div", { class: "row", style: { marginTop: "0.6rem" } }, uploadBtn),
+      h("div", { class: "row", style: { marginTop: "0.6rem" } }, uploadBtn, h("button", { type: "button", id: "upload-clear", onclick: () => { queued = []; showQueued(); clear(uploadMsg); } }, "Clear the list")),
       uploadMsg,
     ),
   );

@@ -85,6 +85,7 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     pg.fill("#upload-marker-map", "{shoulder: RSHO")
     pg.click("#upload-button")
     assert "Marker map is not valid JSON" in pg.inner_text("#upload-msg")
+    shot(pg, "02a-upload-errors")
 
     # --- the real reach with its static trial, labelled with a condition
     pg.reload()
