@@ -135,11 +135,17 @@ def integrands(
     ddth = f[2:4]
     # θ̈ depends on (θ, θ̇, τ) only, so its time derivative needs no control.
     jerk = ca.jtimes(ddth, q, f)
-    hx, hy = arm.fingertip(p, th[0], th[1])
-    hand = ca.vertcat(hx, hy)
-    vel = ca.jtimes(hand, q, f)
-    acc = ca.jtimes(vel, q, f)
-    hand_jerk = ca.jtimes(acc, q, f)
+    # Fingertip jerk in closed form: with φ1 = θ1, φ2 = θ1 + θ2 the fingertip is
+    # Σ lk e^{iφk}, whose third derivative is Σ lk e^{iφk} (−3 φ̇k φ̈k + i (φ⃛k − φ̇k³)).  It re-uses
+    # θ̈ and θ⃛ (far cheaper in the NLP's Hessian than differentiating the kinematics thrice).
+    hand_jerk = ca.SX.zeros(2)
+    for length, phi, dphi, ddphi, dddphi in (
+        (p.l1, th[0], dth[0], ddth[0], jerk[0]),
+        (p.l2, th[0] + th[1], dth[0] + dth[1], ddth[0] + ddth[1], jerk[0] + jerk[1]),
+    ):
+        radial, tangential = -3 * dphi * ddphi, dddphi - dphi**3
+        c, s = ca.cos(phi), ca.sin(phi)
+        hand_jerk += length * ca.vertcat(radial * c - tangential * s, radial * s + tangential * c)
     m11, m12, m22 = arm.mass_matrix(p, th[1])
     kinetic2 = m11 * dth[0] ** 2 + 2 * m12 * dth[0] * dth[1] + m22 * dth[1] ** 2
     z = joint_powers(q)

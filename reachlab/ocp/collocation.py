@@ -106,14 +106,15 @@ class Transcription:
         terms_exact = costs.integrands(prm, q, u, "exact")
         terms_smooth = costs.integrands(prm, q, u, "smooth")
         slack = ca.SX.sym("s", 2)
-        c7_slack = ca.sum1(slack) * pb.POWER_SCALE if self.slacks else ca.SX(0)
+        if self.slacks:  # the absolute work is Σ s with s ≥ |θ̇i τi|
+            terms[costs.ENERGY] = ca.sum1(slack) * pb.POWER_SCALE
         reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
-        lagr = ca.dot(weights, ca.vertcat(*terms)) + weights[costs.ENERGY] * c7_slack + reg
+        lagr = ca.dot(weights, ca.vertcat(*terms)) + reg
         point_args = [q_s, u_s, slack, p]
         self.point_fn = ca.Function(
             "point",
             point_args,
-            [f_s, lagr, ca.vertcat(*terms_exact), ca.vertcat(*terms_smooth)],
+            [f_s, ca.vertcat(*terms), reg, ca.vertcat(*terms_exact), ca.vertcat(*terms_smooth)],
         )
 
         # Decision variables.
@@ -150,7 +151,8 @@ class Transcription:
         g: list[ca.SX] = []
         self.g_coll = np.zeros((n, d, pb.N_STATES), dtype=int)
         goff = 0
-        obj = 0
+        obj_terms = ca.SX.zeros(costs.N_COSTS)
+        obj_reg = 0
         cost_exact = 0
         cost_smooth = 0
         for k in range(n):
@@ -158,12 +160,13 @@ class Transcription:
             pts = [xs[k], *zs[k], xs[k + 1]]
             for j in range(1, d + 1):
                 sl = ss[k][j - 1] if ss is not None else ca.SX.zeros(2)
-                fj, lj, ce, csm = self.point_fn(pts[j], us[k][j - 1], sl, p)
+                fj, tj, rj, ce, csm = self.point_fn(pts[j], us[k][j - 1], sl, p)
                 xp = sum(self.C[r, j] * pts[r] for r in range(d + 1))
                 g.append(xp / h - fj)
                 self.g_coll[k, j - 1] = np.arange(goff, goff + pb.N_STATES)
                 goff += pb.N_STATES
-                obj += self.B[j] * h * lj
+                obj_terms += self.B[j] * h * tj
+                obj_reg += self.B[j] * h * rj
                 cost_exact += self.B[j] * h * ce
                 cost_smooth += self.B[j] * h * csm
                 if ss is not None:
@@ -194,7 +197,9 @@ class Transcription:
             ubg[ineq] = np.inf
         self.lbg, self.ubg = lbg, ubg
         del n_eq_coll
-        self.f = obj * inv_scale
+        self._obj_terms, self._obj_reg, self._inv_scale = obj_terms, obj_reg, inv_scale
+        self._weights = weights
+        self.f = self.objective(np.ones(costs.N_COSTS, dtype=bool))
         self.costs_fn = ca.Function("costs", [self.w, p], [cost_exact, cost_smooth])
         self.manifold_fn = ca.Function(
             "manifold",
@@ -209,6 +214,23 @@ class Transcription:
         self.lagrangian_fn = ca.Function(
             "lagr_point", [q_s, u_s, slack, p], [ca.vertcat(f_s * pb.Q_SCALE), lagr]
         )
+
+    def objective(self, active: np.ndarray) -> ca.SX:
+        """The NLP objective with only the ``active`` costs (the others' weights must be 0).
+
+        Dropping inactive terms removes their second derivatives from the Hessian of the
+        Lagrangian: the jerk costs make up most of its ~4e5 instructions.
+        """
+        obj = self._obj_reg
+        for i in np.flatnonzero(active):
+            obj = obj + self._weights[i] * self._obj_terms[i]
+        return obj * self._inv_scale
+
+    def nlp(self, active: np.ndarray) -> dict[str, ca.SX]:
+        """The NLP dict for nlpsol, after common-subexpression elimination (~35 % fewer
+        Hessian instructions)."""
+        f, g = ca.vertsplit(ca.cse(ca.vertcat(self.objective(active), self.g)), [0, 1, 1 + self.n_g])
+        return {"x": self.w, "p": self.p, "f": f, "g": g}
 
     # --- index helpers -------------------------------------------------------------------
 

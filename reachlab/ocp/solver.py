@@ -185,19 +185,21 @@ class OcpSolver:
         self.structure = (target, nodes, energy)
         tr = Transcription(target, nodes, energy)
         self.tr = tr
-        nlp = {"x": tr.w, "p": tr.p, "f": tr.f, "g": tr.g}
-        self._nlp = nlp
         self._ipopt = {**_IPOPT_BASE, **(ipopt_options or {})}
-        self._instances: dict[str, Any] = {}
+        self._instances: dict[tuple, Any] = {}
         self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
 
-    def _instance(self, kind: str) -> Any:
-        """The IPOPT instance for cold or warm starts, created on first use (~0.5 s each)."""
-        if kind not in self._instances:
+    def _instance(self, kind: str, weights: np.ndarray | None = None) -> Any:
+        """The IPOPT instance for cold or warm starts and the set of costs with non-zero
+        weight (the weights stay parameters), created on first use (~0.2-1 s each)."""
+        active = np.ones(costs.N_COSTS, dtype=bool) if weights is None else weights > 0
+        key = (kind, tuple(active.tolist()))
+        if key not in self._instances:
             ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
             opts = {"print_time": False, "ipopt": ipopt}
-            self._instances[kind] = ca.nlpsol(f"ocp_{kind}", "ipopt", self._nlp, opts)
-        return self._instances[kind]
+            name = f"ocp_{kind}_{''.join('1' if a else '0' for a in active)}"
+            self._instances[key] = ca.nlpsol(name, "ipopt", self.tr.nlp(active), opts)
+        return self._instances[key]
 
     # ------------------------------------------------------------------------------------
 
@@ -357,10 +359,10 @@ class OcpSolver:
         lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
         args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": tr.lbg, "ubg": tr.ubg}
         if warm is not None:
-            solver = self._instance("warm")
+            solver = self._instance("warm", weights)
             args.update(x0=warm._w, lam_x0=warm._lam_x, lam_g0=warm._lam_g)
         else:
-            solver = self._instance("cold")
+            solver = self._instance("cold", weights)
             if x0 is None:
                 th_end = pb.default_end_angles(subject, theta0, self.target, end_point)
                 x0 = self._guess(subject, theta0, duration, th_end)
