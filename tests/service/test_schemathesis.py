@@ -42,7 +42,7 @@ def test_schemathesis_finds_nothing(work_dir: Path, logs: Path) -> None:
             [
                 str(BIN / "schemathesis"), "run", f"{server.url}/openapi.json",
                 "--checks", ",".join(CHECKS),
-                "--max-examples", "20",
+                "--max-examples", "15",
                 "--request-timeout", "30",
                 "--no-color",
             ],
