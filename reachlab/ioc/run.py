@@ -73,12 +73,17 @@ def run_ioc(
     r = bl.resolve_rescaling(rescaling)
     n_free = len(searched) - 1
     if rhobeg is None:
-        # bi-level: wide first steps (x = 1 ± 2) let BOBYQA's model see past Φ1's kinks; the
-        # fast method's trust region starts at half a unit
-        rhobeg = 2.0 if method == "bilevel" else 0.5
+        # bi-level: first model on x = 1 ± 1 (a wider radius would make Py-BOBYQA move the
+        # r-start onto the bound x = 0); the fast method's trust region starts at half a unit
+        rhobeg = 1.0 if method == "bilevel" else 0.5
     if max_evaluations is None:
         # BOBYQA: 2n+1 points for its first model, then about 10 rounds per free weight
         max_evaluations = (2 * n_free + 1) + 12 * n_free if method == "bilevel" else 30
+    minimum = 2 * n_free + 2 if method == "bilevel" else 1
+    if max_evaluations < minimum:
+        raise ParameterError(
+            f"max_evaluations must be >= {minimum} for {method} with {n_free} free weights"
+        )
     metrics = [make_metric(metric, c.paths) for c in conditions]
     scale = tuple(float(v) for v in (bl.resolve_rescaling("paper") if isinstance(r, str) else r))
     config = InnerConfig(

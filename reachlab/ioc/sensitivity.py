@@ -28,7 +28,8 @@ from reachlab.costs import N_COSTS, TYPICAL_COST
 
 def _functions(solver: Any) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The NLP's own derivative functions (built by nlpsol already: nothing to compile)."""
-    nlp = solver._cold
+    # the solver's IPOPT instance (private API of reachlab.ocp: created once per structure)
+    nlp = solver._instance("cold") if hasattr(solver, "_instance") else solver._cold
     return (
         nlp.get_function("nlp_hess_l"),
         nlp.get_function("nlp_jac_g"),
@@ -63,9 +64,11 @@ def _angles(tr: Any, w: np.ndarray, duration: float, t: np.ndarray) -> np.ndarra
     from reachlab.ocp.collocation import DEGREE, lagrange_basis
 
     n, d = tr.nodes, DEGREE
-    h = duration / n
-    k = np.minimum((t / h).astype(int), n - 1)
-    basis = lagrange_basis(tr.tau, t / h - k)  # (len(t), d + 1)
+    s = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
+    edges = np.asarray(getattr(tr, "edges", np.linspace(0.0, 1.0, n + 1)), dtype=float)
+    k = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, n - 1)
+    loc = (s - edges[k]) / (edges[k + 1] - edges[k])  # the mesh may be graded
+    basis = lagrange_basis(tr.tau, loc)  # (len(t), d + 1)
     rows = _state_rows(tr)[:, 0:2]  # (3N+1, 2)
     nodes = w[rows] * pb.Q_SCALE[0:2].reshape((1, 2) + (1,) * (w.ndim - 1))
     pts = nodes[k[:, None] * d + np.arange(d + 1)[None, :]]  # (len(t), d + 1, 2, ...)

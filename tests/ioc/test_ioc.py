@@ -17,6 +17,7 @@ import pytest
 
 from reachlab.arm import Subject, get_posture
 from reachlab.costs import COST_NAMES, weights_vector
+from reachlab.errors import ParameterError
 from reachlab.ioc import Condition, run_ioc
 from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
 from reachlab.ioc.inner import InnerConfig, InnerPool
@@ -138,10 +139,10 @@ def test_scale_invariance(subject, hybrid) -> None:
 
 def test_path_sensitivity_matches_finite_differences(subject) -> None:
     solver = get_solver()
-    post = get_posture("P4")
-    alpha = weights_vector(
-        weights={"hand_jerk": 1e-3, "angle_acceleration": 0.1, "torque": 1e-3, "energy": 1.0}
-    )
+    # every weight positive: no bang arc of μ, so the solution is differentiable in α (at a
+    # weakly active bound the derivative is one-sided and the KKT model only approximate)
+    post = get_posture("P1")
+    alpha = np.array([1e-3, 1e-4, 0.1, 1e-3, 1e-3, 1.0, 1.0, 1e-5])
     sol = solver.solve(alpha, subject, post.theta, post.duration)
     jac = path_jacobian(solver, sol, subject, post.theta, post.duration, None)
     for name in ("hand_jerk", "energy", "torque"):
@@ -180,15 +181,18 @@ def test_sensitivity_rescaling_is_the_gradient_of_the_optimal_cost(subject) -> N
 
 
 def test_a_failed_inner_solve_is_penalised_and_recorded(subject, hybrid) -> None:
+    with pytest.raises(ParameterError, match="max_evaluations"):
+        run_ioc(subject, hybrid[0], costs=["angle_acceleration", "torque"], max_evaluations=3)
     good = hybrid[0][0]
     # P2 to the bar in 0.15 s needs joint speeds beyond the bounds: IPOPT reports infeasible
     bad = Condition("fast", get_posture("P2").theta, 0.15, good.paths)
     result = run_ioc(
         subject, [good, bad], method="bilevel", costs=["angle_acceleration", "torque"],
-        max_evaluations=3,
+        max_evaluations=4,
     )  # fmt: skip
-    assert result.failed_solves == result.outer_iterations == 3
-    assert result.extra["failures_by_condition"] == {"fast": 3}
+    n = result.outer_iterations
+    assert n >= 3 and result.failed_solves == n
+    assert result.extra["failures_by_condition"] == {"fast": n}
     assert all(h["failed"] == 1 for h in result.history)
     assert np.isfinite(result.phi) and result.phi > result.phi_conditions["P1"] / 2
     assert result.fitted["fast"]["converged"] is False
