@@ -1,7 +1,7 @@
 // Results of simulate, ioc and compare jobs, drawn as the paper's figures (Figs. 5, 7-10).
 import { api, listAll } from "../api.js";
 import { href } from "../app.js";
-import { clear, COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
+import { COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
 import { trialData } from "./data.js";
 
 const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
@@ -601,8 +601,4 @@ function drawProfiles(panel, c, { models, conds, query, base, prefix }) {
     layout: { ...sp.layout, legend: { orientation: "h", y: -0.25 / conds.length, yanchor: "top" }, margin: { l: 50, r: 20, t: 30, b: 50 } },
     height: Math.max(380, 280 * conds.length + 80),
   });
-}
-
-export function clearAndError(el, err) {
-  clear(el, errorBox(err));
 }
