@@ -119,22 +119,35 @@ def joint_powers(q: Any) -> Any:
 
 
 def integrands(
-    p: arm.ArmParams, q: ca.SX, u: ca.SX, energy: str = "smooth", gain: Any = TANH_GAIN
+    p: arm.ArmParams,
+    q: ca.SX,
+    u: ca.SX,
+    energy: str = "smooth",
+    gain: Any = TANH_GAIN,
+    *,
+    accel: ca.SX | None = None,
+    jerk: ca.SX | None = None,
 ) -> list[ca.SX]:
     """The eight integrands (SX) in COST_NAMES order.
 
     ``energy``: "smooth" gives the paper's Σ tanh(k zi) zi (k = ``gain``, 10 in the paper),
     "exact" gives Σ |zi|, "none" gives zero (the transcription then supplies the term itself,
-    e.g. with power slacks).
+    e.g. with power slacks).  ``accel`` (θ̈) and ``jerk`` (θ⃛) may be given, e.g. as NLP
+    variables of an implicit-dynamics transcription; otherwise they follow from the forward
+    dynamics, θ⃛ = ∂θ̈/∂q · q̇ (θ̈ depends on (θ, θ̇, τ) only, so θ⃛ needs no control).
     """
-    q_in, u_in = q, u
+    if accel is not None and jerk is not None:
+        return _terms(p, q, u, accel, jerk, energy, gain)
     # differentiate with respect to fresh symbols, then substitute the (possibly scaled) inputs
-    q, u = ca.SX.sym("q", 8), ca.SX.sym("u", 2)
-    f = dynamics(p, q, u)
-    th, dth = q[0:2], q[2:4]
+    q0, u0 = ca.SX.sym("q", 8), ca.SX.sym("u", 2)
+    f = dynamics(p, q0, u0)
     ddth = f[2:4]
-    # θ̈ depends on (θ, θ̇, τ) only, so its time derivative needs no control.
-    jerk = ca.jtimes(ddth, q, f)
+    out = _terms(p, q0, u0, ddth, ca.jtimes(ddth, q0, f), energy, gain)
+    return ca.vertsplit(ca.substitute(ca.vertcat(*out), ca.vertcat(q0, u0), ca.vertcat(q, u)))
+
+
+def _terms(p, q, u, ddth, jerk, energy: str, gain: Any) -> list[ca.SX]:
+    th, dth = q[0:2], q[2:4]
     # Fingertip jerk in closed form: with φ1 = θ1, φ2 = θ1 + θ2 the fingertip is
     # Σ lk e^{iφk}, whose third derivative is Σ lk e^{iφk} (−3 φ̇k φ̈k + i (φ⃛k − φ̇k³)).  It re-uses
     # θ̈ and θ⃛ (far cheaper in the NLP's Hessian than differentiating the kinematics thrice).
@@ -157,7 +170,7 @@ def integrands(
         c7 = ca.SX(0)
     else:
         raise ParameterError(f"energy mode must be 'smooth' or 'exact', not {energy!r}")
-    out = [
+    return [
         ca.sumsqr(hand_jerk),
         ca.sumsqr(jerk),
         ca.sumsqr(ddth),
@@ -167,4 +180,3 @@ def integrands(
         c7,
         ca.sumsqr(u),
     ]
-    return ca.vertsplit(ca.substitute(ca.vertcat(*out), ca.vertcat(q, u), ca.vertcat(q_in, u_in)))

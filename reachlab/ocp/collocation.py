@@ -9,8 +9,13 @@ come directly from the NLP.  With the default 20 intervals (60 collocation point
 end point moves by well under 1 mm when the grid is doubled (tests/ocp/test_grid.py).
 
 The NLP variables are the scaled states at the mesh points and at the interior collocation
-points, the scaled controls at the collocation points and, for the exact absolute work, a slack
-``s ≥ |θ̇i τi|`` per joint and collocation point.  All inputs that vary between solves are in
+points; at each collocation point the scaled control μ, the joint accelerations a = θ̈ and jerks
+j = θ⃛ (implicit dynamics: tied to the state by the inverse dynamics and its time derivative, see
+``_implicit_residuals``) and, for the exact absolute work, a slack ``s ≥ |θ̇i τi|`` per joint.
+Implicit dynamics cut the Hessian of the Lagrangian from ~4e5 to ~7e4 instructions (all costs
+active; ~1.8e4 for one cost) compared with θ⃛ = d/dt M⁻¹(…), at identical collocation equations.
+
+All inputs that vary between solves are in
 the parameter vector (reachlab.ocp.problem.LAYOUT).
 """
 
@@ -96,31 +101,62 @@ class Transcription:
         self.edges = np.concatenate([[0.0], np.cumsum(self.mesh)])
         self.edges[-1] = 1.0
 
-        # Integrand and scaled dynamics as SX functions of one collocation point.
+        # One collocation point as an SX function.  Implicit dynamics: θ̈ and θ⃛ are NLP variables
+        # (a, j) tied to the state by the inverse dynamics r = M a + C θ̇ + G + F θ̇ − τ = 0 and
+        # its time derivative ṙ = 0.  These residuals are polynomial-trigonometric without M⁻¹,
+        # so the Hessian of the Lagrangian is several times cheaper than with θ⃛ = d/dt M⁻¹(…),
+        # and the jerk/acceleration costs become plain squares of variables.
         q_s, u_s = ca.SX.sym("q", pb.N_STATES), ca.SX.sym("u", pb.N_CONTROLS)
+        a_s, j_s = ca.SX.sym("a", 2), ca.SX.sym("j", 2)
         q = q_s * pb.Q_SCALE
         u = u_s * pb.U_SCALE
-        f_s = costs.dynamics(prm, q, u) / pb.Q_SCALE
+        acc = a_s * pb.A_SCALE
+        jrk = j_s * pb.J_SCALE
+        f_s = ca.vertcat(q[2], q[3], acc, q[6], q[7], u) / pb.Q_SCALE
+        resid = _implicit_residuals(prm, q, acc, jrk) / pb.RESIDUAL_SCALE
         gain = p[lay.gain]
-        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy, gain)
-        terms_exact = costs.integrands(prm, q, u, "exact")
-        terms_smooth = costs.integrands(prm, q, u, "smooth")
+        kw = {"accel": acc, "jerk": jrk}
+        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy, gain, **kw)
+        terms_exact = costs.integrands(prm, q, u, "exact", **kw)
+        terms_smooth = costs.integrands(prm, q, u, "smooth", **kw)
         slack = ca.SX.sym("s", 2)
         if self.slacks:  # the absolute work is Σ s with s ≥ |θ̇i τi|
             terms[costs.ENERGY] = ca.sum1(slack) * pb.POWER_SCALE
         reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
-        lagr = ca.dot(weights, ca.vertcat(*terms)) + reg
-        point_args = [q_s, u_s, slack, p]
         self.point_fn = ca.Function(
             "point",
-            point_args,
-            [f_s, ca.vertcat(*terms), reg, ca.vertcat(*terms_exact), ca.vertcat(*terms_smooth)],
+            [q_s, u_s, a_s, j_s, slack, p],
+            [
+                f_s,
+                ca.vertcat(*terms),
+                reg,
+                resid,
+                ca.vertcat(*terms_exact),
+                ca.vertcat(*terms_smooth),
+            ],
+        )
+        # Explicit forms, evaluated numerically only (certificate, initial guesses).
+        terms_expl = costs.integrands(prm, q, u, "exact" if self.slacks else self.energy, gain)
+        lagr = ca.dot(weights, ca.vertcat(*terms_expl)) + reg
+        f_expl = costs.dynamics(prm, q, u)
+        self.lagrangian_fn = ca.Function("lagr_point", [q_s, u_s, ca.SX.sym("s", 2), p],
+                                         [f_expl, lagr])  # fmt: skip
+        q_plain = ca.SX.sym("q", pb.N_STATES)
+        prm_sym = ca.SX.sym("arm", arm.N_ARM_PARAMS)
+        prm_plain = arm.ArmParams(*ca.vertsplit(prm_sym))
+        f_plain = costs.dynamics(prm_plain, q_plain, ca.SX.zeros(2))
+        self.aj_fn = ca.Function(
+            "accel_jerk",
+            [q_plain, prm_sym],
+            [f_plain[2:4], ca.jtimes(f_plain[2:4], q_plain, f_plain)],
         )
 
         # Decision variables.
         xs = [ca.SX.sym(f"X{k}", pb.N_STATES) for k in range(n + 1)]
         zs = [[ca.SX.sym(f"Z{k}_{j}", pb.N_STATES) for j in range(1, d)] for k in range(n)]
         us = [[ca.SX.sym(f"U{k}_{j}", pb.N_CONTROLS) for j in range(d)] for k in range(n)]
+        acs = [[ca.SX.sym(f"A{k}_{j}", 2) for j in range(d)] for k in range(n)]
+        jks = [[ca.SX.sym(f"J{k}_{j}", 2) for j in range(d)] for k in range(n)]
         ss = (
             [[ca.SX.sym(f"S{k}_{j}", 2) for j in range(d)] for k in range(n)]
             if self.slacks
@@ -142,6 +178,8 @@ class Transcription:
                 add(("Z", k, j + 1), zs[k][j])
             for j in range(d):
                 add(("U", k, j + 1), us[k][j])
+                add(("A", k, j + 1), acs[k][j])
+                add(("J", k, j + 1), jks[k][j])
                 if ss is not None:
                     add(("S", k, j + 1), ss[k][j])
         add(("X", n), xs[n])
@@ -150,6 +188,8 @@ class Transcription:
 
         g: list[ca.SX] = []
         self.g_coll = np.zeros((n, d, pb.N_STATES), dtype=int)
+        self.g_alg = np.zeros((n, d, 4), dtype=int)
+        ineq_rows: list[int] = []
         goff = 0
         obj_terms = ca.SX.zeros(costs.N_COSTS)
         obj_reg = 0
@@ -160,11 +200,16 @@ class Transcription:
             pts = [xs[k], *zs[k], xs[k + 1]]
             for j in range(1, d + 1):
                 sl = ss[k][j - 1] if ss is not None else ca.SX.zeros(2)
-                fj, tj, rj, ce, csm = self.point_fn(pts[j], us[k][j - 1], sl, p)
+                fj, tj, rj, res, ce, csm = self.point_fn(
+                    pts[j], us[k][j - 1], acs[k][j - 1], jks[k][j - 1], sl, p
+                )
                 xp = sum(self.C[r, j] * pts[r] for r in range(d + 1))
                 g.append(xp / h - fj)
                 self.g_coll[k, j - 1] = np.arange(goff, goff + pb.N_STATES)
                 goff += pb.N_STATES
+                g.append(res)
+                self.g_alg[k, j - 1] = np.arange(goff, goff + 4)
+                goff += 4
                 obj_terms += self.B[j] * h * tj
                 obj_reg += self.B[j] * h * rj
                 cost_exact += self.B[j] * h * ce
@@ -173,8 +218,8 @@ class Transcription:
                     # s ≥ |z| as s - z ≥ 0 and s + z ≥ 0 (scaled by POWER_SCALE)
                     z = costs.joint_powers(pts[j] * pb.Q_SCALE) / pb.POWER_SCALE
                     g.append(ca.vertcat(sl - z, sl + z))
+                    ineq_rows.extend(range(goff, goff + 4))
                     goff += 4
-        n_eq_coll = goff
         x_end = xs[n] * pb.Q_SCALE
         term = pb.terminal_residual(self.target, prm, x_end, point)
         term_scale = (
@@ -189,14 +234,8 @@ class Transcription:
         self.n_g = goff
         lbg = np.zeros(goff)
         ubg = np.zeros(goff)
-        if self.slacks:
-            # the slack rows are inequalities ≥ 0 interleaved with the collocation rows
-            ineq = np.ones(goff, dtype=bool)
-            ineq[self.g_coll.ravel()] = False
-            ineq[self.g_term] = False
-            ubg[ineq] = np.inf
+        ubg[ineq_rows] = np.inf  # the slack rows: s − z ≥ 0, s + z ≥ 0
         self.lbg, self.ubg = lbg, ubg
-        del n_eq_coll
         self._obj_terms, self._obj_reg, self._inv_scale = obj_terms, obj_reg, inv_scale
         self._weights = weights
         self.f = self.objective(np.ones(costs.N_COSTS, dtype=bool))
@@ -210,9 +249,6 @@ class Transcription:
                     np.diag(1 / pb.Q_SCALE),
                 )
             ],
-        )
-        self.lagrangian_fn = ca.Function(
-            "lagr_point", [q_s, u_s, slack, p], [ca.vertcat(f_s * pb.Q_SCALE), lagr]
         )
 
     def objective(self, active: np.ndarray) -> ca.SX:
@@ -229,7 +265,9 @@ class Transcription:
     def nlp(self, active: np.ndarray) -> dict[str, ca.SX]:
         """The NLP dict for nlpsol, after common-subexpression elimination (~35 % fewer
         Hessian instructions)."""
-        f, g = ca.vertsplit(ca.cse(ca.vertcat(self.objective(active), self.g)), [0, 1, 1 + self.n_g])
+        f, g = ca.vertsplit(
+            ca.cse(ca.vertcat(self.objective(active), self.g)), [0, 1, 1 + self.n_g]
+        )
         return {"x": self.w, "p": self.p, "f": f, "g": g}
 
     # --- index helpers -------------------------------------------------------------------
@@ -325,16 +363,25 @@ class Transcription:
         u = np.column_stack([np.interp(t, t_u, flat[:, c]) for c in range(pb.N_CONTROLS)])
         return q, u
 
-    def pack_guess(self, q_nodes: np.ndarray, u_nodes: np.ndarray) -> np.ndarray:
-        """Scaled decision vector from states (3N+1, 8) at node_times and controls (N, d, 2)."""
+    def pack_guess(
+        self, q_nodes: np.ndarray, u_nodes: np.ndarray, arm_params: np.ndarray
+    ) -> np.ndarray:
+        """Scaled decision vector from states (3N+1, 8) at node_times and controls (N, d, 2);
+        θ̈ and θ⃛ from the forward dynamics of the subject's ``arm_params``."""
         n, d = self.nodes, DEGREE
         w = np.zeros(self.n_w)
+        q_coll = np.array([q_nodes[k * d + j] for k in range(n) for j in range(1, d + 1)])
+        acc, jrk = (np.asarray(v).T for v in self.aj_fn.map(len(q_coll))(q_coll.T, arm_params))
+        i = 0
         for k in range(n):
             w[self.index("X", k)] = q_nodes[k * d] / pb.Q_SCALE
             for j in range(1, d):
                 w[self.index("Z", k, j)] = q_nodes[k * d + j] / pb.Q_SCALE
             for j in range(1, d + 1):
                 w[self.index("U", k, j)] = u_nodes[k, j - 1] / pb.U_SCALE
+                w[self.index("A", k, j)] = acc[i] / pb.A_SCALE
+                w[self.index("J", k, j)] = jrk[i] / pb.J_SCALE
+                i += 1
                 if self.slacks:
                     z = costs_powers(q_nodes[k * d + j])
                     w[self.index("S", k, j)] = (np.abs(z) + 1e-3) / pb.POWER_SCALE
@@ -350,7 +397,7 @@ def transfer(
     initialised from the powers."""
     if src.nodes != dst.nodes or src.target != dst.target:
         raise ValueError("transfer needs the same grid and target")
-    w2 = dst.pack_guess(src.states(w), src.controls(w))
+    w2 = np.zeros(dst.n_w)
     lx2 = np.zeros(dst.n_w)
     for key, idx in dst._index.items():
         if key in src._index:
@@ -358,8 +405,31 @@ def transfer(
             lx2[idx] = lam_x[src._index[key]]
     lg2 = np.zeros(dst.n_g)
     lg2[dst.g_coll] = lam_g[src.g_coll]
+    lg2[dst.g_alg] = lam_g[src.g_alg]
+    if dst.slacks:
+        for key, idx in dst._index.items():
+            if key[0] == "S" and key not in src._index:
+                k, j = key[1], key[2]
+                z = costs_powers(src.states(w)[k * DEGREE + j])
+                w2[idx] = (np.abs(z) + 1e-3) / pb.POWER_SCALE
     lg2[dst.g_term] = lam_g[src.g_term]
     return w2, lx2, lg2
+
+
+def _implicit_residuals(prm: arm.ArmParams, q: ca.SX, acc: ca.SX, jrk: ca.SX) -> ca.SX:
+    """(r, ṙ) with r = M(θ) a + C θ̇ + G + F θ̇ − τ (inverse dynamics) and ṙ its time
+    derivative along (θ̇, a, τ̇) with ȧ = j."""
+    th, dth, tau = ca.SX.sym("th", 2), ca.SX.sym("dth", 2), ca.SX.sym("tau", 2)
+    a, j, dtau = ca.SX.sym("a", 2), ca.SX.sym("j", 2), ca.SX.sym("dtau", 2)
+    r = ca.vertcat(*arm.inverse_dynamics(prm, th[0], th[1], dth[0], dth[1], a[0], a[1])) - tau
+    x = ca.vertcat(th, dth, a, tau)
+    rdot = ca.jtimes(r, x, ca.vertcat(dth, a, j, dtau))
+    out = ca.vertcat(r, rdot)
+    return ca.substitute(
+        out,
+        ca.vertcat(th, dth, tau, a, j, dtau),
+        ca.vertcat(q[0:2], q[2:4], q[4:6], acc, jrk, q[6:8]),
+    )
 
 
 def costs_powers(q: np.ndarray) -> np.ndarray:

@@ -26,6 +26,9 @@ STATE_NAMES = ("theta1", "theta2", "dtheta1", "dtheta2", "tau1", "tau2", "dtau1"
 Q_SCALE = np.array([1.0, 1.0, 5.0, 5.0, 10.0, 10.0, 100.0, 100.0])
 U_SCALE = np.array([1000.0, 1000.0])
 POWER_SCALE = 5.0  # W, for the absolute-work slacks
+A_SCALE = 20.0  # rad/s², joint accelerations (implicit-dynamics variables)
+J_SCALE = 300.0  # rad/s³, joint jerks
+RESIDUAL_SCALE = np.array([1.0, 1.0, 10.0, 10.0])  # N·m, N·m/s: inverse dynamics and its rate
 
 Q_LOWER = np.array(
     [

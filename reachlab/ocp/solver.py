@@ -292,7 +292,9 @@ class OcpSolver:
             seed = smooth._run(costs.MODELS["angle_acceleration"], *args)
             iters += seed.iterations
             x0 = seed._w
-        x_ex = exact.tr.pack_guess(smooth.tr.states(x0), smooth.tr.controls(x0))
+        x_ex = exact.tr.pack_guess(
+            smooth.tr.states(x0), smooth.tr.controls(x0), args[0].params_vector()
+        )
         ex = exact._run(weights, *args, x0=x_ex)
         iters += ex.iterations
         w, lx, lg = transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
@@ -338,7 +340,7 @@ class OcpSolver:
         q, _ = pb.guess_trajectory(subject, theta0, theta_end, duration, t_nodes)
         t_coll = tr.collocation_times(duration)
         _, u = pb.guess_trajectory(subject, theta0, theta_end, duration, t_coll.ravel())
-        return tr.pack_guess(q, u.reshape(tr.nodes, DEGREE, 2))
+        return tr.pack_guess(q, u.reshape(tr.nodes, DEGREE, 2), subject.params_vector())
 
     # --- one IPOPT run -------------------------------------------------------------------
 
