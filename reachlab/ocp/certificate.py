@@ -49,15 +49,15 @@ def certificate(
     q_nodes = tr.states(w) / pb.Q_SCALE
     u = tr.controls(w) / pb.U_SCALE
     s = tr.slack_values(w)
-    ham = np.zeros((n, d))
-    size = np.zeros((n, d))  # magnitude of H's terms, the scale of its variation
-    for k in range(n):
-        for j in range(1, d + 1):
-            sl = np.zeros(2) if s is None else s[k, j - 1] / pb.POWER_SCALE
-            f, lagr = tr.lagrangian_fn(q_nodes[k * d + j], u[k, j - 1], sl, p)
-            pf = costate[k, j - 1] * np.asarray(f).ravel()
-            ham[k, j - 1] = float(pf.sum()) + float(lagr)
-            size[k, j - 1] = float(np.abs(pf).sum()) + abs(float(lagr))
+    k_pts = n * d
+    q_coll = np.array([q_nodes[k * d + j] for k in range(n) for j in range(1, d + 1)])
+    sl = np.zeros((k_pts, 2)) if s is None else s.reshape(-1, 2) / pb.POWER_SCALE
+    f, lagr = tr.lagrangian_map(q_coll.T, u.reshape(-1, 2).T, sl.T, p)
+    pf = costate.reshape(-1, pb.N_STATES) * np.asarray(f).T
+    lagr = np.asarray(lagr).ravel()
+    ham = pf.sum(axis=1) + lagr
+    size = np.abs(pf).sum(axis=1) + np.abs(lagr)  # magnitude of H's terms: its scale
+    del k_pts
     ham = ham.ravel()
     scale = float(size.max())
     viol_g = np.maximum(tr.lbg - g_value, 0.0) + np.maximum(g_value - tr.ubg, 0.0)

@@ -141,6 +141,7 @@ class Transcription:
         f_expl = costs.dynamics(prm, q, u)
         self.lagrangian_fn = ca.Function("lagr_point", [q_s, u_s, ca.SX.sym("s", 2), p],
                                          [f_expl, lagr])  # fmt: skip
+        self.lagrangian_map = self.lagrangian_fn.map(n * d)
         q_plain = ca.SX.sym("q", pb.N_STATES)
         prm_sym = ca.SX.sym("arm", arm.N_ARM_PARAMS)
         prm_plain = arm.ArmParams(*ca.vertsplit(prm_sym))
@@ -277,6 +278,14 @@ class Transcription:
 
     def bounds(self, x_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Scaled variable bounds, with the start state fixed and the end at rest."""
+        if getattr(self, "_bounds", None) is None:
+            self._bounds = self._base_bounds()
+        lbx, ubx = self._bounds[0].copy(), self._bounds[1].copy()
+        i0 = self.index("X", 0)
+        lbx[i0] = ubx[i0] = x_start / pb.Q_SCALE
+        return lbx, ubx
+
+    def _base_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
         n, d = self.nodes, DEGREE
@@ -291,8 +300,6 @@ class Transcription:
                 lbx[self.index("U", k, j)], ubx[self.index("U", k, j)] = ul, uu
                 if self.slacks:
                     lbx[self.index("S", k, j)], ubx[self.index("S", k, j)] = 0.0, np.inf
-        i0 = self.index("X", 0)
-        lbx[i0] = ubx[i0] = x_start / pb.Q_SCALE
         i_end = self.index("X", n)
         for c in (2, 3, 6, 7):  # θ̇(T) = 0, τ̇(T) = 0
             lbx[i_end[c]] = ubx[i_end[c]] = 0.0
@@ -353,9 +360,8 @@ class Transcription:
         k = np.clip(np.searchsorted(self.edges, s, side="right") - 1, 0, n - 1)
         loc = (s - self.edges[k]) / self.mesh[k]
         lq = lagrange_basis(self.tau, loc)
-        q = np.zeros((len(t), pb.N_STATES))
-        for i, (ki, lqi) in enumerate(zip(k, lq, strict=True)):
-            q[i] = lqi @ qn[ki * d : ki * d + d + 1]
+        rows = k[:, None] * d + np.arange(d + 1)[None, :]  # (len(t), d + 1) state rows
+        q = np.einsum("tr,trs->ts", lq, qn[rows])
         # controls: linear between collocation points (a polynomial would overshoot the bounds
         # on the short bang arcs); held constant before the first one
         t_u = self.collocation_times(duration).ravel()
