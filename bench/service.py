@@ -1,8 +1,8 @@
 """Service benchmark: prints one JSON object.
 
 - upload latency (median, p99) of a UE-ADL trial (POST /trials, processed by reachlab);
-- GET /trials/{id} and GET /jobs/{id} under 50 concurrent clients for 30 s (requests/s, p50,
-  p99, errors);
+- GET /trials/{id} and GET /jobs/{id} from 50 concurrent clients: 30 s at an offered 300
+  requests/s (latency p50/p99, errors), then 15 s as fast as the server answers (requests/s);
 - throughput (jobs per minute) of 50 short simulate jobs with 1 and with 2 Celery workers.
 
 Real parts: a fresh PostgreSQL database, Redis (its own database number and queue), uvicorn and
@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from datetime import datetime
 from pathlib import Path
 
 import httpx
@@ -115,43 +116,70 @@ def bench_uploads(client: httpx.Client, subject_id: int, n: int) -> tuple[dict, 
     }, ids
 
 
-async def _reader(client, paths, deadline, lat, errors, i) -> None:
+async def _client(
+    port: int,
+    paths: list[str],
+    i: int,
+    deadline: float,
+    period: float,
+    lat: dict[str, list[float]],
+    errors: dict[str, int],
+) -> None:
+    """One keep-alive HTTP/1.1 connection sending GETs, every ``period`` s (0: back to back).
+
+    A minimal client on asyncio streams: httpx's AsyncClient was itself the bottleneck with 50
+    connections here (about 50 requests/s in all, even for a static file)."""
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
     k = i
-    while time.perf_counter() < deadline:
-        path = paths[k % len(paths)]
-        k += 1
-        t0 = time.perf_counter()
-        try:
-            r = await client.get(path)
-            ok = r.status_code == 200
-        except httpx.HTTPError:
-            ok = False
-        dt = time.perf_counter() - t0
-        kind = "trial" if path.startswith("/trials") else "job"
-        if ok:
-            lat[kind].append(dt)
-        else:
-            errors[kind] += 1
+    next_at = time.perf_counter() + period * (i / 50.0)
+    try:
+        while True:
+            if period:
+                await asyncio.sleep(max(0.0, next_at - time.perf_counter()))
+                next_at += period
+            if time.perf_counter() >= deadline:
+                break
+            path = paths[k % len(paths)]
+            k += 1
+            kind = "trial" if path.startswith("/trials") else "job"
+            t0 = time.perf_counter()
+            writer.write(f"GET {path} HTTP/1.1\r\nHost: bench\r\n\r\n".encode())
+            await writer.drain()
+            head = await reader.readuntil(b"\r\n\r\n")
+            length = 0
+            for line in head.split(b"\r\n"):
+                if line.lower().startswith(b"content-length:"):
+                    length = int(line.split(b":", 1)[1])
+            await reader.readexactly(length)
+            dt = time.perf_counter() - t0
+            if head.startswith(b"HTTP/1.1 200"):
+                lat[kind].append(dt)
+            else:
+                errors[kind] += 1
+    except (OSError, asyncio.IncompleteReadError):
+        errors["connection"] += 1
+    finally:
+        writer.close()
 
 
-async def bench_reads(url: str, paths: list[str], clients: int, duration: float) -> dict:
+async def bench_reads(
+    port: int, paths: list[str], clients: int, duration: float, rate: float | None
+) -> dict:
+    """``clients`` connections for ``duration`` s; ``rate`` req/s offered in all (paced
+    clients), or None for as fast as the server answers (closed loop)."""
     lat: dict[str, list[float]] = {"trial": [], "job": []}
-    errors = {"trial": 0, "job": 0}
-    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    async with httpx.AsyncClient(base_url=url, limits=limits, timeout=30) as client:
-        for p in paths:  # warm the server's caches and connections
-            (await client.get(p)).raise_for_status()
-        t0 = time.perf_counter()
-        deadline = t0 + duration
-        await asyncio.gather(
-            *(_reader(client, paths, deadline, lat, errors, i) for i in range(clients))
-        )
-        wall = time.perf_counter() - t0
+    errors = {"trial": 0, "job": 0, "connection": 0}
+    period = clients / rate if rate else 0.0
+    t0 = time.perf_counter()
+    await asyncio.gather(*(
+        _client(port, paths, i, t0 + duration, period, lat, errors) for i in range(clients)
+    ))  # fmt: skip
+    wall = time.perf_counter() - t0
     every = lat["trial"] + lat["job"]
     out = {
         "clients": clients,
+        "offered_per_s": rate,
         "duration_s": round(wall, 1),
-        "requests": len(every) + sum(errors.values()),
         "requests_per_s": round(len(every) / wall, 1),
         "p50_ms": round(1e3 * pct(every, 0.5), 1),
         "p99_ms": round(1e3 * pct(every, 0.99), 1),
@@ -162,29 +190,31 @@ async def bench_reads(url: str, paths: list[str], clients: int, duration: float)
             "requests": len(lat[kind]),
             "p50_ms": round(1e3 * pct(lat[kind], 0.5), 1),
             "p99_ms": round(1e3 * pct(lat[kind], 0.99), 1),
-            "errors": errors[kind],
         }
     return out
 
 
 def run_jobs(client: httpx.Client, n: int, params: dict) -> float:
-    t0 = time.perf_counter()
-    ids = [client.post("/jobs", json={"kind": "simulate", "params": params}).json()["id"]
-           for _ in range(n)]  # fmt: skip
-    pending = set(ids)
-    while pending:
-        for job_id in list(pending):
-            status = client.get(f"/jobs/{job_id}").json()["status"]
-            if status in ("succeeded", "failed", "cancelled"):
-                if status != "succeeded":
-                    raise SystemExit(f"bench: job {job_id} {status}")
-                pending.discard(job_id)
-        time.sleep(0.1)
-    return time.perf_counter() - t0
+    """Submit ``n`` jobs at once; wall time from the first creation to the last finish, read
+    from the jobs table's own timestamps (the polling here does not enter the figure)."""
+    ids = {client.post("/jobs", json={"kind": "simulate", "params": params}).json()["id"]
+           for _ in range(n)}  # fmt: skip
+    while True:
+        rows = client.get("/jobs", params={"kind": "simulate", "limit": 1000}).json()["items"]
+        mine = [j for j in rows if j["id"] in ids]
+        bad = [j for j in mine if j["status"] in ("failed", "cancelled")]
+        if bad:
+            raise SystemExit(f"bench: job {bad[0]['id']} {bad[0]['status']}: {bad[0]['error']}")
+        if len(mine) == n and all(j["status"] == "succeeded" for j in mine):
+            break
+        time.sleep(0.5)
+    start = min(datetime.fromisoformat(j["created_at"]) for j in mine)
+    end = max(datetime.fromisoformat(j["finished_at"]) for j in mine)
+    return (end - start).total_seconds()
 
 
 def bench_jobs(client: httpx.Client, env: dict, logs: Path, n: int, workers: int) -> dict:
-    params = {"models": ["angle_jerk"], "conditions": ["P1"]}
+    params = {"models": ["hybrid"], "conditions": ["P1"]}
     procs = [start_worker(env, logs, f"bench{workers}-{i}") for i in range(workers)]
     try:
         run_jobs(client, 4 * workers, params)  # every worker builds its NLP before the clock
@@ -199,7 +229,7 @@ def bench_jobs(client: httpx.Client, env: dict, logs: Path, n: int, workers: int
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short phases (a smoke run)")
-    ap.add_argument("--server-workers", type=int, default=1, help="uvicorn worker processes")
+    ap.add_argument("--server-workers", type=int, default=2, help="uvicorn worker processes")
     args = ap.parse_args()
     n_uploads, duration, n_jobs = (5, 5.0, 10) if args.quick else (30, 30.0, 50)
     if not UE_ADL.is_dir():
@@ -245,13 +275,19 @@ def main() -> None:
             result["upload"], trial_ids = bench_uploads(client, subject["id"], n_uploads)
             job = client.post("/jobs", json={"kind": "simulate"}).json()  # a job row to read
             paths = [f"/trials/{trial_ids[0]}", f"/jobs/{job['id']}"]
-            result["reads"] = asyncio.run(bench_reads(url, paths, 50, duration))
-            result["reads"]["trial_bytes"] = len(client.get(paths[0]).content)
-            result["reads"]["server_workers"] = args.server_workers
+            for p in paths:
+                client.get(p).raise_for_status()
+            reads = {
+                "server_workers": args.server_workers,
+                "trial_bytes": len(client.get(paths[0]).content),
+                "at_300_per_s": asyncio.run(bench_reads(port, paths, 50, duration, 300.0)),
+                "closed_loop": asyncio.run(bench_reads(port, paths, 50, duration / 2, None)),
+            }
+            result["reads"] = reads
             one = bench_jobs(client, env, work, n_jobs, 1)
             two = bench_jobs(client, env, work, n_jobs, 2)
         result["jobs"] = {
-            "kind": "simulate angle_jerk P1 (one part each)",
+            "kind": "simulate hybrid P1 (one part each)",
             "one_worker": one,
             "two_workers": two,
             "speedup": round(two["jobs_per_min"] / one["jobs_per_min"], 2),
