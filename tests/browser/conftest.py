@@ -48,11 +48,18 @@ def _redis_up() -> bool:
         return False
 
 
-def _stop(proc: subprocess.Popen) -> None:
+def _flush_redis_db() -> None:
+    """Empty the browser tests' own Redis database (messages left by a killed worker)."""
+    import redis
+
+    redis.Redis(host="127.0.0.1", port=6379, db=REDIS_DB).flushdb()
+
+
+def _stop(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
     if proc.poll() is not None:
         return
     # each server runs in its own process group: end it and its children (celery's pool)
-    os.killpg(proc.pid, signal.SIGTERM)
+    os.killpg(proc.pid, sig)
     try:
         proc.wait(timeout=15)
     except subprocess.TimeoutExpired:
@@ -78,6 +85,7 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
             pytest.fail(f"{module} is missing: the browser tests need the real service")
     if not _redis_up():
         pytest.fail("Redis is not running on 127.0.0.1:6379 (scripts/services.sh starts it)")
+    _flush_redis_db()
     tmp = tmp_path_factory.mktemp("service")
     port = _free_port()
     env = {
@@ -156,8 +164,10 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
             time.sleep(0.3)
         yield svc
     finally:
-        for p in reversed(svc.procs):
-            _stop(p)
+        for name, p in zip(commands, svc.procs, strict=False):
+            # the worker's cold shutdown (SIGQUIT) does not wait for a running solve
+            _stop(p, signal.SIGQUIT if name == "worker" else signal.SIGTERM)
+        _flush_redis_db()
         shutil.copytree(logs, ARTIFACTS.parent / "service-logs", dirs_exist_ok=True)
 
 

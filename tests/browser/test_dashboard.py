@@ -22,6 +22,10 @@ MODEL_ORDER = [
 ]  # fmt: skip  # two cheap smooth costs keep the job short
 NODES = 20
 BAR_COST_MODELS = ["angle_acceleration"]
+IOC_COSTS = [  # every cost but C8 effort
+    "hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic",
+    "energy",
+]  # fmt: skip
 
 
 def shot(pg, name: str) -> None:
@@ -255,9 +259,14 @@ def subject_with_trials(api, shared_data) -> dict:
     return s
 
 
-def launch(pg, kind: str, subject_id: int, fields: dict[str, str]) -> int:
+def launch(
+    pg, kind: str, subject_id: int, fields: dict[str, str], costs: list[str] | None = None
+) -> int:
     goto(pg, f"#/jobs?launch={kind}")
     pg.select_option(f"#{kind}-subject", str(subject_id))
+    if costs is not None:  # tick only these costs of the search
+        for box in pg.query_selector_all(f"#form-{kind} [data-param=costs] input"):
+            box.set_checked(box.get_attribute("value") in costs)
     for name, value in fields.items():
         sel = f"#form-{kind} [data-param={name}] select, #form-{kind} [data-param={name}] input"
         if pg.locator(f"#form-{kind} [data-param={name}] select").count():
@@ -282,28 +291,18 @@ def test_ioc_from_the_page(page, service, shared_data):
     pg.check(f"#form-study [data-param=subject_ids] input[value='{subject['id']}']")
     pg.select_option("#form-study [data-param=ioc_method] select", "fast")
     pg.select_option("#form-study [data-param=target] select", "point")
+    pg.fill("#form-study [data-param=max_evaluations] input", "6")
     for box in pg.query_selector_all("#form-study [data-param=models] input"):
         box.set_checked(box.get_attribute("value") in MODELS)
     pg.click("#launch-button")
     pg.wait_for_selector("#launched-link")
     study_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
 
-    # a full bi-level IOC: its page shows the outer iteration and Φ while it runs; cancel it
-    job_id = launch(pg, "ioc", subject["id"], {"method": "bilevel"})
-    goto(pg, f"#/jobs/{job_id}")
-    pg.wait_for_function(
-        "() => /outer iteration [1-9]\\d*.*Φ = /.test("
-        "document.getElementById('job-progress-text')?.textContent || '')",
-        timeout=90_000,
-    )
-    assert pg.locator(".badge.s-running").count() == 1
-    shot(pg, "11-ioc-running")
-    pg.click("#cancel-job")
-    pg.wait_for_selector(".badge.s-cancelled")
-    assert api.get(f"/jobs/{job_id}").json()["status"] == "cancelled"
-
     # a short one to completion: Fig. 5A/5B/5C and Φ per outer iteration
-    job_id = launch(pg, "ioc", subject["id"], {"method": "bilevel", "max_evaluations": "20"})
+    # seven costs beside the fixed one: the costs left out carry no weight
+    job_id = launch(
+        pg, "ioc", subject["id"], {"method": "bilevel", "max_evaluations": "20"}, costs=IOC_COSTS
+    )
     goto(pg, f"#/jobs/{job_id}")
     pg.wait_for_selector("#job-result[data-ready='1']", timeout=120_000)
     job = api.get(f"/jobs/{job_id}").json()
@@ -320,6 +319,11 @@ def test_ioc_from_the_page(page, service, shared_data):
     assert phi_plot == pytest.approx([h["phi"] for h in result["history"]])
     weights = pg.evaluate("document.querySelector('#fig-weights').data[0].y")
     assert sum(weights) == pytest.approx(1.0)
+    # the costs left out of the search carry no weight, in the API and on the chart
+    for name, w in zip(MODEL_ORDER[:8], weights, strict=True):
+        assert w == pytest.approx(result["weights_normalised"][name])
+        if name not in IOC_COSTS:
+            assert w == 0
     shot(pg, "12-ioc-result")
 
     # the study's across-subjects view: Fig. 6B, Table 3, Table 2, Figs. 8-9 over subjects
@@ -342,4 +346,20 @@ def test_ioc_from_the_page(page, service, shared_data):
     shot(pg, "13-study")
     goto(pg, f"#/jobs/{study_id}?subject={subject['name']}&part=compare&view=params")
     assert traces(pg, "#fig9-params") == 4 * (len(MODELS) + 1)
+
+    # last, a full bi-level IOC: its page shows the outer iteration and Φ while it runs;
+    # cancel it (the worker stops it at its next check; teardown ends the worker anyway)
+    job_id = launch(pg, "ioc", subject["id"], {"method": "bilevel"})
+    goto(pg, f"#/jobs/{job_id}")
+    pg.wait_for_function(
+        "() => /outer iteration [1-9]\\d*.*Φ = /.test("
+        "document.getElementById('job-progress-text')?.textContent || '')",
+        timeout=90_000,
+    )
+    assert pg.locator(".badge.s-running").count() == 1
+    shot(pg, "11-ioc-running")
+    pg.click("#cancel-job")
+    pg.wait_for_selector(".badge.s-cancelled")
+    assert api.get(f"/jobs/{job_id}").json()["status"] == "cancelled"
+
     assert console.unexpected() == [], console.errors
