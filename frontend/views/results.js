@@ -173,7 +173,7 @@ export async function renderSimulate(body, result) {
 function barTrace(sol) {
   // the bar from an OCP solution's own end point (x = 0.85 L) when no subject record is at hand
   const ex = sol?.endpoint?.x;
-  if (ex == null) return [];
+  if (ex == null || (sol.target && sol.target !== "bar")) return [];
   const L = ex / 0.85;
   return [{ x: [ex, ex], y: [-BAR_REACH * L, BAR_REACH * L], mode: "lines", name: "bar", line: { color: "#666", width: 3 } }];
 }
