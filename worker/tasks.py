@@ -228,7 +228,13 @@ def _study(
         )
         if len(rows) < (others or 0):
             raise NotReady
-        return aggregate({r.payload["subject"]["name"]: r.payload for r in rows})
+        names = [r.payload["subject"]["name"] for r in rows]
+        return aggregate(
+            {
+                (n if names.count(n) == 1 else f"{n}#{r.payload['subject']['id']}"): r.payload
+                for n, r in zip(names, rows, strict=True)
+            }
+        )
     subject_id = int(part.part.split("/", 1)[1])
     subject_row = session.get(Subject, subject_id)
     if subject_row is None:

@@ -139,3 +139,59 @@ def test_cancel_stops_between_solves(server, running_worker, pg_url) -> None:
         assert results[0][0] < 16
         final = client.get(f"/jobs/{job['id']}").json()
         assert final["status"] == "cancelled" and final["finished_at"]
+
+
+def test_compare_and_study_jobs(server, running_worker, shared_data) -> None:
+    """compare: models against a subject's trials; study: one part per subject (fan-out),
+    then the aggregate part, sent when the subject parts are done."""
+    with server.client() as client:
+        subject, trial_ids = upload_subject(client, shared_data, n=2)
+        other = client.post("/subjects", json=ue_adl_subject(shared_data, "ADL002")).json()
+        folder = shared_data / "ue_adl" / "ADL002"
+        for i in (1, 2):
+            r = client.post(
+                "/trials",
+                data={"subject_id": str(other["id"]), "condition": "FR"},
+                files={
+                    "file": (f"ADL002FR{i}.csv", (folder / f"ADL002FR{i}.csv").read_bytes()),
+                    "static": ("s.csv", (folder / "ADL002_static.csv").read_bytes()),
+                },
+            )
+            assert r.status_code == 201, r.text
+        compare = client.post(
+            "/jobs",
+            json={
+                "kind": "compare",
+                "subject_id": subject["id"],
+                "params": {"models": ["angle_jerk"]},
+            },
+        ).json()
+        study = client.post(
+            "/jobs",
+            json={
+                "kind": "study",
+                "params": {
+                    "subject_ids": [subject["id"], other["id"]],
+                    "models": ["angle_jerk"],
+                    "max_evaluations": 3,
+                },
+            },
+        ).json()
+        assert study["parts_total"] == 3  # two subjects + the aggregate
+
+        done = poll_job(client, compare["id"], timeout=180)
+        assert done["status"] == "succeeded", done
+        payload = client.get(f"/jobs/{compare['id']}/result").json()["items"][0]["payload"]
+        assert payload["trial_ids"] == trial_ids and payload["models"] == ["angle_jerk"]
+        assert payload["delta_paths"]["angle_jerk"]["FR"] > 0  # an area between two paths
+
+        done = poll_job(client, study["id"], timeout=240)
+        assert done["status"] == "succeeded", done
+        items = {i["part"]: i for i in client.get(f"/jobs/{study['id']}/result").json()["items"]}
+        assert set(items) == {f"subject/{subject['id']}", f"subject/{other['id']}", "aggregate"}
+        aggregate = items["aggregate"]["payload"]
+        assert len(aggregate["subjects"]) == 2
+        # The aggregate was made from the subject parts: it finished after both of them.
+        assert items["aggregate"]["created_at"] >= max(
+            items[k]["created_at"] for k in items if k != "aggregate"
+        )
