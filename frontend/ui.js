@@ -148,6 +148,10 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
   window.Plotly.newPlot(gd, traces, lay, {
     ...CONFIG,
     toImageButtonOptions: { format: "png", filename: fname, width: 1000, height },
+    // the modebar's camera gives PNG; this one gives SVG
+    modeBarButtonsToAdd: [
+      { name: "Download plot as SVG", icon: window.Plotly.Icons.disk, click: () => img("svg") },
+    ],
   });
   // Plotly sizes a figure once; the grid around it may still change as later cards arrive.
   let pending = false;
