@@ -210,6 +210,13 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     # Fig. 9: four panels, measured and every model
     goto(pg, f"#/jobs/{job_id}?view=params")
     assert traces(pg, "#fig9-params") == 4 * (m + 1)
+    # panel order RP, MV, sIPC, r²; each opens with the measured values
+    fig9 = pg.evaluate("document.querySelector('#fig9-params').data")
+    measured = [t for t in fig9 if t["name"] == "measured"]
+    for trace, key in zip(measured, ["rp", "mv_deg", "sipc", "joint_coupling_r2"], strict=True):
+        assert trace["y"] == pytest.approx(
+            [payload["measured"][k]["parameters"][key] for k in conds]
+        )
     shot(pg, "08-compare-fig9")
     # Fig. 10: θ1, θ2, speed per condition, each a ±1 sd band (3 traces) and the model
     goto(pg, f"#/jobs/{job_id}?view=profiles&model={MODELS[0]}")
