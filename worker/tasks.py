@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from celery.exceptions import TimeLimitExceeded
 from sqlalchemy import case, func, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, undefer
@@ -366,8 +367,29 @@ def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any], host:
         s.commit()
 
 
+class PartTask(app.Task):  # type: ignore[name-defined,misc]
+    """Fails the job when a part's task fails outside its own handling: the hard time limit
+    (this hook then runs in the worker's main process, the pool process being killed) or a
+    database error that outlived its retries."""
+
+    def on_failure(self, exc: Exception, task_id: str, args: Any, kwargs: Any, einfo: Any) -> None:
+        if len(args) < 2:
+            return
+        job_id, part = args[0], args[1]
+        if isinstance(exc, TimeLimitExceeded):
+            limit = get_settings().task_time_limit
+            message = f"{part}: killed at the hard time limit ({limit} s)"
+        else:
+            message = f"{part}: {type(exc).__name__}: {exc}"
+        try:
+            _fail_job(job_id, part, message)
+        except Exception:  # the database may be what failed: the sweeper takes over
+            log.exception("could not record the failure of job %s part %s", job_id, part)
+
+
 @app.task(
     name="reachlab.run_part",
+    base=PartTask,
     bind=True,
     autoretry_for=(OperationalError,),
     retry_backoff=2,

@@ -140,3 +140,31 @@ def test_redis_restart_loses_no_job(server, worker, worker_factory, pg_url) -> N
         ensure_redis()
         assert redis_ping()
         assert (ROOT / "scripts" / "services.sh").exists()
+
+
+def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url) -> None:
+    """A part that outlives the hard time limit is killed and the job fails at once, with the
+    reason, instead of waiting for the sweeper."""
+    worker.stop()
+    short = worker_factory("wlimit")
+    short.env = {
+        **worker.env,
+        "REACHLAB_TASK_TIME_LIMIT": "2",
+        "REACHLAB_VISIBILITY_TIMEOUT": "60",
+        "REACHLAB_STALE_AFTER": "120",
+    }
+    short.start()
+    try:
+        with server.client() as client:
+            # A structure no process has built yet: the NLP build alone outlasts 2 s.
+            params = {"models": ["hybrid"], "conditions": ["P3"], "nodes": 90}
+            job = client.post("/jobs", json={"kind": "simulate", "params": params}).json()
+            done = poll_job(client, job["id"], timeout=60)
+        assert done["status"] == "failed", done
+        assert "hard time limit (2 s)" in done["error"]
+        assert db_rows(pg_url, "SELECT count(*) FROM results WHERE job_id = :j", j=job["id"]) == [
+            (0,)
+        ]
+        assert "Hard time limit" in short.log_text()
+    finally:
+        short.stop()
