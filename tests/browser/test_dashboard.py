@@ -292,6 +292,18 @@ def test_ioc_from_the_page(page, service, shared_data):
     trials = api.get("/trials", params={"subject_id": subject["id"]}).json()["items"]
     conditions = sorted({t["condition"] for t in trials if t["condition"]})
 
+    # a simulation from the form: one model from P1 and from P2 to the bar (checked below,
+    # the jobs share the two worker processes)
+    goto(pg, "#/jobs?launch=simulate")
+    pg.select_option("#simulate-subject", str(subject["id"]))
+    for name, wanted in (("models", MODELS[:1]), ("conditions", ["P1", "P2"])):
+        for box in pg.query_selector_all(f"#form-simulate [data-param={name}] input"):
+            box.set_checked(box.get_attribute("value") in wanted)
+    pg.fill("#form-simulate [data-param=nodes] input", str(NODES))
+    pg.click("#launch-button")
+    pg.wait_for_selector("#launched-link")
+    sim_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
+
     # a small study (fast IOC + two models, this subject only) runs meanwhile on the other
     # worker process
     goto(pg, "#/jobs?launch=study")
@@ -353,6 +365,17 @@ def test_ioc_from_the_page(page, service, shared_data):
     shot(pg, "13-study")
     goto(pg, f"#/jobs/{study_id}?subject={subject['name']}&part=compare&view=params")
     assert traces(pg, "#fig9-params") == 4 * (len(MODELS) + 1)
+
+    goto(pg, f"#/jobs/{sim_id}")
+    pg.wait_for_selector("#job-result[data-ready='1']", timeout=90_000)
+    sims = api.get(f"/jobs/{sim_id}/result").json()["items"]
+    assert sorted(i["condition"] for i in sims) == ["P1", "P2"]
+    assert traces(pg, "#fig-sim-paths") == 2 + 1  # two movements and the bar
+    assert traces(pg, "#fig-sim-contrib") == 8
+    end = pg.evaluate("document.querySelector('#fig-sim-paths').data[0].x.at(-1)")
+    bar_x = pg.evaluate("document.querySelector('#fig-sim-paths').data[2].x[0]")
+    assert end == pytest.approx(bar_x, abs=1e-3)  # the movement ends on the bar it draws
+    shot(pg, "10a-simulate")
 
     # last, a full bi-level IOC: its page shows the outer iteration and Φ while it runs;
     # cancel it (the worker stops it at its next check; teardown ends the worker anyway)
