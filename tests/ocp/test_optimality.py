@@ -102,3 +102,12 @@ def test_exact_and_smoothed_absolute_work_agree(model) -> None:
         assert exact.cost == pytest.approx(smooth.cost, rel=0.01)
         report = smooth.certificate["energy_smoothing"]
         assert report["endpoint_shift_m"] == pytest.approx(d, abs=1e-6)
+
+
+def test_multistart_keeps_the_best_local_optimum_of_energy() -> None:
+    """Energy is non-convex: more starts can only lower the cost (the best is kept)."""
+    single = cached_simulate("energy", "P2")
+    multi = cached_simulate("energy", "P2", multistart=2)
+    assert multi.converged
+    assert multi.cost <= single.cost * (1 + 1e-9)
+    assert multi.iterations > single.iterations
