@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import sys
 import time
@@ -28,6 +30,12 @@ from reachlab.costs import COST_NAMES, MODELS
 from reachlab.ioc import run_ioc
 from reachlab.ioc.metrics import Phi1, time_normalised
 from reachlab.ioc.synthetic import synthetic_conditions
+
+
+def _cpu() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _time_to(history: list[dict], phi: float) -> float | None:
@@ -66,6 +74,7 @@ def main() -> None:
             key = f"{method}_{processes}p"
             reps = []
             for _ in range(args.repeats):
+                cpu0 = _cpu()
                 res = run_ioc(
                     subject, conds, method=method, costs=costs, processes=processes,
                     max_evaluations=args.max_evaluations,
@@ -74,9 +83,13 @@ def main() -> None:
                 mean_err = 100 * float(
                     np.max(np.abs(res.mean_contributions() - np.mean(list(true.values()), axis=0)))
                 )
+                cpu = _cpu() - cpu0
                 reps.append(
                     {
                         "wall_time_s": res.wall_time_s,
+                        # CPU seconds of this process and its joined workers: the work done,
+                        # independent of what else runs on the shared machine
+                        "cpu_time_s": cpu,
                         "outer_iterations": res.outer_iterations,
                         "inner_solves": res.n_solves,
                         "phi": res.phi,
@@ -112,6 +125,9 @@ def main() -> None:
         )
         ratios[f"fast_phi_over_bilevel_phi_{p}p"] = f["phi"] / b["phi"]
         ratios[f"solves_bilevel_over_fast_{p}p"] = b["inner_solves"] / f["inner_solves"]
+    ratios["bilevel_over_fast_cpu_1p"] = (
+        runs["bilevel_1p"]["cpu_time_s"] / runs["fast_1p"]["cpu_time_s"]
+    )
     for p in ("bilevel", "fast"):
         ratios[f"{p}_two_process_speedup"] = (
             runs[f"{p}_1p"]["wall_time_s_median"] / runs[f"{p}_2p"]["wall_time_s_median"]
@@ -120,6 +136,8 @@ def main() -> None:
         del r["history"]
     out = {
         "benchmark": "ioc",
+        "load_average_1min": os.getloadavg()[0],
+        "cpu_count": os.cpu_count(),
         "subject": {"mass": 70.0, "height": 1.76, "postures": list(postures), "trials": 20},
         "true_model": "hybrid (0.1 C3 + C7)",
         "true_mean_contributions": {

@@ -223,16 +223,29 @@ class InnerPool:
         metrics: Sequence[Phi1],
         config: InnerConfig,
         processes: int = 1,
+        start_method: str | None = None,
     ) -> None:
         self.conditions = list(conditions)
         self.n_solves = 0
         self.processes = max(1, min(int(processes), len(self.conditions)))
+        self.note = ""
+        if self.processes > 1 and mp.current_process().daemon:
+            # e.g. inside a Celery prefork child: daemonic processes cannot have children
+            self.note = "running in a daemonic process: conditions solved in-process"
+            self.processes = 1
         self.local: InnerEvaluator | None = None
         self.workers: list[tuple[Any, Any, list[int]]] = []
         if self.processes == 1:
             self.local = InnerEvaluator(subject, conditions, metrics, config)
             return
-        ctx = mp.get_context("spawn")  # fork after BLAS/IPOPT threads start is unsafe
+        # fork (Linux): the workers inherit the imports and the parent's solver cache, so they
+        # start at once; each then uses its own copy of the solver (processes, never threads)
+        method = start_method or ("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        ctx = mp.get_context(method)
+        if method == "fork":
+            from reachlab.ocp import get_solver
+
+            get_solver(target=config.target, nodes=config.nodes, energy=config.energy)
         for k in range(self.processes):
             idx = list(range(k, len(self.conditions), self.processes))
             parent, child = ctx.Pipe()
@@ -254,7 +267,10 @@ class InnerPool:
 
     @staticmethod
     def _expect(conn: Any) -> Any:
-        kind, payload = conn.recv()
+        try:
+            kind, payload = conn.recv()
+        except EOFError:  # the worker died (e.g. could not import the main module)
+            raise RuntimeError("an inner-loop worker process exited unexpectedly") from None
         if kind == "error":
             raise RuntimeError(f"inner-loop worker failed: {payload}")
         return payload

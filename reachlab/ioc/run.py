@@ -79,17 +79,18 @@ def run_ioc(
     if max_evaluations is None:
         # BOBYQA: 2n+1 points for its first model, then about 10 rounds per free weight
         max_evaluations = (2 * n_free + 1) + 12 * n_free if method == "bilevel" else 30
+    if max_evaluations < 1:
+        raise ParameterError("max_evaluations must be >= 1")
+    notes: list[str] = []
     minimum = 2 * n_free + 2 if method == "bilevel" else 1
-    if max_evaluations < minimum:
-        raise ParameterError(
-            f"max_evaluations must be >= {minimum} for {method} with {n_free} free weights"
-        )
+    if max_evaluations < minimum:  # BOBYQA needs 2n+1 points for its first model
+        notes.append(f"max_evaluations raised from {max_evaluations} to {minimum} (2n + 2)")
+        max_evaluations = minimum
     metrics = [make_metric(metric, c.paths) for c in conditions]
     scale = tuple(float(v) for v in (bl.resolve_rescaling("paper") if isinstance(r, str) else r))
     config = InnerConfig(
         target=target, nodes=nodes, energy=energy, basin_check=basin_check, scale=scale
     )
-    notes: list[str] = []
     with InnerPool(subject, conditions, metrics, config, processes) as pool:
         tracker = bl.Tracker(
             pool, metric, progress, should_stop, budget=max_evaluations * starts, t0=t0
@@ -141,6 +142,8 @@ def run_ioc(
         except bl.Stopped:
             status = "stopped"
         best = tracker.best
+        if pool.note:
+            notes.append(pool.note)
         result = IocResult(
             cost_names=COST_NAMES,
             weights=np.zeros(N_COSTS) if best is None else best.alpha,

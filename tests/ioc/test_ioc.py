@@ -20,7 +20,7 @@ from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.errors import ParameterError
 from reachlab.ioc import Condition, run_ioc
 from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
-from reachlab.ioc.inner import InnerConfig, InnerPool
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool
 from reachlab.ioc.metrics import Phi1, time_normalised
 from reachlab.ioc.sensitivity import path_jacobian
 from reachlab.ioc.synthetic import synthetic_conditions
@@ -182,14 +182,15 @@ def test_sensitivity_rescaling_is_the_gradient_of_the_optimal_cost(subject) -> N
 
 def test_a_failed_inner_solve_is_penalised_and_recorded(subject, hybrid) -> None:
     with pytest.raises(ParameterError, match="max_evaluations"):
-        run_ioc(subject, hybrid[0], costs=["angle_acceleration", "torque"], max_evaluations=3)
+        run_ioc(subject, hybrid[0], costs=["angle_acceleration", "torque"], max_evaluations=0)
     good = hybrid[0][0]
     # P2 to the bar in 0.15 s needs joint speeds beyond the bounds: IPOPT reports infeasible
     bad = Condition("fast", get_posture("P2").theta, 0.15, good.paths)
     result = run_ioc(
         subject, [good, bad], method="bilevel", costs=["angle_acceleration", "torque"],
-        max_evaluations=4,
+        max_evaluations=3,
     )  # fmt: skip
+    assert "raised from 3 to 4" in result.notes[0]
     n = result.outer_iterations
     assert n >= 3 and result.failed_solves == n
     assert result.extra["failures_by_condition"] == {"fast": n}
@@ -233,3 +234,23 @@ def test_phi2_and_multistart_recover_the_hybrid(subject, hybrid) -> None:
     assert result.stability["compared"] == 2
     assert result.stability["contribution_spread_pp"] <= 5.0
     assert [s["kind"] for s in result.starts] == ["r-start", "random"]
+
+
+def test_a_suspicious_jump_of_phi_triggers_a_basin_check_that_keeps_the_better_optimum(
+    subject, hybrid
+) -> None:
+    cond = hybrid[0][1]  # P2
+    metric = Phi1(cond.paths)
+    ev = InnerEvaluator(subject, [cond], [metric], InnerConfig())
+    far = weights_vector(weights={"torque": 1.0})  # a very different movement first
+    near = weights_vector(weights=HYBRID)
+    first = ev.solve_one(far, 0)
+    assert first.converged and not first.basin_checked  # nothing to compare with yet
+    rec = ev.solve_one(near, 0)  # warm-started from the torque optimum: Φ moves a lot
+    assert rec.basin_checked and rec.n_solves == 2
+    solver = get_solver()
+    post = cond.theta0, cond.duration
+    warm_only = solver.solve(near, subject, *post, warm_start=ev.warm[cond.name][0][1])
+    cold = solver.solve(near, subject, *post)
+    assert rec.cost <= min(warm_only.cost, cold.cost) * (1 + 1e-6)
+    assert rec.basin_jump == (warm_only.cost > cold.cost * (1 + 1e-6))
