@@ -5,7 +5,8 @@ cold solve (default strategy from the default guess; the solver structures alrea
 warm re-solve after a 10 % change of the objective (10 % of the model's typical objective added
 as another cost: angle acceleration, or effort for the angle-acceleration model), started from
 the cold solution.  Reported: median and max wall time, IPOPT iterations, converged counts, plus
-the one-off build time of each structure and the machine load.  Run:
+the one-off build time of each structure, the machine load, the grid-refinement check (end-point
+shift when the intervals are doubled) and the exact-vs-smoothed absolute work difference.  Run:
 ``.venv/bin/python bench/ocp.py [--repeats R] [--nodes N]``.
 """
 
@@ -40,6 +41,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--nodes", type=int, default=None)
+    ap.add_argument("--no-grid", action="store_true", help="skip the grid-refinement check")
     args = ap.parse_args()
     subject = arm.Subject.from_anthropometry(70.0, 1.76)
     build = {}
@@ -91,6 +93,33 @@ def main() -> None:
             "converged_warm": f"{ok_warm}/5",
             "ms_per_iteration_median": 1000 * statistics.median(per_iter),
         }
+    if not args.no_grid:
+        # grid refinement: end-point shift (mm) when doubling the intervals, max over postures
+        fine = get_solver("bar", 2 * solver.nodes)
+        grid = {}
+        for model, w in MODELS.items():
+            shifts = []
+            for post in arm.POSTURES.values():
+                a = solver.solve(w, subject, post.theta, post.duration)
+                b = fine.solve(w, subject, post.theta, post.duration)
+                shifts.append(1000 * float(np.hypot(*(np.subtract(a.endpoint, b.endpoint)))))
+            grid[model] = {"max_mm": max(shifts), "median_mm": statistics.median(shifts)}
+        out["grid_refinement"] = {"nodes": [solver.nodes, fine.nodes], "end_point_shift": grid}
+    # exact |z| vs the paper's tanh(10 z) z, from the same solves (certificate report)
+    smoothing = {}
+    for model in ("energy", "hybrid"):
+        shift, dcost = [], []
+        for post in arm.POSTURES.values():
+            rep = solver.solve(MODELS[model], subject, post.theta, post.duration).certificate[
+                "energy_smoothing"
+            ]
+            shift.append(1000 * rep["endpoint_shift_m"])
+            dcost.append(100 * rep["cost_relative_difference"])
+        smoothing[model] = {
+            "max_end_point_shift_mm": max(shift),
+            "max_cost_difference_pct": max(dcost),
+        }
+    out["exact_vs_smoothed"] = smoothing
     out["load_average_1min_end"] = os.getloadavg()[0]
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")

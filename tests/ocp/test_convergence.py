@@ -73,3 +73,11 @@ def test_bad_parameters_raise_parameter_error() -> None:
         get_solver().solve(weights_vector("effort"), SUBJECT, np.array([0.0, 0.5]), 0.01)
     with pytest.raises(ParameterError):
         get_solver("point").solve(weights_vector("effort"), SUBJECT, np.array([0.0, 0.5]), 0.7)
+
+
+def test_horizontal_plane_reaches_torque_free_equilibria() -> None:
+    """Text S2 §2: g = 0, so the equilibria at both ends hold with zero torque."""
+    for model in ("angle_jerk", "hybrid", "energy"):
+        sol = simulate(model, "P2", plane="horizontal")
+        assert sol.converged, (model, sol.status)
+        np.testing.assert_allclose(sol.tau[[0, -1]], 0.0, atol=1e-5)
