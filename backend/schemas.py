@@ -284,6 +284,26 @@ class Progress(BaseModel):
     iteration: int | None = None
     phi: float | None = None
 
+    @model_validator(mode="before")
+    @classmethod
+    def _lenient(cls, v: Any) -> Any:
+        # Stored progress is written by workers: drop what does not fit rather than fail a read.
+        if not isinstance(v, dict):
+            return {}
+        out = dict(v)
+        for key, types in (
+            ("fraction", (int, float)),
+            ("iteration", (int,)),
+            ("phi", (int, float)),
+        ):
+            if key in out and (isinstance(out[key], bool) or not isinstance(out[key], types)):
+                out.pop(key)
+        if not isinstance(out.get("message", ""), str):
+            out["message"] = str(out["message"])
+        if out.get("fraction") is None:
+            out.pop("fraction", None)
+        return out
+
 
 class JobOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)

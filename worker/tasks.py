@@ -8,6 +8,7 @@ second row impossible when two deliveries race (a redelivery after ``kill -9``, 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -73,14 +74,36 @@ def _mark_part(job_id: int, part: str, status: str) -> None:
         s.commit()
 
 
+def _num(value: Any, kind: type) -> Any:
+    try:
+        out = kind(value)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return out if kind is int or math.isfinite(out) else None
+
+
+def clean_progress(info: dict[str, Any]) -> dict[str, Any]:
+    """The library's progress dict in the API's shape (fraction, message, iteration, phi)."""
+    fraction = _num(info.get("fraction"), float)
+    return {
+        "fraction": min(1.0, max(0.0, fraction)) if fraction is not None else 0.0,
+        "message": str(info.get("message") or "")[:500],
+        "iteration": _num(info.get("iteration"), int),
+        "phi": _num(info.get("phi"), float),
+    }
+
+
 def _set_progress(job_id: int, progress: dict[str, Any]) -> None:
-    with new_session() as s:
-        s.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.status == "running")
-            .values(progress=jsonable(progress), heartbeat_at=utcnow())
-        )
-        s.commit()
+    try:
+        with new_session() as s:
+            s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.status == "running")
+                .values(progress=clean_progress(progress), heartbeat_at=utcnow())
+            )
+            s.commit()
+    except Exception:  # progress is best effort: never let it break the computation
+        log.exception("progress of job %s not recorded", job_id)
 
 
 class _Throttle:
@@ -443,8 +466,11 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
             if not stop_flag and time.monotonic() > deadline:
                 stop_flag = timed_out = True  # stop cleanly before the hard time limit
             if not stop_flag and stop_due.due():
-                with new_session() as s:
-                    stop_flag = _cancelled(s, job_id)
+                try:
+                    with new_session() as s:
+                        stop_flag = _cancelled(s, job_id)
+                except Exception:  # the database is away: keep computing, ask again later
+                    log.exception("cancellation check of job %s failed", job_id)
             return stop_flag
 
         try:
