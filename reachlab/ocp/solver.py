@@ -214,6 +214,11 @@ class OcpSolver:
         warm_start: OcpSolution | None = None,
         multistart: int = 0,
     ) -> OcpSolution:
+        """Solve for weights α (8,), a subject, the start angles θ0 (rad, equilibrium start)
+        and the duration T (s); ``end_point`` (x, y) for a point target.  ``warm_start``: a
+        solution of this structure (any weights/subject/posture) to start from, primal and
+        dual; ``multistart``: extra starts for non-convex costs (module doc).  Raises
+        ParameterError for invalid inputs only; a failed solve has ``converged=False``."""
         weights = costs.weights_vector(weights=weights)
         theta0 = np.asarray(theta0, dtype=float).ravel()
         if theta0.shape != (2,) or not np.all(np.isfinite(theta0)):
@@ -270,12 +275,13 @@ class OcpSolver:
             sol.iterations = iters
             return sol
         # Absolute work: seed -> exact (power slacks) -> smoothed tanh(10 z) z, see module doc.
-        seeds: list[np.ndarray | None] = [None]  # None: the angle-acceleration seed
+        # Starts, in the smooth structure's layout: None is the angle-acceleration seed.
+        smooth = self if self.energy == "smooth" else get_solver(self.target, self.nodes, "smooth")
+        seeds: list[np.ndarray | None] = [None]
         if multistart > 0:
-            seeds += self._starts(args, multistart - 1)
-            seeds[1] = self._guess(
-                *args[:3], pb.default_end_angles(args[0], args[1], self.target, args[3])
-            )
+            end = pb.default_end_angles(args[0], args[1], self.target, args[3])
+            seeds.append(smooth._guess(*args[:3], end))
+            seeds += smooth._extra_guesses(*args, multistart - 1)
         best, iters = None, 0
         for x0 in seeds:
             sol = self._energy_pipeline(weights, args, x0)
@@ -285,6 +291,7 @@ class OcpSolver:
         return best
 
     def _energy_pipeline(self, weights, args, x0: np.ndarray | None) -> OcpSolution:
+        """Seed (or ``x0``, smooth layout) -> exact problem -> smoothed polish."""
         smooth = self if self.energy == "smooth" else get_solver(self.target, self.nodes, "smooth")
         exact = self if self.energy == "exact" else get_solver(self.target, self.nodes, "exact")
         iters = 0

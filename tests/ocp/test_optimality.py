@@ -111,3 +111,5 @@ def test_multistart_keeps_the_best_local_optimum_of_energy() -> None:
     assert multi.converged
     assert multi.cost <= single.cost * (1 + 1e-9)
     assert multi.iterations > single.iterations
+    exact = cached_simulate("energy", "P2", multistart=1, energy="exact")
+    assert exact.converged and exact.cost >= multi.cost * (1 - 1e-6)
