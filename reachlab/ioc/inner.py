@@ -40,6 +40,10 @@ class InnerConfig:
     basin_check: bool = True
     archive: int = 24  # converged solutions kept per condition for nearest-α warm starts
     scale: tuple[float, ...] | None = None  # α is compared as α / scale, normalised to sum 1
+    # Searched costs: a zero weight among them is solved as a negligible positive one
+    # (1e-9 of the largest scaled weight), so the OCP keeps one NLP instance (its active-cost
+    # set) for the whole search instead of building one per pattern of zeros.
+    searched: tuple[int, ...] = ()
 
 
 @dataclass
@@ -118,9 +122,23 @@ class InnerEvaluator:
 
     def _solve(self, alpha: np.ndarray, cond: Condition, warm: Any) -> Any:
         end = cond.end_point if self.config.target == "point" else None
-        return self.solver.solve(
-            alpha, self.subject, cond.theta0, cond.duration, end_point=end, warm_start=warm
-        )
+        sol = self.solver.solve(
+            self._floored(alpha), self.subject, cond.theta0, cond.duration, end_point=end,
+            warm_start=warm,
+        )  # fmt: skip
+        # contributions as of the searched α itself (the floor's share is ~1e-9)
+        total = float(np.dot(alpha, sol.costs))
+        sol.contributions = alpha * sol.costs / total if total > 0 else sol.contributions
+        return sol
+
+    def _floored(self, alpha: np.ndarray) -> np.ndarray:
+        idx = [i for i in self.config.searched if alpha[i] <= 0]
+        if not idx:
+            return alpha
+        scale = np.ones_like(alpha) if self.config.scale is None else np.asarray(self.config.scale)
+        out = alpha.copy()
+        out[idx] = 1e-9 * scale[idx] * float(np.max(alpha / scale))
+        return out
 
     @staticmethod
     def _record(metric: Phi1, sol: Any) -> tuple[PathErrors, np.ndarray]:

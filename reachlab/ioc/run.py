@@ -89,8 +89,9 @@ def run_ioc(
     metrics = [make_metric(metric, c.paths) for c in conditions]
     scale = tuple(float(v) for v in (bl.resolve_rescaling("paper") if isinstance(r, str) else r))
     config = InnerConfig(
-        target=target, nodes=nodes, energy=energy, basin_check=basin_check, scale=scale
-    )
+        target=target, nodes=nodes, energy=energy, basin_check=basin_check, scale=scale,
+        searched=tuple(searched),
+    )  # fmt: skip
     with InnerPool(subject, conditions, metrics, config, processes) as pool:
         tracker = bl.Tracker(
             pool, metric, progress, should_stop, budget=max_evaluations * starts, t0=t0
