@@ -230,6 +230,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short phases (a smoke run)")
     ap.add_argument("--server-workers", type=int, default=2, help="uvicorn worker processes")
+    ap.add_argument("--repeats", type=int, default=2, help="runs of each worker count")
     args = ap.parse_args()
     n_uploads, duration, n_jobs = (5, 5.0, 10) if args.quick else (30, 30.0, 50)
     if not UE_ADL.is_dir():
@@ -284,13 +285,18 @@ def main() -> None:
                 "closed_loop": asyncio.run(bench_reads(port, paths, 50, duration / 2, None)),
             }
             result["reads"] = reads
-            one = bench_jobs(client, env, work, n_jobs, 1)
-            two = bench_jobs(client, env, work, n_jobs, 2)
+            # Alternate 1, 2, 1, 2 workers: the machine's load drifts; medians of each.
+            runs: dict[int, list[dict]] = {1: [], 2: []}
+            for workers in (1, 2) * args.repeats:
+                runs[workers].append(bench_jobs(client, env, work, n_jobs, workers))
+        med = {w: statistics.median(r["jobs_per_min"] for r in runs[w]) for w in runs}
         result["jobs"] = {
             "kind": "simulate hybrid P1 (one part each)",
-            "one_worker": one,
-            "two_workers": two,
-            "speedup": round(two["jobs_per_min"] / one["jobs_per_min"], 2),
+            "jobs_per_run": n_jobs,
+            "one_worker_jobs_per_min": med[1],
+            "two_workers_jobs_per_min": med[2],
+            "speedup": round(med[2] / med[1], 2),
+            "runs": runs,
         }
         result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
     finally:
