@@ -37,6 +37,12 @@ class Settings(BaseSettings):
     # IPOPT cannot be interrupted by a soft time limit: each solve gets its own wall-clock cap.
     solve_max_wall_time: float = Field(default=600.0, gt=0)
 
+    # Demo data (scripts/serve.sh): a synthetic study like the paper's protocol (reachlab.synth)
+    # of demo_subjects x 5 postures x demo_trials files, and whether to start its study job.
+    demo_subjects: int = Field(default=6, ge=0, le=50)
+    demo_trials: int = Field(default=4, ge=1, le=50)
+    demo_study_job: bool = True
+
     @model_validator(mode="after")
     def _ordered_timeouts(self) -> Settings:
         if not (self.task_time_limit < self.visibility_timeout < self.stale_after):

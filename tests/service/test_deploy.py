@@ -88,12 +88,24 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
         k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_") and k != "VIRTUAL_ENV"
     }
     env.update({"REACHLAB_DATA_DIR": str(tmp_path / "var"), "REACHLAB_PORT": str(port)})
+    # A one-subject demo study, computing on one worker process while the other runs our job.
+    env.update(
+        {
+            "REACHLAB_DEMO_SUBJECTS": "1",
+            "REACHLAB_DEMO_TRIALS": "2",
+            "REACHLAB_WORKER_CONCURRENCY": "2",
+        }
+    )
     log = tmp_path / "serve.log"
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            ["bash", "scripts/serve.sh"], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
+            ["bash", "scripts/serve.sh"],
+            cwd=ROOT,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
             start_new_session=True,
-        )  # fmt: skip
+        )
     url = f"http://127.0.0.1:{port}/"
     children: list[int] = []
     try:
@@ -110,9 +122,17 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
             assert health == {"status": "ok", "database": "ok", "broker": "ok"}
             assert "<html" in client.get("/").text.lower()
             assert client.get("/static/plotly.min.js").status_code == 200
+            subjects = client.get("/subjects").json()["total"]
+            trials = client.get("/trials").json()["total"]
+            assert subjects >= 1 and trials >= 10  # the synthetic study: 5 postures x 2 trials
             if (ROOT.parent / "shared" / "data" / "ue_adl").is_dir():
-                assert client.get("/subjects").json()["total"] >= 2  # demo data loaded
-                assert client.get("/trials").json()["total"] >= 10
+                assert subjects >= 3 and trials >= 20  # and two UE-ADL participants
+            studies = wait_for(
+                lambda: client.get("/jobs", params={"kind": "study"}).json()["items"] or None,
+                60,
+                "the demo study job",
+            )
+            assert studies[0]["status"] in ("queued", "running", "succeeded")
             job = client.post(
                 "/jobs", json={"kind": "simulate", "params": {"models": ["angle_jerk"]}}
             ).json()
