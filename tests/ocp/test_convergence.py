@@ -81,3 +81,13 @@ def test_horizontal_plane_reaches_torque_free_equilibria() -> None:
         sol = simulate(model, "P2", plane="horizontal")
         assert sol.converged, (model, sol.status)
         np.testing.assert_allclose(sol.tau[[0, -1]], 0.0, atol=1e-5)
+
+
+def test_a_failed_solve_is_a_status_not_an_exception() -> None:
+    from reachlab.ocp import OcpSolver
+
+    solver = OcpSolver(ipopt_options={"max_iter": 2})
+    sol = solver.solve(weights_vector("energy"), SUBJECT, arm.get_posture("P2").theta, 0.71)
+    assert not sol.converged
+    assert sol.status == "Maximum_Iterations_Exceeded"
+    assert sol.to_dict()["converged"] is False
