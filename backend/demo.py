@@ -114,6 +114,16 @@ def load_demo(session: Session | None = None) -> dict[str, int]:
     return {key: synthetic[key] + real[key] for key in synthetic}
 
 
+def generating_mix(notes: str | None) -> dict | None:
+    """The generating mix a synthetic demo subject carries in its notes (None for others)."""
+    if not notes or not notes.startswith(SYNTH_PREFIX) or "generating mix " not in notes:
+        return None
+    try:
+        return json.loads(notes.split("generating mix ", 1)[1])
+    except ValueError:
+        return None
+
+
 def start_demo_study(base_url: str) -> int | None:
     """POST the demo study job through the API (the path every job takes), unless one exists."""
     settings = get_settings()

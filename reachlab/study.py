@@ -35,12 +35,16 @@ def run_subject(
     target: str = "bar",
     models: Sequence[str] | None = None,
     ioc_options: Mapping[str, Any] | None = None,
+    generating: Mapping[str, Any] | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """IOC and model comparison of one subject from its trial analyses grouped by condition.
 
     ``trials_by_condition`` maps a condition label to ``TrialAnalysis.to_dict()`` objects.
+    ``generating`` (a synthetic subject's ``{"weights": {name: α}, "atypical": bool}``) adds the
+    true contributions, from the optimal movements of that mix in the same conditions, for
+    ``aggregate`` to compare with.
     """
     from reachlab.ioc import Condition, run_ioc
 
@@ -90,7 +94,34 @@ def run_subject(
         }
         for name, trials in trials_by_condition.items()
     }
-    return {"ioc": ioc, "compare": comparison, "features": features}
+    out = {"ioc": ioc, "compare": comparison, "features": features}
+    if generating:
+        out["generating"] = {
+            "atypical": bool(generating.get("atypical", False)),
+            **_true_contributions(subject, measured, generating["weights"], target),
+        }
+    return out
+
+
+def _true_contributions(
+    subject: Subject, measured: Sequence[Any], weights: Mapping[str, float], target: str
+) -> dict[str, Any]:
+    from reachlab.costs import weights_vector
+    from reachlab.ocp import get_solver
+
+    alpha = weights_vector(weights=dict(weights))
+    solver = get_solver(target=target)
+    contributions = {}
+    for m in measured:
+        sol = solver.solve(
+            alpha,
+            subject,
+            m.theta0,
+            m.duration,
+            end_point=m.end_point if target == "point" else None,
+        )
+        contributions[m.name] = dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True))
+    return {"weights": dict(weights), "contributions": contributions}
 
 
 def _anova(by_condition: Mapping[str, Sequence[float]], parameter: str) -> dict | None:
@@ -114,15 +145,11 @@ def _mean_sd(values: Sequence[float]) -> dict[str, float | None]:
     }
 
 
-def aggregate(
-    subject_results: Mapping[str, Mapping[str, Any]],
-    *,
-    generating: Mapping[str, Mapping[str, Any]] | None = None,
-) -> dict[str, Any]:
+def aggregate(subject_results: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """Study-level results from ``{subject name: run_subject(...) output}``.
 
-    ``generating`` maps a subject to its manifest record (``reachlab.synth``), whose per-posture
-    ``optimal.contributions`` are the truth the IOC contributions are compared with.
+    Subjects whose results carry their generating mix (synthetic ones) are checked for its
+    recovery: the largest gap between fitted and true contributions, averaged over conditions.
     """
     subjects = list(subject_results)
     conditions = sorted({c for r in subject_results.values() for c in r["features"]})
@@ -156,10 +183,10 @@ def aggregate(
             for name in COST_NAMES
         }
         contributions[s] = mean_contrib
-        if generating and s in generating:
-            optimal = generating[s]["optimal"]
+        truth_by_condition = subject_results[s].get("generating", {}).get("contributions")
+        if truth_by_condition:
             truth = {
-                name: float(np.mean([optimal[c]["contributions"][name] for c in optimal]))
+                name: float(np.mean([t[name] for t in truth_by_condition.values()]))
                 for name in COST_NAMES
             }
             gap = max(abs(mean_contrib[n] - truth[n]) for n in COST_NAMES)
@@ -167,7 +194,7 @@ def aggregate(
                 "true_contributions": truth,
                 "max_abs_difference_pp": 100 * gap,
                 "recovered_within_5pp": bool(gap <= 0.05),
-                "atypical": bool(generating[s].get("atypical", False)),
+                "atypical": bool(subject_results[s]["generating"].get("atypical", False)),
             }
 
     models = sorted({m for r in subject_results.values() for m in r["compare"]["models"]})
@@ -408,7 +435,8 @@ def subject_from_record(record: Mapping[str, Any], trials: Sequence[Mapping[str,
 def _subject_job(job: tuple[str, Mapping[str, Any], dict, dict]) -> tuple[str, dict]:
     name, record, trials, options = job
     subject = subject_from_record(record, [t for ts in trials.values() for t in ts])
-    return name, run_subject(subject, trials, **options)
+    generating = {k: record[k] for k in ("weights", "atypical") if k in record}
+    return name, run_subject(subject, trials, generating=generating or None, **options)
 
 
 def run_study_dir(
@@ -457,7 +485,6 @@ def run_study_dir(
             results[name] = result
             if progress is not None:
                 progress(f"{name}: IOC and model comparison done")
-    generating = {s: r for s, r in records.items() if "optimal" in r}
-    study = aggregate(results, generating=generating or None)
+    study = aggregate(results)
     study["per_subject"] = results
     return study

@@ -238,6 +238,7 @@ def _study(
     progress: Callable[[dict], None],
     should_stop: Callable[[], bool],
 ) -> dict[str, Any]:
+    from backend.demo import generating_mix
     from reachlab.study import aggregate, run_subject
 
     p = job.params
@@ -281,6 +282,7 @@ def _study(
         target=p["target"],
         models=p.get("models"),
         ioc_options=options,
+        generating=generating_mix(subject_row.notes),
         progress=progress,
         should_stop=should_stop,
     )
