@@ -73,21 +73,27 @@ def certificate(
         "transversality_residual": None,
     }
     if tr.target == "bar":
-        jac = np.asarray(tr.manifold_fn(q_nodes[-1], p))  # (7, 8) in unscaled q
-        # the tangent space of m at q(T) is one-dimensional: the null space of ∂m/∂q
-        # The tangent space of m at q(T) is one-dimensional (7 conditions in R^8): the null
-        # space of ∂m/∂q.  Measured in the NLP's scaled coordinates (p̃ = p S, t̃ = t / S), where
-        # all components are O(1), |cos(p̃, t̃)| is 0 for exact transversality and about
-        # 1/sqrt(8) for an unrelated vector.
-        scale_q = pb.Q_SCALE
-        _, _, vt = np.linalg.svd(jac * scale_q.reshape(1, -1))
-        tangent = vt[-1]
-        p_end = costate[-1, -1] * scale_q
-        out["transversality_residual"] = float(
-            abs(p_end @ tangent) / max(np.linalg.norm(p_end) * np.linalg.norm(tangent), 1e-300)
+        out["transversality_residual"] = transversality_residual(
+            tr, q_nodes[-1], costate[-1, -1], p
         )
         out["costate_end"] = costate[-1, -1].tolist()
     return out
+
+
+def transversality_residual(
+    tr: Transcription, q_end_scaled: np.ndarray, p_end: np.ndarray, p: np.ndarray
+) -> float:
+    """|cos| between the costate p(T) and the tangent space of the bar manifold at q(T).
+
+    The tangent space is one-dimensional (7 conditions in R^8): the null space of ∂m/∂q.
+    Measured in the NLP's scaled coordinates (p̃ = p S, t̃ = t / S), where all components are
+    O(1): 0 for exact transversality, about 1/sqrt(8) for an unrelated vector.
+    """
+    jac = np.asarray(tr.manifold_fn(q_end_scaled, p))  # (7, 8), in unscaled q
+    _, _, vt = np.linalg.svd(jac * pb.Q_SCALE.reshape(1, -1))
+    tangent = vt[-1]
+    ps = np.asarray(p_end) * pb.Q_SCALE
+    return float(abs(ps @ tangent) / max(np.linalg.norm(ps) * np.linalg.norm(tangent), 1e-300))
 
 
 def _interior_variation(ham: np.ndarray, s: np.ndarray, scale: float) -> float:

@@ -9,7 +9,7 @@ import pytest
 from reachlab import arm
 from reachlab.ocp import get_solver
 from reachlab.ocp import problem as pb
-from reachlab.ocp.certificate import costates
+from reachlab.ocp.certificate import costates, transversality_residual
 
 from ._cache import cached_simulate
 
@@ -76,6 +76,17 @@ def test_hamiltonian_is_constant_and_transversality_holds_for_effort() -> None:
     wrong = _hamiltonian(sol, scale_fix=False)
     assert np.ptp(ham) / np.abs(ham).max() < 2e-3
     assert np.ptp(wrong) / np.abs(wrong).max() > 0.1
+    # transversality discriminates too: the costate at mid-movement, or p(T) with its
+    # torque part reversed, is far from orthogonal to the bar's tangent
+    tr = get_solver().tr
+    post = arm.get_posture(sol.posture)
+    p = pb.parameter_vector(sol.weights, SUBJECT, post.duration, None)
+    cs = costates(tr, sol._lam_g, p)
+    q_end = tr.states(sol._w)[-1] / pb.Q_SCALE
+    assert transversality_residual(tr, q_end, cs[-1, -1], p) < 1e-3
+    assert transversality_residual(tr, q_end, cs[tr.nodes // 2, 0], p) > 1e-2
+    flipped = cs[-1, -1] * np.array([1, 1, 1, 1, -1, -1, 1, 1])
+    assert transversality_residual(tr, q_end, flipped, p) > 1e-2
 
 
 @pytest.mark.parametrize("model", ["angle_jerk", "torque_change", "geodesic", "hybrid"])
