@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import io
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
 from sqlalchemy import func, select, update
@@ -222,4 +222,61 @@ def get_result_csv(job_id: JobId, session: SessionDep) -> Response:
         buf.getvalue(),
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="job-{job.id}.csv"'},
+    )
+
+
+def _study_aggregate(session: SessionDep, job_id: int) -> tuple[Job, dict[str, Any]]:
+    job, rows = _results(session, job_id)
+    if job.kind != "study":
+        raise ApiProblem(
+            409,
+            f"job {job_id} is a {job.kind} job: only study jobs have a report",
+            type_="urn:reachlab:problem:no-report",
+        )
+    aggregate = next((r for r in rows if r.part == "aggregate"), None)
+    if aggregate is None:
+        raise ApiProblem(
+            409,
+            f"study job {job_id} has not computed its study-level results yet",
+            type_="urn:reachlab:problem:not-ready",
+        )
+    return job, aggregate.payload
+
+
+@router.get(
+    "/{job_id}/report.html",
+    response_class=Response,
+    responses={200: {"content": {"text/html": {}}, "description": "the study report"}},
+)
+def get_study_report(job_id: JobId, session: SessionDep) -> Response:
+    """A study's report: one self-contained HTML page with its figures and tables."""
+    from reachlab.study import html_report
+
+    job, result = _study_aggregate(session, job_id)
+    return Response(
+        html_report(result, title=f"reachlab study (job {job.id})"),
+        media_type="text/html",
+        headers={"Content-Disposition": f'inline; filename="study-{job.id}.html"'},
+    )
+
+
+@router.get(
+    "/{job_id}/report/{table}.csv",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}, "description": "one study table"}},
+)
+def get_study_table(
+    job_id: JobId,
+    table: Literal["table2", "table3", "contributions", "delta_paths"],
+    session: SessionDep,
+) -> Response:
+    """A study table as CSV: Table 2 features with the ANOVA, Table 3 errors, the contributions
+    per subject (Fig. 6B) or Δpaths per model (Fig. 8)."""
+    from reachlab.study import csv_tables
+
+    job, result = _study_aggregate(session, job_id)
+    return Response(
+        csv_tables(result)[table],
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="study-{job.id}-{table}.csv"'},
     )

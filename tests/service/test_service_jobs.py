@@ -195,3 +195,12 @@ def test_compare_and_study_jobs(server, running_worker, shared_data) -> None:
         assert items["aggregate"]["created_at"] >= max(
             items[k]["created_at"] for k in items if k != "aggregate"
         )
+        # The study report: HTML with its figures and the tables as CSV, from the aggregate.
+        report = client.get(f"/jobs/{study['id']}/report.html")
+        assert report.status_code == 200 and "text/html" in report.headers["content-type"]
+        assert "Fig. 6B" in report.text and "plotly" in report.text.lower()
+        table3 = client.get(f"/jobs/{study['id']}/report/table3.csv").text.splitlines()
+        assert table3[0] == "subject,error_cm" and len(table3) == 3
+        not_study = client.get(f"/jobs/{compare['id']}/report.html")
+        assert not_study.status_code == 409
+        assert not_study.headers["content-type"].startswith("application/problem+json")
