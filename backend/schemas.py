@@ -235,8 +235,13 @@ class CompareParams(BaseModel):
     trial_ids: TrialIds | None = Field(default=None, max_length=500)
     target: Literal["bar", "point"] = "bar"
     nodes: int | None = Field(default=None, ge=10, le=400)
+    # Fig. 7: the cost of reaching each point of the bar, for these models (each one OCP per
+    # bar point and condition, so few), the bar sampled every bar_step metres
+    bar_cost_models: list[str] | None = Field(default=None, max_length=9)
+    bar_step: float = Field(default=0.03, ge=0.01, le=0.2)
 
     _models = field_validator("models")(classmethod(lambda cls, v: _check_models(v)))
+    _bar_models = field_validator("bar_cost_models")(classmethod(lambda cls, v: _check_models(v)))
 
 
 class StudyParams(BaseModel):

@@ -223,6 +223,8 @@ def _compare(
         models=p.get("models"),
         target=p["target"],
         nodes=p.get("nodes"),
+        bar_cost_models=p.get("bar_cost_models") or (),
+        bar_step=p.get("bar_step", 0.03),
         progress=progress,
         should_stop=should_stop,
     )

@@ -176,7 +176,7 @@ export async function jobsView(ctx) {
 const KNOWN_PARAMS = {
   simulate: ["models", "conditions", "target", "end_point", "nodes", "energy", "duration"],
   ioc: ["trial_ids", "metric", "method", "costs", "fixed", "starts", "target", "max_evaluations", "nodes"],
-  compare: ["models", "trial_ids", "target", "nodes"],
+  compare: ["models", "trial_ids", "target", "nodes", "bar_cost_models", "bar_step"],
   study: ["subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations"],
 };
 let schemaCache = null;

@@ -139,9 +139,10 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     pg.fill("#compare-nodes", str(NODES))
     # UE-ADL reaches end on a table target: the point-to-point variant (Text S2 §3)
     pg.select_option("#form-compare [data-param=target] select", "point")
-    if pg.locator("#form-compare input[name=bar_cost_models]").count():
-        for box in pg.query_selector_all("#form-compare input[name=bar_cost_models]"):
-            box.set_checked(box.get_attribute("value") in BAR_COST_MODELS)
+    # Fig. 7's cost along the bar for one model, the bar sampled every 6 cm
+    for box in pg.query_selector_all("#form-compare input[name=bar_cost_models]"):
+        box.set_checked(box.get_attribute("value") in BAR_COST_MODELS)
+    pg.fill("#compare-bar-step", "0.06")
     pg.click("#launch-button")
     pg.wait_for_selector("#launched-link")
     href = pg.get_attribute("#launched-link", "href")
@@ -183,11 +184,20 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     shot(pg, "05-compare-fig7-paths")
     # Fig. 7 cost along the bar: a line and its near-optimal points per model and condition
     goto(pg, f"#/jobs/{job_id}?view=bar")
-    bar_models = list(payload.get("bar_costs") or {})
-    if bar_models:
-        assert traces(pg, "#fig7-bar") == 2 * len(bar_models) * c
-    else:
-        pg.wait_for_selector("#no-bar-costs")
+    bar = payload["bar_costs"]
+    assert sorted(bar) == BAR_COST_MODELS
+    assert traces(pg, "#fig7-bar") == 2 * len(bar) * c
+    costs = bar[BAR_COST_MODELS[0]][conds[0]]
+    near = pg.evaluate("document.querySelector('#fig7-bar').data[1].y")
+    # the near-optimal points drawn are those within 10 % of the minimum cost
+    c_min = min(v for v in costs["cost"] if v is not None)
+    assert near == pytest.approx(
+        [
+            y
+            for y, v in zip(costs["y"], costs["cost"], strict=True)
+            if v is not None and v <= 1.1 * c_min
+        ]
+    )
     shot(pg, "06-compare-fig7-bar")
     # Fig. 8: one bar series per condition and the mean
     goto(pg, f"#/jobs/{job_id}?view=dpaths")
