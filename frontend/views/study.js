@@ -104,30 +104,34 @@ export function drawStudy(body, agg, prefix = "") {
   const grid = h("div", { class: "grid2" });
   body.append(grid);
 
-  // Fig. 6B: mean contributions per subject
-  const contrib = agg.contributions || {};
-  figure(grid, {
-    id: `${prefix}fig6b-contributions`,
-    title: "Cost contributions per subject (Fig. 6B)",
-    caption: "αᵢCᵢ / C(α), averaged over the subject's conditions, from each subject's IOC.",
-    traces: COSTS.map((c, i) => ({ type: "bar", name: COST_SHORT[i], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
-    layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] }, margin: { l: 60, r: 20, t: 30, b: 90 } },
-    height: 420,
-    csv: () => [["subject", ...COSTS], subjects.map((s) => [s, ...COSTS.map((c) => contrib[s]?.[c])])],
-  });
+  if (!subjects.length) {
+    grid.append(h("div", { class: "notice" }, "No subject has a finished IOC yet: Fig. 6B and Table 3 appear once one has."));
+  } else {
+    // Fig. 6B: mean contributions per subject
+    const contrib = agg.contributions || {};
+    figure(grid, {
+      id: `${prefix}fig6b-contributions`,
+      title: "Cost contributions per subject (Fig. 6B)",
+      caption: "αᵢCᵢ / C(α), averaged over the subject's conditions, from each subject's IOC.",
+      traces: COSTS.map((c, i) => ({ type: "bar", name: COST_SHORT[i], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
+      layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] }, margin: { l: 60, r: 20, t: 30, b: 90 } },
+      height: 420,
+      csv: () => [["subject", ...COSTS], subjects.map((s) => [s, ...COSTS.map((c) => contrib[s]?.[c])])],
+    });
 
-  // Table 3
-  const t3 = agg.table3_error_cm || {};
-  const t3vals = subjects.map((s) => t3[s]).filter((v) => v != null);
-  figure(grid, {
-    id: `${prefix}table3-errors`,
-    title: "IOC error per subject (Table 3)",
-    caption: `(1/n) Σ ½ (E_Cart + E_Curv) over the conditions; mean ${fmt(mean(t3vals), 2)} ± ${fmt(sd(t3vals), 2)} cm (paper: 1.7 – 6.5 cm).`,
-    traces: [{ type: "bar", x: subjects, y: subjects.map((s) => t3[s] ?? null), marker: { color: COLORS[0] }, name: "error (cm)" }],
-    layout: { yaxis: { title: { text: "error (cm)" }, rangemode: "tozero" }, showlegend: false, margin: { l: 60, r: 20, t: 30, b: 90 } },
-    height: 420,
-    csv: () => [["subject", "error_cm"], subjects.map((s) => [s, t3[s]])],
-  });
+    // Table 3
+    const t3 = agg.table3_error_cm || {};
+    const t3vals = subjects.map((s) => t3[s]).filter((v) => v != null);
+    figure(grid, {
+      id: `${prefix}table3-errors`,
+      title: "IOC error per subject (Table 3)",
+      caption: `(1/n) Σ ½ (E_Cart + E_Curv) over the conditions; mean ${fmt(mean(t3vals), 2)} ± ${fmt(sd(t3vals), 2)} cm (paper: 1.7 – 6.5 cm).`,
+      traces: [{ type: "bar", x: subjects, y: subjects.map((s) => t3[s] ?? null), marker: { color: COLORS[0] }, name: "error (cm)" }],
+      layout: { yaxis: { title: { text: "error (cm)" }, rangemode: "tozero" }, showlegend: false, margin: { l: 60, r: 20, t: 30, b: 90 } },
+      height: 420,
+      csv: () => [["subject", "error_cm"], subjects.map((s) => [s, t3[s]])],
+    });
+  }
 
   // Table 2 with the ANOVA
   const t2 = agg.table2 || {};
@@ -150,7 +154,7 @@ export function drawStudy(body, agg, prefix = "") {
           { key: "anova", label: "Scheffé p < 0.05", fmt: (v) => posthocText(v) || "–", csv: (r) => posthocText(r.anova) },
         ],
         t2rows,
-        { csvName: `${prefix}table2`, caption: `n = ${subjects.length} subjects; * p < 0.05`, empty: "No feature table in this result." },
+        { csvName: `${prefix}table2`, caption: `n = ${agg.table2_subjects ?? subjects.length} subjects; * p < 0.05`, empty: "No feature table in this result." },
       ),
     ),
   );
@@ -267,6 +271,7 @@ async function assembled(subjects) {
     }
   }
   agg.conditions = [...conds].sort();
+  agg.table2_subjects = new Set(trials.filter((t) => t.condition).map((t) => t.subject_id)).size;
   return agg;
 }
 
