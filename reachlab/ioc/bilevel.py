@@ -28,6 +28,7 @@ from reachlab.ioc.inner import InnerPool, SolveRecord
 
 X_MAX = 50.0  # upper bound of the scaled free weights (fixed one = 1): shares down to ~1/X_MAX
 RELEASE_SHARE = 0.02  # a fixed cost below this mean share is released (paper: "set it to zero")
+BOBYQA_OPTIONS: dict[str, Any] = {}  # extra keyword arguments of pybobyqa.solve
 
 
 class Stopped(Exception):
@@ -208,6 +209,7 @@ def _bobyqa(
             maxfun=maxfun,
             scaling_within_bounds=False,
             do_logging=False,
+            **BOBYQA_OPTIONS,
         )
     status = {
         soln.EXIT_SUCCESS: "converged",
@@ -247,7 +249,10 @@ def search_from(
         if remaining < 2 * n_free + 2:
             return search, x, "max_evaluations", notes
         before = tracker.start_best.phi if tracker.start_best is not None else math.inf
-        x, status = _bobyqa(tracker, search, x, remaining, radius, rhoend)
+        # the first run gets half the budget: BOBYQA creeping along a kink of Φ1 is better
+        # served by a fresh model in rotated coordinates (below) than by more evaluations
+        budget = remaining if runs > 0 or not auto_fixed else max(2 * n_free + 2, remaining // 2)
+        x, status = _bobyqa(tracker, search, x, budget, radius, rhoend)
         runs += 1
         ev = tracker.start_best
         if ev is None:
@@ -271,9 +276,17 @@ def search_from(
                 x, radius = search.x_of(alpha), rhobeg
                 continue
         gain = (before - ev.phi) / max(abs(ev.phi), 1e-12)
-        if status != "converged" or runs > restarts or (runs > 1 and gain < 5e-3):
+        if runs > restarts or (runs > 1 and gain < 5e-3):
             return search, x, status, notes
         radius = max(0.5 * radius, 10 * rhoend)
+        if auto_fixed:
+            # restart with the largest share fixed: BOBYQA's model then lives in other
+            # coordinates, where a valley running diagonally to the old ones may be axis-like
+            top = max(search.searched, key=lambda i: shares[i])
+            if top != search.fixed:
+                search = Search(search.searched, top, search.r)
+                x, radius = search.x_of(ev.alpha), rhobeg
+                notes.append(f"restart {runs}: {COST_NAMES[top]} fixed (largest share)")
 
 
 def resolve_costs(costs: Sequence[str]) -> list[int]:

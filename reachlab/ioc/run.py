@@ -77,8 +77,10 @@ def run_ioc(
         # r-start onto the bound x = 0); the fast method's trust region starts at half a unit
         rhobeg = 1.0 if method == "bilevel" else 0.5
     if max_evaluations is None:
-        # BOBYQA: 2n+1 points for its first model, then about 10 rounds per free weight
-        max_evaluations = (2 * n_free + 1) + 12 * n_free if method == "bilevel" else 30
+        # BOBYQA: 2n+1 points for its first model, then ~20 rounds per free weight (with all 8
+        # costs ~100 are needed to leave Φ1's kinks, see bench/ioc.py); the fast method
+        # converges in ~10 trust-region iterations
+        max_evaluations = (2 * n_free + 1) + 20 * n_free if method == "bilevel" else 30
     if max_evaluations < 1:
         raise ParameterError("max_evaluations must be >= 1")
     notes: list[str] = []

@@ -180,6 +180,19 @@ def test_sensitivity_rescaling_is_the_gradient_of_the_optimal_cost(subject) -> N
     assert r[0] == 0.0
 
 
+def test_run_with_the_sensitivity_rescaling(subject, hybrid) -> None:
+    result = run_ioc(
+        subject, hybrid[0][:2], method="fast", costs=["angle_acceleration", "energy"],
+        rescaling="sensitivity", max_evaluations=3,
+    )  # fmt: skip
+    assert result.history[0]["stage"] == "sensitivity"
+    assert any("sensitivity" in n for n in result.notes)
+    r = result.rescaling
+    first = result.history[0]
+    assert r[COST_NAMES.index("angle_jerk")] == 0.0 and r[2] > 0 and r[6] > 0
+    assert first["solves"] == 2 and np.isfinite(result.phi)
+
+
 def test_a_failed_inner_solve_is_penalised_and_recorded(subject, hybrid) -> None:
     with pytest.raises(ParameterError, match="max_evaluations"):
         run_ioc(subject, hybrid[0], costs=["angle_acceleration", "torque"], max_evaluations=0)
