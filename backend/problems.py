@@ -145,9 +145,9 @@ def document(openapi: dict[str, Any]) -> dict[str, Any]:
                 # The token is optional (only enforced when REACHLAB_API_TOKEN is set).
                 op["security"] = [{}, *op["security"]]
             responses = op["responses"]
-            codes = ["400", "401", "404", "405", "413", "422"]
-            if op.get("operationId", "").endswith(("cancel_job", "delete_subject")):
-                codes.append("409")
+            # Every operation may answer these (routes added later included): the handlers
+            # above turn each into problem+json.
+            codes = ["400", "401", "404", "405", "409", "413", "422"]
             for code in codes:
                 responses[code] = {
                     "description": HTTPStatus(int(code)).phrase,
