@@ -67,6 +67,18 @@ export async function renderStudy(body, result, { id, query = {} } = {}) {
     body.append(errorBox("The study job has no aggregate result yet."));
     return;
   }
+  if (id != null) {
+    // the server's own report: one HTML page with the figures, and the tables as CSV
+    body.append(
+      h(
+        "div",
+        { class: "row card", id: "study-report" },
+        h("span", { class: "muted" }, "Report:"),
+        h("a", { href: `/jobs/${id}/report.html`, target: "_blank" }, "HTML with the figures"),
+        ["table2", "table3", "contributions", "delta_paths"].map((t) => h("a", { href: `/jobs/${id}/report/${t}.csv`, download: `study-${id}-${t}.csv` }, `${t}.csv`)),
+      ),
+    );
+  }
   drawStudy(body, agg);
 }
 

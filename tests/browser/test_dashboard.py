@@ -372,6 +372,11 @@ def test_ioc_from_the_page(page, service, shared_data):
     assert drawn == pytest.approx([agg["table3_error_cm"][s] for s in agg["subjects"]])
     assert pg.locator("#table2 tbody tr").count() == len(agg["table2"])
     assert traces(pg, "#fig8-study") == 1
+    # the server's report, linked from the view
+    with pg.expect_download() as dl:
+        pg.click("#study-report a[href$='table3.csv']")
+    table3 = list(csv.DictReader(dl.value.path().read_text().splitlines()))
+    assert [float(r["error_cm"]) for r in table3] == pytest.approx(drawn)
     shot(pg, "13-study")
     goto(pg, f"#/jobs/{study_id}?subject={subject['name']}&part=compare&view=params")
     assert traces(pg, "#fig9-params") == 4 * (len(MODELS) + 1)
