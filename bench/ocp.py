@@ -15,6 +15,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, as the targets are stated
+
 import statistics
 import sys
 import time
@@ -66,19 +69,24 @@ def main() -> None:
     }
     for model, w in MODELS.items():
         cold_t, warm_t, cold_it, warm_it, ok_cold, ok_warm, per_iter = [], [], [], [], 0, 0, []
+        cold_cpu, warm_cpu = [], []
         for post in arm.POSTURES.values():
-            best_cold, best_warm = np.inf, np.inf
+            best_cold, best_warm, cpu_cold, cpu_warm = np.inf, np.inf, np.inf, np.inf
             for _ in range(args.repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 sol = solver.solve(w, subject, post.theta, post.duration)
                 best_cold = min(best_cold, time.perf_counter() - t0)
-                t0 = time.perf_counter()
+                cpu_cold = min(cpu_cold, time.process_time() - c0)
+                t0, c0 = time.perf_counter(), time.process_time()
                 sol2 = solver.solve(
                     perturbed(w, model), subject, post.theta, post.duration, warm_start=sol
                 )
                 best_warm = min(best_warm, time.perf_counter() - t0)
+                cpu_warm = min(cpu_warm, time.process_time() - c0)
             cold_t.append(best_cold)
             warm_t.append(best_warm)
+            cold_cpu.append(cpu_cold)
+            warm_cpu.append(cpu_warm)
             cold_it.append(sol.iterations)
             warm_it.append(sol2.iterations)
             per_iter.append(best_cold / max(sol.iterations, 1))
@@ -87,6 +95,9 @@ def main() -> None:
         out["models"][model] = {
             "cold_s": {"median": statistics.median(cold_t), "max": max(cold_t)},
             "warm_s": {"median": statistics.median(warm_t), "max": max(warm_t)},
+            # CPU time of this process: less sensitive than wall time to other load
+            "cold_cpu_s": {"median": statistics.median(cold_cpu), "max": max(cold_cpu)},
+            "warm_cpu_s": {"median": statistics.median(warm_cpu), "max": max(warm_cpu)},
             "cold_iterations": {"median": statistics.median(cold_it), "max": max(cold_it)},
             "warm_iterations": {"median": statistics.median(warm_it), "max": max(warm_it)},
             "converged_cold": f"{ok_cold}/5",
