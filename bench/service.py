@@ -289,7 +289,7 @@ def main() -> None:
             runs: dict[int, list[dict]] = {1: [], 2: []}
             for workers in (1, 2) * args.repeats:
                 runs[workers].append(bench_jobs(client, env, work, n_jobs, workers))
-        med = {w: statistics.median(r["jobs_per_min"] for r in runs[w]) for w in runs}
+        med = {w: round(statistics.median(r["jobs_per_min"] for r in runs[w]), 1) for w in runs}
         result["jobs"] = {
             "kind": "simulate hybrid P1 (one part each)",
             "jobs_per_run": n_jobs,
