@@ -175,7 +175,12 @@ def trust_region(
     if ev.failed:
         return x, "failed"
     step_fn = _lp_step if tracker.metric == "phi1" else _dfo_step
+    accepted = [ev.phi]
     for _ in range(max_iterations):
+        # five accepted steps that together gained under 0.5 %: the search is creeping along a
+        # kink of Φ and further solves buy nothing measurable
+        if len(accepted) > 5 and accepted[-6] - accepted[-1] < 5e-3 * abs(accepted[-1]):
+            return x, "converged"
         lo = np.maximum(0.0, x - radius)
         hi = np.minimum(X_MAX, x + radius)
         x_new, predicted = step_fn(ev, search, metrics, x, lo, hi)
@@ -187,6 +192,7 @@ def trust_region(
         step = float(np.max(np.abs(x_new - x)))
         if rho >= 0.1:
             x, ev = x_new, new
+            accepted.append(ev.phi)
         if rho < 0.25:
             radius = 0.4 * max(step, 1e-12) if step < radius else 0.4 * radius
         elif rho > 0.75 and step >= 0.8 * radius:
