@@ -128,15 +128,23 @@ def _subject_row(session: Session, job: Job) -> Subject | None:
     return session.get(Subject, job.subject_id) if job.subject_id is not None else None
 
 
+def _release(session: Session) -> None:
+    """End the read transaction before a long library call: no connection idles in a
+    transaction (holding locks and a snapshot) for the length of a solve."""
+    session.commit()
+
+
 def _simulate(session: Session, job: Job, part: JobPart, **_: Any) -> dict[str, Any]:
     from reachlab.ocp import simulate
 
     p = job.params
     target: Any = tuple(p["end_point"]) if p.get("target") == "point" else "bar"
+    subject = subject_model(_subject_row(session, job))
+    _release(session)
     solution = simulate(
         part.model or "hybrid",
         part.condition or "P1",
-        subject=subject_model(_subject_row(session, job)),
+        subject=subject,
         duration=p.get("duration"),
         target=target,
         nodes=p.get("nodes"),
@@ -190,7 +198,9 @@ def _ioc(
     for key in ("costs", "max_evaluations", "nodes"):
         if p.get(key) is not None:
             kwargs[key] = p[key]
-    result = run_ioc(subject_model(subject_row), conditions, **kwargs)
+    subject = subject_model(subject_row)
+    _release(session)
+    result = run_ioc(subject, conditions, **kwargs)
     out = result.to_dict()
     out["trial_ids"] = [t.id for t in trials]
     return out
@@ -217,9 +227,11 @@ def _compare(
 
     p = job.params
     trials = _job_trials(session, job)
+    subject, measured = subject_model(_subject_row(session, job)), _measured(trials)
+    _release(session)
     out = compare_models(
-        subject_model(_subject_row(session, job)),
-        _measured(trials),
+        subject,
+        measured,
         models=p.get("models"),
         target=p["target"],
         nodes=p.get("nodes"),
@@ -256,6 +268,7 @@ def _study(
         if len(rows) < (others or 0):
             raise NotReady
         names = [r.payload["subject"]["name"] for r in rows]
+        _release(session)
         return aggregate(
             {
                 (n if names.count(n) == 1 else f"{n}#{r.payload['subject']['id']}"): r.payload
@@ -276,19 +289,22 @@ def _study(
     for t in trials:
         by_condition.setdefault(t.condition or "all", []).append(t.analysis)
     options = {"max_evaluations": p["max_evaluations"]} if p.get("max_evaluations") else None
+    subject, generating = subject_model(subject_row), generating_mix(subject_row.notes)
+    name = subject_row.name
+    _release(session)
     out = run_subject(
-        subject_model(subject_row),
+        subject,
         by_condition,
         ioc_method=p["ioc_method"],
         metric=p["metric"],
         target=p["target"],
         models=p.get("models"),
         ioc_options=options,
-        generating=generating_mix(subject_row.notes),
+        generating=generating,
         progress=progress,
         should_stop=should_stop,
     )
-    out["subject"] = {"id": subject_id, "name": subject_row.name}
+    out["subject"] = {"id": subject_id, "name": name}
     return out
 
 
