@@ -197,20 +197,28 @@ def _bobyqa(
         return tracker(search.alpha(x)).phi
 
     npt = min(2 * n + 1, (n + 1) * (n + 2) // 2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        soln = pybobyqa.solve(
-            f,
-            x0,
-            bounds=(np.zeros(n), np.full(n, X_MAX)),
-            npt=npt,
-            rhobeg=rhobeg,
-            rhoend=rhoend,
-            maxfun=maxfun,
-            scaling_within_bounds=False,
-            do_logging=False,
-            **BOBYQA_OPTIONS,
-        )
+    rng_state = np.random.get_state()  # Py-BOBYQA's restarts draw from NumPy's global RNG
+    np.random.seed(12345)  # reproducible runs, without leaving the caller's RNG changed
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            soln = pybobyqa.solve(
+                f,
+                x0,
+                bounds=(np.zeros(n), np.full(n, X_MAX)),
+                npt=npt,
+                rhobeg=rhobeg,
+                rhoend=rhoend,
+                maxfun=maxfun,
+                scaling_within_bounds=False,
+                do_logging=False,
+                # Φ1 is a sum of maxima (kinks) and the inner solves carry solver noise: the
+                # noisy-objective mode restarts the model on slow progress instead of creeping
+                # along a kink (with all 8 costs: Φ1 1.3 mm instead of 3.4-7.4 mm, bench/ioc.py)
+                **{"objfun_has_noise": True, **BOBYQA_OPTIONS},
+            )
+    finally:
+        np.random.set_state(rng_state)
     status = {
         soln.EXIT_SUCCESS: "converged",
         soln.EXIT_MAXFUN_WARNING: "max_evaluations",
