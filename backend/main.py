@@ -77,6 +77,10 @@ def create_app() -> FastAPI:
         title="reachlab",
         version="0.1.0",
         description="Optimal control and inverse optimal control of arm reaching, as a service.",
+        # Swagger UI and ReDoc load their scripts from a CDN, which these machines cannot reach:
+        # the schema itself is at /openapi.json and the dashboard links to it.
+        docs_url=None,
+        redoc_url=None,
     )
     problems.install(app)
     for router in (health.router, subjects.router, trials.router, jobs.router):
@@ -87,7 +91,7 @@ def create_app() -> FastAPI:
         page = FRONTEND / "index.html"
         if page.is_file():
             return FileResponse(page)
-        return HTMLResponse("<p>reachlab API: see <a href='/docs'>/docs</a></p>")
+        return HTMLResponse("<p>reachlab API: see <a href='/openapi.json'>/openapi.json</a></p>")
 
     @app.get("/static/plotly.min.js", include_in_schema=False)
     def plotly_js() -> FileResponse:

@@ -47,7 +47,7 @@ url="http://${host}:${port}/"
 for _ in $(seq 120); do
   if .venv/bin/python -c "import sys, urllib.request; urllib.request.urlopen(sys.argv[1], timeout=2)" \
     "${url}health" 2>/dev/null; then
-    echo "reachlab is running at ${url} (API docs ${url}docs); Ctrl-C stops it"
+    echo "reachlab is running at ${url} (API schema ${url}openapi.json); Ctrl-C stops it"
     .venv/bin/python -m backend.demo --start-study "$url" || echo "serve.sh: demo study not started" >&2
     break
   fi
