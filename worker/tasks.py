@@ -477,8 +477,17 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
         limit = settings.task_time_limit
         deadline = time.monotonic() + limit - max(2.0, 0.1 * limit)
 
+        total, done_before = max(job.parts_total or 1, 1), job.parts_done or 0
+
         def progress(info: dict[str, Any]) -> None:
             if write_due.due():
+                if total > 1:  # a fan-out job: this part's fraction is a share of the whole
+                    share = min(1.0, float(info.get("fraction") or 0.0))
+                    info = {
+                        **info,
+                        "fraction": min(1.0, (done_before + share) / total),
+                        "message": f"{part_key}: {info.get('message', '')}",
+                    }
                 _set_progress(job_id, info)
 
         def should_stop() -> bool:

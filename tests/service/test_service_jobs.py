@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import io
+import time
 from pathlib import Path
 
 import httpx
@@ -185,6 +186,17 @@ def test_compare_and_study_jobs(server, running_worker, shared_data) -> None:
         assert payload["trial_ids"] == trial_ids and payload["models"] == ["angle_jerk"]
         assert payload["delta_paths"]["angle_jerk"]["FR"] > 0  # an area between two paths
 
+        # A fan-out job's progress is the share of all its parts: under 100 % until the last.
+        running_fractions = []
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            seen = client.get(f"/jobs/{study['id']}").json()
+            if seen["status"] in ("succeeded", "failed", "cancelled"):
+                break
+            if seen["status"] == "running":
+                running_fractions.append(seen["progress"]["fraction"])
+            time.sleep(0.2)
+        assert running_fractions and max(running_fractions) < 1.0
         done = poll_job(client, study["id"], timeout=240)
         assert done["status"] == "succeeded", done
         items = {i["part"]: i for i in client.get(f"/jobs/{study['id']}/result").json()["items"]}
