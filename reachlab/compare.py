@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from reachlab.arm import Subject
-from reachlab.costs import MODELS
+from reachlab.costs import COST_NAMES, MODELS
 from reachlab.errors import ParameterError
 from reachlab.features import (
     area_between_paths,
@@ -264,9 +264,7 @@ def compare_models(
                 "speed": normalised["speed"].tolist(),
                 "parameters": params,
                 "cost": float(sol.cost),
-                "contributions": dict(
-                    zip(sol.to_dict()["contributions"], sol.contributions.tolist(), strict=True)
-                ),
+                "contributions": dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True)),
             }
             delta_paths[model][cond.name] = (
                 area_between_paths(sol.hand, cond.mean_path) if sol.converged else None
