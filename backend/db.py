@@ -7,14 +7,15 @@ not reuse the parent's connection pool, so ``get_engine`` rebuilds it when the P
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
+from starlette.concurrency import run_in_threadpool
 
 from backend.settings import get_settings
 
@@ -38,7 +39,13 @@ def make_engine(url: str) -> Engine:
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    settings = get_settings()
+    return create_engine(
+        url,
+        pool_pre_ping=True,
+        pool_size=settings.db_threads,
+        max_overflow=settings.db_pool_overflow,
+    )
 
 
 def get_engine(url: str | None = None) -> Engine:
@@ -69,6 +76,20 @@ def get_session() -> Iterator[Session]:
 
 
 SessionDep = Annotated[Session, Depends(get_session)]
+
+T = TypeVar("T")
+
+
+async def run_in_session(work: Callable[[Session], T]) -> T:
+    """``work(session)`` on one worker thread, for ``async def`` read routes: all their DB work
+    costs one thread hop, where a sync route with a session dependency and a response model
+    costs four (dependency in, endpoint, response validation, dependency out)."""
+
+    def call() -> T:
+        with new_session() as session:
+            return work(session)
+
+    return await run_in_threadpool(call)
 
 
 def dispose_inherited() -> None:

@@ -7,9 +7,13 @@ Migrations are not run here: ``alembic upgrade head`` runs before the app (serve
 
 from __future__ import annotations
 
+import gc
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
+import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, HTMLResponse
@@ -71,9 +75,21 @@ async def _drain() -> Message:
     return {"type": "http.disconnect"}
 
 
+@asynccontextmanager
+async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+    # Blocking route work runs on as many threads as the engine pool holds connections.
+    anyio.to_thread.current_default_thread_limiter().total_tokens = get_settings().db_threads
+    # The imported libraries (numpy, scipy, casadi, celery) leave ~10^5 objects that every full
+    # collection would scan again while requests wait: move them out of the collector's sight.
+    gc.collect()
+    gc.freeze()
+    yield
+
+
 def create_app() -> FastAPI:
     settings = get_settings()
     app = FastAPI(
+        lifespan=lifespan,
         title="reachlab",
         version="0.1.0",
         description="Optimal control and inverse optimal control of arm reaching, as a service.",

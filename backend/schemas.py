@@ -13,6 +13,7 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from starlette.responses import Response
 
 MAX_ID = 2**31 - 1  # ids are 32-bit integers in PostgreSQL: larger ones are a 422, not a 500
 
@@ -23,6 +24,16 @@ def _utc(value: datetime) -> datetime:
 
 
 Timestamp = Annotated[datetime, AfterValidator(_utc)]
+
+
+def json_response(model: type[BaseModel], obj: Any, extra: bytes = b"") -> Response:
+    """``obj`` (an ORM row) as ``model``'s JSON, serialised by pydantic-core in one step;
+    ``extra`` is spliced in as more members (``b'"key":<json>'``, already JSON text)."""
+    body = model.model_validate(obj).model_dump_json().encode()
+    if extra:
+        body = body[:-1] + b"," + extra + b"}"
+    return Response(body, media_type="application/json")
+
 
 JobKind = Literal["simulate", "ioc", "compare", "study"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]

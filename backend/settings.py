@@ -23,6 +23,11 @@ class Settings(BaseSettings):
     api_token: str | None = None
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
     data_dir: Path = Path("./var")
+    # Each API process runs blocking DB work on at most db_threads threads and keeps as many
+    # connections open: a pool smaller than the thread count opens and closes a PostgreSQL
+    # connection (a server fork) per request under load, the main cause of slow reads.
+    db_threads: int = Field(default=16, ge=1, le=200)
+    db_pool_overflow: int = Field(default=4, ge=0, le=200)
     # Celery queue name: tests give each session its own so parallel runs cannot steal tasks.
     queue: str = "reachlab"
 

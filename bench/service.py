@@ -2,12 +2,13 @@
 
 - upload latency (median, p99) of a UE-ADL trial (POST /trials, processed by reachlab);
 - GET /trials/{id} and GET /jobs/{id} from 50 concurrent clients: 30 s at an offered 300
-  requests/s (latency p50/p99, errors), then 15 s as fast as the server answers (requests/s);
+  requests/s (latency p50/p99, errors), 15 s at 500/s (headroom), then 15 s as fast as the
+  server answers (requests/s);
 - throughput (jobs per minute) of 50 short simulate jobs with 1 and with 2 Celery workers.
 
 Real parts: a fresh PostgreSQL database, Redis (its own database number and queue), uvicorn and
 Celery worker processes started here and stopped at the end.  ``--quick`` shortens every phase.
-Usage: .venv/bin/python bench/service.py [--quick] [--server-workers N]
+Usage: .venv/bin/python bench/service.py [--quick] [--server-workers N] [--skip-jobs]
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/postgres"
 
 
 def pct(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
 
@@ -97,7 +100,7 @@ def bench_uploads(client: httpx.Client, subject_id: int, n: int) -> tuple[dict, 
     static = (folder / "ADL001_static.csv").read_bytes()
     files = [(p.name, p.read_bytes()) for p in sorted(folder.glob("ADL001FR[0-9].csv"))]
     times, ids = [], []
-    for i in range(n):
+    for i in range(n + 1):
         name, content = files[i % len(files)]
         t0 = time.perf_counter()
         r = client.post(
@@ -108,9 +111,11 @@ def bench_uploads(client: httpx.Client, subject_id: int, n: int) -> tuple[dict, 
         times.append(time.perf_counter() - t0)
         r.raise_for_status()
         ids.append(r.json()["id"])
+    first, times = times[0], times[1:]  # the first upload imports the readers' libraries
     return {
         "n": n,
         "file_bytes": len(files[0][1]),
+        "first_ms": round(1e3 * first, 1),
         "median_ms": round(1e3 * statistics.median(times), 1),
         "p99_ms": round(1e3 * pct(times, 0.99), 1),
     }, ids
@@ -231,6 +236,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short phases (a smoke run)")
     ap.add_argument("--server-workers", type=int, default=2, help="uvicorn worker processes")
     ap.add_argument("--repeats", type=int, default=2, help="runs of each worker count")
+    ap.add_argument("--skip-jobs", action="store_true", help="uploads and reads only")
     args = ap.parse_args()
     n_uploads, duration, n_jobs = (5, 5.0, 10) if args.quick else (30, 30.0, 50)
     if not UE_ADL.is_dir():
@@ -282,22 +288,24 @@ def main() -> None:
                 "server_workers": args.server_workers,
                 "trial_bytes": len(client.get(paths[0]).content),
                 "at_300_per_s": asyncio.run(bench_reads(port, paths, 50, duration, 300.0)),
+                "at_500_per_s": asyncio.run(bench_reads(port, paths, 50, duration / 2, 500.0)),
                 "closed_loop": asyncio.run(bench_reads(port, paths, 50, duration / 2, None)),
             }
             result["reads"] = reads
             # Alternate 1, 2, 1, 2 workers: the machine's load drifts; medians of each.
             runs: dict[int, list[dict]] = {1: [], 2: []}
-            for workers in (1, 2) * args.repeats:
+            for workers in () if args.skip_jobs else (1, 2) * args.repeats:
                 runs[workers].append(bench_jobs(client, env, work, n_jobs, workers))
-        med = {w: round(statistics.median(r["jobs_per_min"] for r in runs[w]), 1) for w in runs}
-        result["jobs"] = {
-            "kind": "simulate hybrid P1 (one part each)",
-            "jobs_per_run": n_jobs,
-            "one_worker_jobs_per_min": med[1],
-            "two_workers_jobs_per_min": med[2],
-            "speedup": round(med[2] / med[1], 2),
-            "runs": runs,
-        }
+        if not args.skip_jobs:
+            med = {w: round(statistics.median(r["jobs_per_min"] for r in runs[w]), 1) for w in runs}
+            result["jobs"] = {
+                "kind": "simulate hybrid P1 (one part each)",
+                "jobs_per_run": n_jobs,
+                "one_worker_jobs_per_min": med[1],
+                "two_workers_jobs_per_min": med[2],
+                "speedup": round(med[2] / med[1], 2),
+                "runs": runs,
+            }
         result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
     finally:
         for p in procs:

@@ -15,11 +15,21 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Path, Query, Response, status
 from sqlalchemy import func, select, update
 
+from backend.db import run_in_session
 from backend.deps import SessionDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
-from backend.schemas import MAX_ID, JobCreate, JobKind, JobList, JobOut, JobResult, JobStatus
+from backend.schemas import (
+    MAX_ID,
+    JobCreate,
+    JobKind,
+    JobList,
+    JobOut,
+    JobResult,
+    JobStatus,
+    json_response,
+)
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 JobId = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -139,8 +149,9 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobOut)
-def get_job(job_id: JobId, session: SessionDep) -> Job:
-    return _get_job(session, job_id)
+async def get_job(job_id: JobId) -> Response:
+    # Polled by every client watching a job: one thread hop, serialised in one step.
+    return await run_in_session(lambda session: json_response(JobOut, _get_job(session, job_id)))
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=[WriteAccess])

@@ -8,13 +8,14 @@ import logging
 from typing import Annotated, Any
 
 from fastapi import APIRouter, File, Form, Path, Query, Response, UploadFile, status
-from sqlalchemy import func, select
-from sqlalchemy.orm import undefer
+from sqlalchemy import Text, cast, func, select
+from sqlalchemy.orm import Session
 
+from backend.db import run_in_session
 from backend.deps import SessionDep, WriteAccess
 from backend.models import Subject, Trial
 from backend.problems import ApiProblem, not_found
-from backend.schemas import MAX_ID, TrialDetail, TrialList
+from backend.schemas import MAX_ID, TrialDetail, TrialList, TrialOut, json_response
 from backend.science import analyse, jsonable
 from reachlab.errors import ReachlabError
 
@@ -158,11 +159,19 @@ def list_trials(
 
 
 @router.get("/{trial_id}", response_model=TrialDetail)
-def get_trial(trial_id: TrialId, session: SessionDep) -> Trial:
-    trial = session.get(Trial, trial_id, options=[undefer(Trial.analysis)])
-    if trial is None:
-        raise not_found("trial", trial_id)
-    return trial
+async def get_trial(trial_id: TrialId) -> Response:
+    # The stored analysis (~40 kB of JSON) goes out as the database's text: parsing it into
+    # Python and writing it back was two thirds of this route's time.
+    def load(session: Session) -> Response:
+        row = session.execute(
+            select(Trial, cast(Trial.analysis, Text)).where(Trial.id == trial_id)
+        ).first()
+        if row is None:
+            raise not_found("trial", trial_id)
+        trial, analysis = row
+        return json_response(TrialOut, trial, b'"analysis":' + analysis.encode())
+
+    return await run_in_session(load)
 
 
 @router.get(

@@ -106,6 +106,8 @@ def test_trial_upload_matches_the_library(client, shared_data: Path) -> None:
     assert trial["features"]["md"] == pytest.approx(direct.features.md, rel=1e-9)
     assert trial["features"]["sipc"] == pytest.approx(direct.features.sipc, rel=1e-9)
     got = client.get(f"/trials/{trial['id']}").json()
+    # The read sends the stored JSON text as it is: the same document the upload answered with.
+    assert got == trial
     hand = np.asarray(got["analysis"]["trajectory"]["hand"])
     np.testing.assert_allclose(hand, direct.hand, rtol=1e-9, atol=1e-12)
 
