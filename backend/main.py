@@ -79,8 +79,11 @@ async def _drain() -> Message:
 async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
     # Blocking route work runs on as many threads as the engine pool holds connections.
     anyio.to_thread.current_default_thread_limiter().total_tokens = get_settings().db_threads
-    # The imported libraries (numpy, scipy, casadi, celery) leave ~10^5 objects that every full
-    # collection would scan again while requests wait: move them out of the collector's sight.
+    # The readers' libraries (scipy, shapely: 0.7 s) are imported now, not by the first upload.
+    # They and the rest leave ~10^5 long-lived objects that every full collection would scan
+    # again while requests wait: move them out of the collector's sight.
+    import reachlab.analysis  # noqa: F401
+
     gc.collect()
     gc.freeze()
     yield

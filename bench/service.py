@@ -1,9 +1,9 @@
 """Service benchmark: prints one JSON object.
 
 - upload latency (median, p99) of a UE-ADL trial (POST /trials, processed by reachlab);
-- GET /trials/{id} and GET /jobs/{id} from 50 concurrent clients: 30 s at an offered 300
-  requests/s (latency p50/p99, errors), 15 s at 500/s (headroom), then 15 s as fast as the
-  server answers (requests/s);
+- GET /trials/{id} and GET /jobs/{id} from 50 concurrent clients, after a 5 s warm-up: 30 s at
+  an offered 300 requests/s (latency p50/p99, errors), 15 s at 500/s (headroom), then 15 s as
+  fast as the server answers (requests/s);
 - throughput (jobs per minute) of 50 short simulate jobs with 1 and with 2 Celery workers.
 
 Real parts: a fresh PostgreSQL database, Redis (its own database number and queue), uvicorn and
@@ -287,6 +287,9 @@ def main() -> None:
             reads = {
                 "server_workers": args.server_workers,
                 "trial_bytes": len(client.get(paths[0]).content),
+                # Discarded from the figures below, reported: each API process opens its pool's
+                # connections and fills SQLAlchemy's statement cache on its first requests.
+                "warmup": asyncio.run(bench_reads(port, paths, 50, duration / 6, 300.0)),
                 "at_300_per_s": asyncio.run(bench_reads(port, paths, 50, duration, 300.0)),
                 "at_500_per_s": asyncio.run(bench_reads(port, paths, 50, duration / 2, 500.0)),
                 "closed_loop": asyncio.run(bench_reads(port, paths, 50, duration / 2, None)),
