@@ -3,7 +3,7 @@ first-order model of the inner solution.
 
 The bi-level search treats α ↦ Φ as a black box and needs ~2n+1 OCP rounds just to build its
 first quadratic model.  Here every OCP round also returns d(fingertip path)/dα from the inner
-problem's KKT system (``reachlab.ioc.sensitivity``, one sparse factorisation per condition), so
+problem's KKT system (``reachlab.ocp.sensitivity``, one sparse factorisation per condition), so
 the simulated paths are modelled as ``h(α) ≈ h(αk) + J (α − αk)`` and the *exact* metric is
 minimised over that model within a trust region:
 

@@ -171,7 +171,7 @@ class InnerEvaluator:
             entries.append((self._direction(alpha), sol, err.phi))
             del entries[: max(0, len(entries) - self.config.archive)]
             if sensitivity:
-                from reachlab.ioc.sensitivity import path_jacobian
+                from reachlab.ocp import path_jacobian
 
                 end = cond.end_point if self.config.target == "point" else None
                 jac = path_jacobian(self.solver, sol, self.subject, cond.theta0, cond.duration, end)

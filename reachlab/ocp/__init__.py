@@ -1,9 +1,11 @@
 """Direct optimal control of the reaching arm (science.md §3-5).
 
 ``problem`` states the continuous OCP, ``collocation`` transcribes it (Radau collocation),
-``solver`` runs IPOPT and the solve strategy, ``certificate`` checks optimality conditions.
+``solver`` runs IPOPT and the solve strategy, ``certificate`` checks optimality conditions,
+``sensitivity`` differentiates a solution with respect to the weights (for the IOC).
 """
 
+from reachlab.ocp.sensitivity import path_jacobian
 from reachlab.ocp.solver import DEFAULT_NODES, OcpSolution, OcpSolver, get_solver, simulate
 
-__all__ = ["DEFAULT_NODES", "OcpSolution", "OcpSolver", "get_solver", "simulate"]
+__all__ = ["DEFAULT_NODES", "OcpSolution", "OcpSolver", "get_solver", "path_jacobian", "simulate"]

@@ -22,9 +22,8 @@ from reachlab.ioc import Condition, run_ioc
 from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool
 from reachlab.ioc.metrics import Phi1, time_normalised
-from reachlab.ioc.sensitivity import path_jacobian
 from reachlab.ioc.synthetic import synthetic_conditions
-from reachlab.ocp import get_solver
+from reachlab.ocp import get_solver, path_jacobian
 
 POSTURES = ("P1", "P2", "P4")
 HYBRID = {"angle_acceleration": 0.1, "energy": 1.0}

@@ -15,8 +15,6 @@ condition replaces 8 finite-difference OCP solves.
 
 from __future__ import annotations
 
-from typing import Any
-
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -24,12 +22,15 @@ import scipy.sparse.linalg as spla
 
 from reachlab.arm import Subject
 from reachlab.costs import N_COSTS, TYPICAL_COST
+from reachlab.ocp import problem as pb
+from reachlab.ocp.collocation import DEGREE, Transcription, lagrange_basis
+from reachlab.ocp.solver import OcpSolution, OcpSolver
 
 
-def _functions(solver: Any) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The NLP's own derivative functions (built by nlpsol already: nothing to compile)."""
-    # the solver's IPOPT instance (private API of reachlab.ocp: created once per structure)
-    nlp = solver._instance("cold") if hasattr(solver, "_instance") else solver._cold
+def _functions(solver: OcpSolver) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """The NLP's own derivative functions (built by nlpsol already: nothing to compile), from
+    the instance with every cost active: dw/dα needs each cost's gradient, weighted or not."""
+    nlp = solver._instance("cold")
     return (
         nlp.get_function("nlp_hess_l"),
         nlp.get_function("nlp_jac_g"),
@@ -43,10 +44,8 @@ def _scipy(m: ca.DM) -> sp.csc_matrix:
     return sp.csc_matrix((np.asarray(m.nonzeros()).ravel(), (rows, cols)), shape=m.shape)
 
 
-def _state_rows(tr: Any) -> np.ndarray:
+def _state_rows(tr: Transcription) -> np.ndarray:
     """Indices into w of the states at node_times order, (3N+1, 8)."""
-    from reachlab.ocp.collocation import DEGREE
-
     rows = []
     for k in range(tr.nodes):
         rows.append(tr.index("X", k))
@@ -55,14 +54,11 @@ def _state_rows(tr: Any) -> np.ndarray:
     return np.array(rows)
 
 
-def _angles(tr: Any, w: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
+def _angles(tr: Transcription, w: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
     """θ(t) (len(t), 2, ...) interpolated by the collocation polynomials; linear in w.
 
     ``w`` may carry trailing columns (then each column is interpolated).
     """
-    from reachlab.ocp import problem as pb
-    from reachlab.ocp.collocation import DEGREE, lagrange_basis
-
     n, d = tr.nodes, DEGREE
     s = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
     edges = np.asarray(getattr(tr, "edges", np.linspace(0.0, 1.0, n + 1)), dtype=float)
@@ -76,17 +72,16 @@ def _angles(tr: Any, w: np.ndarray, duration: float, t: np.ndarray) -> np.ndarra
 
 
 def path_jacobian(
-    solver: Any,
-    sol: Any,
+    solver: OcpSolver,
+    sol: OcpSolution,
     subject: Subject,
     theta0: np.ndarray,
     duration: float,
     end_point: tuple[float, float] | None,
     n: int = 200,
 ) -> np.ndarray:
-    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T]."""
-    from reachlab.ocp import problem as pb
-
+    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T], of the
+    solution ``sol`` that ``solver`` found for this subject, start, duration and end point."""
     tr = solver.tr
     weights = np.asarray(sol.weights, dtype=float)
     p = pb.parameter_vector(weights, subject, duration, end_point)
