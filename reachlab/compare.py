@@ -53,15 +53,24 @@ class MeasuredCondition:
 
     def parameter_values(self, arm_length: float) -> dict[str, float | None]:
         """Trial-averaged RP, MV, sIPC and r² (each computed per trial, then averaged)."""
+        return self.parameter_stats(arm_length)[0]
+
+    def parameter_stats(
+        self, arm_length: float
+    ) -> tuple[dict[str, float | None], dict[str, float | None]]:
+        """Mean and standard deviation across trials (ddof 0, as the path sd) of RP, MV, sIPC
+        and r², each computed per trial (Fig. 9's bars and their ±1 sd)."""
         per_trial = [
             _parameters(p, arm_length, None if self.theta is None else th)
             for p, th in zip(self.paths, self._thetas(), strict=True)
         ]
-        out: dict[str, float | None] = {}
+        mean: dict[str, float | None] = {}
+        sd: dict[str, float | None] = {}
         for name in PARAMETERS:
             values = [v[name] for v in per_trial if v[name] is not None]
-            out[name] = float(np.mean(values)) if values else None
-        return out
+            mean[name] = float(np.mean(values)) if values else None
+            sd[name] = float(np.std(values)) if values else None
+        return mean, sd
 
     def _thetas(self) -> list[np.ndarray | None]:
         return [None] * len(self.paths) if self.theta is None else list(self.theta)
@@ -218,7 +227,7 @@ def compare_models(
 
     measured: dict[str, Any] = {}
     for cond in conditions:
-        meas_params = cond.parameter_values(arm_length)
+        meas_params, meas_sd = cond.parameter_stats(arm_length)
         entry: dict[str, Any] = {
             "n_trials": len(cond.paths),
             "theta0_deg": np.degrees(cond.theta0).tolist(),
@@ -226,6 +235,7 @@ def compare_models(
             "mean_path": cond.mean_path.tolist(),
             "paths": cond.paths.tolist(),
             "parameters": meas_params,
+            "parameters_sd": meas_sd,
             "t": np.linspace(0.0, 1.0, cond.paths.shape[1]).tolist(),
         }
         if cond.theta is not None:

@@ -46,6 +46,12 @@ def test_the_generating_model_fits_best(angle_acceleration_study: tuple) -> None
     assert min(r2["energy"]["predicted"]) < min(r2["angle_acceleration"]["predicted"])
     measured = result["measured"]["P1"]
     assert measured["n_trials"] == 3 and len(measured["speed_mean"]) == 200
+    # Fig. 9's ±1 sd: the spread of the per-trial values, from the trials' own paths
+    rp_trials = np.asarray(measured["paths"])[:, -1, 1] / (subject.l1 + subject.l2)
+    assert measured["parameters"]["rp"] == pytest.approx(rp_trials.mean(), rel=1e-12)
+    assert measured["parameters_sd"]["rp"] == pytest.approx(rp_trials.std(), rel=1e-9)
+    assert measured["parameters_sd"]["rp"] > 0  # three noisy synthetic trials differ
+    assert set(measured["parameters_sd"]) == set(measured["parameters"])
 
 
 def test_free_end_point_optimum_sits_at_the_bottom_of_the_bar_cost_curve(
