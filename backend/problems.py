@@ -76,11 +76,45 @@ def problem(
     return ProblemResponse(body, status_code=status, headers=headers)
 
 
+def _request_loc(loc: list[Any], body: Any) -> list[Any]:
+    """``loc`` as a path into the request.  A tagged union (``POST /jobs``: one model per kind)
+    puts the tag into pydantic's location (``body.simulate.params.nodes``): the input has no such
+    key, the tag is one of the object's values, so it is dropped (``body.params.nodes``)."""
+    if not loc or loc[0] != "body":
+        return loc
+    out, node = ["body"], body
+    for i, part in enumerate(loc[1:], start=1):
+        if isinstance(node, dict):
+            if part not in node and i < len(loc) - 1 and part in node.values():
+                continue  # the union's tag
+            node = node.get(part)
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+        else:
+            node = None
+        out.append(part)
+    return out
+
+
+def _tag_name(err: Any) -> str | None:
+    # ctx["discriminator"] is the tag's field name in quotes: "'kind'"
+    name = (err.get("ctx") or {}).get("discriminator")
+    if isinstance(name, str) and len(name) > 2 and name[0] == name[-1] == "'":
+        return name[1:-1]
+    return None
+
+
 def _validation_errors(exc: RequestValidationError) -> list[dict[str, Any]]:
     out = []
     for err in exc.errors():
         # ``input`` may echo bytes or huge bodies and ``ctx`` may hold exceptions: keep it small.
-        item = {"loc": list(err.get("loc", ())), "msg": err.get("msg", ""), "type": err.get("type")}
+        loc = _request_loc(list(err.get("loc", ())), exc.body)
+        item = {"loc": loc, "msg": err.get("msg", ""), "type": err.get("type")}
+        tag = _tag_name(err)
+        if tag and err.get("type") == "union_tag_not_found":  # no "kind" at all
+            item = {"loc": [*loc, tag], "msg": "Field required", "type": "missing"}
+        elif tag and err.get("type") == "union_tag_invalid":
+            item["loc"] = [*loc, tag]
         out.append(jsonable_encoder(item))
     return out
 

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import (
     AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
+    GetJsonSchemaHandler,
+    create_model,
     field_validator,
     model_validator,
 )
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import CoreSchema, PydanticCustomError
 from starlette.responses import Response
 
 MAX_ID = 2**31 - 1  # ids are 32-bit integers in PostgreSQL: larger ones are a 422, not a 500
@@ -24,6 +30,19 @@ def _utc(value: datetime) -> datetime:
 
 
 Timestamp = Annotated[datetime, AfterValidator(_utc)]
+
+
+def _json_number(v: Any) -> Any:
+    # Lax mode would read true as 1 and "5" as 5; the schema says number, so only numbers pass.
+    if isinstance(v, bool | str):
+        raise PydanticCustomError("number_type", "Input should be a number")
+    return v
+
+
+# Put after a type's bounds (so they stay the schema's minimum/maximum): checked before them.
+JsonNumber = BeforeValidator(_json_number)
+Real = Annotated[float, JsonNumber]
+Id = Annotated[int, Field(ge=1, le=MAX_ID), JsonNumber]
 
 
 def json_response(model: type[BaseModel], obj: Any, extra: bytes = b"") -> Response:
@@ -39,8 +58,9 @@ JobKind = Literal["simulate", "ioc", "compare", "study"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 # The same bounds as reachlab.arm.Subject.from_anthropometry, so bad values are a 422 up front.
-Mass = Field(ge=20.0, le=300.0, description="body mass, kg")
-Height = Field(ge=0.5, le=2.5, description="body height, m")
+Mass = Annotated[float, Field(ge=20.0, le=300.0), JsonNumber]
+Height = Annotated[float, Field(ge=0.5, le=2.5), JsonNumber]
+Segment = Annotated[float, Field(ge=0.05, le=1.5), JsonNumber]
 
 
 class Problem(BaseModel):
@@ -67,10 +87,10 @@ class SubjectCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(min_length=1, max_length=200)
-    mass: float = Mass
-    height: float = Height
-    upper_arm_length: float | None = Field(default=None, ge=0.05, le=1.5)
-    forearm_hand_length: float | None = Field(default=None, ge=0.05, le=1.5)
+    mass: Mass = Field(description="body mass, kg")
+    height: Height = Field(description="body height, m")
+    upper_arm_length: Segment | None = None
+    forearm_hand_length: Segment | None = None
     notes: str | None = Field(default=None, max_length=10_000)
 
 
@@ -78,10 +98,10 @@ class SubjectUpdate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str | None = Field(default=None, min_length=1, max_length=200)
-    mass: float | None = Field(default=None, ge=20.0, le=300.0)
-    height: float | None = Field(default=None, ge=0.5, le=2.5)
-    upper_arm_length: float | None = Field(default=None, ge=0.05, le=1.5)
-    forearm_hand_length: float | None = Field(default=None, ge=0.05, le=1.5)
+    mass: Mass | None = None
+    height: Height | None = None
+    upper_arm_length: Segment | None = None
+    forearm_hand_length: Segment | None = None
     notes: str | None = Field(default=None, max_length=10_000)
 
 
@@ -136,6 +156,90 @@ class TrialList(Page):
 
 
 # --- jobs ----------------------------------------------------------------------------------
+# A request is one model per kind (``POST /jobs`` takes their union, told apart by ``kind``), so
+# every kind's parameters, defaults and bounds are in the OpenAPI schema: the dashboard builds
+# its launch forms from there.
+
+
+class _Choices:
+    """The JSON Schema ``enum`` of a name from one of the library's lists, read when the schema
+    is built (reachlab.costs loads casadi: not at import time).  The validators below check the
+    same lists and name what they do not know."""
+
+    def __init__(self, names: Callable[[], Iterable[str]]) -> None:
+        self.names = names
+
+    def __get_pydantic_json_schema__(
+        self, schema: CoreSchema, handler: GetJsonSchemaHandler
+    ) -> JsonSchemaValue:
+        out = handler(schema)
+        out["enum"] = list(self.names())
+        return out
+
+
+def _model_names() -> Iterable[str]:
+    from reachlab.costs import MODELS
+
+    return MODELS  # the eight single costs in the paper's order, then the hybrid
+
+
+def _cost_names() -> Iterable[str]:
+    from reachlab.costs import COST_NAMES
+
+    return COST_NAMES  # C1 ... C8
+
+
+def _posture_names() -> Iterable[str]:
+    from reachlab.arm import POSTURES
+
+    return POSTURES
+
+
+ModelName = Annotated[str, _Choices(_model_names)]
+CostName = Annotated[str, _Choices(_cost_names)]
+PostureName = Annotated[str, _Choices(_posture_names)]
+Evaluations = Annotated[int, Field(ge=1, le=100_000), JsonNumber]
+Target = Literal["bar", "point"]
+Metric = Annotated[
+    Literal["phi1", "phi2"],
+    Field(description="phi1: Φ1 = E_Cart + E_Curv (path errors); phi2: Φ2, a GMM likelihood"),
+]
+IocMethod = Annotated[
+    Literal["bilevel", "fast"],
+    Field(
+        description="bilevel: the paper's bi-level search (each evaluation one OCP per "
+        "condition); fast: a trust region on the inner solutions' first-order model"
+    ),
+]
+Nodes = Annotated[
+    Annotated[int, Field(ge=10, le=400), JsonNumber] | None,
+    Field(description="collocation nodes of each OCP (default: the library's)"),
+]
+TrialIds = list[Id]
+
+
+def _known(what: str, names: Callable[[], Iterable[str]], *, sort: bool = False) -> Callable:
+    """A validator of a list of names (None passes) that names the ones it does not know."""
+
+    def check(v: list[str] | None) -> list[str] | None:
+        if v is None:
+            return v
+        known = list(names())
+        unknown = [n for n in v if n not in known]
+        if unknown:
+            expected = sorted(known) if sort else known
+            raise ValueError(f"unknown {what}(s) {unknown}; expected some of {expected}")
+        return v
+
+    return check
+
+
+_check_models = _known("model", _model_names, sort=True)
+_check_costs = _known("cost", _cost_names)
+# Some of the models (None: each kind's default); the error names those it does not know.
+ModelList = Annotated[
+    list[ModelName], Field(min_length=1, max_length=20), AfterValidator(_check_models)
+]
 
 
 class SimulateParams(BaseModel):
@@ -143,24 +247,36 @@ class SimulateParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    models: list[str] = Field(default=["hybrid"], min_length=1, max_length=20)
-    conditions: list[str] = Field(default=["P1"], min_length=1, max_length=10)
-    target: Literal["bar", "point"] = "bar"
-    end_point: tuple[float, float] | None = Field(
+    models: ModelList = Field(
+        default=["hybrid"],
+        json_schema_extra={"uniqueItems": True},
+        description="the cost models to solve, one part per model and posture",
+    )
+    conditions: list[PostureName] = Field(
+        default=["P1"],
+        min_length=1,
+        max_length=10,
+        json_schema_extra={"uniqueItems": True},
+        description="starting postures of Table 2 (case and surrounding spaces are ignored)",
+    )
+    target: Target = Field(
+        default="bar", description="bar: end anywhere on the bar x = 0.85 L; point: at end_point"
+    )
+    end_point: tuple[Real, Real] | None = Field(
         default=None, description="hand end point (x, y) in m; required for target='point'"
     )
-    nodes: int | None = Field(default=None, ge=10, le=400)
-    energy: Literal["smooth", "exact"] = "smooth"
-    duration: float | None = Field(default=None, gt=0.05, le=5.0)
+    nodes: Nodes = None
+    energy: Literal["smooth", "exact"] = Field(
+        default="smooth",
+        description="|mechanical work| in C7: smooth (tanh smoothing) or exact (with slacks)",
+    )
+    duration: Annotated[float, Field(gt=0.05, le=5.0), JsonNumber] | None = Field(
+        default=None, description="movement time, s (default: Table 2's)"
+    )
 
     @field_validator("models")
     @classmethod
-    def _known_models(cls, v: list[str]) -> list[str]:
-        from reachlab.costs import MODELS
-
-        unknown = [m for m in v if m not in MODELS]
-        if unknown:
-            raise ValueError(f"unknown model(s) {unknown}; expected some of {sorted(MODELS)}")
+    def _models_once(cls, v: list[str]) -> list[str]:
         if len(set(v)) != len(v):
             raise ValueError("models must not repeat")
         return v
@@ -168,12 +284,11 @@ class SimulateParams(BaseModel):
     @field_validator("conditions")
     @classmethod
     def _known_postures(cls, v: list[str]) -> list[str]:
-        from reachlab.arm import POSTURES
-
+        postures = list(_posture_names())
         norm = [c.strip().upper() for c in v]
-        unknown = [c for c, n in zip(v, norm, strict=True) if n not in POSTURES]
+        unknown = [c for c, n in zip(v, norm, strict=True) if n not in postures]
         if unknown:
-            raise ValueError(f"unknown posture(s) {unknown}; expected some of {list(POSTURES)}")
+            raise ValueError(f"unknown posture(s) {unknown}; expected some of {postures}")
         if len(set(norm)) != len(norm):
             raise ValueError("conditions must not repeat")
         return norm
@@ -183,31 +298,6 @@ class SimulateParams(BaseModel):
         if self.target == "point" and self.end_point is None:
             raise ValueError("target 'point' needs end_point")
         return self
-
-
-TrialIds = list[Annotated[int, Field(ge=1, le=MAX_ID)]]
-
-
-def _check_costs(v: list[str] | None) -> list[str] | None:
-    if v is None:
-        return v
-    from reachlab.costs import COST_NAMES
-
-    unknown = [c for c in v if c not in COST_NAMES]
-    if unknown:
-        raise ValueError(f"unknown cost(s) {unknown}; expected some of {list(COST_NAMES)}")
-    return v
-
-
-def _check_models(v: list[str] | None) -> list[str] | None:
-    if v is None:
-        return v
-    from reachlab.costs import MODELS
-
-    unknown = [m for m in v if m not in MODELS]
-    if unknown:
-        raise ValueError(f"unknown model(s) {unknown}; expected some of {sorted(MODELS)}")
-    return v
 
 
 class IocParams(BaseModel):
@@ -220,19 +310,31 @@ class IocParams(BaseModel):
         max_length=500,
         description="trials to fit (default: all the subject's trials with a condition label)",
     )
-    metric: Literal["phi1", "phi2"] = "phi1"
-    method: Literal["bilevel", "fast"] = "bilevel"
-    costs: list[str] | None = Field(default=None, min_length=2, max_length=8)
-    fixed: str = Field(default="auto", max_length=40)
-    starts: int = Field(default=1, ge=1, le=20)
-    target: Literal["bar", "point"] = "bar"
-    max_evaluations: int | None = Field(
+    metric: Metric = "phi1"
+    method: IocMethod = "bilevel"
+    costs: list[CostName] | None = Field(
         default=None,
-        ge=1,
-        le=100_000,
+        min_length=2,
+        max_length=8,
+        description="the costs whose weights are searched (default: all eight)",
+    )
+    fixed: str = Field(
+        default="auto",
+        max_length=40,
+        description="the cost held at weight 1: a cost name, or auto (angle acceleration, "
+        "swapped when it has no share)",
+    )
+    starts: Annotated[int, Field(ge=1, le=20), JsonNumber] = Field(
+        default=1, description="searches: the paper's start plus random ones"
+    )
+    target: Target = Field(
+        default="bar", description="bar: the bar (free height); point: each trial's end point"
+    )
+    max_evaluations: Evaluations | None = Field(
+        default=None,
         description="cap on outer evaluations (each: 1 OCP/condition)",
     )
-    nodes: int | None = Field(default=None, ge=10, le=400)
+    nodes: Nodes = None
 
     _costs = field_validator("costs")(classmethod(lambda cls, v: _check_costs(v)))
 
@@ -242,17 +344,29 @@ class CompareParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    models: list[str] | None = Field(default=None, min_length=1, max_length=20)
-    trial_ids: TrialIds | None = Field(default=None, max_length=500)
-    target: Literal["bar", "point"] = "bar"
-    nodes: int | None = Field(default=None, ge=10, le=400)
+    models: ModelList | None = Field(
+        default=None, description="the models predicted (default: every model)"
+    )
+    trial_ids: TrialIds | None = Field(
+        default=None,
+        max_length=500,
+        description="measured trials (default: all the subject's trials with a condition label)",
+    )
+    target: Target = Field(
+        default="bar", description="bar: the bar (free height); point: the measured end point"
+    )
+    nodes: Nodes = None
     # Fig. 7: the cost of reaching each point of the bar, for these models (each one OCP per
     # bar point and condition, so few), the bar sampled every bar_step metres
-    bar_cost_models: list[str] | None = Field(default=None, max_length=9)
-    bar_step: float = Field(default=0.03, ge=0.01, le=0.2)
-
-    _models = field_validator("models")(classmethod(lambda cls, v: _check_models(v)))
-    _bar_models = field_validator("bar_cost_models")(classmethod(lambda cls, v: _check_models(v)))
+    bar_cost_models: (
+        Annotated[list[ModelName], Field(max_length=9), AfterValidator(_check_models)] | None
+    ) = Field(
+        default=None,
+        description="models whose cost along the bar is computed (Fig. 7; default: none)",
+    )
+    bar_step: Annotated[float, Field(ge=0.01, le=0.2), JsonNumber] = Field(
+        default=0.03, description="bar sampling step for bar_cost_models, m"
+    )
 
 
 class StudyParams(BaseModel):
@@ -261,37 +375,52 @@ class StudyParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    subject_ids: list[Annotated[int, Field(ge=1, le=MAX_ID)]] | None = Field(
-        default=None, min_length=1, max_length=200, description="default: every subject"
+    subject_ids: list[Id] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=200,
+        description="default: every subject with labelled trials",
     )
-    ioc_method: Literal["bilevel", "fast"] = "fast"
-    metric: Literal["phi1", "phi2"] = "phi1"
-    target: Literal["bar", "point"] = "bar"
-    models: list[str] | None = Field(default=None, min_length=1, max_length=20)
-    max_evaluations: int | None = Field(default=None, ge=1, le=100_000)
-
-    _models = field_validator("models")(classmethod(lambda cls, v: _check_models(v)))
-
-
-PARAMS_BY_KIND: dict[str, type[BaseModel]] = {
-    "simulate": SimulateParams,
-    "ioc": IocParams,
-    "compare": CompareParams,
-    "study": StudyParams,
-}
+    ioc_method: IocMethod = "fast"
+    metric: Metric = "phi1"
+    target: Target = Field(
+        default="bar", description="bar: the bar (free height); point: the measured end points"
+    )
+    models: ModelList | None = Field(
+        default=None, description="the models compared (default: every model)"
+    )
+    max_evaluations: Evaluations | None = Field(
+        default=None, description="cap on each subject's IOC evaluations"
+    )
 
 
-class JobCreate(BaseModel):
+class _JobRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: JobKind
-    subject_id: int | None = Field(default=None, ge=1, le=MAX_ID)
-    params: dict[str, Any] = Field(default_factory=dict)
+    subject_id: Id | None = Field(
+        default=None,
+        description="the subject (needed by ioc and compare; simulate uses its body, default a "
+        "70 kg, 1.76 m one; a study names its subjects in params)",
+    )
 
-    @model_validator(mode="after")
-    def _params_for_kind(self) -> JobCreate:
-        self.params = PARAMS_BY_KIND[self.kind].model_validate(self.params).model_dump()
-        return self
+
+def _job(kind: str, params: type[BaseModel]) -> Any:
+    """The request of one kind: ``kind`` its tag, ``params`` all defaults when left out."""
+    return create_model(
+        f"{params.__name__.removesuffix('Params')}Job",
+        __base__=_JobRequest,
+        __module__=__name__,
+        kind=(Literal[kind], ...),
+        params=(params, Field(default_factory=params)),
+    )
+
+
+SimulateJob = _job("simulate", SimulateParams)
+IocJob = _job("ioc", IocParams)
+CompareJob = _job("compare", CompareParams)
+StudyJob = _job("study", StudyParams)
+JobCreate = Annotated[SimulateJob | IocJob | CompareJob | StudyJob, Field(discriminator="kind")]
 
 
 class Progress(BaseModel):

@@ -22,12 +22,15 @@ from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcno
 from backend.problems import ApiProblem, not_found
 from backend.schemas import (
     MAX_ID,
+    CompareJob,
+    IocJob,
     JobCreate,
     JobKind,
     JobList,
     JobOut,
     JobResult,
     JobStatus,
+    StudyJob,
     json_response,
 )
 
@@ -54,10 +57,10 @@ def _available(kind: str) -> bool:
         return False
 
 
-def _check_trials(session: SessionDep, body: JobCreate) -> None:
+def _check_trials(session: SessionDep, body: IocJob | CompareJob) -> None:
     if body.subject_id is None:
         raise _unprocessable(f"a {body.kind} job needs subject_id")
-    ids = body.params.get("trial_ids")
+    ids = body.params.trial_ids
     query = select(Trial.id, Trial.subject_id, Trial.condition).where(
         Trial.subject_id == body.subject_id
     )
@@ -72,10 +75,10 @@ def _check_trials(session: SessionDep, body: JobCreate) -> None:
         )
 
 
-def _check_study(session: SessionDep, body: JobCreate) -> None:
+def _check_study(session: SessionDep, body: StudyJob) -> None:
     labelled = select(Trial.subject_id).where(Trial.condition.is_not(None)).distinct()
     have = set(session.scalars(labelled))
-    ids = body.params.get("subject_ids")
+    ids = body.params.subject_ids
     if ids is None:
         ids = sorted(have)
         if not ids:
@@ -83,7 +86,7 @@ def _check_study(session: SessionDep, body: JobCreate) -> None:
     missing = sorted(set(ids) - have)
     if missing:
         raise _unprocessable(f"subjects {missing} do not exist or have no labelled trials")
-    body.params["subject_ids"] = list(dict.fromkeys(ids))
+    body.params.subject_ids = list(dict.fromkeys(ids))
 
 
 def _get_job(session: SessionDep, job_id: int) -> Job:
@@ -100,19 +103,22 @@ def _get_job(session: SessionDep, job_id: int) -> Job:
     dependencies=[WriteAccess],
 )
 def create_job(body: JobCreate, session: SessionDep, response: Response) -> Job:
+    """One model per kind, told apart by ``kind``: its ``params`` (all optional) are that kind's
+    *Params schema.  The row stores them with every default filled in."""
     if not _available(body.kind):
         raise _unprocessable(f"job kind {body.kind!r} is not available yet on this server")
     if body.subject_id is not None and session.get(Subject, body.subject_id) is None:
         raise _unprocessable(f"subject_id {body.subject_id} does not exist")
-    if body.kind in ("ioc", "compare"):
+    if isinstance(body, IocJob | CompareJob):
         _check_trials(session, body)
-    if body.kind == "study":
+    if isinstance(body, StudyJob):
         _check_study(session, body)
-    parts = plan_parts(body.kind, body.params)
+    params = body.params.model_dump()
+    parts = plan_parts(body.kind, params)
     job = Job(
         kind=body.kind,
         subject_id=body.subject_id,
-        params=body.params,
+        params=params,
         status="queued",
         progress={"fraction": 0.0, "message": "queued"},
         parts_total=len(parts),

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.service.conftest import UPLOAD_LIMIT, problem_ok, ue_adl_files, ue_adl_subject
+from tests.service.conftest import (
+    UPLOAD_LIMIT,
+    db_rows,
+    problem_ok,
+    ue_adl_files,
+    ue_adl_subject,
+)
 
 pytestmark = pytest.mark.service
 
@@ -49,6 +56,8 @@ def test_subject_crud(client) -> None:
         {"name": "x", "mass": 70, "height": 9},
         {"name": "", "mass": 70, "height": 1.7},
         {"name": "x", "mass": "heavy", "height": 1.7},
+        {"name": "x", "mass": "70", "height": 1.7},  # a number in the schema, not a string
+        {"name": "x", "mass": 70, "height": 1.7, "upper_arm_length": True},  # nor 1.0
         {"mass": 70, "height": 1.7},
         {"name": "x", "mass": 70, "height": 1.7, "unknown": 1},
     ],
@@ -204,3 +213,164 @@ def test_openapi_documents_problem_responses(client) -> None:
     assert "application/problem+json" in op["responses"]["422"]["content"]
     assert "application/problem+json" in op["responses"]["413"]["content"]
     assert "Problem" in schema["components"]["schemas"]
+
+
+PARAMS = {
+    "simulate": "SimulateParams",
+    "ioc": "IocParams",
+    "compare": "CompareParams",
+    "study": "StudyParams",
+}
+
+
+def test_openapi_documents_every_job_kind(client) -> None:
+    schema = client.get("/openapi.json").json()
+    components = schema["components"]["schemas"]
+    body = schema["paths"]["/jobs"]["post"]["requestBody"]["content"]["application/json"]
+    union = body["schema"]
+    assert union["discriminator"]["propertyName"] == "kind"
+    mapping = union["discriminator"]["mapping"]
+    assert sorted(mapping) == sorted(PARAMS)
+    assert sorted(r["$ref"] for r in union["oneOf"]) == sorted(mapping.values())
+    for kind, ref in mapping.items():
+        job = components[ref.rsplit("/", 1)[-1]]
+        assert job["properties"]["kind"]["const"] == kind
+        assert job["required"] == ["kind"]  # params (and subject_id) may be left out
+        assert job["properties"]["params"]["$ref"] == f"#/components/schemas/{PARAMS[kind]}"
+        assert job["additionalProperties"] is False
+
+    fields = {
+        "SimulateParams": [
+            "models", "conditions", "target", "end_point", "nodes", "energy", "duration",
+        ],
+        "IocParams": [
+            "trial_ids", "metric", "method", "costs", "fixed", "starts", "target",
+            "max_evaluations", "nodes",
+        ],
+        "CompareParams": ["models", "trial_ids", "target", "nodes", "bar_cost_models", "bar_step"],
+        "StudyParams": [
+            "subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations",
+        ],
+    }  # fmt: skip
+    for name, names in fields.items():
+        params = components[name]
+        assert list(params["properties"]) == names, name
+        assert params["additionalProperties"] is False and "required" not in params
+        for field, prop in params["properties"].items():
+            assert prop.get("description"), f"{name}.{field} has no description"
+
+    sim = components["SimulateParams"]["properties"]
+    assert sim["models"]["default"] == ["hybrid"] and sim["conditions"]["default"] == ["P1"]
+    # the library's names are the enums, in the paper's order (C1..C8, then the hybrid)
+    models = sim["models"]["items"]["enum"]
+    assert models[-1] == "hybrid" and models[:3] == [
+        "hand_jerk",
+        "angle_jerk",
+        "angle_acceleration",
+    ]
+    assert sim["conditions"]["items"]["enum"] == ["P1", "P2", "P3", "P4", "P5"]
+    assert sim["target"] == {**sim["target"], "enum": ["bar", "point"], "default": "bar"}
+    assert sim["energy"]["enum"] == ["smooth", "exact"] and sim["energy"]["default"] == "smooth"
+    nodes = next(s for s in sim["nodes"]["anyOf"] if s["type"] == "integer")
+    assert (nodes["minimum"], nodes["maximum"]) == (10, 400)
+    duration = next(s for s in sim["duration"]["anyOf"] if s["type"] == "number")
+    assert (duration["exclusiveMinimum"], duration["maximum"]) == (0.05, 5.0)
+    ioc = components["IocParams"]["properties"]
+    assert ioc["method"]["default"] == "bilevel" and ioc["starts"]["default"] == 1
+    assert (ioc["starts"]["minimum"], ioc["starts"]["maximum"]) == (1, 20)
+    costs = next(s for s in ioc["costs"]["anyOf"] if s["type"] == "array")
+    assert costs["items"]["enum"] == models[:-1] and costs["minItems"] == 2
+    compare = components["CompareParams"]["properties"]
+    assert compare["bar_step"]["default"] == 0.03
+    assert (compare["bar_step"]["minimum"], compare["bar_step"]["maximum"]) == (0.01, 0.2)
+    bar_models = next(s for s in compare["bar_cost_models"]["anyOf"] if s["type"] == "array")
+    assert bar_models["items"]["enum"] == models
+    study = components["StudyParams"]["properties"]
+    assert study["ioc_method"]["default"] == "fast"
+    assert study["metric"]["enum"] == ["phi1", "phi2"]
+
+
+@pytest.mark.parametrize(
+    ("kind", "params", "field", "named"),
+    [
+        ("simulate", {"models": ["hybrid", "nonsense"]}, "models", "nonsense"),
+        ("simulate", {"nodes": 3}, "nodes", "10"),
+        ("ioc", {"costs": ["torque", "bogus_cost"]}, "costs", "bogus_cost"),
+        ("ioc", {"starts": 0}, "starts", "1"),
+        ("ioc", {"starts": True}, "starts", "a number"),  # not read as 1
+        ("compare", {"bar_step": 5}, "bar_step", "0.2"),
+        ("compare", {"bar_cost_models": ["C9"]}, "bar_cost_models", "C9"),
+        ("study", {"ioc_method": "slow"}, "ioc_method", "'fast'"),
+        ("study", {"colour": "red"}, "colour", "Extra inputs"),
+    ],
+)
+def test_bad_job_params_name_the_field(client, kind, params, field, named) -> None:
+    r = client.post("/jobs", json={"kind": kind, "subject_id": 1, "params": params})
+    problem = problem_ok(r, 422)
+    assert problem["type"] == "urn:reachlab:problem:validation"
+    # the location is the field in the request body (not pydantic's tagged-union path)
+    (error,) = problem["errors"]
+    assert error["loc"] == ["body", "params", field], error
+    assert named in error["msg"], error
+    assert problem["detail"].startswith(f"params.{field}: ") and named in problem["detail"]
+
+
+def test_bad_job_kind_names_kind(client) -> None:
+    for body, msg in (
+        ({"kind": "dance"}, "'dance'"),
+        ({"params": {}}, "Field required"),
+        ({"kind": None}, "kind"),
+    ):
+        problem = problem_ok(client.post("/jobs", json=body), 422)
+        assert [e["loc"] for e in problem["errors"]] == [["body", "kind"]], problem
+        assert problem["detail"].startswith("kind: ") and msg in problem["detail"], problem
+    problem = problem_ok(client.post("/jobs", json={"kind": "simulate", "params": None}), 422)
+    assert [e["loc"] for e in problem["errors"]] == [["body", "params"]], problem
+
+
+def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -> None:
+    database = request.node.callspec.params["client"]
+    url = request.getfixturevalue("pg_url" if database == "postgresql" else "sqlite_url")
+    subject = client.post("/subjects", json=ue_adl_subject(shared_data)).json()
+    _, (r,) = _upload(client, shared_data, subject["id"])
+    assert r.status_code == 201, r.text
+    expected = {
+        "simulate": {
+            "models": ["hybrid"], "conditions": ["P1"], "target": "bar", "end_point": None,
+            "nodes": None, "energy": "smooth", "duration": None,
+        },
+        "ioc": {
+            "trial_ids": None, "metric": "phi1", "method": "bilevel", "costs": None,
+            "fixed": "auto", "starts": 1, "target": "bar", "max_evaluations": None,
+            "nodes": None,
+        },
+        "compare": {
+            "models": None, "trial_ids": None, "target": "bar", "nodes": None,
+            "bar_cost_models": None, "bar_step": 0.03,
+        },
+        "study": {
+            "ioc_method": "fast", "metric": "phi1", "target": "bar", "models": None,
+            "max_evaluations": None,
+        },
+    }  # fmt: skip
+    jobs = []
+    try:
+        for kind, defaults in expected.items():
+            for body in ({"kind": kind}, {"kind": kind, "params": {}}):  # left out, or empty
+                r = client.post("/jobs", json={**body, "subject_id": subject["id"]})
+                assert r.status_code == 202, r.text
+                job = r.json()
+                jobs.append(job["id"])
+                (stored,) = db_rows(url, "SELECT params FROM jobs WHERE id = :i", i=job["id"])
+                params = stored[0] if isinstance(stored[0], dict) else json.loads(stored[0])
+                assert params == job["params"]
+                parts = 1
+                if kind == "study":  # the route fills in the subjects it found, a part each
+                    subjects = params.pop("subject_ids")
+                    assert subject["id"] in subjects
+                    parts = len(subjects) + 1
+                assert params == defaults, kind
+                assert job["parts_total"] == parts
+    finally:
+        for job_id in jobs:  # no worker's sweeper may pick these up later
+            client.delete(f"/jobs/{job_id}")
