@@ -17,28 +17,6 @@ import {
 import { renderCompare, renderIoc, renderSimulate } from "./results.js";
 import { renderStudy } from "./study.js";
 
-export const COST_NAMES = [
-  "hand_jerk",
-  "angle_jerk",
-  "angle_acceleration",
-  "torque_change",
-  "torque",
-  "geodesic",
-  "energy",
-  "effort",
-];
-export const COST_LABELS = {
-  hand_jerk: "C1 hand jerk",
-  angle_jerk: "C2 angle jerk",
-  angle_acceleration: "C3 angle acceleration",
-  torque_change: "C4 torque change",
-  torque: "C5 torque",
-  geodesic: "C6 geodesic",
-  energy: "C7 energy",
-  effort: "C8 effort",
-};
-export const MODEL_NAMES = [...COST_NAMES, "hybrid"];
-export const POSTURES = ["P1", "P2", "P3", "P4", "P5"];
 const ACTIVE = new Set(["queued", "running"]);
 
 export function progressText(p) {
@@ -168,52 +146,63 @@ export async function jobsView(ctx) {
 }
 
 // ---------------- launch forms ----------------
-// Each input carries the name of the job parameter it sets. The forms read the API's own
-// OpenAPI schema and show (and send) only the parameters this server accepts, so they follow
-// the API as it grows instead of provoking 422s for unknown fields.
+// Built from the API's own contract: POST /jobs takes one request model per kind (a oneOf told
+// apart by `kind`), each with its *Params schema in /openapi.json: names, types, defaults, enums,
+// bounds and descriptions. Each input carries the name of the job parameter it sets; a
+// parameter left empty is not sent, so the server's default applies.
 
-// What backend/schemas.py accepts today, used when /openapi.json does not describe the params.
-const KNOWN_PARAMS = {
-  simulate: ["models", "conditions", "target", "end_point", "nodes", "energy", "duration"],
-  ioc: ["trial_ids", "metric", "method", "costs", "fixed", "starts", "target", "max_evaluations", "nodes"],
-  compare: ["models", "trial_ids", "target", "nodes", "bar_cost_models", "bar_step"],
-  study: ["subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations"],
-};
-let schemaCache = null;
-async function paramSchemas() {
-  if (!schemaCache) {
-    schemaCache = api("/openapi.json")
-      .then((doc) => doc?.components?.schemas || {})
-      .catch(() => ({}))
-      .then((all) => {
-        const pick = (kind, name) =>
-          all[name] ? new Set(Object.keys(all[name].properties || {})) : KNOWN_PARAMS[kind] && new Set(KNOWN_PARAMS[kind]);
-        return { simulate: pick("simulate", "SimulateParams"), ioc: pick("ioc", "IocParams"), compare: pick("compare", "CompareParams"), study: pick("study", "StudyParams") };
-      });
+let contract = null;
+// kind -> its params schema, in the schema's order; fetched once per page load.
+function jobParamSchemas() {
+  if (!contract) {
+    contract = api("/openapi.json").then((doc) => {
+      const all = doc?.components?.schemas || {};
+      const deref = (s) => (s?.$ref ? all[s.$ref.split("/").pop()] : s);
+      const body = doc?.paths?.["/jobs"]?.post?.requestBody?.content?.["application/json"]?.schema;
+      const kinds = Object.entries(body?.discriminator?.mapping || {});
+      if (!kinds.length) throw new Error("this server's /openapi.json does not describe the job kinds");
+      return Object.fromEntries(kinds.map(([kind, ref]) => [kind, deref(deref({ $ref: ref })?.properties?.params) || { properties: {} }]));
+    });
+    contract.catch(() => { contract = null; }); // a failed fetch is tried again next time
   }
-  return schemaCache;
+  return contract;
 }
 
-function checks(name, values, checked, labels = {}) {
-  const box = h(
-    "div",
-    { class: "checks", "data-name": name },
-    values.map((v) => h("label", {}, h("input", { type: "checkbox", name, value: v, checked: checked.includes(v) }), labels[v] || v)),
-  );
-  return box;
+// One property of a params schema, with `X | None` (anyOf X, null) unwrapped.
+function propSpec(name, prop) {
+  const alts = (prop.anyOf || []).filter((s) => s.type !== "null");
+  return { ...(alts.length === 1 ? alts[0] : prop), name, default: prop.default ?? null, description: prop.description || "" };
 }
 
 const checkedIn = (el) => [...el.querySelectorAll("input[type=checkbox]:checked")].map((i) => i.value);
 const num = (el) => (el.value === "" ? undefined : Number(el.value));
 const text = (el) => (el.value === "" ? undefined : el.value);
+const numbers = (el) => (el.value.trim() ? el.value.split(",").map(Number) : undefined);
+const words = (name) => name.replaceAll("_", " ");
+// the paper numbers the costs C1..C8 in the order the schema lists them
+const optionText = (name, value, i) => (name === "costs" ? `C${i + 1} ${words(value)}` : words(value));
 
-// A labelled input bound to job parameter `key`; `read` turns the input into the value sent.
-function param(key, label, input, { hint, read = text, legend = false } = {}) {
+// A labelled input bound to job parameter `spec.name`; `read` turns the input into the value sent.
+function param(spec, input, { read = text, legend = false, label = words(spec.name) } = {}) {
+  const hint = spec.description ? h("small", { class: "muted" }, spec.description) : null;
   const wrap = legend
-    ? h("fieldset", { "data-param": key }, h("legend", {}, label), input, hint ? h("small", { class: "muted" }, hint) : null)
-    : h("label", { class: "field", "data-param": key }, h("span", {}, label), input, hint ? h("small", {}, hint) : null);
+    ? h("fieldset", { "data-param": spec.name }, h("legend", {}, label), input, hint)
+    : h("label", { class: "field", "data-param": spec.name }, h("span", {}, label), input, hint);
   wrap.read = () => read(input);
   return wrap;
+}
+
+// Ticks for a list of names. A list whose default is null leaves the choice to the server
+// (its description says what it picks): nothing ticked sends nothing.
+function checks(spec, id, values, labels = values.map((v, i) => optionText(spec.name, v, i))) {
+  const ticked = spec.default || [];
+  const box = h(
+    "div",
+    { class: "checks", id },
+    values.map((v, i) => h("label", {}, h("input", { type: "checkbox", name: spec.name, value: v, checked: ticked.includes(v) }), labels[i])),
+  );
+  const read = (el) => (spec.default === null && !checkedIn(el).length ? undefined : checkedIn(el));
+  return param(spec, box, { legend: true, read, label: spec.default === null ? `${words(spec.name)} (none ticked: the default)` : words(spec.name) });
 }
 
 function subjectSelect(subjects, current, id) {
@@ -226,7 +215,7 @@ function subjectSelect(subjects, current, id) {
 }
 
 // The subject's trials as checkboxes; all ticked means "the API's default" (every labelled trial).
-function trialPicker(id) {
+function trialPicker(id, subj) {
   const box = h("div", { class: "checks", id }, h("span", { class: "muted" }, "choose a subject"));
   box.load = async (subjectId) => {
     if (!subjectId) return clear(box, h("span", { class: "muted" }, "choose a subject"));
@@ -239,6 +228,8 @@ function trialPicker(id) {
         : h("span", { class: "muted" }, "this subject has no trial with a condition label"),
     );
   };
+  subj?.addEventListener("change", () => box.load(subj.value));
+  box.load(subj?.value);
   return box;
 }
 const pickedTrials = (box) => {
@@ -247,92 +238,72 @@ const pickedTrials = (box) => {
   return ids.length === all.length ? undefined : ids;
 };
 
+// The input for one parameter, chosen by its schema; the id lists get pickers of the records.
+function paramInput(spec, { kind, subjects, subj }) {
+  const id = `${kind}-${spec.name.replaceAll("_", "-")}`;
+  if (spec.name === "trial_ids") return param(spec, trialPicker(id, subj), { legend: true, read: pickedTrials });
+  if (spec.name === "subject_ids") {
+    const box = checks({ ...spec, default: null }, id, subjects.map((x) => String(x.id)), subjects.map((x) => x.name));
+    const read = box.read;
+    box.read = () => read()?.map(Number);
+    return box;
+  }
+  if (spec.type === "array" && spec.items?.enum) return checks(spec, id, spec.items.enum);
+  if (spec.enum) {
+    const select = h("select", { id }, spec.enum.map((v) => h("option", { value: v, selected: v === spec.default }, v)));
+    return param(spec, select);
+  }
+  const shown = spec.default === null ? "default" : String(spec.default);
+  if (spec.type === "integer" || spec.type === "number") {
+    const input = h("input", {
+      type: "number",
+      id,
+      step: spec.type === "integer" ? "1" : "any",
+      min: spec.minimum ?? spec.exclusiveMinimum,
+      max: spec.maximum ?? spec.exclusiveMaximum,
+      placeholder: shown,
+    });
+    return param(spec, input, { read: num });
+  }
+  if (spec.type === "array") {
+    // a point or a list of numbers, typed "a, b"
+    const n = spec.prefixItems?.length;
+    const input = h("input", { id, placeholder: n === 2 ? "x, y" : "comma-separated", style: { width: "9rem" } });
+    return param(spec, input, { read: numbers });
+  }
+  return param(spec, h("input", { id, placeholder: shown, maxlength: spec.maxLength }));
+}
+
 function launchForms(subjects, currentSubject, which) {
   const msg = h("div", { id: "launch-msg" });
-  const numberInput = (attrs) => h("input", { type: "number", step: "any", ...attrs });
-  const select = (attrs, options) => h("select", attrs, options.map(([v, l]) => h("option", { value: v }, l)));
-  const forms = {
-    simulate: () => {
-      const subj = subjectSelect(subjects, currentSubject, "simulate-subject");
-      return {
-        subject: subj,
-        params: [
-          param("models", "models", checks("models", MODEL_NAMES, ["hybrid"]), { legend: true, read: checkedIn }),
-          param("conditions", "start postures", checks("conditions", POSTURES, POSTURES), { legend: true, read: checkedIn }),
-          param("target", "target", select({}, [["bar", "the bar x = 0.85 L"], ["point", "a point"]])),
-          param("end_point", "end point x, y (m)", h("input", { placeholder: "0.55, 0.10", style: { width: "9rem" } }), { hint: "for target = point", read: (el) => (el.value.trim() ? el.value.split(",").map(Number) : undefined) }),
-          param("duration", "duration (s)", numberInput({ min: "0.1", placeholder: "Table 2" })),
-          param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default" }), { read: num }),
-          param("energy", "|work| in C7", select({}, [["smooth", "tanh smoothing"], ["exact", "exact (slacks)"]])),
-        ],
-      };
-    },
-    ioc: () => {
-      const subj = subjectSelect(subjects, currentSubject, "ioc-subject");
-      const picker = trialPicker("ioc-trials");
-      subj.addEventListener("change", () => picker.load(subj.value));
-      picker.load(subj.value);
-      return {
-        subject: subj,
-        params: [
-          param("trial_ids", "trials to fit (labelled by condition)", picker, { legend: true, read: pickedTrials }),
-          param("metric", "metric", select({}, [["phi1", "Φ1 = E_Cart + E_Curv"], ["phi2", "Φ2 GMM likelihood"]])),
-          param("method", "method", select({}, [["bilevel", "bi-level (paper)"], ["fast", "fast"]])),
-          param("target", "target", select({}, [["bar", "bar"], ["point", "measured end point"]])),
-          param("starts", "starts", numberInput({ min: "1", step: "1", value: "1" }), { read: num }),
-          param("max_evaluations", "max outer evaluations", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
-          param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default" }), { read: num }),
-          param("costs", "costs in the search", checks("costs", COST_NAMES, COST_NAMES, COST_LABELS), { legend: true, read: (el) => (checkedIn(el).length === COST_NAMES.length ? undefined : checkedIn(el)) }),
-        ],
-      };
-    },
-    compare: () => {
-      const subj = subjectSelect(subjects, currentSubject, "compare-subject");
-      const picker = trialPicker("compare-trials");
-      subj.addEventListener("change", () => picker.load(subj.value));
-      picker.load(subj.value);
-      return {
-        subject: subj,
-        params: [
-          param("models", "models", checks("models", MODEL_NAMES, MODEL_NAMES), { legend: true, read: checkedIn }),
-          param("trial_ids", "measured trials", picker, { legend: true, read: pickedTrials }),
-          param("target", "target", select({}, [["bar", "the bar (free height)"], ["point", "measured end point"]])),
-          param("nodes", "nodes", numberInput({ min: "10", step: "1", placeholder: "default", id: "compare-nodes" }), { hint: "fewer = faster", read: num }),
-          param("bar_cost_models", "cost along the bar (Fig. 7) for", checks("bar_cost_models", MODEL_NAMES, []), { legend: true, read: (el) => (checkedIn(el).length ? checkedIn(el) : undefined) }),
-          param("bar_step", "bar step (m)", numberInput({ min: "0.005", placeholder: "0.03", id: "compare-bar-step" }), { read: num }),
-        ],
-      };
-    },
-    study: () => ({
-      subject: null,
-      params: [
-        param("subject_ids", "subjects (none ticked: every subject)", checks("subject_ids", subjects.map((x) => String(x.id)), [], Object.fromEntries(subjects.map((x) => [String(x.id), x.name]))), { legend: true, read: (el) => (checkedIn(el).length ? checkedIn(el).map(Number) : undefined) }),
-        param("ioc_method", "IOC method", select({}, [["fast", "fast"], ["bilevel", "bi-level (paper)"]])),
-        param("metric", "metric", select({}, [["phi1", "Φ1"], ["phi2", "Φ2"]])),
-        param("target", "target", select({}, [["bar", "bar"], ["point", "measured end point"]])),
-        param("max_evaluations", "max IOC evaluations", numberInput({ min: "1", step: "1", placeholder: "default" }), { read: num }),
-        param("models", "models compared", checks("models", MODEL_NAMES, MODEL_NAMES), { legend: true, read: (el) => (checkedIn(el).length === MODEL_NAMES.length ? undefined : checkedIn(el)) }),
-      ],
-    }),
-  };
   const body = h("div");
-  const submit = h("button", { class: "primary", id: "launch-button", type: "button" }, "Launch");
-  let current = forms[which] ? which : "compare";
-  let form;
+  const submit = h("button", { class: "primary", id: "launch-button", type: "button", disabled: true }, "Launch");
   const tabBar = h("div", { class: "tabs" });
+  let current;
+  let form;
   async function show(kind) {
-    current = kind;
-    form = forms[kind]();
-    const accepted = (await paramSchemas())[kind];
-    form.params = form.params.filter((p) => !accepted || accepted.has(p.dataset.param));
-    clear(tabBar, Object.keys(forms).map((k) => h("a", { href: "javascript:void 0", class: k === kind ? "active" : "", id: `launch-tab-${k}`, onclick: (e) => { e.preventDefault(); show(k); } }, k)));
-    const inline = form.params.filter((p) => p.tagName === "LABEL");
-    const blocks = form.params.filter((p) => p.tagName !== "LABEL");
+    let schemas;
+    try {
+      schemas = await jobParamSchemas();
+    } catch (err) {
+      clear(body, errorBox(err));
+      return;
+    }
+    current = schemas[kind] ? kind : "compare" in schemas ? "compare" : Object.keys(schemas)[0];
+    const props = schemas[current].properties || {};
+    // a study names its subjects in its params; the other kinds run for one subject
+    const subj = props.subject_ids ? null : subjectSelect(subjects, currentSubject, `${current}-subject`);
+    const params = Object.entries(props).map(([name, prop]) => paramInput(propSpec(name, prop), { kind: current, subjects, subj }));
+    form = { subject: subj, params };
+    clear(tabBar, Object.keys(schemas).map((k) => h("a", { href: "javascript:void 0", class: k === current ? "active" : "", id: `launch-tab-${k}`, onclick: (e) => { e.preventDefault(); show(k); } }, k)));
+    const inline = params.filter((p) => p.tagName === "LABEL");
+    const blocks = params.filter((p) => p.tagName !== "LABEL");
     clear(
       body,
-      h("form", { id: `form-${kind}`, onsubmit: (e) => e.preventDefault() }, h("div", { class: "row" }, form.subject ? field("subject", form.subject) : null, inline), blocks),
+      h("form", { id: `form-${current}`, onsubmit: (e) => e.preventDefault() }, h("div", { class: "row" }, subj ? field("subject", subj) : null, inline), blocks),
     );
     clear(msg);
+    submit.disabled = false;
   }
   submit.addEventListener("click", async () => {
     const params = {};
@@ -352,7 +323,7 @@ function launchForms(subjects, currentSubject, which) {
       submit.disabled = false;
     }
   });
-  show(current);
+  show(which);
   return h("section", { class: "card", id: "launch" }, h("h2", {}, "Launch a job"), tabBar, body, h("div", { class: "row", style: { marginTop: "0.6rem" } }, submit), msg);
 }
 

@@ -22,6 +22,12 @@ MODEL_ORDER = [
 ]  # fmt: skip  # two cheap smooth costs keep the job short
 NODES = 20
 BAR_COST_MODELS = ["angle_acceleration"]
+PARAMS = {
+    "simulate": "SimulateParams",
+    "ioc": "IocParams",
+    "compare": "CompareParams",
+    "study": "StudyParams",
+}
 IOC_COSTS = [  # every cost but C8 effort
     "hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic",
     "energy",
@@ -130,12 +136,38 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     assert pg.locator("td.num", has_text=f"{md:.3f}").count() >= 1
     shot(pg, "03-trial")
 
+    # --- the launch forms are the API's contract: every parameter of each kind once, the enums
+    # as the choices and the defaults preselected
+    schema = api.get("/openapi.json").json()["components"]["schemas"]
+    for kind, name in PARAMS.items():
+        goto(pg, f"#/jobs?launch={kind}")
+        pg.wait_for_selector(f"#form-{kind}")
+        props = schema[name]["properties"]
+        shown = pg.eval_on_selector_all(
+            f"#form-{kind} [data-param]", "els => els.map(e => e.dataset.param)"
+        )
+        # (the one-line inputs first, then the fieldsets of ticks)
+        assert sorted(shown) == sorted(props) and len(set(shown)) == len(shown), kind
+        for param, prop in props.items():
+            if "enum" in prop:  # a select, the default chosen
+                sel = f"#form-{kind} [data-param={param}] select"
+                options = pg.eval_on_selector_all(f"{sel} option", "os => os.map(o => o.value)")
+                assert options == prop["enum"] and pg.input_value(sel) == prop["default"]
+            items = next((s["items"] for s in [prop, *prop.get("anyOf", [])] if "items" in s), {})
+            if "enum" in items:  # ticks, the default ticked
+                boxes = f"#form-{kind} [data-param={param}] input"
+                values = pg.eval_on_selector_all(boxes, "bs => bs.map(b => b.value)")
+                ticked = pg.eval_on_selector_all(
+                    boxes, "bs => bs.filter(b => b.checked).map(b => b.value)"
+                )
+                assert values == items["enum"] and ticked == (prop.get("default") or [])
+    shot(pg, "03b-launch-study")  # the last one shown
+
     # --- launch a short comparison from the jobs page
     goto(pg, "#/jobs?launch=compare")
     pg.select_option("#compare-subject", str(subject["id"]))
     for box in pg.query_selector_all("#form-compare input[name=models]"):
-        if box.get_attribute("value") not in MODELS:
-            box.uncheck()
+        box.set_checked(box.get_attribute("value") in MODELS)
     pg.fill("#compare-nodes", str(NODES))
     # UE-ADL reaches end on a table target: the point-to-point variant (Text S2 §3)
     pg.select_option("#form-compare [data-param=target] select", "point")
