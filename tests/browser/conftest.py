@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,6 +16,8 @@ from pathlib import Path
 
 import httpx
 import pytest
+
+from tests.processes import free_port, redis_ping, stop_group
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
@@ -33,38 +34,11 @@ REDIS_DB = 13  # the browser tests' own Redis database: other test folders use o
 ARTIFACTS = ROOT / "test-artifacts" / "screenshots"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _redis_up() -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", 6379), timeout=1) as s:
-            s.sendall(b"PING\r\n")
-            return s.recv(16).startswith(b"+PONG")
-    except OSError:
-        return False
-
-
 def _flush_redis_db() -> None:
     """Empty the browser tests' own Redis database (messages left by a killed worker)."""
     import redis
 
     redis.Redis(host="127.0.0.1", port=6379, db=REDIS_DB).flushdb()
-
-
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
-    if proc.poll() is not None:
-        return
-    # each server runs in its own process group: end it and its children (celery's pool)
-    os.killpg(proc.pid, sig)
-    try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=5)
 
 
 @dataclass
@@ -83,11 +57,11 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     for module in ("backend/main.py", "worker/celery_app.py"):
         if not (ROOT / module).exists():
             pytest.fail(f"{module} is missing: the browser tests need the real service")
-    if not _redis_up():
+    if not redis_ping():
         pytest.fail("Redis is not running on 127.0.0.1:6379 (scripts/services.sh starts it)")
     _flush_redis_db()
     tmp = tmp_path_factory.mktemp("service")
-    port = _free_port()
+    port = free_port()
     env = {
         **os.environ,
         "REACHLAB_DATABASE_URL": f"sqlite:///{tmp / 'reachlab.sqlite'}",
@@ -166,7 +140,7 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     finally:
         for name, p in zip(commands, svc.procs, strict=False):
             # the worker's cold shutdown (SIGQUIT) does not wait for a running solve
-            _stop(p, signal.SIGQUIT if name == "worker" else signal.SIGTERM)
+            stop_group(p, signal.SIGQUIT if name == "worker" else signal.SIGTERM)
         _flush_redis_db()
         shutil.copytree(logs, ARTIFACTS.parent / "service-logs", dirs_exist_ok=True)
 

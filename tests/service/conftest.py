@@ -14,11 +14,9 @@ import re
 import secrets
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,10 @@ import httpx
 import psycopg
 import pytest
 import yaml
+
+from tests.processes import free_port, redis_ping, stop_group, wait_for
+
+__all__ = ["free_port", "redis_ping", "wait_for"]  # imported from here by the test modules
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -43,21 +45,6 @@ TEST_TIMEOUTS = {
 UPLOAD_LIMIT = 3 * 1024 * 1024
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def redis_ping() -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", 6379), timeout=1) as s:
-            s.sendall(b"PING\r\n")
-            return s.recv(16).startswith(b"+PONG")
-    except OSError:
-        return False
-
-
 def ensure_redis() -> None:
     """Start Redis again with the project's own command (scripts/services.sh) if it is down."""
     if not redis_ping():
@@ -68,16 +55,6 @@ def ensure_redis() -> None:
 def compose_command(service: str) -> list[str]:
     spec = yaml.safe_load(COMPOSE.read_text())["services"][service]["command"]
     return list(spec) if isinstance(spec, list) else spec.split()
-
-
-def wait_for(predicate: Callable[[], Any], timeout: float, what: str, every: float = 0.2) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(every)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
 class Proc:
@@ -127,24 +104,8 @@ class Proc:
         self.popen.wait(timeout=10)
 
     def stop(self) -> None:
-        if self.popen is None or self.popen.poll() is not None:
-            self._reap_group()
-            return
-        try:
-            os.killpg(self.pid, signal.SIGTERM)
-            self.popen.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            pass
-        self._reap_group()
-
-    def _reap_group(self) -> None:
-        if self.popen is None:
-            return
-        # Pool children outlive a killed parent: end the whole group.
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(self.pid, signal.SIGKILL)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self.popen.wait(timeout=10)
+        if self.popen is not None:
+            stop_group(self.popen)
 
 
 class Worker(Proc):
