@@ -515,7 +515,10 @@ function drawParams(panel, c, { models, conds, prefix }) {
   const traces = [];
   PARAMS.forEach((p, i) => {
     const ax = sp.axis(i);
-    traces.push({ ...ax, x: conds, y: conds.map((cond) => c.measured?.[cond]?.parameters?.[p] ?? null), mode: "markers", name: "measured", legendgroup: "measured", showlegend: i === 0, marker: { color: MEASURED, size: 12, symbol: "circle-open", line: { width: 2.5 } } });
+    // ±1 sd over the trials of each condition (results made before the sd existed: no bars)
+    const sd = conds.map((cond) => c.measured?.[cond]?.parameters_sd?.[p] ?? null);
+    const errorY = sd.some((v) => v !== null) ? { type: "data", array: sd.map((v) => v ?? 0), visible: true, color: MEASURED, thickness: 1.5, width: 6 } : undefined;
+    traces.push({ ...ax, x: conds, y: conds.map((cond) => c.measured?.[cond]?.parameters?.[p] ?? null), error_y: errorY, mode: "markers", name: "measured", legendgroup: "measured", showlegend: i === 0, marker: { color: MEASURED, size: 12, symbol: "circle-open", line: { width: 2.5 } } });
     for (const m of models) {
       const pr = c.parameters?.[p]?.[m];
       const pred = pr?.predicted || conds.map((cond) => c.predicted?.[m]?.[cond]?.parameters?.[p] ?? null);
@@ -525,7 +528,7 @@ function drawParams(panel, c, { models, conds, prefix }) {
   figure(panel, {
     id: `${prefix}fig9-params`,
     title: "Task parameters per posture: measured vs predicted (Fig. 9)",
-    caption: "RP = end height / L, MV = angle of the start→end vector, sIPC > 0 for a concave path, r² = shoulder–elbow coupling. Open black circles: measured (mean over trials).",
+    caption: "RP = end height / L, MV = angle of the start→end vector, sIPC > 0 for a concave path, r² = shoulder–elbow coupling. Open black circles: measured, mean ± 1 sd over the trials.",
     traces,
     layout: { ...sp.layout, legend: { orientation: "v", x: 1.02, y: 1 }, margin: { l: 60, r: 180, t: 40, b: 40 } },
     height: 640,

@@ -259,6 +259,10 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
         assert trace["y"] == pytest.approx(
             [payload["measured"][k]["parameters"][key] for k in conds]
         )
+        # ±1 sd bars: the spread over the condition's trials, as the result states it
+        sd = [payload["measured"][k]["parameters_sd"][key] or 0.0 for k in conds]
+        assert trace["error_y"]["array"] == pytest.approx(sd)
+    assert any(t["error_y"]["array"][0] > 0 for t in measured)  # two different trials
     shot(pg, "08-compare-fig9")
     # Fig. 10: θ1, θ2, speed per condition, each a ±1 sd band (3 traces) and the model
     goto(pg, f"#/jobs/{job_id}?view=profiles&model={MODELS[0]}")
