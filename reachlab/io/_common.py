@@ -30,6 +30,18 @@ UNIT_SCALE = {
 
 DEFAULT_MAX_BYTES = 100 * 1024 * 1024
 DEFAULT_MAX_GAP = 10  # frames; longer gaps are reported, not invented
+MAX_COLUMNS = 2 + 3 * 2000  # frame, time and 2000 markers: far above any motion-capture set
+
+
+def split_header(line: str, delim: str, source: str, line_no: int) -> list[str]:
+    """A header line's fields, refused before splitting when it has more than MAX_COLUMNS (a
+    40 MB line of commas would otherwise become 20 million strings, ~350 MB)."""
+    n = line.count(delim) + 1
+    if n > MAX_COLUMNS:
+        raise InputError(
+            source, f"{n} columns: more than the {MAX_COLUMNS} a marker file can have", line=line_no
+        )
+    return line.split(delim)
 
 
 @dataclass

@@ -18,6 +18,7 @@ from reachlab.io._common import (
     check_rate,
     finish,
     parse_numeric_rows,
+    split_header,
     unit_scale,
 )
 
@@ -37,7 +38,7 @@ def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10)
         k += 1
     if k >= len(lines):
         raise InputError(source, "no header row")
-    header = [h.strip() for h in lines[k].split(",")]
+    header = [h.strip() for h in split_header(lines[k], ",", source, k + 1)]
     header_line = k + 1
     body = [ln for ln in lines[k + 1 :]]
     while body and not body[-1].strip(", "):

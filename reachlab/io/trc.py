@@ -19,6 +19,7 @@ from reachlab.io._common import (
     check_rate,
     finish,
     parse_numeric_rows,
+    split_header,
     unit_scale,
 )
 
@@ -32,8 +33,8 @@ def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10)
     if len(lines) < 5 or not looks_like(lines[0]):
         raise InputError(source, "not a TRC file (needs the PathFileType header and 5 lines)")
     delim = "\t" if "\t" in lines[0] else ","
-    keys = [k.strip() for k in lines[1].split(delim)]
-    values = [v.strip() for v in lines[2].split(delim)]
+    keys = [k.strip() for k in split_header(lines[1], delim, source, 2)]
+    values = [v.strip() for v in split_header(lines[2], delim, source, 3)]
     header = {k.lower(): v for k, v in zip(keys, values, strict=False) if k}
     if "datarate" not in header and "camerarate" not in header:
         raise InputError(source, "the header has no DataRate", line=2)
@@ -43,7 +44,7 @@ def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10)
         raise InputError(source, "the header declares no Units (give the units explicitly)", line=2)
     scale = unit_scale(unit_name, source, line=3)
 
-    names = lines[3].split(delim)
+    names = split_header(lines[3], delim, source, 4)
     if len(names) < 3 or not names[0].strip().lower().startswith("frame"):
         raise InputError(source, "expected the marker-name line 'Frame#, Time, ...'", line=4)
     raw_labels = [n for n in names[2:] if n.strip()]

@@ -16,34 +16,35 @@ from reachlab.io._common import (
     check_rate,
     finish,
     parse_numeric_rows,
+    split_header,
     unit_scale,
 )
 
 
 def looks_like(text_head: str) -> bool:
     first = text_head.lstrip("\ufeff").lstrip().splitlines()[:1]
-    return bool(first) and first[0].split(",")[0].strip().lower() in ("trajectories", "devices")
+    return bool(first) and first[0].split(",", 1)[0].strip().lower() in ("trajectories", "devices")
 
 
 def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10) -> MarkerData:
     lines = text.lstrip("\ufeff").splitlines()
     start = next(
-        (i for i, ln in enumerate(lines) if ln.split(",")[0].strip().lower() == "trajectories"),
+        (i for i, ln in enumerate(lines) if ln.split(",", 1)[0].strip().lower() == "trajectories"),
         None,
     )
     if start is None:
         raise InputError(source, "no 'Trajectories' section: not a Vicon Nexus marker export")
     if len(lines) < start + 5:
         raise InputError(source, "the Trajectories header is incomplete (needs 5 lines)")
-    rate = check_rate(lines[start + 1].split(",")[0].strip(), source, line=start + 2)
-    names = lines[start + 2].split(",")
-    comps = [c.strip().upper() for c in lines[start + 3].split(",")]
+    rate = check_rate(lines[start + 1].split(",", 1)[0].strip(), source, line=start + 2)
+    names = split_header(lines[start + 2], ",", source, start + 3)
+    comps = [c.strip().upper() for c in split_header(lines[start + 3], ",", source, start + 4)]
     ncols = len(comps)
     if ncols < 4 or not comps[0].lower().startswith(("frame", "field")):
         raise InputError(
             source, "expected the component row 'Frame,Sub Frame,X,Y,Z,...'", line=start + 4
         )
-    unit_line = lines[start + 4].split(",")
+    unit_line = split_header(lines[start + 4], ",", source, start + 5)
     data_start = start + 5
     declared = {u.strip() for u in unit_line[2:] if u.strip()}
     if not declared:

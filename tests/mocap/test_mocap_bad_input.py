@@ -218,6 +218,18 @@ def case_trc_marker_count(tmp_path, shared_data):
     return path, "NumMarkers"
 
 
+def case_csv_header_of_millions_of_columns(tmp_path, shared_data):
+    (tmp_path / "wide.csv").write_text("time," + "m_x," * 2_000_000 + "\n0,1\n")
+    return tmp_path / "wide.csv", "columns"
+
+
+def case_vicon_names_line_of_millions_of_columns(tmp_path, shared_data):
+    lines = _vicon_lines(shared_data)[:8]
+    lines[2] = ",," + "RSHO,,," * 700_000
+    (tmp_path / "wide_vicon.csv").write_text("\n".join(lines))
+    return tmp_path / "wide_vicon.csv", "columns"
+
+
 CASES = [v for k, v in sorted(globals().items()) if k.startswith("case_")]
 
 
@@ -331,3 +343,18 @@ def test_random_damage_never_escapes_as_another_exception(tmp_path, shared_data,
     else:
         assert np.isfinite(result.hand).all()
         os.environ.get("PYTEST_CURRENT_TEST")
+
+
+def test_a_line_of_millions_of_columns_is_refused_before_it_is_split(tmp_path):
+    """A 10 MB header line of commas: split, it would be 5 million strings (> 250 MB)."""
+    import tracemalloc
+
+    data = ("time," + "m_x," * 2_500_000 + "\n0,1\n").encode()
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match="columns"):
+            read_markers(data, filename="wide.csv")
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 5 * len(data), f"peak {peak / 1e6:.0f} MB for a {len(data) / 1e6:.0f} MB file"
