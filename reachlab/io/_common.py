@@ -178,11 +178,12 @@ def parse_numeric_rows(
                 return arr
     out = np.full((len(rows), ncols), np.nan)
     for k, row in enumerate(rows):
-        cells = row.split(delimiter)
-        if len(cells) > ncols and any(c.strip() for c in cells[ncols:]):
+        # at most ncols + 1 pieces: the rest of an over-long row stays one string
+        cells = row.split(delimiter, ncols)
+        if len(cells) > ncols and cells[ncols].replace(delimiter, "").strip():
             raise InputError(
                 source,
-                f"{len(cells)} cells where the header declares {ncols} columns",
+                f"{row.count(delimiter) + 1} cells where the header declares {ncols} columns",
                 line=first_line + k,
             )
         for j, cell in enumerate(cells[:ncols]):

@@ -345,14 +345,25 @@ def test_random_damage_never_escapes_as_another_exception(tmp_path, shared_data,
         os.environ.get("PYTEST_CURRENT_TEST")
 
 
-def test_a_line_of_millions_of_columns_is_refused_before_it_is_split(tmp_path):
-    """A 10 MB header line of commas: split, it would be 5 million strings (> 250 MB)."""
+_HEADER_12 = "time," + ",".join(f"{m}_{a}" for m in ("sho", "elb", "wri", "fin") for a in "xyz")
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("time," + "m_x," * 2_500_000 + "\n0,1\n", "columns"),  # a header line
+        (_HEADER_12 + "\n0," + "1," * 2_500_000 + "\n", "cells where the header declares 13"),
+    ],
+    ids=["header", "data-row"],
+)
+def test_a_line_of_millions_of_cells_is_refused_without_splitting_it(text, problem):
+    """A 10 MB line of commas: split, it would be 5 million strings (> 250 MB)."""
     import tracemalloc
 
-    data = ("time," + "m_x," * 2_500_000 + "\n0,1\n").encode()
+    data = text.encode()
     tracemalloc.start()
     try:
-        with pytest.raises(InputError, match="columns"):
+        with pytest.raises(InputError, match=problem):
             read_markers(data, filename="wide.csv")
         _, peak = tracemalloc.get_traced_memory()
     finally:
