@@ -25,6 +25,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -60,6 +61,11 @@ class Subject(Base):
     upper_arm_length: Mapped[float | None] = mapped_column(Float)  # m, measured, optional
     forearm_hand_length: Mapped[float | None] = mapped_column(Float)
     notes: Mapped[str | None] = mapped_column(Text)
+    # Free-form metadata (age, sex, handedness, group, ...); the reserved key "generating_mix"
+    # holds a known generating cost mix (synthetic subjects), see backend.schemas.GeneratingMix.
+    attributes: Mapped[dict[str, Any]] = mapped_column(
+        JSON, default=dict, server_default=text("'{}'")
+    )
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(
         DateTime(timezone=True), default=utcnow, onupdate=utcnow

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
@@ -13,6 +14,9 @@ from pydantic import (
     ConfigDict,
     Field,
     GetJsonSchemaHandler,
+    JsonValue,
+    StrictBool,
+    ValidationError,
     create_model,
     field_validator,
     model_validator,
@@ -80,7 +84,141 @@ class Page(BaseModel):
     offset: int
 
 
+# --- names from the library -------------------------------------------------------------
+
+
+class _Choices:
+    """The JSON Schema ``enum`` of a name from one of the library's lists, read when the schema
+    is built (reachlab.costs loads casadi: not at import time).  The validators below check the
+    same lists and name what they do not know."""
+
+    def __init__(self, names: Callable[[], Iterable[str]]) -> None:
+        self.names = names
+
+    def __get_pydantic_json_schema__(
+        self, schema: CoreSchema, handler: GetJsonSchemaHandler
+    ) -> JsonSchemaValue:
+        out = handler(schema)
+        out["enum"] = list(self.names())
+        return out
+
+
+def _model_names() -> Iterable[str]:
+    from reachlab.costs import MODELS
+
+    return MODELS  # the eight single costs in the paper's order, then the hybrid
+
+
+def _cost_names() -> Iterable[str]:
+    from reachlab.costs import COST_NAMES
+
+    return COST_NAMES  # C1 ... C8
+
+
+def _posture_names() -> Iterable[str]:
+    from reachlab.arm import POSTURES
+
+    return POSTURES
+
+
+ModelName = Annotated[str, _Choices(_model_names)]
+CostName = Annotated[str, _Choices(_cost_names)]
+PostureName = Annotated[str, _Choices(_posture_names)]
+
+
+def _known(what: str, names: Callable[[], Iterable[str]], *, sort: bool = False) -> Callable:
+    """A validator of a list of names (None passes) that names the ones it does not know."""
+
+    def check(v: list[str] | None) -> list[str] | None:
+        if v is None:
+            return v
+        known = list(names())
+        unknown = [n for n in v if n not in known]
+        if unknown:
+            expected = sorted(known) if sort else known
+            raise ValueError(f"unknown {what}(s) {unknown}; expected some of {expected}")
+        return v
+
+    return check
+
+
+_check_models = _known("model", _model_names, sort=True)
+_check_costs = _known("cost", _cost_names)
+
+
 # --- subjects ------------------------------------------------------------------------------
+
+MAX_ATTRIBUTES = 50
+MAX_ATTRIBUTES_BYTES = 16 * 1024  # the attributes as compact UTF-8 JSON
+
+
+class GeneratingMix(BaseModel):
+    """The cost weights a subject's movements were generated with (a synthetic subject's ground
+    truth), as reachlab.study.run_subject(generating=...) takes them."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    weights: dict[CostName, Annotated[float, Field(ge=0.0, allow_inf_nan=False), JsonNumber]] = (
+        Field(min_length=1, description="cost name -> weight α (finite, >= 0, one of them > 0)")
+    )
+    atypical: StrictBool = Field(
+        default=False, description="generated as one of the study's atypical subjects"
+    )
+
+    @field_validator("weights")
+    @classmethod
+    def _known_costs(cls, v: dict[str, float]) -> dict[str, float]:
+        _check_costs(list(v))
+        if not any(w > 0 for w in v.values()):
+            raise ValueError("at least one weight must be positive")
+        return v
+
+
+def _check_attributes(v: dict[str, Any]) -> dict[str, Any]:
+    if "generating_mix" in v:
+        try:
+            mix = GeneratingMix.model_validate(v["generating_mix"])
+        except ValidationError as exc:
+            named = "; ".join(
+                ".".join(["generating_mix", *map(str, e["loc"])])
+                + ": "
+                + e["msg"].removeprefix("Value error, ")
+                for e in exc.errors()
+            )
+            raise ValueError(named) from None
+        v = {**v, "generating_mix": mix.model_dump()}
+    try:
+        text = json.dumps(v, allow_nan=False, ensure_ascii=False, separators=(",", ":"))
+    except ValueError:
+        raise ValueError("attributes must not hold NaN or Infinity (not JSON)") from None
+    size = len(text.encode())
+    if size > MAX_ATTRIBUTES_BYTES:
+        raise ValueError(f"attributes take {size} bytes as JSON; at most {MAX_ATTRIBUTES_BYTES}")
+    return v
+
+
+def _attributes_schema(schema: dict[str, Any]) -> None:
+    # The reserved key's shape, in the schema (built when asked: the cost names load casadi).
+    schema["properties"] = {"generating_mix": GeneratingMix.model_json_schema()}
+
+
+ATTRIBUTES_DOC = (
+    "free-form subject metadata (age, sex, handedness, group, ...): a JSON object of at most "
+    f"{MAX_ATTRIBUTES} keys of 1-64 characters, at most {MAX_ATTRIBUTES_BYTES} bytes as JSON. "
+    'The reserved key generating_mix = {"weights": {cost_name: weight, ...}, "atypical": bool} '
+    "holds a known generating cost mix (synthetic subjects): study jobs compare the IOC result "
+    "against it"
+)
+AttributeKey = Annotated[str, Field(min_length=1, max_length=64)]
+Attributes = Annotated[
+    dict[AttributeKey, JsonValue],
+    Field(
+        max_length=MAX_ATTRIBUTES,
+        description=ATTRIBUTES_DOC,
+        json_schema_extra=_attributes_schema,
+    ),
+    AfterValidator(_check_attributes),
+]
 
 
 class SubjectCreate(BaseModel):
@@ -92,6 +230,7 @@ class SubjectCreate(BaseModel):
     upper_arm_length: Segment | None = None
     forearm_hand_length: Segment | None = None
     notes: str | None = Field(default=None, max_length=10_000)
+    attributes: Attributes = Field(default_factory=dict)
 
 
 class SubjectUpdate(BaseModel):
@@ -103,6 +242,9 @@ class SubjectUpdate(BaseModel):
     upper_arm_length: Segment | None = None
     forearm_hand_length: Segment | None = None
     notes: str | None = Field(default=None, max_length=10_000)
+    attributes: Attributes | None = Field(
+        default=None, description="replaces the subject's attributes (null: unchanged)"
+    )
 
 
 class SubjectOut(BaseModel):
@@ -115,6 +257,9 @@ class SubjectOut(BaseModel):
     upper_arm_length: float | None
     forearm_hand_length: float | None
     notes: str | None
+    attributes: dict[str, Any] = Field(
+        description=ATTRIBUTES_DOC, json_schema_extra=_attributes_schema
+    )
     created_at: Timestamp
     updated_at: Timestamp
 
@@ -161,43 +306,6 @@ class TrialList(Page):
 # its launch forms from there.
 
 
-class _Choices:
-    """The JSON Schema ``enum`` of a name from one of the library's lists, read when the schema
-    is built (reachlab.costs loads casadi: not at import time).  The validators below check the
-    same lists and name what they do not know."""
-
-    def __init__(self, names: Callable[[], Iterable[str]]) -> None:
-        self.names = names
-
-    def __get_pydantic_json_schema__(
-        self, schema: CoreSchema, handler: GetJsonSchemaHandler
-    ) -> JsonSchemaValue:
-        out = handler(schema)
-        out["enum"] = list(self.names())
-        return out
-
-
-def _model_names() -> Iterable[str]:
-    from reachlab.costs import MODELS
-
-    return MODELS  # the eight single costs in the paper's order, then the hybrid
-
-
-def _cost_names() -> Iterable[str]:
-    from reachlab.costs import COST_NAMES
-
-    return COST_NAMES  # C1 ... C8
-
-
-def _posture_names() -> Iterable[str]:
-    from reachlab.arm import POSTURES
-
-    return POSTURES
-
-
-ModelName = Annotated[str, _Choices(_model_names)]
-CostName = Annotated[str, _Choices(_cost_names)]
-PostureName = Annotated[str, _Choices(_posture_names)]
 Evaluations = Annotated[int, Field(ge=1, le=100_000), JsonNumber]
 Target = Literal["bar", "point"]
 Metric = Annotated[
@@ -218,24 +326,6 @@ Nodes = Annotated[
 TrialIds = list[Id]
 
 
-def _known(what: str, names: Callable[[], Iterable[str]], *, sort: bool = False) -> Callable:
-    """A validator of a list of names (None passes) that names the ones it does not know."""
-
-    def check(v: list[str] | None) -> list[str] | None:
-        if v is None:
-            return v
-        known = list(names())
-        unknown = [n for n in v if n not in known]
-        if unknown:
-            expected = sorted(known) if sort else known
-            raise ValueError(f"unknown {what}(s) {unknown}; expected some of {expected}")
-        return v
-
-    return check
-
-
-_check_models = _known("model", _model_names, sort=True)
-_check_costs = _known("cost", _cost_names)
 # Some of the models (None: each kind's default); the error names those it does not know.
 ModelList = Annotated[
     list[ModelName], Field(min_length=1, max_length=20), AfterValidator(_check_models)

@@ -1,4 +1,4 @@
-"""Subjects: anthropometry and measured segment lengths."""
+"""Subjects: anthropometry, measured segment lengths and free-form attributes."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def get_subject(subject_id: SubjectId, session: SessionDep) -> Subject:
 def update_subject(subject_id: SubjectId, body: SubjectUpdate, session: SessionDep) -> Subject:
     subject = get_subject_or_404(session, subject_id)
     changes = body.model_dump(exclude_unset=True)
-    for required in ("name", "mass", "height"):
+    for required in ("name", "mass", "height", "attributes"):
         if required in changes and changes[required] is None:
             changes.pop(required)  # null cannot clear a required field; treat it as "unchanged"
     for key, value in changes.items():

@@ -67,6 +67,102 @@ def test_subject_validation_is_problem_json(client, body) -> None:
     assert problem["errors"] and problem["detail"]
 
 
+def test_subject_attributes_crud(client) -> None:
+    attributes = {
+        "age_years": 24,
+        "sex": "F",
+        "handedness": "right",
+        "group": "control",
+        "visits": [1, 2.5, None, {"site": "SFSU"}],
+    }
+    body = {"name": "S-attributes", "mass": 70.0, "height": 1.7, "attributes": attributes}
+    r = client.post("/subjects", json=body)
+    assert r.status_code == 201, r.text
+    subject = r.json()
+    assert subject["attributes"] == attributes
+    assert client.get(f"/subjects/{subject['id']}").json()["attributes"] == attributes
+
+    # PATCH replaces the whole object (no merge); other fields and null leave it as it is.
+    r = client.patch(f"/subjects/{subject['id']}", json={"attributes": {"group": "patient"}})
+    assert r.status_code == 200 and r.json()["attributes"] == {"group": "patient"}
+    r = client.patch(f"/subjects/{subject['id']}", json={"mass": 71.0, "attributes": None})
+    assert r.json()["attributes"] == {"group": "patient"} and r.json()["mass"] == 71.0
+    listing = client.get("/subjects", params={"limit": 1000}).json()["items"]
+    assert [s["attributes"] for s in listing if s["id"] == subject["id"]] == [{"group": "patient"}]
+
+    # A generating mix is stored in the form reachlab.study.run_subject takes it.
+    mix = {"weights": {"energy": 1, "angle_acceleration": 0.1}}
+    r = client.patch(f"/subjects/{subject['id']}", json={"attributes": {"generating_mix": mix}})
+    assert r.status_code == 200, r.text
+    stored = r.json()["attributes"]["generating_mix"]
+    assert stored == {"weights": {"energy": 1.0, "angle_acceleration": 0.1}, "atypical": False}
+    assert (
+        client.patch(f"/subjects/{subject['id']}", json={"attributes": {}}).json()["attributes"]
+        == {}
+    )
+
+    plain = client.post("/subjects", json={"name": "S-plain", "mass": 70.0, "height": 1.7}).json()
+    assert plain["attributes"] == {}
+    for s in (subject, plain):
+        assert client.delete(f"/subjects/{s['id']}").status_code == 204
+
+
+def _mix(**weights: object) -> dict:
+    return {"generating_mix": {"weights": weights}}
+
+
+@pytest.mark.parametrize(
+    ("attributes", "named"),
+    [
+        ({f"k{i}": i for i in range(51)}, "at most 50 items"),
+        ({"x" * 65: 1}, "at most 64 characters"),
+        ({"": 1}, "at least 1 character"),
+        ({"scan": "x" * 17_000}, "at most 16384"),
+        ({"score": float("nan")}, "NaN or Infinity"),
+        ([1, 2], "valid dictionary"),
+        ("age 24", "valid dictionary"),
+        (_mix(energy=1, speed=2), "unknown cost(s) ['speed']"),
+        (_mix(energy=-1), "generating_mix.weights.energy: Input should be greater than"),
+        (_mix(energy=True), "generating_mix.weights.energy: Input should be a number"),
+        (_mix(energy="1"), "generating_mix.weights.energy: Input should be a number"),
+        (_mix(energy=float("inf")), "generating_mix.weights.energy: Input should be a finite"),
+        (_mix(energy=0, torque=0), "at least one weight must be positive"),
+        (_mix(), "generating_mix.weights: Dictionary should have at least 1 item"),
+        ({"generating_mix": {"atypical": False}}, "generating_mix.weights: Field required"),
+        ({"generating_mix": [1]}, "generating_mix: Input should be a valid dictionary"),
+        (
+            {"generating_mix": {"weights": {"energy": 1}, "atypical": "yes"}},
+            "generating_mix.atypical: Input should be a valid boolean",
+        ),
+        (
+            {"generating_mix": {"weights": {"energy": 1}, "source": "x"}},
+            "generating_mix.source: Extra inputs are not permitted",
+        ),
+    ],
+)
+def test_bad_attributes_are_problem_json_and_write_nothing(client, attributes, named) -> None:
+    subject = client.post(
+        "/subjects", json={"name": "S-bad-attributes", "mass": 70.0, "height": 1.7}
+    ).json()
+    total = client.get("/subjects").json()["total"]
+    headers = {"content-type": "application/json"}  # as text: NaN and Infinity literals too
+    body = {"name": "S-never", "mass": 70.0, "height": 1.7, "attributes": attributes}
+    created = client.post("/subjects", content=json.dumps(body), headers=headers)
+    problem = problem_ok(created, 422)
+    assert problem["errors"][0]["loc"][:2] == ["body", "attributes"], problem
+    assert named in problem["detail"], problem["detail"]
+    assert client.get("/subjects").json()["total"] == total
+    patched = client.patch(
+        f"/subjects/{subject['id']}",
+        content=json.dumps({"attributes": attributes, "notes": "changed"}),
+        headers=headers,
+    )
+    assert named in problem_ok(patched, 422)["detail"]
+    unchanged = client.get(f"/subjects/{subject['id']}").json()
+    assert unchanged["attributes"] == {} and unchanged["notes"] is None
+    client.delete(f"/subjects/{subject['id']}")
+
+
 def test_unknown_ids_and_routes(client) -> None:
     for path in ("/subjects/999999", "/trials/999999", "/jobs/999999", "/jobs/999999/result"):
         problem = problem_ok(client.get(path), 404)
@@ -213,6 +309,25 @@ def test_openapi_documents_problem_responses(client) -> None:
     assert "application/problem+json" in op["responses"]["422"]["content"]
     assert "application/problem+json" in op["responses"]["413"]["content"]
     assert "Problem" in schema["components"]["schemas"]
+
+
+def test_openapi_documents_subject_attributes(client) -> None:
+    from reachlab.costs import COST_NAMES
+
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    for model in ("SubjectCreate", "SubjectOut"):
+        attributes = schemas[model]["properties"]["attributes"]
+        for words in ("age", "sex", "handedness", "group", "generating_mix"):
+            assert words in attributes["description"], (model, words)
+        mix = attributes["properties"]["generating_mix"]
+        assert mix["required"] == ["weights"] and mix["additionalProperties"] is False
+        assert mix["properties"]["weights"]["propertyNames"]["enum"] == list(COST_NAMES)
+    create = schemas["SubjectCreate"]["properties"]["attributes"]
+    assert create["maxProperties"] == 50
+    assert create["propertyNames"] == {"minLength": 1, "maxLength": 64}
+    any_of = schemas["SubjectUpdate"]["properties"]["attributes"]["anyOf"]
+    (update,) = [s for s in any_of if s.get("type") == "object"]  # or null: unchanged
+    assert update["maxProperties"] == 50
 
 
 PARAMS = {
