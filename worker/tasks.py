@@ -252,7 +252,6 @@ def _study(
     progress: Callable[[dict], None],
     should_stop: Callable[[], bool],
 ) -> dict[str, Any]:
-    from backend.demo import generating_mix
     from reachlab.study import aggregate, run_subject
 
     p = job.params
@@ -289,7 +288,10 @@ def _study(
     for t in trials:
         by_condition.setdefault(t.condition or "all", []).append(t.analysis)
     options = {"max_evaluations": p["max_evaluations"]} if p.get("max_evaluations") else None
-    subject, generating = subject_model(subject_row), generating_mix(subject_row.notes)
+    subject = subject_model(subject_row)
+    # Any subject with a known generating mix (validated on write: schemas.GeneratingMix, the
+    # form run_subject takes) gets the recovery evaluation.
+    generating = (subject_row.attributes or {}).get("generating_mix")
     name = subject_row.name
     _release(session)
     out = run_subject(

@@ -83,6 +83,8 @@ def test_dockerfile_has_what_the_commands_need() -> None:
 @pytest.mark.slow
 def test_serve_sh_embedded(tmp_path: Path) -> None:
     """README command 1 on a fresh data folder: SQLite + filesystem broker, no servers."""
+    from reachlab.costs import COST_NAMES
+
     port = free_port()
     env = {
         k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_") and k != "VIRTUAL_ENV"
@@ -122,11 +124,24 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
             assert health == {"status": "ok", "database": "ok", "broker": "ok"}
             assert "<html" in client.get("/").text.lower()
             assert client.get("/static/plotly.min.js").status_code == 200
-            subjects = client.get("/subjects").json()["total"]
-            trials = client.get("/trials").json()["total"]
+            listing = client.get("/subjects").json()
+            subjects, trials = listing["total"], client.get("/trials").json()["total"]
             assert subjects >= 1 and trials >= 10  # the synthetic study: 5 postures x 2 trials
+            by_source: dict[str, list[dict]] = {}
+            for s in listing["items"]:
+                by_source.setdefault(s["attributes"].get("source"), []).append(s)
+            # The demo's metadata is in attributes, the notes are plain text.
+            (synthetic,) = by_source["reachlab synth"]
+            mix = synthetic["attributes"]["generating_mix"]
+            assert set(mix) == {"weights", "atypical"} and mix["weights"]
+            assert set(mix["weights"]) <= set(COST_NAMES)
+            assert "generating" not in (synthetic["notes"] or "")
             if (ROOT.parent / "shared" / "data" / "ue_adl").is_dir():
                 assert subjects >= 3 and trials >= 20  # and two UE-ADL participants
+                real = {s["name"]: s["attributes"] for s in by_source["UE-ADL"]}
+                assert set(real) == {"ADL001", "ADL002"}
+                assert real["ADL001"]["sex"] in ("F", "M")
+                assert isinstance(real["ADL001"]["age_years"], int | float)
             studies = wait_for(
                 lambda: client.get("/jobs", params={"kind": "study"}).json()["items"] or None,
                 60,

@@ -159,6 +159,11 @@ def test_compare_and_study_jobs(server, running_worker, shared_data) -> None:
                 },
             )
             assert r.status_code == 201, r.text
+        # A known generating mix (any subject may carry one): its study part gets the true
+        # contributions, and the aggregate the recovery check; the other subject neither.
+        mix = {"weights": {"angle_acceleration": 1.0}, "atypical": False}
+        r = client.patch(f"/subjects/{subject['id']}", json={"attributes": {"generating_mix": mix}})
+        assert r.status_code == 200, r.text
         compare = client.post(
             "/jobs",
             json={
@@ -203,6 +208,14 @@ def test_compare_and_study_jobs(server, running_worker, shared_data) -> None:
         assert set(items) == {f"subject/{subject['id']}", f"subject/{other['id']}", "aggregate"}
         aggregate = items["aggregate"]["payload"]
         assert len(aggregate["subjects"]) == 2
+        known = items[f"subject/{subject['id']}"]["payload"]["generating"]
+        assert known["weights"] == mix["weights"] and known["atypical"] is False
+        assert set(known["contributions"]) == {"FR"}
+        assert known["contributions"]["FR"]["angle_acceleration"] == pytest.approx(1.0)
+        assert "generating" not in items[f"subject/{other['id']}"]["payload"]
+        recovery = aggregate["recovery"]
+        assert set(recovery["per_subject"]) == {subject["name"]}
+        assert recovery["typical_total"] == 1
         # The aggregate was made from the subject parts: it finished after both of them.
         assert items["aggregate"]["created_at"] >= max(
             items[k]["created_at"] for k in items if k != "aggregate"
