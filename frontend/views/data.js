@@ -17,6 +17,32 @@ export const FEATURE_COLUMNS = [
   ["joint_coupling_r2", "r²", "shoulder–elbow joint coupling"],
 ];
 
+// A subject's attributes (free-form metadata; generating_mix: a synthetic subject's true
+// cost mix) as "key: value" items, objects as compact JSON.
+export function attributesText(attributes) {
+  const entries = Object.entries(attributes || {});
+  if (!entries.length) return "–";
+  return h(
+    "span",
+    { class: "attributes" },
+    entries.map(([k, v], i) => [i ? " · " : "", h("b", {}, k), `: ${v !== null && typeof v === "object" ? JSON.stringify(v) : fmt(v)}`]),
+  );
+}
+
+// The attributes field's text as an object, or an error message (checked before anything is sent).
+function parseAttributes(text) {
+  let value;
+  try {
+    value = JSON.parse(text);
+  } catch (err) {
+    return { error: `Attributes are not valid JSON: ${err.message}` };
+  }
+  if (value === null || typeof value !== "object" || Array.isArray(value)) {
+    return { error: 'Attributes must be a JSON object, e.g. {"age_years": 24, "sex": "F"}' };
+  }
+  return { value };
+}
+
 export async function subjectMap() {
   const subs = items(await api("/subjects"));
   return new Map(subs.map((s) => [String(s.id), s]));
@@ -40,15 +66,15 @@ export async function subjectsView(ctx) {
       }),
     ),
   );
-  const search = h("input", { type: "search", placeholder: "Search name or notes", value: query.q || "", id: "subject-search" });
+  const search = h("input", { type: "search", placeholder: "Search name, notes or attributes", value: query.q || "", id: "subject-search", style: { width: "18rem" } });
   const holder = h("div");
-  const msg = h("div");
+  const msg = h("div", { id: "subject-msg" });
 
   function draw() {
     const q = search.value.trim().toLowerCase();
     setQuery(q ? { q } : {});
     const rows = subjects.filter(
-      (s) => !q || `${s.name} ${s.notes || ""}`.toLowerCase().includes(q) || String(s.id) === q,
+      (s) => !q || `${s.name} ${s.notes || ""} ${JSON.stringify(s.attributes || {})}`.toLowerCase().includes(q) || String(s.id) === q,
     );
     clear(
       holder,
@@ -62,6 +88,7 @@ export async function subjectsView(ctx) {
           { key: "forearm_hand_length", label: "forearm+hand (m)", num: true },
           { key: (r) => trialCounts.get(String(r.id)) ?? 0, label: "trials", num: true },
           { key: "notes", label: "notes" },
+          { key: "attributes", label: "attributes", fmt: attributesText, csv: (r) => JSON.stringify(r.attributes || {}) },
           {
             key: "id",
             label: "",
@@ -108,6 +135,11 @@ export async function subjectsView(ctx) {
     field("upper arm (m)", h("input", { name: "upper_arm_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("forearm+hand (m)", h("input", { name: "forearm_hand_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("notes", h("input", { name: "notes" })),
+    field(
+      "attributes (JSON)",
+      h("textarea", { name: "attributes", id: "subject-attributes", rows: 2, placeholder: '{"age_years": 24, "sex": "F", "handedness": "right", "group": "control"}' }),
+      "optional: age, sex, handedness, group, …",
+    ),
     h("button", { class: "primary", type: "submit" }, "Create subject"),
   );
   form.addEventListener("submit", async (ev) => {
@@ -115,8 +147,14 @@ export async function subjectsView(ctx) {
     const fd = new FormData(form);
     const body = {};
     for (const [k, v] of fd.entries()) {
-      if (v === "") continue;
-      body[k] = ["mass", "height", "upper_arm_length", "forearm_hand_length"].includes(k) ? Number(v) : v;
+      if (v === "" || (k === "attributes" && !v.trim())) continue;
+      if (k === "attributes") {
+        const parsed = parseAttributes(v);
+        if (parsed.error) return clear(msg, errorBox(parsed.error));
+        body[k] = parsed.value;
+      } else {
+        body[k] = ["mass", "height", "upper_arm_length", "forearm_hand_length"].includes(k) ? Number(v) : v;
+      }
     }
     try {
       const created = await api("/subjects", { method: "POST", json: body });
@@ -414,6 +452,7 @@ export async function trialView(ctx) {
     "dl",
     { class: "kv" },
     h("dt", {}, "subject"), h("dd", {}, subject ? h("a", { href: href("/trials", { subject_id: subject.id }) }, `${subject.name} (#${subject.id})`) : trial.subject_id),
+    subject && Object.keys(subject.attributes || {}).length ? [h("dt", {}, "subject attributes"), h("dd", {}, attributesText(subject.attributes))] : null,
     h("dt", {}, "condition"), h("dd", {}, fmt(trial.condition)),
     h("dt", {}, "file"), h("dd", {}, h("a", { href: `/trials/${id}/file` }, trial.filename || trial.file_name || "original file")),
     h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt)} · ${fmt(trial.rate)} Hz · ${fmt(trial.n_frames)} frames`),

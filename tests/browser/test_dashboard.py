@@ -6,6 +6,7 @@ no console error.  Screenshots of every view go to test-artifacts/screenshots/."
 from __future__ import annotations
 
 import csv
+import json
 import time
 from pathlib import Path
 
@@ -60,17 +61,28 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     info = adl001(shared_data)
     adl = shared_data / "ue_adl" / "ADL001"
 
-    # --- subjects: create one through the form
+    # --- subjects: create one through the form, with its attributes as JSON
     goto(pg, "#/subjects")
     pg.fill("#subject-form [name=name]", "ADL001")
     pg.fill("#subject-form [name=mass]", info["mass_kg"])
     pg.fill("#subject-form [name=height]", info["height_m"])
+    before = api.get("/subjects").json()["total"]
+    for bad, said in (("{sex: F", "not valid JSON"), ('["F", 23]', "must be a JSON object")):
+        pg.fill("#subject-attributes", bad)  # refused before anything is sent
+        pg.click("#subject-form button[type=submit]")
+        assert said in pg.inner_text("#subject-msg")
+    assert api.get("/subjects").json()["total"] == before
+    attributes = {"sex": info["sex"], "age_years": float(info["age_years"]), "group": "control"}
+    pg.fill("#subject-attributes", json.dumps(attributes))
     pg.click("#subject-form button[type=submit]")
     pg.wait_for_selector(".notice >> text=Created subject ADL001")
     subjects = api.get("/subjects").json()["items"]
     (subject,) = [s for s in subjects if s["name"] == "ADL001"]
     assert subject["mass"] == pytest.approx(float(info["mass_kg"]))
+    assert subject["attributes"] == attributes
     assert pg.locator("table.data tbody tr").count() == len(subjects)
+    row = pg.locator("table.data tbody tr", has_text="ADL001").first.inner_text()
+    assert "group: control" in row and f"sex: {info['sex']}" in row, row
     shot(pg, "01-subjects")
 
     # --- trials: a bad file dropped on the drop zone gives the API's problem detail
