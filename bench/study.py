@@ -62,7 +62,13 @@ def main() -> None:
             rec = study.get("recovery", {})
             out["recovery"] = {
                 k: rec.get(k)
-                for k in ("typical_recovered", "typical_total", "median_max_abs_difference_pp")
+                for k in (
+                    "typical_recovered",
+                    "typical_total",
+                    "median_max_abs_difference_pp",
+                    "missed",
+                    "missed_fitting_as_well_as_truth",
+                )
             }
             print(f"{workers} worker(s): {wall:.0f} s", file=sys.stderr)
     runs = out["runs"]

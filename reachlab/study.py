@@ -98,20 +98,30 @@ def run_subject(
     if generating:
         out["generating"] = {
             "atypical": bool(generating.get("atypical", False)),
-            **_true_contributions(subject, measured, generating["weights"], target),
+            **_true_contributions(subject, measured, generating["weights"], target, metric),
         }
     return out
 
 
 def _true_contributions(
-    subject: Subject, measured: Sequence[Any], weights: Mapping[str, float], target: str
+    subject: Subject,
+    measured: Sequence[Any],
+    weights: Mapping[str, float],
+    target: str,
+    metric: str,
 ) -> dict[str, Any]:
+    """The generating mix solved in the measured conditions: its contributions, and the IOC's
+    metric Φ of its movements against the recordings (if the fitted mix reaches a Φ as low,
+    the recordings cannot tell the two mixes apart: a recovery gap is then the data's, not the
+    search's)."""
     from reachlab.costs import weights_vector
+    from reachlab.ioc.metrics import make_metric, time_normalised
     from reachlab.ocp import get_solver
 
     alpha = weights_vector(weights=dict(weights))
     solver = get_solver(target=target)
     contributions = {}
+    phis = {}
     for m in measured:
         sol = solver.solve(
             alpha,
@@ -121,7 +131,12 @@ def _true_contributions(
             end_point=m.end_point if target == "point" else None,
         )
         contributions[m.name] = dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True))
-    return {"weights": dict(weights), "contributions": contributions}
+        if sol.converged:
+            phis[m.name] = (
+                make_metric(metric, list(m.paths)).errors(time_normalised(sol.t, sol.hand)).phi
+            )
+    phi = float(np.mean(list(phis.values()))) if len(phis) == len(measured) else None
+    return {"weights": dict(weights), "contributions": contributions, "phi": phi}
 
 
 def _anova(by_condition: Mapping[str, Sequence[float]], parameter: str) -> dict | None:
@@ -190,11 +205,19 @@ def aggregate(subject_results: Mapping[str, Mapping[str, Any]]) -> dict[str, Any
                 for name in COST_NAMES
             }
             gap = max(abs(mean_contrib[n] - truth[n]) for n in COST_NAMES)
+            phi_true = subject_results[s]["generating"].get("phi")
+            phi_fit = ioc.get("phi")
             recovery[s] = {
                 "true_contributions": truth,
                 "max_abs_difference_pp": 100 * gap,
                 "recovered_within_5pp": bool(gap <= 0.05),
                 "atypical": bool(subject_results[s]["generating"].get("atypical", False)),
+                "phi_true": phi_true,
+                "phi_fitted": phi_fit,
+                # the search found a mix that explains the recordings at least as well
+                "fits_as_well_as_truth": None
+                if phi_true is None or phi_fit is None
+                else bool(phi_fit <= phi_true * (1 + 1e-6)),
             }
 
     models = sorted({m for r in subject_results.values() for m in r["compare"]["models"]})
@@ -237,6 +260,13 @@ def aggregate(subject_results: Mapping[str, Mapping[str, Any]]) -> dict[str, Any
             "typical_total": len(typical),
             "median_max_abs_difference_pp": float(
                 np.median([r["max_abs_difference_pp"] for r in recovery.values()])
+            ),
+            # of the subjects missed by more than 5 pp, those whose fitted mix explains the
+            # recordings at least as well as the generating one (a limit of the data)
+            "missed": sum(not r["recovered_within_5pp"] for r in recovery.values()),
+            "missed_fitting_as_well_as_truth": sum(
+                not r["recovered_within_5pp"] and bool(r["fits_as_well_as_truth"])
+                for r in recovery.values()
             ),
         }
     return out
@@ -330,7 +360,10 @@ def html_report(result: Mapping[str, Any], title: str = "reachlab study") -> str
         parts.append(
             f"<h2>Recovery of the generating mix</h2><p>{rec['typical_recovered']} of "
             f"{rec['typical_total']} typical subjects within 5 percentage points; median largest "
-            f"difference {rec['median_max_abs_difference_pp']:.1f} pp.</p>"
+            f"difference {rec['median_max_abs_difference_pp']:.1f} pp. Of the "
+            f"{rec['missed']} subjects missed, {rec['missed_fitting_as_well_as_truth']} have a "
+            "fitted mix whose movements match the recordings at least as well as the generating "
+            "mix's (a lower or equal Φ): there the recordings cannot tell the mixes apart.</p>"
         )
     return (
         "<!doctype html><html><head><meta charset='utf-8'><title>"

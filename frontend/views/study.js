@@ -228,17 +228,23 @@ export function drawStudy(body, agg, prefix = "") {
     body.append(
       h(
         "section",
-        { class: "card" },
+        { class: "card", id: "study-recovery" },
         h("h2", {}, "Was the generating mix recovered?"),
         h("p", {}, `${rec.typical_recovered} of ${rec.typical_total} typical subjects within 5 percentage points; median largest gap ${fmt(rec.median_max_abs_difference_pp, 1)} pp.`),
+        // results made before Φ was compared carry no "missed" count
+        rec.missed === undefined
+          ? null
+          : h("p", { class: "hint" }, `Of the ${rec.missed} missed, ${rec.missed_fitting_as_well_as_truth} have a fitted mix whose movements match the recordings at least as well as the generating mix's (Φ fitted ≤ Φ true): there the recordings cannot tell the two mixes apart.`),
         table(
           [
             { key: "s", label: "subject" },
             { key: "gap", label: "largest |Δ contribution| (pp)", num: true, fmt: (v) => fmt(v, 1) },
             { key: "ok", label: "within 5 pp", fmt: (v) => (v ? "yes" : "no") },
+            { key: "phiFit", label: "Φ fitted", num: true, fmt: (v) => fmt(v, 6) },
+            { key: "phiTrue", label: "Φ of the true mix", num: true, fmt: (v) => fmt(v, 6) },
             { key: "atypical", label: "atypical mix", fmt: (v) => (v ? "yes" : "") },
           ],
-          Object.entries(rec.per_subject || {}).map(([s, v]) => ({ s, gap: v.max_abs_difference_pp, ok: v.recovered_within_5pp, atypical: v.atypical })),
+          Object.entries(rec.per_subject || {}).map(([s, v]) => ({ s, gap: v.max_abs_difference_pp, ok: v.recovered_within_5pp, phiFit: v.phi_fitted, phiTrue: v.phi_true, atypical: v.atypical })),
           { csvName: `${prefix}recovery` },
         ),
       ),

@@ -363,7 +363,17 @@ def test_ioc_from_the_page(page, service, shared_data):
     sim_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
 
     # a small study (fast IOC + two models, this subject only) runs meanwhile on the other
-    # worker process
+    # worker process; the subject is given a known generating mix, so the study checks its
+    # recovery
+    patched = api.patch(
+        f"/subjects/{subject['id']}",
+        json={
+            "attributes": {
+                "generating_mix": {"weights": {"angle_acceleration": 0.1, "energy": 1.0}}
+            }
+        },
+    )
+    assert patched.status_code == 200, patched.text
     goto(pg, "#/jobs?launch=study")
     pg.check(f"#form-study [data-param=subject_ids] input[value='{subject['id']}']")
     pg.select_option("#form-study [data-param=ioc_method] select", "fast")
@@ -420,6 +430,14 @@ def test_ioc_from_the_page(page, service, shared_data):
     assert drawn == pytest.approx([agg["table3_error_cm"][s] for s in agg["subjects"]])
     assert pg.locator("#table2 tbody tr").count() == len(agg["table2"])
     assert traces(pg, "#fig8-study") == 1
+    # recovery of the generating mix: one row, Φ of the fit and of the true mix as the result's
+    rec = agg["recovery"]["per_subject"][subject["name"]]
+    row = pg.locator("#study-recovery tbody tr")
+    assert row.count() == 1
+    cells = row.first.locator("td").all_inner_texts()
+    assert float(cells[3]) == pytest.approx(rec["phi_fitted"], rel=1e-3, abs=1e-6)
+    assert float(cells[4]) == pytest.approx(rec["phi_true"], rel=1e-3, abs=1e-6)
+    assert "cannot tell the two mixes apart" in pg.inner_text("#study-recovery")
     # the server's report, linked from the view
     with pg.expect_download() as dl:
         pg.click("#study-report a[href$='table3.csv']")
