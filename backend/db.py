@@ -6,6 +6,7 @@ not reuse the parent's connection pool, so ``get_engine`` rebuilds it when the P
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -22,12 +23,21 @@ from backend.settings import get_settings
 _engines: dict[tuple[int, str], Engine] = {}
 
 
+def _compact_json(value: Any) -> str:
+    # JSON columns hold trajectories: the default ", " / ": " separators add ~5 % to every one
+    return json.dumps(value, separators=(",", ":"))
+
+
 def make_engine(url: str) -> Engine:
     parsed = make_url(url)
     if parsed.get_backend_name() == "sqlite":
         if parsed.database and parsed.database != ":memory:":
             Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False})
+        engine = create_engine(
+            url,
+            connect_args={"timeout": 30, "check_same_thread": False},
+            json_serializer=_compact_json,
+        )
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
@@ -45,6 +55,7 @@ def make_engine(url: str) -> Engine:
         pool_pre_ping=True,
         pool_size=settings.db_threads,
         max_overflow=settings.db_pool_overflow,
+        json_serializer=_compact_json,
     )
 
 

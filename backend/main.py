@@ -18,6 +18,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.gzip import GZipMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend import problems
@@ -28,6 +29,7 @@ from backend.settings import get_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 FRONTEND = ROOT / "frontend"
+GZIP_MIN_BYTES = 64 * 1024
 
 
 class UploadLimit:
@@ -141,6 +143,9 @@ def create_app() -> FastAPI:
 
     app.openapi = openapi  # type: ignore[method-assign]
     app.add_middleware(UploadLimit, limit=settings.max_upload_bytes)
+    # Large bodies only (a study's result is ~40 MB of JSON, 2.2x smaller gzipped), at level 1:
+    # Starlette's default level 9 takes 12x the CPU for 6 % fewer bytes.
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=1)
     return app
 
 

@@ -49,13 +49,15 @@ Real = Annotated[float, JsonNumber]
 Id = Annotated[int, Field(ge=1, le=MAX_ID), JsonNumber]
 
 
-def json_response(model: type[BaseModel], obj: Any, extra: bytes = b"") -> Response:
-    """``obj`` (an ORM row) as ``model``'s JSON, serialised by pydantic-core in one step;
-    ``extra`` is spliced in as more members (``b'"key":<json>'``, already JSON text)."""
+def json_bytes(model: type[BaseModel], obj: Any, extra: bytes = b"") -> bytes:
+    """``obj`` (an ORM row or a dict) as ``model``'s JSON, serialised by pydantic-core in one
+    step; ``extra`` is spliced in as more members (``b'"key":<json>'``, already JSON text)."""
     body = model.model_validate(obj).model_dump_json().encode()
-    if extra:
-        body = body[:-1] + b"," + extra + b"}"
-    return Response(body, media_type="application/json")
+    return body[:-1] + b"," + extra + b"}" if extra else body
+
+
+def json_response(model: type[BaseModel], obj: Any, extra: bytes = b"") -> Response:
+    return Response(json_bytes(model, obj, extra), media_type="application/json")
 
 
 JobKind = Literal["simulate", "ioc", "compare", "study"]
@@ -570,23 +572,31 @@ class JobList(Page):
     items: list[JobOut]
 
 
-class ResultItem(BaseModel):
+class ResultItemHead(BaseModel):
+    """A result row without its payload (the route splices the stored payload text in)."""
+
     model_config = ConfigDict(from_attributes=True)
 
     part: str
     kind: str
     model: str | None
     condition: str | None
-    payload: dict[str, Any]
     worker: str | None
     created_at: Timestamp
 
 
-class JobResult(BaseModel):
+class ResultItem(ResultItemHead):
+    payload: dict[str, Any]
+
+
+class JobResultHead(BaseModel):
     job_id: int
     kind: str
     status: JobStatus
     complete: bool = Field(description="true once every part of the job has its result")
+
+
+class JobResult(JobResultHead):
     items: list[ResultItem]
 
 

@@ -13,7 +13,8 @@ import io
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
-from sqlalchemy import func, select, update
+from sqlalchemy import Text, cast, func, select, update
+from sqlalchemy.orm import Session, defer
 
 from backend.db import run_in_session
 from backend.deps import SessionDep, WriteAccess
@@ -29,8 +30,11 @@ from backend.schemas import (
     JobList,
     JobOut,
     JobResult,
+    JobResultHead,
     JobStatus,
+    ResultItemHead,
     StudyJob,
+    json_bytes,
     json_response,
 )
 
@@ -193,17 +197,34 @@ def _results(session: SessionDep, job_id: int) -> tuple[Job, list[Result]]:
 
 
 @router.get("/{job_id}/result", response_model=JobResult)
-def get_result(job_id: JobId, session: SessionDep) -> dict:
+async def get_result(job_id: JobId) -> Response:
     """The parts finished so far (all of them once ``complete``); each payload is the library's
     ``to_dict()``: OcpSolution for simulate, IocResult for ioc."""
-    job, rows = _results(session, job_id)
-    return {
-        "job_id": job.id,
-        "kind": job.kind,
-        "status": job.status,
-        "complete": len(rows) >= job.parts_total,
-        "items": rows,
-    }
+
+    # A 20-subject study is ~40 MB of JSON: the payloads go out as the database's text, never
+    # parsed and re-encoded (1.3 s of server CPU before).
+    def load(session: Session) -> Response:
+        job = _get_job(session, job_id)
+        rows = session.execute(
+            select(Result, cast(Result.payload, Text))
+            .where(Result.job_id == job_id)
+            .order_by(Result.id)
+            .options(defer(Result.payload))
+        ).all()
+        items = b",".join(
+            json_bytes(ResultItemHead, row, b'"payload":' + payload.encode())
+            for row, payload in rows
+        )
+        head = {
+            "job_id": job.id,
+            "kind": job.kind,
+            "status": job.status,
+            "complete": len(rows) >= job.parts_total,
+        }
+        body = json_bytes(JobResultHead, head, b'"items":[' + items + b"]")
+        return Response(body, media_type="application/json")
+
+    return await run_in_session(load)
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:

@@ -489,3 +489,45 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
     finally:
         for job_id in jobs:  # no worker's sweeper may pick these up later
             client.delete(f"/jobs/{job_id}")
+
+
+def test_job_result_sends_the_stored_payloads_and_gzips_large_bodies(client) -> None:
+    """The result route splices the stored payload text into its body: the client must get back
+    exactly the documents stored, and a large body gzipped when it asks for it."""
+    from backend.db import new_session
+    from backend.models import Job, Result, utcnow
+
+    rng = np.random.default_rng(7)
+    payloads = [
+        {"cost": float(rng.normal()), "hand": rng.normal(size=(4000, 2)).tolist(), "note": 'é"x'},
+        {"nested": {"a": [1, 2.5e-300, None, True], "b": "second"}, "empty": {}},
+    ]
+    with new_session() as session:
+        job = Job(
+            kind="simulate", params={}, status="succeeded", progress={}, parts_total=3,
+            heartbeat_at=utcnow(),
+        )  # fmt: skip
+        session.add(job)
+        session.flush()
+        for i, payload in enumerate(payloads):
+            session.add(
+                Result(job_id=job.id, part=f"p{i}", kind="simulate", model="hybrid",
+                       condition=f"P{i + 1}", payload=payload, worker="w")
+            )  # fmt: skip
+        session.commit()
+        job_id = job.id
+
+    r = client.get(f"/jobs/{job_id}/result", headers={"Accept-Encoding": "gzip"})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/json"
+    assert r.headers.get("content-encoding") == "gzip"  # ~170 kB of JSON
+    body = r.json()
+    assert body["job_id"] == job_id and body["complete"] is False  # 2 of 3 parts
+    assert [i["payload"] for i in body["items"]] == payloads
+    assert [(i["part"], i["condition"], i["model"]) for i in body["items"]] == [
+        ("p0", "P1", "hybrid"),
+        ("p1", "P2", "hybrid"),
+    ]
+    # small bodies and clients that do not ask are answered plain
+    assert "content-encoding" not in client.get(f"/jobs/{job_id}").headers
+    plain = client.get(f"/jobs/{job_id}/result", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers and plain.json() == body
