@@ -10,12 +10,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import json
 import sys
+from typing import Any
 
 from reachlab.errors import ReachlabError
 
 # Subcommand modules, in the order `reachlab --help` lists them.
 SUBCOMMANDS = ("simulate", "table", "analyze", "ioc", "synth", "study")
+
+
+def write_json(obj: Any) -> None:
+    """``--json`` output: one strict JSON document (NaN refused) and a newline on stdout."""
+    json.dump(obj, sys.stdout, allow_nan=False)
+    sys.stdout.write("\n")
 
 
 class _Parser(argparse.ArgumentParser):

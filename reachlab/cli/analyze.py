@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 
 from reachlab.analysis import load_trial
 from reachlab.arm import Subject
+from reachlab.cli import write_json
 from reachlab.errors import ParameterError
 
 
@@ -69,8 +68,7 @@ def run(args: argparse.Namespace) -> int:
         max_gap=args.max_gap,
     )
     if args.json:
-        json.dump(result.to_dict(), sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        write_json(result.to_dict())
         return 0
     f = result.features
     seg = result.segment_lengths

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from reachlab.arm import Subject
+from reachlab.cli import write_json
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
 
@@ -151,8 +151,7 @@ def run(args: argparse.Namespace) -> int:
         for c in conditions
     }
     if args.json:
-        json.dump(out, sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        write_json(out)
         return 0
     print(f"{result.method} IOC ({result.metric}): {result.status}, Φ = {result.phi:.5g}")
     print(

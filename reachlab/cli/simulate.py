@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 
 from reachlab import arm
+from reachlab.cli import write_json
 from reachlab.costs import COST_NAMES, MODELS
 from reachlab.errors import ParameterError
 
@@ -97,8 +96,7 @@ def run(args: argparse.Namespace) -> int:
         multistart=args.multistart,
     )
     if args.json:
-        json.dump(sol.to_dict(), sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        write_json(sol.to_dict())
     else:
         f, c = sol.features, sol.certificate
         print(f"model {sol.model}  posture {sol.posture}  converged {sol.converged} ({sol.status})")

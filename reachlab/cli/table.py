@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 
 from reachlab import arm
+from reachlab.cli import write_json
 from reachlab.cli.simulate import add_subject_arguments
 from reachlab.costs import MODELS
 
@@ -52,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
     subject = arm.Subject.from_anthropometry(args.mass, args.height, plane=args.plane)
     table = compute(subject, args.nodes, args.energy)
     if args.json:
-        json.dump(table, sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        write_json(table)
     else:
         print(f"{'model':<19}{'posture':<8}{'RP':>8}{'MV deg':>9}{'sIPC':>8}{'r2':>7}  converged")
         for r in table["rows"]:
