@@ -11,7 +11,7 @@ from reachlab.costs import weights_vector
 from reachlab.ioc import Condition
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.metrics import Phi1
-from reachlab.study import aggregate, run_study_dir
+from reachlab.study import run_study_dir
 from reachlab.synth import write_study
 
 
@@ -57,5 +57,13 @@ def test_recovery_reports_both_phis_and_whether_the_fit_explains_the_data_as_wel
     missed = not entry["recovered_within_5pp"]
     assert rec["missed"] == int(missed)
     assert rec["missed_fitting_as_well_as_truth"] == int(missed and entry["fits_as_well_as_truth"])
-    # aggregate() alone, on the same per-subject results, gives the same report
-    assert aggregate(result["per_subject"])["recovery"] == rec
+    # the gap by its definition: per cost, the fitted and the true contributions each averaged
+    # over conditions, then the largest absolute difference
+    (name,) = result["subjects"]
+    fitted = result["per_subject"][name]["ioc"]["contributions"]
+    true = result["per_subject"][name]["generating"]["contributions"]
+    gap = max(
+        abs(np.mean([fitted[c][k] for c in fitted]) - np.mean([true[c][k] for c in true]))
+        for k in true[next(iter(true))]
+    )
+    assert entry["max_abs_difference_pp"] == pytest.approx(100 * gap)
