@@ -153,17 +153,20 @@ def _simulate(session: Session, job: Job, part: JobPart, **_: Any) -> dict[str, 
     return solution.to_dict()
 
 
-def _job_trials(session: Session, job: Job) -> list[Trial]:
-    ids = job.params.get("trial_ids")
-    query = select(Trial).where(Trial.subject_id == job.subject_id)
-    # Explicit ids, or every trial that carries a condition label.
+def _subject_trials(
+    session: Session, subject_id: int | None, *load: Any, ids: list[int] | None = None
+) -> list[Trial]:
+    """The subject's trials by id: ``ids``, or every trial that carries a condition label.
+
+    ``load`` names the deferred columns the caller reads (``Trial.analysis``, ``Trial.content``...).
+    """
+    query = select(Trial).where(Trial.subject_id == subject_id)
     query = query.where(Trial.id.in_(ids)) if ids else query.where(Trial.condition.is_not(None))
-    query = query.options(undefer(Trial.analysis))
-    trials = list(
-        session.scalars(
-            query.order_by(Trial.id).options(undefer(Trial.content), undefer(Trial.static_content))
-        )
-    )
+    return list(session.scalars(query.order_by(Trial.id).options(*(undefer(c) for c in load))))
+
+
+def _job_trials(session: Session, job: Job, *load: Any) -> list[Trial]:
+    trials = _subject_trials(session, job.subject_id, *load, ids=job.params.get("trial_ids"))
     if not trials:
         raise JobFailed(f"subject {job.subject_id} has no trials to fit (label them by condition)")
     return trials
@@ -181,7 +184,7 @@ def _ioc(
 
     p = job.params
     subject_row = _subject_row(session, job)
-    trials = _job_trials(session, job)
+    trials = _job_trials(session, job, Trial.content, Trial.static_content)
     # TrialAnalysis objects, rebuilt from the stored original files (the library's contract).
     analyses = [reanalyse(t, subject_row) for t in trials]
     labels = [t.condition or "all" for t in trials]
@@ -206,13 +209,18 @@ def _ioc(
     return out
 
 
-def _measured(trials: list[Trial]) -> list[Any]:
-    from reachlab.compare import measured_condition
-
+def _by_condition(trials: list[Trial]) -> dict[str, list[dict]]:
+    """The trials' stored analyses grouped by condition label, in the trials' order."""
     groups: dict[str, list[dict]] = {}
     for t in trials:
         groups.setdefault(t.condition or "all", []).append(t.analysis)
-    return [measured_condition(name, analyses) for name, analyses in groups.items()]
+    return groups
+
+
+def _measured(trials: list[Trial]) -> list[Any]:
+    from reachlab.compare import measured_condition
+
+    return [measured_condition(name, analyses) for name, analyses in _by_condition(trials).items()]
 
 
 def _compare(
@@ -226,7 +234,7 @@ def _compare(
     from reachlab.compare import compare_models
 
     p = job.params
-    trials = _job_trials(session, job)
+    trials = _job_trials(session, job, Trial.analysis)
     subject, measured = subject_model(_subject_row(session, job)), _measured(trials)
     _release(session)
     out = compare_models(
@@ -278,15 +286,7 @@ def _study(
     subject_row = session.get(Subject, subject_id)
     if subject_row is None:
         raise JobFailed(f"subject {subject_id} was deleted")
-    trials = session.scalars(
-        select(Trial)
-        .where(Trial.subject_id == subject_id, Trial.condition.is_not(None))
-        .order_by(Trial.id)
-        .options(undefer(Trial.analysis))
-    ).all()
-    by_condition: dict[str, list[dict]] = {}
-    for t in trials:
-        by_condition.setdefault(t.condition or "all", []).append(t.analysis)
+    by_condition = _by_condition(_subject_trials(session, subject_id, Trial.analysis))
     options = {"max_evaluations": p["max_evaluations"]} if p.get("max_evaluations") else None
     subject = subject_model(subject_row)
     # Any subject with a known generating mix (validated on write: schemas.GeneratingMix, the
