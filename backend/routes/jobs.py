@@ -264,14 +264,17 @@ def get_result_csv(job_id: JobId, session: SessionDep) -> Response:
 
 
 def _study_aggregate(session: SessionDep, job_id: int) -> tuple[Job, dict[str, Any]]:
-    job, rows = _results(session, job_id)
+    job = _get_job(session, job_id)
     if job.kind != "study":
         raise ApiProblem(
             409,
             f"job {job_id} is a {job.kind} job: only study jobs have a report",
             type_="urn:reachlab:problem:no-report",
         )
-    aggregate = next((r for r in rows if r.part == "aggregate"), None)
+    # Only the study-level row: the subject payloads are tens of MB together.
+    aggregate = session.scalar(
+        select(Result).where(Result.job_id == job_id, Result.part == "aggregate")
+    )
     if aggregate is None:
         raise ApiProblem(
             409,
