@@ -8,7 +8,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -17,7 +16,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.processes import free_port, redis_ping, stop_group
+from tests.processes import free_port, redis_ping, stop_group, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
@@ -123,19 +122,22 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
                     start_new_session=True,
                 )
             )
-        deadline = time.monotonic() + 60
-        while True:
+
+        def healthy() -> bool:
             try:
                 if httpx.get(f"{svc.url}/health", timeout=2).status_code == 200:
-                    break
+                    return True
             except httpx.HTTPError:
                 pass
             for p in svc.procs:
                 if p.poll() is not None:
                     pytest.fail(f"{p.args[0]} exited: {_tail(logs)}")
-            if time.monotonic() > deadline:
-                pytest.fail(f"the service did not become healthy: {_tail(logs)}")
-            time.sleep(0.3)
+            return False
+
+        try:
+            wait_for(healthy, 60, "the service to become healthy", every=0.3)
+        except AssertionError as e:
+            pytest.fail(f"{e}: {_tail(logs)}")
         yield svc
     finally:
         for name, p in zip(commands, svc.procs, strict=False):

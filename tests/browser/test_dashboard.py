@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.processes import wait_for
+
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "screenshots"
 
 pytestmark = [pytest.mark.browser, pytest.mark.service, pytest.mark.slow]
@@ -414,10 +416,12 @@ def test_ioc_from_the_page(page, service, shared_data):
     shot(pg, "12-ioc-result")
 
     # the study's across-subjects view: Fig. 6B, Table 3, Table 2, Figs. 8-9 over subjects
-    deadline = time.monotonic() + 120
-    while api.get(f"/jobs/{study_id}").json()["status"] in ("queued", "running"):
-        assert time.monotonic() < deadline, "the study job did not finish"
-        time.sleep(1)
+    wait_for(
+        lambda: api.get(f"/jobs/{study_id}").json()["status"] not in ("queued", "running"),
+        120,
+        "the study job to finish",
+        every=1,
+    )
     assert api.get(f"/jobs/{study_id}").json()["status"] == "succeeded"
     agg = next(
         i["payload"]
