@@ -13,7 +13,6 @@ import time
 import pytest
 
 from tests.service.conftest import (
-    ROOT,
     db_rows,
     ensure_redis,
     poll_job,
@@ -139,7 +138,6 @@ def test_redis_restart_loses_no_job(server, worker, worker_factory, pg_url) -> N
     finally:
         ensure_redis()
         assert redis_ping()
-        assert (ROOT / "scripts" / "services.sh").exists()
 
 
 def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url) -> None:
