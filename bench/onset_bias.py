@@ -66,7 +66,7 @@ def main() -> None:
             trial = load_trial(path, subject=subject)
             metric = Phi1([np.asarray(trial.hand)])
             paper = solver.solve(weights, subject, trial.theta0, trial.features.md)
-            oracle = solver.solve(weights, subject, posture.theta, posture.duration)
+            oracle = nominal  # the planned movement itself
             extrapolated = solver.solve(
                 weights, subject, posture.theta, trial.features.md / (1 - 2 * S5)
             )

@@ -7,8 +7,9 @@ features (reachlab.features, shared with the OCP results).
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -270,6 +271,30 @@ def analyse_landmarks(
     return result, arm
 
 
+def _as_input_error(load: Callable[..., TrialAnalysis]) -> Callable[..., TrialAnalysis]:
+    """Any exception out of ``load`` that is not already a ReachlabError becomes an InputError
+    naming the file: degenerate geometry the checks missed is still the file's fault."""
+
+    @functools.wraps(load)
+    def wrapper(source: str | Path | bytes | MarkerData, **kwargs: Any) -> TrialAnalysis:
+        try:
+            return load(source, **kwargs)
+        except ReachlabError:
+            raise
+        except Exception as exc:
+            name = (
+                source.source
+                if isinstance(source, MarkerData)
+                else source_name(source, kwargs.get("filename"))
+            )
+            raise InputError(
+                name, f"cannot analyse the recording ({type(exc).__name__}: {exc})"
+            ) from None
+
+    return wrapper
+
+
+@_as_input_error
 def load_trial(
     source: str | Path | bytes | MarkerData,
     *,
@@ -295,53 +320,6 @@ def load_trial(
     carried by rigid clusters; ``marker_map`` overrides the auto-detected roles; ``up`` is the
     lab's vertical axis; ``onset_from`` chooses the speed that defines onset and offset.
     """
-    name = source.source if isinstance(source, MarkerData) else source_name(source, filename)
-    try:
-        return _load_trial(
-            source,
-            filename=filename,
-            fmt=fmt,
-            static=static,
-            static_filename=static_filename,
-            marker_map=marker_map,
-            subject=subject,
-            bar_distance=bar_distance,
-            cutoff_hz=cutoff_hz,
-            threshold=threshold,
-            n_samples=n_samples,
-            units=units,
-            up=up,
-            onset_from=onset_from,
-            max_gap=max_gap,
-            max_bytes=max_bytes,
-        )
-    except ReachlabError:
-        raise
-    except Exception as exc:  # degenerate geometry the checks missed: still the file's fault
-        raise InputError(
-            name, f"cannot analyse the recording ({type(exc).__name__}: {exc})"
-        ) from None
-
-
-def _load_trial(
-    source: str | Path | bytes | MarkerData,
-    *,
-    filename: str | None,
-    fmt: str | None,
-    static: str | Path | bytes | MarkerData | None,
-    static_filename: str | None,
-    marker_map: Mapping[str, str] | str | None,
-    subject: Subject | None,
-    bar_distance: float | None,
-    cutoff_hz: float,
-    threshold: float,
-    n_samples: int,
-    units: str | None,
-    up: str | np.ndarray,
-    onset_from: str,
-    max_gap: int,
-    max_bytes: int | None,
-) -> TrialAnalysis:
     kw: dict[str, Any] = {"max_gap": max_gap}
     if max_bytes is not None:
         kw["max_bytes"] = max_bytes

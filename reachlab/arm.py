@@ -230,6 +230,19 @@ def fingertip(p: ArmParams | Subject, th1: Any, th2: Any) -> tuple[Any, Any]:
     )
 
 
+def fingertip_jacobian(p: ArmParams | Subject, th1: Any, th2: Any) -> np.ndarray:
+    """∂(x, y)/∂(θ1, θ2) of the fingertip (NumPy), shape (..., 2, 2)."""
+    s1, s12 = np.sin(th1), np.sin(np.add(th1, th2))
+    c1, c12 = np.cos(th1), np.cos(np.add(th1, th2))
+    return np.stack(
+        [
+            np.stack([-p.l1 * s1 - p.l2 * s12, -p.l2 * s12], axis=-1),
+            np.stack([p.l1 * c1 + p.l2 * c12, p.l2 * c12], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
 def elbow(p: ArmParams | Subject, th1: Any) -> tuple[Any, Any]:
     lib = _lib(th1)
     return p.l1 * lib.cos(th1), p.l1 * lib.sin(th1)

@@ -21,6 +21,11 @@ def _as_path(path: np.ndarray) -> np.ndarray:
     return path
 
 
+def min_jerk(s: np.ndarray) -> np.ndarray:
+    """The minimum-jerk time course 10s³ − 15s⁴ + 6s⁵ on normalised time s ∈ [0, 1]."""
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
 def resample_uniform(
     t: np.ndarray, values: np.ndarray, n: int = 200
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from reachlab.arm import POSTURES, Subject, elbow, fingertip
+from reachlab.arm import POSTURES, Subject, elbow, fingertip, fingertip_jacobian
 from reachlab.costs import COST_NAMES, MODELS, weights_vector
 from reachlab.errors import ParameterError
+from reachlab.features import min_jerk
 from reachlab.ocp import OcpSolution, get_solver
 
 MASS_MEAN, MASS_SD = 69.9, 8.4
@@ -87,10 +88,6 @@ def draw_subjects(
     return subjects
 
 
-def _min_jerk(s: np.ndarray) -> np.ndarray:
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
-
-
 def trial_angles(
     nominal: OcpSolution,
     subject: Subject,
@@ -111,22 +108,10 @@ def trial_angles(
     n_move = round(duration * RATE_HZ) + 1
     s = np.linspace(0.0, 1.0, n_move)
     theta = np.column_stack([np.interp(s, t_nom / t_nom[-1], th_nom[:, k]) for k in range(2)])
-    th1, th2 = theta[-1]
-    jac = np.array(
-        [
-            [
-                -subject.l1 * np.sin(th1) - subject.l2 * np.sin(th1 + th2),
-                -subject.l2 * np.sin(th1 + th2),
-            ],
-            [
-                subject.l1 * np.cos(th1) + subject.l2 * np.cos(th1 + th2),
-                subject.l2 * np.cos(th1 + th2),
-            ],
-        ]
-    )
+    jac = fingertip_jacobian(subject, *theta[-1])
     d_end = np.linalg.solve(jac, [0.0, rng.normal(0.0, endpoint_sd)])
     d_start = np.radians(rng.normal(0.0, posture_sd_deg, 2))
-    blend = _min_jerk(s)[:, None]
+    blend = min_jerk(s)[:, None]
     theta = theta + (1 - blend) * d_start + blend * d_end
     theta[:, 1] = np.clip(theta[:, 1], 0.0, np.pi)
     n_rest = round(REST_S * RATE_HZ)

@@ -28,7 +28,6 @@ from reachlab.ioc.inner import InnerPool, SolveRecord
 
 X_MAX = 50.0  # upper bound of the scaled free weights (fixed one = 1): shares down to ~1/X_MAX
 RELEASE_SHARE = 0.02  # a fixed cost below this mean share is released (paper: "set it to zero")
-BOBYQA_OPTIONS: dict[str, Any] = {}  # extra keyword arguments of pybobyqa.solve
 
 
 class Stopped(Exception):
@@ -215,7 +214,7 @@ def _bobyqa(
                 # Φ1 is a sum of maxima (kinks) and the inner solves carry solver noise: the
                 # noisy-objective mode restarts the model on slow progress instead of creeping
                 # along a kink (with all 8 costs: Φ1 1.3 mm instead of 3.4-7.4 mm, bench/ioc.py)
-                **{"objfun_has_noise": True, **BOBYQA_OPTIONS},
+                objfun_has_noise=True,
             )
     finally:
         np.random.set_state(rng_state)

@@ -106,9 +106,11 @@ class InnerEvaluator:
     def reset(self) -> None:
         self.warm.clear()
 
+    def _scale(self, alpha: np.ndarray) -> np.ndarray:
+        return np.ones_like(alpha) if self.config.scale is None else np.asarray(self.config.scale)
+
     def _direction(self, alpha: np.ndarray) -> np.ndarray:
-        scale = np.ones_like(alpha) if self.config.scale is None else np.asarray(self.config.scale)
-        u = alpha / scale
+        u = alpha / self._scale(alpha)
         return u / max(float(u.sum()), 1e-300)
 
     def _nearest(self, name: str, alpha: np.ndarray) -> tuple[Any, float | None]:
@@ -135,7 +137,7 @@ class InnerEvaluator:
         idx = [i for i in self.config.searched if alpha[i] <= 0]
         if not idx:
             return alpha
-        scale = np.ones_like(alpha) if self.config.scale is None else np.asarray(self.config.scale)
+        scale = self._scale(alpha)
         out = alpha.copy()
         out[idx] = 1e-9 * scale[idx] * float(np.max(alpha / scale))
         return out
@@ -241,7 +243,6 @@ class InnerPool:
         metrics: Sequence[Phi1],
         config: InnerConfig,
         processes: int = 1,
-        start_method: str | None = None,
     ) -> None:
         self.conditions = list(conditions)
         self.n_solves = 0
@@ -258,7 +259,7 @@ class InnerPool:
             return
         # fork (Linux): the workers inherit the imports and the parent's solver cache, so they
         # start at once; each then uses its own copy of the solver (processes, never threads)
-        method = start_method or ("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
         ctx = mp.get_context(method)
         if method == "fork":
             from reachlab.ocp import get_solver

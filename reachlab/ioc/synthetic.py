@@ -14,15 +14,12 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.signal import butter, filtfilt
 
-from reachlab.arm import Subject, fingertip, get_posture
+from reachlab.arm import Subject, fingertip, fingertip_jacobian, get_posture
+from reachlab.features import min_jerk
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.metrics import N_SAMPLES
 
 RATE_HZ = 100.0
-
-
-def _min_jerk(s: np.ndarray) -> np.ndarray:
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
 def synthetic_conditions(
@@ -56,20 +53,12 @@ def synthetic_conditions(
         th_nom = np.column_stack(
             [np.interp(s, sol.t / sol.t[-1], sol.theta[:, k]) for k in range(2)]
         )
-        th1, th2 = th_nom[-1]
-        jac = np.array(
-            [
-                [-subject.l1 * np.sin(th1) - subject.l2 * np.sin(th1 + th2),
-                 -subject.l2 * np.sin(th1 + th2)],
-                [subject.l1 * np.cos(th1) + subject.l2 * np.cos(th1 + th2),
-                 subject.l2 * np.cos(th1 + th2)],
-            ]
-        )  # fmt: skip
+        jac = fingertip_jacobian(subject, *th_nom[-1])
         paths, starts = [], []
         for _ in range(trials):
             d_start = np.radians(rng.normal(0.0, posture_sd_deg, 2))
             d_end = np.linalg.solve(jac, [0.0, rng.normal(0.0, endpoint_sd)])
-            blend = _min_jerk(s)[:, None]
+            blend = min_jerk(s)[:, None]
             th = th_nom + (1 - blend) * d_start + blend * d_end
             hx, hy = fingertip(subject, th[:, 0], th[:, 1])
             hand = np.column_stack([hx, hy]) + rng.normal(0.0, noise_mm * 1e-3, (n, 2))

@@ -57,8 +57,6 @@ def certificate(
     lagr = np.asarray(lagr).ravel()
     ham = pf.sum(axis=1) + lagr
     size = np.abs(pf).sum(axis=1) + np.abs(lagr)  # magnitude of H's terms: its scale
-    del k_pts
-    ham = ham.ravel()
     scale = float(size.max())
     viol_g = np.maximum(tr.lbg - g_value, 0.0) + np.maximum(g_value - tr.ubg, 0.0)
     viol_x = np.maximum(lbx - w, 0.0) + np.maximum(w - ubx, 0.0)

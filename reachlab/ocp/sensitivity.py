@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from reachlab.arm import Subject
+from reachlab.arm import Subject, fingertip_jacobian
 from reachlab.costs import N_COSTS, TYPICAL_COST
 from reachlab.ocp import problem as pb
 from reachlab.ocp.collocation import DEGREE, Transcription, lagrange_basis
@@ -61,7 +61,7 @@ def _angles(tr: Transcription, w: np.ndarray, duration: float, t: np.ndarray) ->
     """
     n, d = tr.nodes, DEGREE
     s = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
-    edges = np.asarray(getattr(tr, "edges", np.linspace(0.0, 1.0, n + 1)), dtype=float)
+    edges = np.asarray(tr.edges, dtype=float)
     k = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, n - 1)
     loc = (s - edges[k]) / (edges[k + 1] - edges[k])  # the mesh may be graded
     basis = lagrange_basis(tr.tau, loc)  # (len(t), d + 1)
@@ -130,12 +130,6 @@ def path_jacobian(
 
     t = np.linspace(0.0, duration, n)
     theta = _angles(tr, w, duration, t)
-    th1, th12 = theta[:, 0], theta[:, 0] + theta[:, 1]
-    l1, l2 = subject.l1, subject.l2
-    jk = np.empty((n, 2, 2))  # fingertip Jacobian ∂(x, y)/∂(θ1, θ2)
-    jk[:, 0, 0] = -l1 * np.sin(th1) - l2 * np.sin(th12)
-    jk[:, 0, 1] = -l2 * np.sin(th12)
-    jk[:, 1, 0] = l1 * np.cos(th1) + l2 * np.cos(th12)
-    jk[:, 1, 1] = l2 * np.cos(th12)
+    jk = fingertip_jacobian(subject, theta[:, 0], theta[:, 1])  # (n, 2, 2)
     dtheta = _angles(tr, dw, duration, t)  # (n, 2, 8)
     return np.einsum("kab,kbi->kai", jk, dtheta)

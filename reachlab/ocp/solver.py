@@ -315,7 +315,7 @@ class OcpSolver:
             retry = smooth._run(weights, *args, x0=x0)
             iters += retry.iterations
             sm = _best(sm, retry)
-        sol, other = (sm, ex) if self.energy == "smooth" else (ex, sm)
+        sol = sm if self.energy == "smooth" else ex
         d_end = float(np.hypot(*(ex.hand[-1] - sm.hand[-1])))
         sol.certificate["energy_smoothing"] = {
             "exact_converged": ex.converged,
@@ -327,7 +327,6 @@ class OcpSolver:
             "endpoint_shift_m": d_end,
             "cost_relative_difference": float((ex.cost - sm.cost) / max(abs(sm.cost), 1e-12)),
         }
-        del other
         sol.iterations = iters
         return sol
 
