@@ -56,21 +56,12 @@ def hybrid(subject):
 
 
 def _check_recovery(result, nominal, phi_true: float, tol_pp: float = 5.0) -> None:
-    for sol in nominal:
-        found = result.contributions[sol.posture or ""] if sol.posture else None
-        assert found is not None
     worst = max(
         100 * np.max(np.abs(result.contributions[name] - sol.contributions))
         for name, sol in zip(POSTURES, nominal, strict=True)
     )
     assert worst <= tol_pp, f"contributions off by {worst:.1f} pp"
     assert result.phi <= phi_true * (1 + 1e-6)
-
-
-def _named_nominal(nominal):
-    for name, sol in zip(POSTURES, nominal, strict=True):
-        sol.posture = name
-    return nominal
 
 
 @pytest.mark.slow
@@ -81,7 +72,7 @@ def test_bilevel_recovers_the_hybrid_and_a_zero_weight_stays_near_zero(subject, 
         subject, conds, method="bilevel", costs=["angle_acceleration", "energy", "geodesic"],
         progress=progress.append,
     )  # fmt: skip
-    _check_recovery(result, _named_nominal(nominal), phi_true)
+    _check_recovery(result, nominal, phi_true)
     assert result.mean_contributions()[COST_NAMES.index("geodesic")] < 0.05
     # a report the worker can publish, and a JSON-able result
     assert {"fraction", "message", "iteration", "phi"} <= set(progress[0])
@@ -102,7 +93,7 @@ def test_fast_recovers_a_three_cost_mix_with_few_solves(subject) -> None:
     conds, nominal, phi_true = _data(subject, THREE)
     costs = ["hand_jerk", "angle_acceleration", "energy", "torque"]
     result = run_ioc(subject, conds, method="fast", costs=costs)
-    _check_recovery(result, _named_nominal(nominal), phi_true)
+    _check_recovery(result, nominal, phi_true)
     assert result.mean_contributions()[COST_NAMES.index("torque")] < 0.03  # true weight 0
     assert result.outer_iterations <= 20
 
@@ -115,7 +106,7 @@ def test_a_mix_without_angle_acceleration_releases_the_fixed_weight(subject) -> 
     )
     assert result.fixed != "angle_acceleration"
     assert any("released" in n for n in result.notes)
-    _check_recovery(result, _named_nominal(nominal), phi_true)
+    _check_recovery(result, nominal, phi_true)
 
 
 def test_scale_invariance(subject, hybrid) -> None:

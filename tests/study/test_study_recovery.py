@@ -3,6 +3,8 @@ on the IOC's own scale, Φ of each mix's movements against the same recordings."
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from reachlab.costs import weights_vector
 from reachlab.ioc import Condition
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.metrics import Phi1
-from reachlab.study import run_study_dir
+from reachlab.study import aggregate, run_study_dir
 from reachlab.synth import write_study
 
 
@@ -27,8 +29,9 @@ def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> N
     (name,) = result["subjects"]
     per_subject = result["per_subject"][name]
     generating = per_subject["generating"]
-    # Independent of the study's code path: the IOC's inner evaluator at the true weights, on
-    # conditions rebuilt from the comparison's measured paths.
+    # The IOC's own evaluator at the true weights, on conditions rebuilt from the comparison's
+    # measured paths: the same solver and metric, so this checks that the study compares the
+    # two mixes on the IOC's scale (conditions, paths, averaging), not the solver itself.
     measured = per_subject["compare"]["measured"]
     record = manifest["subjects"][0]
     subject = Subject.from_anthropometry(record["mass"], record["height"])
@@ -44,26 +47,37 @@ def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> N
     assert generating["phi"] == pytest.approx(np.mean([r.phi for r in records]), rel=1e-4)
 
 
-def test_recovery_reports_both_phis_and_whether_the_fit_explains_the_data_as_well(
-    study: tuple,
-) -> None:
+def test_recovery_reports_both_phis_and_the_fit_is_as_good_as_the_truth(study: tuple) -> None:
     _, result = study
-    rec = result["recovery"]
-    (entry,) = rec["per_subject"].values()
+    (entry,) = result["recovery"]["per_subject"].values()
     assert entry["phi_true"] > 0 and entry["phi_fitted"] > 0
-    assert entry["fits_as_well_as_truth"] == (entry["phi_fitted"] <= entry["phi_true"] * 1.000001)
     # the search covers the generating mix: it must do at least about as well as the truth
     assert entry["phi_fitted"] <= 1.05 * entry["phi_true"]
-    missed = not entry["recovered_within_5pp"]
-    assert rec["missed"] == int(missed)
-    assert rec["missed_fitting_as_well_as_truth"] == int(missed and entry["fits_as_well_as_truth"])
-    # the gap by its definition: per cost, the fitted and the true contributions each averaged
-    # over conditions, then the largest absolute difference
+
+
+def test_recovery_gaps_and_counts_on_mixes_with_known_answers(study: tuple) -> None:
+    """The real subject's result twice, its true mix replaced by the fitted one (gap 0, a truth
+    that fits worse) and by the fitted one with 10 % of energy's share moved to hand jerk in every
+    condition (gap 10 pp, a truth that fits better)."""
+    _, result = study
     (name,) = result["subjects"]
-    fitted = result["per_subject"][name]["ioc"]["contributions"]
-    true = result["per_subject"][name]["generating"]["contributions"]
-    gap = max(
-        abs(np.mean([fitted[c][k] for c in fitted]) - np.mean([true[c][k] for c in true]))
-        for k in true[next(iter(true))]
-    )
-    assert entry["max_abs_difference_pp"] == pytest.approx(100 * gap)
+    base = result["per_subject"][name]
+    fitted = base["ioc"]["contributions"]
+
+    def with_truth(shift: float, phi_ratio: float) -> dict:
+        out = copy.deepcopy(base)
+        out["generating"]["contributions"] = {
+            c: {**v, "energy": v["energy"] - shift, "hand_jerk": v["hand_jerk"] + shift}
+            for c, v in fitted.items()
+        }
+        out["generating"]["phi"] = phi_ratio * base["ioc"]["phi"]
+        return out
+
+    rec = aggregate({"same": with_truth(0.0, 2.0), "shifted": with_truth(0.1, 0.5)})["recovery"]
+    same, shifted = rec["per_subject"]["same"], rec["per_subject"]["shifted"]
+    assert same["max_abs_difference_pp"] == pytest.approx(0.0, abs=1e-9)
+    assert same["recovered_within_5pp"] and same["fits_as_well_as_truth"]
+    assert shifted["max_abs_difference_pp"] == pytest.approx(10.0)
+    assert not shifted["recovered_within_5pp"] and not shifted["fits_as_well_as_truth"]
+    assert (rec["typical_recovered"], rec["typical_total"]) == (1, 2)
+    assert (rec["missed"], rec["missed_fitting_as_well_as_truth"]) == (1, 0)
