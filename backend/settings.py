@@ -62,8 +62,11 @@ class Settings(BaseSettings):
     # A running part's heartbeat (worker.heartbeat): written every heartbeat_interval s from a
     # thread of the process running it; the sweeper re-sends a part whose heartbeat is
     # part_stale_after s old (its worker died: kill -9, power loss), whatever the time limit.
+    # Nine missed beats: the beat thread keeps its pace during a solve (CasADi releases the GIL
+    # inside IPOPT: gaps under 0.1 s measured over a 7 s solve), so 45 s of silence is a dead
+    # worker, not a busy one.
     heartbeat_interval: float = Field(default=5.0, gt=0)
-    part_stale_after: float = Field(default=90.0, gt=0)
+    part_stale_after: float = Field(default=45.0, gt=0)
     # IPOPT cannot be interrupted by a soft time limit: each solve gets its own wall-clock cap.
     solve_max_wall_time: float = Field(default=600.0, gt=0)
 

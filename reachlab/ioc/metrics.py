@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.mixture import GaussianMixture
 
 from reachlab.errors import ParameterError
 from reachlab.features import cartesian_error, curvature_error, resample_uniform
@@ -79,6 +78,10 @@ class Phi2(Phi1):
     def __init__(
         self, paths: list[np.ndarray], *, components: int = GMM_COMPONENTS, seed: int = 0
     ) -> None:
+        # scikit-learn takes seconds to import: only the Φ2 metric pays for it, not every API,
+        # worker and migration process that imports reachlab.ioc.
+        from sklearn.mixture import GaussianMixture
+
         super().__init__(paths)
         data = np.vstack([arclength_samples(p) for p in paths])
         k = min(components, len(data))

@@ -163,11 +163,52 @@ class Server(Proc):
 # --- databases ------------------------------------------------------------------------------
 
 
-def create_pg_database() -> tuple[str, str]:
+def _pg_url(name: str) -> str:
+    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+
+
+# One database per test session migrated with the deployment's command; the fresh databases the
+# tests ask for "at head" are copies of it (CREATE DATABASE ... TEMPLATE takes milliseconds, a
+# migration process seconds).  tests/service/test_service_migrations.py migrates from scratch.
+_template: list[str] = []
+
+
+def _head_template() -> str:
+    if not _template:
+        name = f"reachlab_tpl{os.getpid()}_{secrets.token_hex(3)}"
+        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+            conn.execute(f'CREATE DATABASE "{name}"')
+        migrate(_pg_url(name))
+        _template.append(name)
+    return _template[0]
+
+
+def drop_head_template() -> None:
+    while _template:
+        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{_template.pop()}" WITH (FORCE)')
+
+
+def create_pg_database(*, migrated: bool = False) -> tuple[str, str]:
+    """A new empty database, or (``migrated``) one at the head revision."""
     name = f"reachlab_t{os.getpid()}_{secrets.token_hex(3)}"
+    template = f' TEMPLATE "{_head_template()}"' if migrated else ""
     with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    return name, f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+        conn.execute(f'CREATE DATABASE "{name}"{template}')
+    return name, _pg_url(name)
+
+
+_sqlite_template: list[Path] = []
+
+
+def migrated_sqlite(path: Path) -> str:
+    """A SQLite database file at the head revision (a copy of one migrated per session)."""
+    if not _sqlite_template:
+        folder = Path(tempfile.mkdtemp(prefix="reachlab-sqlite-head-"))
+        migrate(f"sqlite:///{folder / 'head.sqlite'}")
+        _sqlite_template.append(folder / "head.sqlite")
+    shutil.copyfile(_sqlite_template[0], path)
+    return f"sqlite:///{path}"
 
 
 def drop_pg_database(name: str) -> None:
@@ -191,12 +232,19 @@ def migrate(url: str, env: dict[str, str] | None = None) -> None:
 @contextlib.contextmanager
 def migrated_pg_database() -> Iterator[str]:
     """A fresh PostgreSQL database at the head revision, dropped afterwards."""
-    name, url = create_pg_database()
+    name, url = create_pg_database(migrated=True)
     try:
-        migrate(url)
         yield url
     finally:
         drop_pg_database(name)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _head_templates() -> Iterator[None]:
+    yield
+    drop_head_template()
+    while _sqlite_template:
+        shutil.rmtree(_sqlite_template.pop().parent, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
@@ -218,9 +266,7 @@ def work_dir() -> Iterator[Path]:
 
 @pytest.fixture(scope="session")
 def sqlite_url(work_dir: Path) -> str:
-    url = f"sqlite:///{work_dir / 'reachlab.sqlite'}"
-    migrate(url)
-    return url
+    return migrated_sqlite(work_dir / "reachlab.sqlite")
 
 
 # --- in-process app (API tests; no broker involved) ------------------------------------------

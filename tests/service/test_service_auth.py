@@ -30,8 +30,8 @@ from tests.service.conftest import (
     Server,
     Worker,
     db_rows,
-    migrate,
     migrated_pg_database,
+    migrated_sqlite,
     poll_job,
     problem_ok,
     ue_adl_files,
@@ -408,8 +408,7 @@ def test_withdrawal_deletes_jobs_and_results_postgresql(
 @pytest.fixture(scope="module")
 def sqlite_service(service_env: dict, work_dir: Path, logs: Path) -> Iterator[tuple[Server, str]]:
     """The same API and worker commands on a SQLite database (the embedded default's)."""
-    url = f"sqlite:///{work_dir / 'withdrawal.sqlite'}"
-    migrate(url)
+    url = migrated_sqlite(work_dir / "withdrawal.sqlite")
     env = {
         **service_env,
         "REACHLAB_DATABASE_URL": url,

@@ -23,7 +23,7 @@ import psycopg
 import pytest
 
 from backend.settings import Settings
-from tests.service.conftest import Server, create_pg_database, drop_pg_database, migrate
+from tests.service.conftest import Server, create_pg_database, drop_pg_database
 
 pytestmark = pytest.mark.service
 
@@ -43,9 +43,8 @@ def _run_async(coro: Coroutine[Any, Any, T]) -> T:
 @pytest.fixture(scope="module")
 def crowd(service_env: dict, logs) -> Iterator[tuple[Server, str]]:
     """A server with default settings on a database of its own with realistic content."""
-    name, url = create_pg_database()
+    name, url = create_pg_database(migrated=True)
     try:
-        migrate(url)
         dsn = url.replace("+psycopg", "")
         _seed(dsn)
         env = {k: v for k, v in service_env.items() if k != "REACHLAB_DATABASE_URL"}

@@ -24,7 +24,6 @@ from tests.service.conftest import (
     create_pg_database,
     db_rows,
     drop_pg_database,
-    migrate,
     poll_job,
     wait_for,
 )
@@ -42,7 +41,7 @@ SLOW = {"models": ["energy"], "conditions": ["P3", "P4"], "nodes": 100}
 @pytest.fixture
 def own_service(service_env: dict, logs) -> Iterator[tuple[Server, Worker, dict, str]]:
     """API process and the victim worker, started side by side on a fresh database."""
-    name, url = create_pg_database()
+    name, url = create_pg_database(migrated=True)
     env = {
         k: v
         for k, v in service_env.items()
@@ -58,7 +57,6 @@ def own_service(service_env: dict, logs) -> Iterator[tuple[Server, Worker, dict,
     server = Server(env, logs / "api-heartbeat.log")
     victim = Worker(env, logs / "hb-victim.log", f"hbvictim-{os.getpid()}")
     try:
-        migrate(url)
         starting = threading.Thread(target=victim.start)
         starting.start()
         server.start()

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.service.conftest import BIN, ROOT, Server, create_pg_database, drop_pg_database, migrate
+from tests.service.conftest import BIN, ROOT, Server, create_pg_database, drop_pg_database
 
 pytestmark = [pytest.mark.service, pytest.mark.slow]
 
@@ -23,8 +23,7 @@ CONFIG = Path(__file__).with_name("schemathesis.toml")
 def test_schemathesis_finds_nothing(work_dir: Path, logs: Path) -> None:
     folder = work_dir / "schemathesis"
     folder.mkdir()
-    name, url = create_pg_database()
-    migrate(url)
+    name, url = create_pg_database(migrated=True)
     env = {
         "PATH": str(BIN) + ":/usr/bin:/bin",
         "PYTHONPATH": str(ROOT),
