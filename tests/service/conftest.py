@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -158,6 +159,13 @@ class Server(Proc):
 
     def client(self) -> httpx.Client:
         return httpx.Client(base_url=self.url, timeout=60)
+
+
+def start_together(*procs: Proc) -> None:
+    """Start processes side by side (each waits for its own import time, not the others')."""
+    with ThreadPoolExecutor(len(procs)) as pool:
+        for started in [pool.submit(p.start) for p in procs]:
+            started.result()
 
 
 # --- databases ------------------------------------------------------------------------------

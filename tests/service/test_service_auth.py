@@ -34,6 +34,7 @@ from tests.service.conftest import (
     migrated_sqlite,
     poll_job,
     problem_ok,
+    start_together,
     ue_adl_files,
     ue_adl_subject,
 )
@@ -418,8 +419,7 @@ def sqlite_service(service_env: dict, work_dir: Path, logs: Path) -> Iterator[tu
     server = Server(env, logs / "api-sqlite.log")
     worker = Worker(env, logs / "worker-sqlite.log", f"sqlite-{os.getpid()}")
     try:
-        server.start()
-        worker.start()
+        start_together(server, worker)
         yield server, url
     finally:
         worker.stop()

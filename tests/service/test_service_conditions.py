@@ -13,7 +13,7 @@ import httpx
 import pytest
 
 from reachlab.synth import write_study
-from tests.service.conftest import Server, Worker, poll_job
+from tests.service.conftest import Server, Worker, poll_job, start_together
 
 pytestmark = [pytest.mark.service, pytest.mark.slow]
 
@@ -214,8 +214,7 @@ def test_the_solve_wall_time_setting_reaches_ipopt(
     server = Server(env, logs / "api-walltime.log")
     worker = Worker(env, logs / "walltime.log", f"walltime-{os.getpid()}")
     try:
-        server.start()
-        worker.start()
+        start_together(server, worker)
         with server.client() as client:
             subject, trials = _upload(client, five_postures, labelled=False)
             ids = [t["id"] for t in trials.values() if t["posture_group"] in ("P1", "P4")]

@@ -13,7 +13,15 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.service.conftest import Server, Worker, poll_job, ue_adl_files, ue_adl_subject, wait_for
+from tests.service.conftest import (
+    Server,
+    Worker,
+    poll_job,
+    start_together,
+    ue_adl_files,
+    ue_adl_subject,
+    wait_for,
+)
 
 pytestmark = [pytest.mark.service, pytest.mark.slow]
 
@@ -29,7 +37,8 @@ def lanes(service_env: dict, logs: Path) -> Iterator[tuple[Server, Worker, Worke
         {**env, "REACHLAB_WORKER_QUEUES": "interactive"}, logs / "inter.log", f"inter-{tag}"
     )
     try:
-        yield server.start(), batch.start(), inter.start()
+        start_together(server, batch, inter)
+        yield server, batch, inter
     finally:
         for proc in (inter, batch, server):
             proc.stop()
