@@ -9,6 +9,7 @@ status, progress and results.
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
 from typing import Any
 
 from celery import Celery, signals
@@ -76,11 +77,21 @@ def make_app(settings: Settings | None = None) -> Celery:
 app = make_app()
 
 
+# When this worker's main process started, before it consumed anything: parts under its node
+# name that started earlier are a previous incarnation's (worker.sweeper.recover_own).
+_booted_at: list[datetime] = []
+
+
+@signals.worker_init.connect
+def _note_boot(**_: Any) -> None:
+    _booted_at.append(datetime.now(UTC))
+
+
 @signals.worker_ready.connect
 def _start_sweeper(sender: Any = None, **_: Any) -> None:
     from worker.sweeper import start_sweeper_thread
 
-    start_sweeper_thread(app, getattr(sender, "hostname", None))
+    start_sweeper_thread(app, getattr(sender, "hostname", None), min(_booted_at, default=None))
 
 
 @signals.worker_process_init.connect

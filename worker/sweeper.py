@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from datetime import timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import func, select, update
@@ -93,9 +93,11 @@ def sweep_parts() -> list[tuple[int, str]]:
     return swept
 
 
-def recover_own(hostname: str) -> list[int]:
+def recover_own(hostname: str, booted_at: datetime | None = None) -> dict[int, list[str]]:
     """At start-up: parts still 'running' under this worker's node name died with its previous
-    incarnation (kill -9, power loss); send them again now instead of waiting for the sweep."""
+    incarnation (kill -9, power loss); send them again now instead of waiting for the sweep.
+    Parts started at or after ``booted_at`` are this incarnation's own (it consumes from the
+    queue while this runs): they are left alone.  Returns the parts sent, by job."""
     with new_session() as session:
         rows = session.execute(
             select(JobPart.job_id, JobPart.part)
@@ -105,6 +107,7 @@ def recover_own(hostname: str) -> list[int]:
                 JobPart.worker == hostname,
                 Job.status.in_(("queued", "running")),
                 Job.cancel_requested.is_(False),
+                *([JobPart.started_at < booted_at] if booted_at is not None else []),
             )
         ).all()
         jobs: dict[int, list[str]] = {}
@@ -115,17 +118,19 @@ def recover_own(hostname: str) -> list[int]:
             session.commit()
             if enqueue(job_id, parts):
                 log.warning("recovered job %s parts %s from a previous %s", job_id, parts, hostname)
-    return list(jobs)
+    return jobs
 
 
-def start_sweeper_thread(app: Any, hostname: str | None = None) -> threading.Thread:
+def start_sweeper_thread(
+    app: Any, hostname: str | None = None, booted_at: datetime | None = None
+) -> threading.Thread:
     interval = get_settings().sweep_interval
 
     def loop() -> None:
         stop = threading.Event()
         if hostname:
             try:
-                recover_own(hostname)
+                recover_own(hostname, booted_at)
             except Exception:
                 log.exception("recovery of %s's parts failed", hostname)
         while not stop.wait(interval):

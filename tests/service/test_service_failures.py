@@ -9,12 +9,14 @@ import re
 import signal
 import subprocess
 import time
+from datetime import timedelta
 
 import pytest
 
 from tests.service.conftest import (
     db_rows,
     ensure_redis,
+    migrated_pg_database,
     poll_job,
     redis_ping,
     wait_for,
@@ -167,3 +169,36 @@ def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url) -
         assert "Hard time limit" in short.log_text()
     finally:
         short.stop()
+
+
+def test_start_up_recovery_leaves_the_parts_this_incarnation_claimed(make_client) -> None:
+    """A restarted worker re-sends the parts its previous incarnation left 'running', not the
+    ones it claimed from the queue since it started (those would run twice)."""
+    from backend.db import new_session
+    from backend.models import Job, JobPart, utcnow
+    from worker.sweeper import recover_own
+
+    with migrated_pg_database() as url:
+        make_client(url, broker_url="filesystem://")  # the settings new_session and enqueue read
+        booted = utcnow()
+        before, after = booted - timedelta(minutes=5), booted + timedelta(seconds=1)
+        with new_session() as session:
+            job = Job(kind="simulate", params={}, status="running", parts_total=3)
+            session.add(job)
+            session.flush()
+            for part, worker, started in [
+                ("lost", "w@host", before),
+                ("claimed-since", "w@host", after),
+                ("someone-else", "v@host", before),
+            ]:
+                session.add(
+                    JobPart(job_id=job.id, part=part, status="running", worker=worker,
+                            started_at=started)
+                )  # fmt: skip
+            session.commit()
+            job_id = job.id
+        assert recover_own("w@host", booted) == {job_id: ["lost"]}
+        # Without a boot time every part under the node name counts as lost.
+        assert {job_id: sorted(p) for job_id, p in recover_own("w@host").items()} == {
+            job_id: ["claimed-since", "lost"]
+        }
