@@ -676,8 +676,13 @@ def subject_from_record(record: Mapping[str, Any], trials: Sequence[Mapping[str,
     )
 
 
-def _subject_job(job: tuple[str, Mapping[str, Any], dict, dict]) -> tuple[str, dict]:
-    name, record, trials, options = job
+def _subject_job(job: tuple[str, Mapping[str, Any], list, dict]) -> tuple[str, dict]:
+    """One subject, read and fitted in one worker process: only the file names go in and only
+    the result comes back (no analyses pickled through the parent)."""
+    name, record, files, options = job
+    trials: dict[str, list[dict]] = {}
+    for file_job, condition in files:
+        trials.setdefault(condition, []).append(_analyse_file(file_job)[1])
     subject = subject_from_record(record, [t for ts in trials.values() for t in ts])
     generating = {k: record[k] for k in ("weights", "atypical") if k in record}
     return name, run_subject(subject, trials, generating=generating or None, **options)
@@ -722,19 +727,18 @@ def run_study_dir(
         if t["subject"] in chosen
     ]
     condition_of = {t["file"]: (t["subject"], t["condition"]) for t in manifest["trials"]}
-    grouped: dict[str, dict[str, list[dict]]] = {s: {} for s in chosen}
+    files: dict[str, list] = {s: [] for s in chosen}
+    for file_job in file_jobs:
+        subject_name, condition = condition_of[file_job[2]]
+        files[subject_name].append((file_job, condition))
+    jobs = [(s, records[s], files[s], options) for s in chosen]
+    results: dict[str, dict] = {}
     with ProcessPoolExecutor(max_workers=max(1, processes)) as pool:
-        for name, analysis in pool.map(_analyse_file, file_jobs, chunksize=8):
-            subject_name, condition = condition_of[name]
-            grouped[subject_name].setdefault(condition, []).append(analysis)
-        if progress is not None:
-            progress(f"read {len(file_jobs)} trials of {len(chosen)} subjects")
-        results: dict[str, dict] = {}
-        jobs = [(s, records[s], grouped[s], options) for s in chosen]
         for name, result in pool.map(_subject_job, jobs):
             results[name] = result
             if progress is not None:
-                progress(f"{name}: IOC and model comparison done")
+                progress(f"{name}: {len(files[name])} trials read, IOC and model comparison done")
+    results = {s: results[s] for s in chosen}
     study = aggregate(results)
     study["per_subject"] = results
     return study
