@@ -10,6 +10,7 @@ subjects, and — when the generating mix is known (a synthetic study) — wheth
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 from collections.abc import Callable, Mapping, Sequence
@@ -52,7 +53,7 @@ def run_subject(
     ``aggregate`` to compare with (flagged per condition when that solve did not converge).
     ``max_wall_time``: the wall-clock cap of each IPOPT run (s).
     """
-    from reachlab.ioc import Condition, run_ioc
+    from reachlab.ioc import run_ioc
 
     if not trials_by_condition:
         raise ParameterError("the subject has no trials")
@@ -63,14 +64,9 @@ def run_subject(
             return None
         return lambda p: progress({**p, "fraction": offset + share * float(p.get("fraction", 0))})
 
+    # the IOC's conditions: the same, with the end point only for the point target
     conditions = [
-        Condition(
-            name=m.name,
-            theta0=m.theta0,
-            duration=m.duration,
-            paths=list(m.paths),
-            end_point=m.end_point if target == "point" else None,
-        )
+        dataclasses.replace(m, end_point=m.end_point if target == "point" else None)
         for m in measured
     ]
     fit = run_ioc(
