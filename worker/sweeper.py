@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 import threading
 from datetime import datetime, timedelta
-from typing import Any
 
 from sqlalchemy import func, select, update
 
@@ -122,7 +121,7 @@ def recover_own(hostname: str, booted_at: datetime | None = None) -> dict[int, l
 
 
 def start_sweeper_thread(
-    app: Any, hostname: str | None = None, booted_at: datetime | None = None
+    hostname: str | None = None, booted_at: datetime | None = None
 ) -> threading.Thread:
     interval = get_settings().sweep_interval
 
