@@ -4,7 +4,7 @@ A job that ran to the end is ``succeeded``; its ``outcome`` says whether what it
 converged: "not_converged" as soon as one part's result did not (an IOC stopped at its
 evaluation cap or by a failed search step, a simulation or comparison whose solve did not
 converge, a study subject with either), with the reasons in ``outcome_detail``.  A job whose
-IOC had no inner solve converge at all is ``failed`` instead (``worker.tasks._ioc``).
+IOC had no inner solve converge at all is ``failed`` instead (``worker.runners.ioc``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Thin Celery tasks: load from the database, call reachlab, store the result and the progress.
+"""The Celery task entry: claim a part, run its kind's runner (``worker.runners``), store the result
+and the progress.
 
 One task runs one part of a job (``run_part(job_id, part)``).  It is idempotent on
 ``(job_id, part)``: a part already done is skipped, and the unique constraint on results makes a
@@ -10,33 +11,29 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
 from typing import Any
 
 from celery.exceptions import TimeLimitExceeded
 from sqlalchemy import case, func, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError
-from sqlalchemy.orm import Session, undefer
+from sqlalchemy.orm import Session
 
-from backend.conditions import condition_trials
 from backend.db import new_session
-from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
-from backend.science import jsonable, reanalyse, subject_model
+from backend.models import TERMINAL, Job, JobPart, Result, utcnow
+from backend.science import jsonable
 from backend.settings import get_settings
 from reachlab.errors import ReachlabError
 from worker.celery_app import app
 from worker.heartbeat import part_heartbeat
 from worker.outcomes import record_outcome
+from worker.runners import KINDS
+from worker.runners.common import JobFailed, NotReady
 
 log = logging.getLogger("reachlab.worker")
 
 
 class Cancelled(Exception):
     """The job row asks to stop."""
-
-
-class JobFailed(Exception):
-    """A permanent failure of the job (bad parameters, missing data): no retry."""
 
 
 # --- small database helpers (each its own short transaction) -----------------------------
@@ -122,222 +119,6 @@ class _Throttle:
             self.last = now
             return True
         return False
-
-
-# --- the kinds of work --------------------------------------------------------------------
-
-
-def _subject_row(session: Session, job: Job) -> Subject | None:
-    return session.get(Subject, job.subject_id) if job.subject_id is not None else None
-
-
-def _release(session: Session) -> None:
-    """End the read transaction before a long library call: no connection idles in a
-    transaction (holding locks and a snapshot) for the length of a solve."""
-    session.commit()
-
-
-def _simulate(session: Session, job: Job, part: JobPart, **_: Any) -> dict[str, Any]:
-    from reachlab.ocp import simulate
-
-    p = job.params
-    target: Any = tuple(p["end_point"]) if p.get("target") == "point" else "bar"
-    subject = subject_model(_subject_row(session, job))
-    _release(session)
-    solution = simulate(
-        part.model or "hybrid",
-        part.condition or "P1",
-        subject=subject,
-        duration=p.get("duration"),
-        target=target,
-        nodes=p.get("nodes"),
-        energy=p.get("energy", "smooth"),
-        max_wall_time=get_settings().solve_max_wall_time,
-    )
-    return solution.to_dict()
-
-
-def _subject_trials(
-    session: Session, subject_id: int | None, *load: Any, ids: list[int] | None = None
-) -> list[Trial]:
-    """The subject's trials by id: ``ids``, or all of them (each has a condition: its label, else
-    its start-posture group, ``Trial.condition_used``).
-
-    ``load`` names the deferred columns the caller reads (``Trial.analysis``, ``Trial.content``...).
-    """
-    query = select(Trial).where(Trial.subject_id == subject_id)
-    query = query.where(Trial.id.in_(ids)) if ids else query
-    return list(session.scalars(query.order_by(Trial.id).options(*(undefer(c) for c in load))))
-
-
-def _job_trials(session: Session, job: Job, *load: Any) -> list[Trial]:
-    trials = _subject_trials(session, job.subject_id, *load, ids=job.params.get("trial_ids"))
-    if not trials:
-        raise JobFailed(f"subject {job.subject_id} has no trials to fit")
-    ungrouped = [t.id for t in trials if t.condition_used is None]
-    if ungrouped:  # no label and no start posture to group by: never pooled silently
-        raise JobFailed(f"trials {ungrouped} have no condition: give them a label")
-    return trials
-
-
-def _ioc(
-    session: Session,
-    job: Job,
-    part: JobPart,
-    *,
-    progress: Callable[[dict], None],
-    should_stop: Callable[[], bool],
-) -> dict[str, Any]:
-    from reachlab.ioc import conditions_from_trials, run_ioc
-
-    p = job.params
-    subject_row = _subject_row(session, job)
-    trials = _job_trials(session, job, Trial.content, Trial.static_content)
-    # TrialAnalysis objects, rebuilt from the stored original files (the library's contract).
-    analyses = [reanalyse(t, subject_row) for t in trials]
-    labels = [t.condition_used for t in trials]
-    conditions = conditions_from_trials(analyses, labels, point_to_point=p["target"] == "point")
-    kwargs: dict[str, Any] = {
-        "metric": p["metric"],
-        "method": p["method"],
-        "fixed": p["fixed"],
-        "starts": p["starts"],
-        "target": p["target"],
-        "progress": progress,
-        "should_stop": should_stop,
-        "max_wall_time": get_settings().solve_max_wall_time,
-    }
-    for key in ("costs", "max_evaluations", "nodes"):
-        if p.get(key) is not None:
-            kwargs[key] = p[key]
-    subject = subject_model(subject_row)
-    _release(session)
-    result = run_ioc(subject, conditions, **kwargs)
-    if result.status == "failed":  # no weights at all: a failed job, not a result
-        raise JobFailed(f"IOC failed: {result.status_detail}")
-    out = result.to_dict()
-    out["trial_ids"] = [t.id for t in trials]
-    out["condition_trials"] = condition_trials(trials)
-    return out
-
-
-def _by_condition(trials: list[Trial]) -> dict[str, list[dict]]:
-    """The trials' stored analyses grouped by condition label, in the trials' order."""
-    groups: dict[str, list[dict]] = {}
-    for t in trials:
-        groups.setdefault(t.condition_used or "", []).append(t.analysis)
-    return groups
-
-
-def _measured(trials: list[Trial]) -> list[Any]:
-    from reachlab.compare import measured_condition
-
-    return [measured_condition(name, analyses) for name, analyses in _by_condition(trials).items()]
-
-
-def _compare(
-    session: Session,
-    job: Job,
-    part: JobPart,
-    *,
-    progress: Callable[[dict], None],
-    should_stop: Callable[[], bool],
-) -> dict[str, Any]:
-    from reachlab.compare import compare_models
-
-    p = job.params
-    trials = _job_trials(session, job, Trial.analysis)
-    subject, measured = subject_model(_subject_row(session, job)), _measured(trials)
-    _release(session)
-    out = compare_models(
-        subject,
-        measured,
-        models=p.get("models"),
-        target=p["target"],
-        nodes=p.get("nodes"),
-        bar_cost_models=p.get("bar_cost_models") or (),
-        bar_step=p.get("bar_step", 0.03),
-        progress=progress,
-        should_stop=should_stop,
-        max_wall_time=get_settings().solve_max_wall_time,
-    )
-    out["trial_ids"] = [t.id for t in trials]
-    out["condition_trials"] = condition_trials(trials)
-    return out
-
-
-def _study(
-    session: Session,
-    job: Job,
-    part: JobPart,
-    *,
-    progress: Callable[[dict], None],
-    should_stop: Callable[[], bool],
-) -> dict[str, Any]:
-    from reachlab.study import aggregate, run_subject
-
-    p = job.params
-    if part.part == "aggregate":
-        rows = session.scalars(
-            select(Result).where(Result.job_id == job.id, Result.part != "aggregate")
-        ).all()
-        others = session.scalar(
-            select(func.count())
-            .select_from(JobPart)
-            .where(JobPart.job_id == job.id, JobPart.part != "aggregate")
-        )
-        if len(rows) < (others or 0):
-            raise NotReady
-        names = [r.payload["subject"]["name"] for r in rows]
-        _release(session)
-        return aggregate(
-            {
-                (n if names.count(n) == 1 else f"{n}#{r.payload['subject']['id']}"): r.payload
-                for n, r in zip(names, rows, strict=True)
-            }
-        )
-    subject_id = int(part.part.split("/", 1)[1])
-    subject_row = session.get(Subject, subject_id)
-    if subject_row is None:
-        raise JobFailed(f"subject {subject_id} was deleted")
-    trials = _subject_trials(session, subject_id, Trial.analysis)
-    by_condition = _by_condition(trials)
-    grouped = condition_trials(trials)
-    options = {"max_evaluations": p["max_evaluations"]} if p.get("max_evaluations") else None
-    subject = subject_model(subject_row)
-    # Any subject with a known generating mix (validated on write: schemas.GeneratingMix, the
-    # form run_subject takes) gets the recovery evaluation.
-    generating = (subject_row.attributes or {}).get("generating_mix")
-    name = subject_row.name
-    _release(session)
-    out = run_subject(
-        subject,
-        by_condition,
-        ioc_method=p["ioc_method"],
-        metric=p["metric"],
-        target=p["target"],
-        models=p.get("models"),
-        ioc_options=options,
-        generating=generating,
-        progress=progress,
-        should_stop=should_stop,
-        max_wall_time=get_settings().solve_max_wall_time,
-    )
-    out["subject"] = {"id": subject_id, "name": name}
-    out["condition_trials"] = grouped
-    return out
-
-
-class NotReady(Exception):
-    """The study's aggregate ran before every subject part finished: it runs again later."""
-
-
-KINDS: dict[str, Callable[..., dict[str, Any]]] = {
-    "simulate": _simulate,
-    "ioc": _ioc,
-    "compare": _compare,
-    "study": _study,
-}
 
 
 # --- the task -------------------------------------------------------------------------------

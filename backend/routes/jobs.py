@@ -26,6 +26,7 @@ from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
+from backend.responses import json_bytes, json_response
 from backend.schemas import (
     MAX_ID,
     CompareJob,
@@ -40,8 +41,6 @@ from backend.schemas import (
     ResultItemHead,
     SimulateJob,
     StudyJob,
-    json_bytes,
-    json_response,
 )
 from backend.science import subject_model
 from backend.security import report_policy

@@ -16,14 +16,13 @@ from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.models import Job, Subject, Trial
 from backend.problems import not_found
+from backend.responses import json_bytes, json_response
 from backend.schemas import (
     MAX_ID,
     SubjectCreate,
     SubjectList,
     SubjectOut,
     SubjectUpdate,
-    json_bytes,
-    json_response,
 )
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])

@@ -18,6 +18,7 @@ from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.models import Subject, Trial
 from backend.problems import ApiProblem, not_found
+from backend.responses import json_bytes, json_response
 from backend.schemas import (
     ARM_DOC,
     MAX_ID,
@@ -28,8 +29,6 @@ from backend.schemas import (
     TrialOut,
     TrialUpdate,
     UpAxis,
-    json_bytes,
-    json_response,
 )
 from backend.science import analyse, jsonable
 from backend.types import SafeStr, check_text

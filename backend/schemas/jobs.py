@@ -1,358 +1,39 @@
-"""Pydantic request and response models of the HTTP API."""
+"""Jobs: one request model per kind, progress, status and results."""
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Callable, Iterable
-from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import (
     AfterValidator,
     BaseModel,
-    BeforeValidator,
     ConfigDict,
     Field,
-    GetJsonSchemaHandler,
-    JsonValue,
-    StrictBool,
-    ValidationError,
     ValidationInfo,
     create_model,
     field_validator,
     model_validator,
 )
-from pydantic.json_schema import JsonSchemaValue
-from pydantic_core import CoreSchema, PydanticCustomError
-from starlette.responses import Response
 
-from backend.types import Finite, SafeStr
-
-MAX_ID = 2**31 - 1  # ids are 32-bit integers in PostgreSQL: larger ones are a 422, not a 500
-
-
-def _utc(value: datetime) -> datetime:
-    # SQLite returns naive datetimes: every stored time is UTC, so say so.
-    return value.replace(tzinfo=UTC) if value.tzinfo is None else value
-
-
-Timestamp = Annotated[datetime, AfterValidator(_utc)]
-
-
-def _json_number(v: Any) -> Any:
-    # Lax mode would read true as 1 and "5" as 5; the schema says number, so only numbers pass.
-    if isinstance(v, bool | str):
-        raise PydanticCustomError("number_type", "Input should be a number")
-    return v
-
-
-# Put after a type's bounds (so they stay the schema's minimum/maximum): checked before them.
-JsonNumber = BeforeValidator(_json_number)
-Real = Annotated[Finite, JsonNumber]
-Id = Annotated[int, Field(ge=1, le=MAX_ID), JsonNumber]
-
-
-def json_bytes(model: type[BaseModel], obj: Any, extra: bytes = b"") -> bytes:
-    """``obj`` (an ORM row or a dict) as ``model``'s JSON, serialised by pydantic-core in one
-    step; ``extra`` is spliced in as more members (``b'"key":<json>'``, already JSON text)."""
-    body = model.model_validate(obj).model_dump_json().encode()
-    return body[:-1] + b"," + extra + b"}" if extra else body
-
-
-def json_response(model: type[BaseModel], obj: Any, extra: bytes = b"") -> Response:
-    return Response(json_bytes(model, obj, extra), media_type="application/json")
-
+from backend.schemas.common import (
+    CostName,
+    Id,
+    JsonNumber,
+    ModelName,
+    Page,
+    PostureName,
+    Real,
+    Timestamp,
+    _check_costs,
+    _check_models,
+    _cost_names,
+    _posture_names,
+)
 
 JobKind = Literal["simulate", "ioc", "compare", "study"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
-# The same bounds as reachlab.arm.Subject.from_anthropometry, so bad values are a 422 up front.
-Mass = Annotated[float, Field(ge=20.0, le=300.0), JsonNumber]
-Height = Annotated[float, Field(ge=0.5, le=2.5), JsonNumber]
-Segment = Annotated[float, Field(ge=0.05, le=1.5), JsonNumber]
-
-
-class Problem(BaseModel):
-    """RFC 9457 problem details."""
-
-    type: str = "about:blank"
-    title: str
-    status: int
-    detail: str | None = None
-    instance: str | None = None
-    errors: list[dict[str, Any]] | None = None
-    existing_trial_id: int | None = Field(
-        default=None, description="a duplicate upload (409): the trial that has these bytes"
-    )
-
-
-class Page(BaseModel):
-    total: int
-    limit: int
-    offset: int
-
-
-# --- names from the library -------------------------------------------------------------
-
-
-class _Choices:
-    """The JSON Schema ``enum`` of a name from one of the library's lists, read when the schema
-    is built (reachlab.costs loads casadi: not at import time).  The validators below check the
-    same lists and name what they do not know."""
-
-    def __init__(self, names: Callable[[], Iterable[str]]) -> None:
-        self.names = names
-
-    def __get_pydantic_json_schema__(
-        self, schema: CoreSchema, handler: GetJsonSchemaHandler
-    ) -> JsonSchemaValue:
-        out = handler(schema)
-        out["enum"] = list(self.names())
-        return out
-
-
-def _model_names() -> Iterable[str]:
-    from reachlab.costs import MODELS
-
-    return MODELS  # the eight single costs in the paper's order, then the hybrid
-
-
-def _cost_names() -> Iterable[str]:
-    from reachlab.costs import COST_NAMES
-
-    return COST_NAMES  # C1 ... C8
-
-
-def _posture_names() -> Iterable[str]:
-    from reachlab.arm import POSTURES
-
-    return POSTURES
-
-
-ModelName = Annotated[str, _Choices(_model_names)]
-CostName = Annotated[str, _Choices(_cost_names)]
-PostureName = Annotated[str, _Choices(_posture_names)]
-
-
-def _known(what: str, names: Callable[[], Iterable[str]], *, sort: bool = False) -> Callable:
-    """A validator of a list of names (None passes) that names the ones it does not know."""
-
-    def check(v: list[str] | None) -> list[str] | None:
-        if v is None:
-            return v
-        known = list(names())
-        unknown = [n for n in v if n not in known]
-        if unknown:
-            expected = sorted(known) if sort else known
-            raise ValueError(f"unknown {what}(s) {unknown}; expected some of {expected}")
-        return v
-
-    return check
-
-
-_check_models = _known("model", _model_names, sort=True)
-_check_costs = _known("cost", _cost_names)
-
-
-# --- subjects ------------------------------------------------------------------------------
-
-MAX_ATTRIBUTES = 50
-MAX_ATTRIBUTES_BYTES = 16 * 1024  # the attributes as compact UTF-8 JSON
-
-
-class GeneratingMix(BaseModel):
-    """The cost weights a subject's movements were generated with (a synthetic subject's ground
-    truth), as reachlab.study.run_subject(generating=...) takes them."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    weights: dict[CostName, Annotated[float, Field(ge=0.0, allow_inf_nan=False), JsonNumber]] = (
-        Field(
-            min_length=1,
-            description="cost name -> weight α (finite, >= 0, one of them > 0)",
-            # "one of them > 0" in JSON Schema: not every weight <= 0
-            json_schema_extra={"not": {"additionalProperties": {"maximum": 0}}},
-        )
-    )
-    atypical: StrictBool = Field(
-        default=False, description="generated as one of the study's atypical subjects"
-    )
-
-    @field_validator("weights")
-    @classmethod
-    def _known_costs(cls, v: dict[str, float]) -> dict[str, float]:
-        _check_costs(list(v))
-        if not any(w > 0 for w in v.values()):
-            raise ValueError("at least one weight must be positive")
-        return v
-
-
-def _check_attributes(v: dict[str, Any]) -> dict[str, Any]:
-    if "generating_mix" in v:
-        try:
-            mix = GeneratingMix.model_validate(v["generating_mix"])
-        except ValidationError as exc:
-            named = "; ".join(
-                ".".join(["generating_mix", *map(str, e["loc"])])
-                + ": "
-                + e["msg"].removeprefix("Value error, ")
-                for e in exc.errors()
-            )
-            raise ValueError(named) from None
-        v = {**v, "generating_mix": mix.model_dump()}
-    try:
-        text = json.dumps(v, allow_nan=False, ensure_ascii=False, separators=(",", ":"))
-    except ValueError:
-        raise ValueError("attributes must not hold NaN or Infinity (not JSON)") from None
-    size = len(text.encode())
-    if size > MAX_ATTRIBUTES_BYTES:
-        raise ValueError(f"attributes take {size} bytes as JSON; at most {MAX_ATTRIBUTES_BYTES}")
-    return v
-
-
-def _attributes_schema(schema: dict[str, Any]) -> None:
-    # The reserved key's shape, in the schema (built when asked: the cost names load casadi).
-    schema["properties"] = {"generating_mix": GeneratingMix.model_json_schema()}
-
-
-ATTRIBUTES_DOC = (
-    "free-form subject metadata (age, sex, handedness, group, ...): a JSON object of at most "
-    f"{MAX_ATTRIBUTES} keys of 1-64 characters, at most {MAX_ATTRIBUTES_BYTES} bytes as JSON. "
-    'The reserved key generating_mix = {"weights": {cost_name: weight, ...}, "atypical": bool} '
-    "holds a known generating cost mix (synthetic subjects): study jobs compare the IOC result "
-    "against it"
-)
-AttributeKey = Annotated[str, Field(min_length=1, max_length=64)]
-Attributes = Annotated[
-    dict[AttributeKey, JsonValue],
-    Field(
-        max_length=MAX_ATTRIBUTES,
-        description=ATTRIBUTES_DOC,
-        json_schema_extra=_attributes_schema,
-    ),
-    AfterValidator(_check_attributes),
-]
-
-
-class SubjectCreate(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    name: SafeStr = Field(min_length=1, max_length=200)
-    mass: Mass = Field(description="body mass, kg")
-    height: Height = Field(description="body height, m")
-    upper_arm_length: Segment | None = None
-    forearm_hand_length: Segment | None = None
-    notes: SafeStr | None = Field(default=None, max_length=10_000)
-    attributes: Attributes = Field(default_factory=dict)
-
-
-class SubjectUpdate(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    name: SafeStr | None = Field(default=None, min_length=1, max_length=200)
-    mass: Mass | None = None
-    height: Height | None = None
-    upper_arm_length: Segment | None = None
-    forearm_hand_length: Segment | None = None
-    notes: SafeStr | None = Field(default=None, max_length=10_000)
-    attributes: Attributes | None = Field(
-        default=None, description="replaces the subject's attributes (null: unchanged)"
-    )
-
-
-class SubjectOut(BaseModel):
-    model_config = ConfigDict(from_attributes=True)
-
-    id: int
-    name: str
-    mass: float
-    height: float
-    upper_arm_length: float | None
-    forearm_hand_length: float | None
-    notes: str | None
-    attributes: dict[str, Any] = Field(
-        description=ATTRIBUTES_DOC, json_schema_extra=_attributes_schema
-    )
-    created_at: Timestamp
-    updated_at: Timestamp
-
-
-class SubjectList(Page):
-    items: list[SubjectOut]
-
-
-# --- trials --------------------------------------------------------------------------------
-
-
-UpAxis = Literal["x", "y", "z", "-x", "-y", "-z"]
-ArmSide = Literal["left", "right"]
-UP_DOC = "the lab's vertical axis (null: the format's convention, e.g. Y for TRC, Z for Vicon)"
-ARM_DOC = "the arm analysed (null: the side whose fingertip travels)"
-
-
-class TrialOut(BaseModel):
-    model_config = ConfigDict(from_attributes=True)
-
-    id: int
-    subject_id: int
-    condition: str | None = Field(description="the label the user gave (it wins), or null")
-    posture_group: str | None = Field(
-        description="an unlabelled trial's start-posture group: P1-P5 within 15° of one, else "
-        "S1, S2, ... (reachlab.ioc.group_by_posture over the subject's unlabelled trials)"
-    )
-    condition_used: str | None = Field(
-        description="the condition ioc, compare and study jobs put this trial in: condition, "
-        "else posture_group"
-    )
-    filename: str
-    size: int
-    sha256: str
-    fmt: str
-    rate: float
-    n_frames: int
-    bar_distance: float | None
-    marker_map: dict[str, Any] | None
-    up: UpAxis | None = Field(description=UP_DOC)
-    arm: ArmSide | None = Field(description=ARM_DOC)
-    static_filename: str | None
-    features: dict[str, Any]
-    created_at: Timestamp
-
-
-class TrialDetail(TrialOut):
-    analysis: dict[str, Any] = Field(
-        description="reachlab.analysis.TrialAnalysis.to_dict(): trajectory and parameters"
-    )
-
-
-class TrialList(Page):
-    items: list[TrialOut]
-
-
-MarkerRole = Annotated[SafeStr, Field(max_length=100)]
-MarkerSpec = Annotated[SafeStr, Field(max_length=1000)]
-
-
-class TrialUpdate(BaseModel):
-    """``PATCH /trials/{id}``: a field left out is unchanged.  Changing ``up``, ``arm`` or
-    ``marker_map`` (null: back to the default) analyses the stored file(s) again."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    condition: SafeStr | None = Field(
-        default=None, max_length=100, description="the condition label (null or empty: none)"
-    )
-    up: UpAxis | None = Field(default=None, description=UP_DOC)
-    arm: ArmSide | None = Field(default=None, description=ARM_DOC)
-    marker_map: dict[MarkerRole, MarkerSpec] | None = Field(
-        default=None,
-        max_length=20,
-        description='role -> marker spec, e.g. {"elbow": "RLEP+RMEP@RUAR"} (null: detect)',
-    )
-
-
-# --- jobs ----------------------------------------------------------------------------------
 # A request is one model per kind (``POST /jobs`` takes their union, told apart by ``kind``), so
 # every kind's parameters, defaults and bounds are in the OpenAPI schema: the dashboard builds
 # its launch forms from there.
@@ -678,9 +359,3 @@ class JobResultHead(BaseModel):
 
 class JobResult(JobResultHead):
     items: list[ResultItem]
-
-
-class Health(BaseModel):
-    status: Literal["ok", "degraded"]
-    database: str
-    broker: str

@@ -1,0 +1,60 @@
+"""ioc: the subject's trials by condition, then ``reachlab.ioc.run_ioc``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from backend.conditions import condition_trials
+from backend.models import Job, JobPart, Trial
+from backend.science import reanalyse, subject_model
+from backend.settings import get_settings
+from worker.runners.common import (
+    JobFailed,
+    job_trials,
+    release,
+    subject_row,
+)
+
+
+def run(
+    session: Session,
+    job: Job,
+    part: JobPart,
+    *,
+    progress: Callable[[dict], None],
+    should_stop: Callable[[], bool],
+) -> dict[str, Any]:
+    from reachlab.ioc import conditions_from_trials, run_ioc
+
+    p = job.params
+    row = subject_row(session, job)
+    trials = job_trials(session, job, Trial.content, Trial.static_content)
+    # TrialAnalysis objects, rebuilt from the stored original files (the library's contract).
+    analyses = [reanalyse(t, row) for t in trials]
+    labels = [t.condition_used for t in trials]
+    conditions = conditions_from_trials(analyses, labels, point_to_point=p["target"] == "point")
+    kwargs: dict[str, Any] = {
+        "metric": p["metric"],
+        "method": p["method"],
+        "fixed": p["fixed"],
+        "starts": p["starts"],
+        "target": p["target"],
+        "progress": progress,
+        "should_stop": should_stop,
+        "max_wall_time": get_settings().solve_max_wall_time,
+    }
+    for key in ("costs", "max_evaluations", "nodes"):
+        if p.get(key) is not None:
+            kwargs[key] = p[key]
+    subject = subject_model(row)
+    release(session)
+    result = run_ioc(subject, conditions, **kwargs)
+    if result.status == "failed":  # no weights at all: a failed job, not a result
+        raise JobFailed(f"IOC failed: {result.status_detail}")
+    out = result.to_dict()
+    out["trial_ids"] = [t.id for t in trials]
+    out["condition_trials"] = condition_trials(trials)
+    return out
