@@ -108,3 +108,31 @@ class IocResult:
             "notes": self.notes,
             **self.extra,
         }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> IocResult:
+        """Back from ``to_dict()`` (a stored result), enough to assess the fit again: weights,
+        Φ, contributions, what was searched and fixed, the rescaling and the target."""
+        names = tuple(d["weights"])
+
+        def vec(named: dict[str, Any]) -> np.ndarray:
+            return np.array([np.nan if named[n] is None else named[n] for n in names], float)
+
+        phi = d.get("phi")
+        return cls(
+            cost_names=names,
+            weights=vec(d["weights"]),
+            phi=float("nan") if phi is None else float(phi),
+            status=d["status"],
+            method=d["method"],
+            metric=d["metric"],
+            n_solves=int(d.get("n_solves", 0)),
+            wall_time_s=float(d.get("wall_time_s", 0.0)),
+            outer_iterations=int(d.get("outer_iterations", 0)),
+            status_detail=d.get("status_detail", ""),
+            contributions={c: vec(v) for c, v in (d.get("contributions") or {}).items()},
+            searched=tuple(d.get("searched") or ()),
+            fixed=d.get("fixed", ""),
+            rescaling=None if d.get("rescaling") is None else vec(d["rescaling"]),
+            extra={"target": d["target"]} if "target" in d else {},
+        )

@@ -221,7 +221,9 @@ def resample_conditions(conditions: Sequence[Condition], seed: int, index: int) 
 
 def _resample_task(job: tuple) -> dict[str, Any]:
     token, setup, index, seed, max_iterations, radius = job
-    return _resample(token, setup, index, seed, max_iterations, radius)
+    return bootstrap_resample(
+        setup, index, seed=seed, max_iterations=max_iterations, radius=radius, token=token
+    )
 
 
 def _resample(
@@ -373,21 +375,15 @@ def bootstrap(
     """B bootstrap resamples of ``result``'s fit and their summary (see the module docstring)."""
     if n_resamples < 2:
         raise ParameterError("the bootstrap needs at least 2 resamples")
-    if any(len(c.paths) < 2 for c in conditions):
-        raise ParameterError("the bootstrap needs at least 2 trials in every condition")
     t0 = time.perf_counter()
-    setup = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
+    setup = bootstrap_setup(subject, conditions, result, nodes=nodes, energy=energy)
+    # bootstrap_resample over the indices, in processes
     res = bootstrap_resamples(
         setup, range(n_resamples), seed=seed, processes=processes,
         max_iterations=max_iterations, progress=progress, should_stop=should_stop,
     )  # fmt: skip
-    out = summarise_bootstrap(res, level, requested=n_resamples)
-    out["seed"] = seed
+    out = aggregate_bootstrap(res, level=level, requested=n_resamples, seed=seed)
     out["wall_time_s"] = time.perf_counter() - t0
-    out["resamples"] = [
-        {k: r[k] for k in ("index", "status", "phi", "phi_gain", "iterations", "n_solves")}
-        for r in res
-    ]
     return out
 
 
@@ -754,4 +750,62 @@ def assess(
         )  # fmt: skip
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the bootstrap as units of work: one resample per call, then the aggregate (a service's job
+# parts run these; ``bootstrap`` runs the same pair, so both give the same numbers for a seed)
+
+
+def bootstrap_setup(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    *,
+    nodes: int | None = None,
+    energy: str = "smooth",
+) -> Setup:
+    """The checked ``Setup`` every resample of ``result``'s fit starts from."""
+    if any(len(c.paths) < 2 for c in conditions):
+        raise ParameterError("the bootstrap needs at least 2 trials in every condition")
+    return Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
+
+
+def bootstrap_resample(
+    setup: Setup,
+    index: int,
+    *,
+    seed: int = 0,
+    max_iterations: int = 10,
+    radius: float = 0.5,
+    token: str | None = None,
+) -> dict[str, Any]:
+    """Resample ``index`` of ``seed`` (the same result in any process).  ``token`` names the
+    setup for this process's cache of the full-data solve (one token per fit, e.g. per job):
+    a process running several resamples of one fit then solves α* once."""
+    if token is not None:
+        return _resample(token, setup, int(index), seed, max_iterations, radius)
+    own = f"{id(setup)}-{time.time_ns()}"
+    try:
+        return _resample(own, setup, int(index), seed, max_iterations, radius)
+    finally:
+        _SEEDED.pop(own, None)
+
+
+def aggregate_bootstrap(
+    resamples: Sequence[dict[str, Any]],
+    *,
+    level: float = 0.9,
+    requested: int | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """The ``"uncertainty"`` report from ``bootstrap_resample`` results (any order); fewer than
+    ``requested`` makes its status "partial"."""
+    out = summarise_bootstrap(resamples, level, requested=requested)
+    out["seed"] = seed
+    out["resamples"] = [
+        {k: r[k] for k in ("index", "status", "phi", "phi_gain", "iterations", "n_solves")}
+        for r in sorted(resamples, key=lambda r: r["index"])
+    ]
     return out

@@ -1,0 +1,49 @@
+"""The bootstrap as units of work (what a service's job parts run): one resample per call from a
+stored fit, aggregated afterwards, gives exactly ``bootstrap``'s numbers for the same seed."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from reachlab.arm import Subject
+from reachlab.costs import weights_vector
+from reachlab.errors import ParameterError
+from reachlab.ioc import run_ioc
+from reachlab.ioc.result import IocResult
+from reachlab.ioc.synthetic import synthetic_conditions
+from reachlab.ioc.uncertainty import (
+    aggregate_bootstrap,
+    bootstrap,
+    bootstrap_resample,
+    bootstrap_setup,
+)
+
+NODES = 10
+
+
+def test_resamples_one_by_one_from_a_stored_fit_equal_the_bootstrap() -> None:
+    subject = Subject.from_anthropometry(70.0, 1.76)
+    truth = weights_vector(weights={"angle_acceleration": 0.1, "energy": 1.0})
+    conds, _ = synthetic_conditions(subject, truth, ("P1", "P2"), trials=3, seed=4, nodes=NODES)
+    fit = run_ioc(subject, conds, method="fast", costs=["angle_acceleration", "energy"],
+                  nodes=NODES)  # fmt: skip
+    whole = bootstrap(subject, conds, fit, 4, seed=3, nodes=NODES)
+    # as a job part sees it: the fit back from its JSON, resamples in any order, results as JSON
+    stored = IocResult.from_dict(json.loads(json.dumps(fit.to_dict())))
+    setup = bootstrap_setup(subject, conds, stored, nodes=NODES)
+    parts = [bootstrap_resample(setup, k, seed=3, token="job-1") for k in (2, 0, 3)]
+    partial = aggregate_bootstrap(json.loads(json.dumps(parts)), requested=4, seed=3)
+    assert partial["status"] == "partial" and partial["completed"] == 3
+    parts.append(bootstrap_resample(setup, 1, seed=3))
+    agg = aggregate_bootstrap(json.loads(json.dumps(parts)), requested=4, seed=3)
+    for key in ("contributions", "weights", "by_condition", "phi", "phi_floor", "status"):
+        assert agg[key] == whole[key], key
+    assert [r["index"] for r in agg["resamples"]] == [0, 1, 2, 3]
+    # an interval that is an interval (the resamples differ), around the fit's contribution
+    energy = agg["contributions"]["energy"]
+    assert energy["low"] < energy["median"] < energy["high"]
+    with pytest.raises(ParameterError, match="2 trials"):
+        bootstrap_setup(subject, [dataclasses.replace(c, paths=c.paths[:1]) for c in conds], stored)
