@@ -52,7 +52,7 @@ def run_subject(
     ``aggregate`` to compare with (flagged per condition when that solve did not converge).
     ``max_wall_time``: the wall-clock cap of each IPOPT run (s).
     """
-    from reachlab.ioc import Condition, run_ioc
+    from reachlab.ioc import run_ioc
 
     if not trials_by_condition:
         raise ParameterError("the subject has no trials")
@@ -63,16 +63,7 @@ def run_subject(
             return None
         return lambda p: progress({**p, "fraction": offset + share * float(p.get("fraction", 0))})
 
-    conditions = [
-        Condition(
-            name=m.name,
-            theta0=m.theta0,
-            duration=m.duration,
-            paths=list(m.paths),
-            end_point=m.end_point if target == "point" else None,
-        )
-        for m in measured
-    ]
+    conditions = ioc_conditions(measured, target)
     fit = run_ioc(
         subject,
         conditions,
@@ -119,6 +110,23 @@ def run_subject(
             ),
         }
     return out
+
+
+def ioc_conditions(measured: Sequence[Any], target: str = "bar") -> list[Any]:
+    """The IOC conditions of ``run_subject`` from its measured conditions (``measured_condition``
+    of each condition's trials): what a fit of this subject, and its assessment, compare with."""
+    from reachlab.ioc import Condition
+
+    return [
+        Condition(
+            name=m.name,
+            theta0=m.theta0,
+            duration=m.duration,
+            paths=list(m.paths),
+            end_point=m.end_point if target == "point" else None,
+        )
+        for m in measured
+    ]
 
 
 def _true_contributions(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from backend.dispatch import ASSESSING
 from backend.models import Job
 
 MAX_DETAIL = 4000
@@ -50,9 +51,28 @@ def part_reasons(kind: str, payload: dict[str, Any]) -> list[str]:
     return []
 
 
+def assessment_reasons(payload: dict[str, Any]) -> list[str]:
+    """Why an assessment of a fit is not whole: resamples that failed, a profile that stopped.
+    (A resample or a fold alone adds nothing: the assessment counts them.)"""
+    reasons = []
+    unc = payload.get("uncertainty") or {}
+    if (unc and unc.get("status") != "complete") or unc.get("failed"):
+        reasons.append(
+            f"bootstrap {unc.get('status')}: {unc.get('used', 0)} of {unc.get('bootstrap')} "
+            f"resamples usable ({unc.get('failed', 0)} failed)"
+        )
+    ident = payload.get("identifiability") or {}
+    if ident and ident.get("status") != "complete":
+        reasons.append(f"identifiability profile {ident.get('status')}")
+    return reasons
+
+
 def record_outcome(job: Job, part: str, payload: dict[str, Any]) -> None:
     """Fold one stored part into the job's outcome (the caller commits)."""
-    reasons = part_reasons(job.kind, payload)
+    if any(a in part for a in ASSESSING):
+        reasons = assessment_reasons(payload) if part.endswith("/assessment") else []
+    else:
+        reasons = part_reasons(job.kind, payload)
     if not reasons:
         job.outcome = job.outcome or "converged"
         return

@@ -19,6 +19,7 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
 from backend.db import new_session
+from backend.dispatch import enqueue, prerequisites
 from backend.models import TERMINAL, Job, JobPart, Result, utcnow
 from backend.science import jsonable
 from backend.settings import get_settings
@@ -315,9 +316,10 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
 
         try:
             with part_heartbeat(job_id, part_key):  # the sweeper's sign that this part lives
+                _require_prerequisites(session, job_id, part_key)
                 payload = runner(session, job, part, progress=progress, should_stop=should_stop)
         except NotReady:
-            with new_session() as s:  # back to the queue: the last subject part sends it
+            with new_session() as s:  # back to the queue: its last prerequisite sends it
                 s.execute(
                     update(JobPart)
                     .where(JobPart.job_id == job_id, JobPart.part == part_key)
@@ -341,23 +343,32 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
         _mark_part(job_id, part_key, "cancelled")
         return "cancelled"
     _store(job_id, part, job.kind, payload, host)
-    if job.kind == "study" and part_key != "aggregate":
-        _maybe_send_aggregate(job_id)
+    _send_ready(job_id, part_key, job.kind)
     return "done"
 
 
-def _maybe_send_aggregate(job_id: int) -> None:
-    from backend.dispatch import enqueue
+def _part_statuses(session: Session, job_id: int) -> dict[str, str]:
+    rows = session.execute(select(JobPart.part, JobPart.status).where(JobPart.job_id == job_id))
+    return dict(rows.tuples().all())
 
+
+def _require_prerequisites(session: Session, job_id: int, part_key: str) -> None:
+    """A part sent before its prerequisites are done (a sweep re-sends every unfinished part)
+    goes back to the queue: the last prerequisite sends it again."""
+    statuses = _part_statuses(session, job_id)
+    if any(statuses[p] != "done" for p in prerequisites(part_key, statuses)):
+        raise NotReady
+
+
+def _send_ready(job_id: int, finished: str, kind: str) -> None:
+    """Send the queued parts that waited for ``finished`` and have all their prerequisites
+    done now (two last prerequisites may both send one: a part is idempotent)."""
     with new_session() as s:
-        pending = s.scalar(
-            select(func.count())
-            .select_from(JobPart)
-            .where(
-                JobPart.job_id == job_id,
-                JobPart.part != "aggregate",
-                JobPart.status != "done",
-            )
-        )
-    if pending == 0:  # two last parts may both send it: the part is idempotent
-        enqueue(job_id, ["aggregate"], "study")
+        statuses = _part_statuses(s, job_id)
+    ready = []
+    for part, status in statuses.items():
+        needs = prerequisites(part, statuses)
+        if status == "queued" and finished in needs and all(statuses[p] == "done" for p in needs):
+            ready.append(part)
+    if ready:
+        enqueue(job_id, ready, kind)

@@ -239,6 +239,13 @@ async def cancel_job(job_id: JobId, caller: CallerDep) -> Response:
                 progress={**(job.progress or {}), "message": "cancelled"},
             )
         )
+        # parts not started are cancelled now: some are sent only when their prerequisites are
+        # done (an assessment, a study's aggregate) and would otherwise stay queued for ever
+        session.execute(
+            update(JobPart)
+            .where(JobPart.job_id == job_id, JobPart.status == "queued")
+            .values(status="cancelled", finished_at=now)
+        )
         audit(session, caller, "cancel", "job", job_id)
         session.commit()
         session.refresh(job)

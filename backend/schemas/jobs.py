@@ -10,6 +10,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    StrictBool,
     ValidationInfo,
     create_model,
     field_validator,
@@ -17,6 +18,7 @@ from pydantic import (
 )
 
 from backend.schemas.common import (
+    MAX_ID,
     CostName,
     Id,
     JsonNumber,
@@ -63,6 +65,48 @@ TrialIds = list[Id]
 ModelList = Annotated[
     list[ModelName], Field(min_length=1, max_length=20), AfterValidator(_check_models)
 ]
+
+
+# "How sure are we?" (reachlab.ioc.uncertainty): B bootstrap resamples, each one job part.
+MAX_BOOTSTRAP = 200  # resamples per fit (a study: per subject); B = 50 is ~2 min on 2 workers
+PROFILE_BOOTSTRAP = 20  # resamples run for the profile's Φ floor when bootstrap is 0 (the CLI's)
+
+
+class AssessmentParams(BaseModel):
+    """Bootstrap intervals, the identifiability profile and the cross-validation of a fit."""
+
+    bootstrap: Annotated[int, Field(ge=0, le=MAX_BOOTSTRAP), JsonNumber] = Field(
+        default=0,
+        description="bootstrap resamples B of the trials within each condition (0: none; at "
+        f"least 2, at most {MAX_BOOTSTRAP}), each one job part on the batch lane, warm-started "
+        "from the fit",
+    )
+    level: Annotated[float, Field(ge=0.5, le=0.99), JsonNumber] = Field(
+        default=0.9, description="level of the bootstrap's percentile intervals"
+    )
+    profile: StrictBool = Field(
+        default=False,
+        description="range of each contribution over the mixes within the bootstrap's Φ floor "
+        f"of the optimum (Φ1 only; bootstrap 0 runs {PROFILE_BOOTSTRAP} resamples for the floor)",
+    )
+    cross_validate: StrictBool = Field(
+        default=False,
+        description="leave each condition out, fit the rest, predict it: Φ1 of the fit against "
+        "each single-cost model and the hybrid (needs two conditions)",
+    )
+    seed: Annotated[int, Field(ge=0, le=MAX_ID), JsonNumber] = Field(
+        default=0, description="seed of the bootstrap resamples (resample k: (seed, k))"
+    )
+
+    @model_validator(mode="after")
+    def _assessable(self) -> AssessmentParams:
+        if self.bootstrap == 1:
+            raise ValueError("bootstrap needs at least 2 resamples (or 0 for none)")
+        if self.profile and getattr(self, "metric", "phi1") != "phi1":
+            raise ValueError("profile is defined on Φ1 (E_Cart + E_Curv): use metric phi1")
+        if self.profile and self.bootstrap == 0:
+            self.bootstrap = PROFILE_BOOTSTRAP  # stored so: the parts the job runs
+        return self
 
 
 class SimulateParams(BaseModel):
@@ -131,7 +175,7 @@ class SimulateParams(BaseModel):
         return self
 
 
-class IocParams(BaseModel):
+class _IocFit(BaseModel):
     """Inverse optimal control (reachlab.ioc.run_ioc) on a subject's trials, by condition."""
 
     model_config = ConfigDict(extra="forbid")
@@ -185,6 +229,10 @@ class IocParams(BaseModel):
         return key
 
 
+class IocParams(AssessmentParams, _IocFit):
+    """Inverse optimal control (reachlab.ioc.run_ioc) on a subject's trials, by condition."""
+
+
 class CompareParams(BaseModel):
     """Every model (or the ones named) against a subject's trials (reachlab.compare)."""
 
@@ -215,7 +263,7 @@ class CompareParams(BaseModel):
     )
 
 
-class StudyParams(BaseModel):
+class _StudyFit(BaseModel):
     """Per-subject IOC + comparison (reachlab.study.run_subject, one part per subject), then
     the study-level aggregate."""
 
@@ -238,6 +286,11 @@ class StudyParams(BaseModel):
     max_evaluations: Evaluations | None = Field(
         default=None, description="cap on each subject's IOC evaluations"
     )
+
+
+class StudyParams(AssessmentParams, _StudyFit):
+    """Per-subject IOC + comparison (reachlab.study.run_subject, one part per subject), then
+    the study-level aggregate."""
 
 
 class _JobRequest(BaseModel):

@@ -13,10 +13,12 @@ from backend.conditions import condition_trials
 from backend.models import Job, JobPart, Result, Subject, Trial
 from backend.science import subject_model
 from backend.settings import get_settings
+from worker.runners.assess import run_assessment_part
 from worker.runners.common import (
     JobFailed,
     NotReady,
     by_condition,
+    measured_conditions,
     release,
     subject_trials,
 )
@@ -30,29 +32,19 @@ def run(
     progress: Callable[[dict], None],
     should_stop: Callable[[], bool],
 ) -> dict[str, Any]:
-    from reachlab.study import aggregate, run_subject
+    from reachlab.study import run_subject
 
     p = job.params
     if part.part == "aggregate":
-        rows = session.scalars(
-            select(Result).where(Result.job_id == job.id, Result.part != "aggregate")
-        ).all()
-        others = session.scalar(
-            select(func.count())
-            .select_from(JobPart)
-            .where(JobPart.job_id == job.id, JobPart.part != "aggregate")
-        )
-        if len(rows) < (others or 0):
-            raise NotReady
-        names = [r.payload["subject"]["name"] for r in rows]
-        release(session)
-        return aggregate(
-            {
-                (n if names.count(n) == 1 else f"{n}#{r.payload['subject']['id']}"): r.payload
-                for n, r in zip(names, rows, strict=True)
-            }
-        )
-    subject_id = int(part.part.split("/", 1)[1])
+        return _aggregate(session, job)
+    fit_part, _, what = part.part.partition("/")[2].partition("/")
+    subject_id = int(fit_part)
+    if what:  # subject/<id>/bootstrap/<k>, .../cross_validation, .../assessment
+        return run_assessment_part(
+            session, job, f"subject/{subject_id}", what,
+            lambda: _inputs(session, subject_id, p["target"]), fit_of=lambda pl: pl["ioc"],
+            progress=progress, should_stop=should_stop,
+        )  # fmt: skip
     subject_row = session.get(Subject, subject_id)
     if subject_row is None:
         raise JobFailed(f"subject {subject_id} was deleted")
@@ -82,3 +74,41 @@ def run(
     out["subject"] = {"id": subject_id, "name": name}
     out["condition_trials"] = grouped
     return out
+
+
+def _inputs(session: Session, subject_id: int, target: str) -> tuple[Any, list[Any]]:
+    """(subject, IOC conditions) of one study subject, as ``run_subject`` builds them."""
+    from reachlab.study import ioc_conditions
+
+    row = session.get(Subject, subject_id)
+    if row is None:
+        raise JobFailed(f"subject {subject_id} was deleted")
+    trials = subject_trials(session, subject_id, Trial.analysis)
+    return subject_model(row), ioc_conditions(measured_conditions(trials), target)
+
+
+def _aggregate(session: Session, job: Job) -> dict[str, Any]:
+    from reachlab.study import aggregate
+
+    rows = session.scalars(
+        select(Result).where(Result.job_id == job.id, Result.part != "aggregate")
+    ).all()
+    others = session.scalar(
+        select(func.count())
+        .select_from(JobPart)
+        .where(JobPart.job_id == job.id, JobPart.part != "aggregate")
+    )
+    if len(rows) < (others or 0):
+        raise NotReady
+    by_part = {r.part: r.payload for r in rows}
+    fits = [r for r in rows if r.part.count("/") == 1]  # subject/<id>: the subject's fit
+    for r in fits:  # a subject's assessment goes with its IOC, as run_subject(uncertainty=) has it
+        r.payload["ioc"].update(by_part.get(f"{r.part}/assessment", {}))
+    names = [r.payload["subject"]["name"] for r in fits]
+    release(session)
+    return aggregate(
+        {
+            (n if names.count(n) == 1 else f"{n}#{r.payload['subject']['id']}"): r.payload
+            for n, r in zip(names, fits, strict=True)
+        }
+    )

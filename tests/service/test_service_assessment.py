@@ -1,0 +1,169 @@
+"""How sure are we, as a service: an ioc job's bootstrap resamples fan out as job parts (batch
+lane), the assessment aggregates them into the CLI's JSON keys with the library's numbers for the
+same seed, a cancel keeps the finished parts and is never a success, bad values are a 422.
+
+A tiny synthetic subject (two postures x three trials, two searched costs, 10 nodes)."""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+
+from tests.service.conftest import db_rows, poll_job, problem_ok, wait_for
+
+pytestmark = [pytest.mark.service, pytest.mark.slow]
+
+NODES = 10
+FIT = {"method": "fast", "costs": ["angle_acceleration", "energy"], "nodes": NODES}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    from reachlab.synth import write_study
+
+    folder = tmp_path_factory.mktemp("tiny-study")
+    manifest = write_study(folder, n_subjects=1, trials=3, postures=("P1", "P2"), nodes=12)
+    record = manifest["subjects"][0]
+    files = [(folder / t["file"], t["condition"]) for t in manifest["trials"]]
+    return {"record": record, "files": files}
+
+
+def _upload(client: httpx.Client, tiny: dict) -> int:
+    rec = tiny["record"]
+    subject = client.post(
+        "/subjects", json={"name": "tiny", "mass": rec["mass"], "height": rec["height"]}
+    ).json()
+    for path, condition in tiny["files"]:
+        r = client.post(
+            "/trials",
+            data={"subject_id": str(subject["id"]), "condition": condition},
+            files={"file": (path.name, path.read_bytes())},
+        )
+        assert r.status_code == 201, r.text
+    return subject["id"]
+
+
+def _library_bootstrap(tiny: dict, fit_payload: dict, b: int, seed: int) -> dict:
+    """The same bootstrap through the library alone: the files read as the CLI reads them, the
+    fit the service stored."""
+    from reachlab.analysis import load_trial
+    from reachlab.arm import Subject
+    from reachlab.ioc import conditions_from_trials
+    from reachlab.ioc.result import IocResult
+    from reachlab.ioc.uncertainty import bootstrap
+
+    rec = tiny["record"]
+    subject = Subject.from_anthropometry(rec["mass"], rec["height"])
+    trials = [
+        load_trial(p.read_bytes(), filename=p.name, subject=subject) for p, _ in tiny["files"]
+    ]
+    conds = conditions_from_trials(trials, [c for _, c in tiny["files"]])
+    fit = IocResult.from_dict(fit_payload)
+    return bootstrap(subject, conds, fit, b, seed=seed, nodes=NODES)
+
+
+def _flat(tree: dict, prefix: str = "") -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, v in tree.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+    return out
+
+
+def test_bootstrap_fans_out_and_equals_the_library(server, running_worker, pg_url, tiny) -> None:
+    with server.client() as client:
+        subject_id = _upload(client, tiny)
+        # (the profile is the library's, tested there: left out here for time)
+        params = {**FIT, "bootstrap": 4, "seed": 3, "cross_validate": True}
+        job = client.post("/jobs", json={"kind": "ioc", "subject_id": subject_id,
+                                         "params": params}).json()  # fmt: skip
+        assert job["parts_total"] == 1 + 4 + 1 + 1  # fit, resamples, cross-validation, assessment
+        done = poll_job(client, job["id"], timeout=180)
+        assert done["status"] == "succeeded", done
+        result = client.get(f"/jobs/{job['id']}/result").json()
+    assert result["complete"]
+    items = {i["part"]: i["payload"] for i in result["items"]}
+    assert sorted(items) == sorted(
+        ["ioc", "ioc/cross_validation", "ioc/assessment"] + [f"ioc/bootstrap/{k}" for k in range(4)]
+    )
+    # each resample is its own part, stored on its own, in the batch lane's order of work
+    assert {items[f"ioc/bootstrap/{k}"]["index"] for k in range(4)} == {0, 1, 2, 3}
+    # the job's result: the fit with the CLI's keys
+    out = items["ioc/assessment"]
+    assert out["weights"] == items["ioc"]["weights"]
+    assert set(out) >= {"uncertainty", "cross_validation"} and "identifiability" not in out
+    assert set(out["cross_validation"]) == {"P1", "P2"}
+    for fold in out["cross_validation"].values():
+        assert fold["phi"] is not None and "hybrid" in fold["single_cost_phi"]
+    unc = out["uncertainty"]
+    assert unc["status"] == "complete" and unc["used"] == 4 and unc["seed"] == 3
+    reference = _library_bootstrap(tiny, items["ioc"], 4, 3)
+    for key in ("contributions", "weights", "by_condition", "phi"):
+        assert _flat(unc[key]) == pytest.approx(_flat(reference[key]), rel=1e-9), key
+    assert unc["phi_floor"] == pytest.approx(reference["phi_floor"], rel=1e-9)
+    energy = unc["contributions"]["energy"]
+    assert energy["low"] < energy["high"]  # the resamples differ: an interval, not a point
+    workers = db_rows(pg_url, "SELECT count(*) FROM job_parts WHERE job_id = :j AND worker IS NOT "
+                      "NULL AND status = 'done'", j=job["id"])  # fmt: skip
+    assert workers[0][0] == 7
+
+
+def test_cancel_keeps_the_finished_resamples(server, running_worker, pg_url, tiny) -> None:
+    with server.client() as client:
+        subject_id = _upload(client, tiny)
+        params = {**FIT, "bootstrap": 40}
+        job = client.post("/jobs", json={"kind": "ioc", "subject_id": subject_id,
+                                         "params": params}).json()  # fmt: skip
+
+        def resampled() -> bool:
+            rows = db_rows(pg_url, "SELECT count(*) FROM results WHERE job_id = :j AND part "
+                           "LIKE 'ioc/bootstrap/%'", j=job["id"])  # fmt: skip
+            return rows[0][0] >= 1
+
+        wait_for(resampled, 120, "a first resample")
+        assert client.delete(f"/jobs/{job['id']}").json()["status"] == "cancelled"
+
+        def settled() -> bool:
+            rows = db_rows(pg_url, "SELECT status FROM job_parts WHERE job_id = :j", j=job["id"])
+            return all(s in ("done", "cancelled") for (s,) in rows)
+
+        wait_for(settled, 60, "the cancelled job's parts to stop")
+        final = client.get(f"/jobs/{job['id']}").json()
+        result = client.get(f"/jobs/{job['id']}/result").json()
+    assert final["status"] == "cancelled" and not result["complete"]
+    parts = {i["part"] for i in result["items"]}
+    kept = [p for p in parts if p.startswith("ioc/bootstrap/")]
+    assert "ioc" in parts and 1 <= len(kept) < 40 and "ioc/assessment" not in parts
+    assert final["parts_done"] == len(parts) < final["parts_total"]
+
+
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [
+        ({"bootstrap": 1}, "params"),
+        ({"bootstrap": 201}, "bootstrap"),
+        ({"bootstrap": "4"}, "bootstrap"),
+        ({"level": 1.0}, "level"),
+        ({"profile": "yes"}, "profile"),
+        ({"profile": True, "metric": "phi2"}, "params"),
+        ({"cross_validate": 1}, "cross_validate"),
+    ],
+)
+def test_bad_assessment_values_are_a_422(server, params: dict, field: str) -> None:
+    with server.client() as client:
+        for kind in ("ioc", "study"):
+            r = client.post("/jobs", json={"kind": kind, "subject_id": 1, "params": params})
+            body = problem_ok(r, 422)
+            assert any(field in map(str, e["loc"]) for e in body["errors"]), body
+
+
+def test_the_schema_states_the_cap(server) -> None:
+    with server.client() as client:
+        schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    for name in ("IocParams", "StudyParams"):
+        boot = schemas[name]["properties"]["bootstrap"]
+        assert boot["maximum"] == 200 and boot["minimum"] == 0
+        assert set(schemas[name]["properties"]) >= {"level", "profile", "cross_validate", "seed"}
+    from backend.schemas import IocParams
+
+    # a profile alone runs (and stores) the resamples its Φ floor needs, as the CLI does
+    assert IocParams(profile=True).bootstrap == 20

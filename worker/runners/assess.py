@@ -1,0 +1,103 @@
+"""The parts that assess a fit (``reachlab.ioc.uncertainty``): one bootstrap resample per part,
+the cross-validation, and the assessment that aggregates them (with the profile when asked).
+
+``<fit>/bootstrap/<k>`` re-fits resample k from the fit part's stored optimum, seeded by
+``(seed, k)``: the same numbers as ``reachlab ioc --bootstrap`` for that seed.  The inputs (subject,
+conditions) are loaded by the calling runner, exactly as for the fit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.models import Job, Result
+from worker.runners.common import JobFailed, release
+
+
+def _payload(session: Session, job_id: int, part: str) -> dict[str, Any]:
+    row = session.scalar(select(Result).where(Result.job_id == job_id, Result.part == part))
+    if row is None:  # the prerequisites are checked before a part runs
+        raise JobFailed(f"part {part} has no stored result")
+    return row.payload
+
+
+def run_assessment_part(
+    session: Session,
+    job: Job,
+    fit_part: str,
+    what: str,
+    inputs: Callable[[], tuple[Any, list[Any]]],
+    *,
+    fit_of: Callable[[dict[str, Any]], dict[str, Any]] = lambda payload: payload,
+    progress: Callable[[dict], None],
+    should_stop: Callable[[], bool],
+) -> dict[str, Any]:
+    """``what`` is the part key after ``<fit_part>/``.  ``inputs()`` loads (subject, conditions)
+    as the fit saw them; ``fit_of`` finds the IocResult dict in the fit part's payload."""
+    from reachlab.costs import COST_NAMES
+    from reachlab.ioc.result import IocResult
+    from reachlab.ioc.uncertainty import (
+        aggregate_bootstrap,
+        bootstrap_resample,
+        bootstrap_setup,
+        cross_validate,
+        cross_validation_summary,
+        profile,
+    )
+
+    p = job.params
+    nodes = p.get("nodes")
+    if what == "cross_validation":  # independent of the fit: every fold fits from the r-start
+        subject, conditions = inputs()
+        release(session)
+        return cross_validate(
+            subject, conditions, costs=p.get("costs") or COST_NAMES, metric=p["metric"],
+            target=p["target"], nodes=nodes, max_evaluations=p.get("max_evaluations"),
+            progress=progress, should_stop=should_stop,
+        )  # fmt: skip
+    fit_payload = fit_of(_payload(session, job.id, fit_part))
+    fit = IocResult.from_dict(fit_payload)
+    if what.startswith("bootstrap/"):
+        subject, conditions = inputs()
+        release(session)
+        setup = bootstrap_setup(subject, conditions, fit, nodes=nodes)
+        index = int(what.removeprefix("bootstrap/"))
+        progress({"fraction": 0.0, "message": f"bootstrap resample {index}"})
+        # one token per fit: a worker process running several of its resamples solves α* once
+        return bootstrap_resample(setup, index, seed=p["seed"], token=f"job{job.id}/{fit_part}")
+    if what != "assessment":
+        raise JobFailed(f"unknown part {fit_part}/{what}")
+    rows = session.scalars(
+        select(Result.payload).where(
+            Result.job_id == job.id, Result.part.like(f"{fit_part}/bootstrap/%")
+        )
+    ).all()
+    cv = session.scalar(
+        select(Result.payload).where(
+            Result.job_id == job.id, Result.part == f"{fit_part}/cross_validation"
+        )
+    )
+    out: dict[str, Any] = {}
+    if p.get("bootstrap"):
+        out["uncertainty"] = aggregate_bootstrap(
+            list(rows), level=p["level"], requested=p["bootstrap"], seed=p["seed"]
+        )
+    if p.get("profile"):
+        floor = out["uncertainty"].get("phi_floor")
+        if floor is None:
+            out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
+        else:
+            subject, conditions = inputs()
+            release(session)
+            out["identifiability"] = profile(
+                subject, conditions, fit, floor, nodes=nodes, progress=progress,
+                should_stop=should_stop,
+            )  # fmt: skip
+    if cv is not None:
+        out["cross_validation"] = cv
+        out["cross_validation_summary"] = cross_validation_summary(cv)
+    return out
