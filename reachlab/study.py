@@ -315,6 +315,7 @@ def aggregate(subject_results: Mapping[str, Mapping[str, Any]]) -> dict[str, Any
         "fig9": fig9,
         "ioc_not_converged": ioc_not_converged,
     }
+    out.update(_assessments(subject_results))
     if recovery:
         trusted = [r for r in recovery.values() if r["truth_converged"]]
         typical = [r for r in trusted if not r["atypical"]]
@@ -338,6 +339,28 @@ def aggregate(subject_results: Mapping[str, Mapping[str, Any]]) -> dict[str, Any
         }
         out["recovery"].update(_outcome_counts(recovery))
     return out
+
+
+def _assessments(subject_results: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Per subject, what ``reachlab.ioc.uncertainty`` assessed: the bootstrap intervals of the
+    mean contributions, the identifiability ranges and the cross-validation (only the keys some
+    subject has)."""
+    out: dict[str, dict[str, Any]] = {
+        "contribution_intervals": {}, "identifiability": {}, "cross_validation": {},
+    }  # fmt: skip
+    for s, r in subject_results.items():
+        ioc = r.get("ioc") or {}
+        if "contributions" in (ioc.get("uncertainty") or {}):
+            out["contribution_intervals"][s] = ioc["uncertainty"]["contributions"]
+        ident = ioc.get("identifiability") or {}
+        ranges = {n: ident[n] for n in COST_NAMES if isinstance(ident.get(n), dict)}
+        if ranges:
+            out["identifiability"][s] = {
+                n: {"min": v["min"], "max": v["max"]} for n, v in ranges.items()
+            }
+        if ioc.get("cross_validation"):
+            out["cross_validation"][s] = ioc["cross_validation"]
+    return {k: v for k, v in out.items() if v}
 
 
 OUTCOMES = ("recovered", "missed_not_identifiable", "missed")
@@ -454,6 +477,11 @@ REPORT_TEMPLATE = """<!doctype html>
 {% endfor %}</ul>{% endif %}
 {% if recovery %}<h2>Recovery of the generating mix</h2><p>{{ recovery }}</p>{% endif %}
 {% if outcomes %}<p>{{ outcomes }}</p>{% endif %}
+{% if outcome_rows %}<table border="1" cellspacing="0" id="recovery-outcomes">
+<tr><th>outcome</th><th>subjects</th><th>which</th></tr>
+{% for label, n, who in outcome_rows %}
+<tr><td>{{ label }}</td><td>{{ n }}</td><td>{{ who }}</td></tr>
+{% endfor %}</table>{% endif %}
 {% if coverage %}<h3>Bootstrap interval coverage of the true contributions (true share ≥ 5 %)</h3>
 <table border="1" cellspacing="0"><tr><th>cost</th><th>covered</th><th>median width (pp)</th></tr>
 {% for name, covered, width in coverage %}
@@ -573,8 +601,39 @@ def html_report(
         not_converged=not_converged,
         recovery=recovery,
         outcomes=outcomes,
+        outcome_rows=recovery_outcome_rows(result.get("recovery") or {}),
         coverage=coverage,
     )
+
+
+OUTCOME_LABELS = {
+    "recovered": "recovered (within 5 pp)",
+    "missed_not_identifiable": "missed but not identifiable (the generating mix lies inside "
+    "every identifiability range)",
+    "missed": "missed",
+    "missed_unassessed": "missed, identifiability not assessed (no profile)",
+    "truth_not_converged": "left out: the generating mix's own solve did not converge",
+}
+
+
+def recovery_outcome(entry: Mapping[str, Any]) -> str:
+    """One subject's row of the recovery table (a key of ``OUTCOME_LABELS``)."""
+    if not entry.get("truth_converged", True):
+        return "truth_not_converged"
+    outcome = entry.get("outcome") or (
+        "recovered" if entry.get("recovered_within_5pp") else "missed"
+    )
+    if outcome == "missed" and not entry.get("identifiability_assessed"):
+        return "missed_unassessed"
+    return outcome
+
+
+def recovery_outcome_rows(recovery: Mapping[str, Any]) -> list[tuple[str, int, str]]:
+    """(label, count, subjects) per outcome of the recovery section, the empty ones left out."""
+    groups: dict[str, list[str]] = {k: [] for k in OUTCOME_LABELS}
+    for name, entry in (recovery.get("per_subject") or {}).items():
+        groups[recovery_outcome(entry)].append(name)
+    return [(OUTCOME_LABELS[k], len(v), ", ".join(v)) for k, v in groups.items() if v]
 
 
 def _fmt(cell: str) -> str:
