@@ -252,6 +252,12 @@ const pickedTrials = (box) => {
   return ids.length === all.length ? undefined : ids;
 };
 
+// A yes/no parameter (profile, cross_validate) as a checkbox: sends true or false.
+function flag(spec, id) {
+  const box = h("input", { type: "checkbox", id, checked: spec.default === true });
+  return param(spec, box, { read: (el) => el.checked });
+}
+
 // The input for one parameter, chosen by its schema; the id lists get pickers of the records.
 function paramInput(spec, { kind, subjects, subj }) {
   const id = `${kind}-${spec.name.replaceAll("_", "-")}`;
@@ -267,6 +273,7 @@ function paramInput(spec, { kind, subjects, subj }) {
     const select = h("select", { id }, spec.enum.map((v) => h("option", { value: v, selected: v === spec.default }, v)));
     return param(spec, select);
   }
+  if (spec.type === "boolean") return flag(spec, id);
   const shown = spec.default === null ? "default" : String(spec.default);
   if (spec.type === "integer" || spec.type === "number") {
     const input = h("input", {

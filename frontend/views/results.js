@@ -2,10 +2,11 @@
 import { api, listAll } from "../api.js";
 import { href } from "../app.js";
 import { COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
+import { drawContributionIntervals, drawCrossValidation } from "./assessment.js";
 import { trialData } from "./data.js";
 
-const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
-const COST_SHORT = {
+export const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
+export const COST_SHORT = {
   hand_jerk: "C1 hand jerk",
   angle_jerk: "C2 angle jerk",
   angle_acceleration: "C3 angle acc.",
@@ -182,7 +183,8 @@ function barTrace(sol) {
 
 function iocPayload(result) {
   const its = resultItems(result);
-  const it = its.find((x) => x.payload && x.payload.weights) || its[0];
+  // the assessed fit (ioc/assessment: the fit with its uncertainty) first, else the fit
+  const it = its.find((x) => x.payload?.weights && (x.payload.uncertainty || x.payload.cross_validation)) || its.find((x) => x.payload && x.payload.weights) || its[0];
   return it ? it.payload : null;
 }
 
@@ -259,6 +261,8 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
     layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] } },
     height: 380,
   });
+  drawContributionIntervals(body, r, prefix);
+  drawCrossValidation(body, r, prefix);
 
   // Fig. 5C: measured vs fitted hand paths, one panel per posture
   if (conds.length) {

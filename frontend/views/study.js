@@ -4,6 +4,7 @@
 import { api, items, listAll } from "../api.js";
 import { href } from "../app.js";
 import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table, tabs } from "../ui.js";
+import { drawStudyIntervals, withAssessments } from "./assessment.js";
 import { COST_COLORS, MODEL_COLORS, modelLabel, renderCompare, renderIocPayload } from "./results.js";
 
 const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
@@ -34,7 +35,7 @@ function aggregateOf(result) {
 // A study job: the aggregate, or (?subject=NAME) one subject's IOC and model comparison.
 export async function renderStudy(body, result, { id, query = {} } = {}) {
   const agg = aggregateOf(result);
-  const perSubject = (result?.items || []).map((it) => it.payload || {}).filter((p) => p.ioc && p.compare);
+  const perSubject = (withAssessments(result)?.items || []).map((it) => it.payload || {}).filter((p) => p.ioc && p.compare);
   const names = perSubject.map((p) => p.subject?.name ?? "?");
   const current = names.includes(query.subject) ? query.subject : "";
   if (id != null && perSubject.length) {
@@ -130,6 +131,7 @@ export function drawStudy(body, agg, prefix = "") {
       height: 420,
       csv: () => [["subject", ...COSTS], subjects.map((s) => [s, ...COSTS.map((c) => contrib[s]?.[c])])],
     });
+    drawStudyIntervals(grid, agg, prefix);
 
     // Table 3
     const t3 = agg.table3_error_cm || {};

@@ -72,28 +72,26 @@ def _flat(tree: dict, prefix: str = "") -> dict[str, float]:
 def test_bootstrap_fans_out_and_equals_the_library(server, running_worker, pg_url, tiny) -> None:
     with server.client() as client:
         subject_id = _upload(client, tiny)
-        # (the profile is the library's, tested there: left out here for time)
-        params = {**FIT, "bootstrap": 4, "seed": 3, "cross_validate": True}
+        # (the profile and the cross-validation are the library's, tested there, and drawn by the
+        # browser test: left out here for time)
+        params = {**FIT, "bootstrap": 4, "seed": 3}
         job = client.post("/jobs", json={"kind": "ioc", "subject_id": subject_id,
                                          "params": params}).json()  # fmt: skip
-        assert job["parts_total"] == 1 + 4 + 1 + 1  # fit, resamples, cross-validation, assessment
+        assert job["parts_total"] == 1 + 4 + 1  # the fit, the resamples, the assessment
         done = poll_job(client, job["id"], timeout=180)
         assert done["status"] == "succeeded", done
         result = client.get(f"/jobs/{job['id']}/result").json()
     assert result["complete"]
     items = {i["part"]: i["payload"] for i in result["items"]}
     assert sorted(items) == sorted(
-        ["ioc", "ioc/cross_validation", "ioc/assessment"] + [f"ioc/bootstrap/{k}" for k in range(4)]
+        ["ioc", "ioc/assessment"] + [f"ioc/bootstrap/{k}" for k in range(4)]
     )
     # each resample is its own part, stored on its own, in the batch lane's order of work
     assert {items[f"ioc/bootstrap/{k}"]["index"] for k in range(4)} == {0, 1, 2, 3}
     # the job's result: the fit with the CLI's keys
     out = items["ioc/assessment"]
     assert out["weights"] == items["ioc"]["weights"]
-    assert set(out) >= {"uncertainty", "cross_validation"} and "identifiability" not in out
-    assert set(out["cross_validation"]) == {"P1", "P2"}
-    for fold in out["cross_validation"].values():
-        assert fold["phi"] is not None and "hybrid" in fold["single_cost_phi"]
+    assert "uncertainty" in out and "identifiability" not in out and "cross_validation" not in out
     unc = out["uncertainty"]
     assert unc["status"] == "complete" and unc["used"] == 4 and unc["seed"] == 3
     reference = _library_bootstrap(tiny, items["ioc"], 4, 3)
@@ -104,7 +102,7 @@ def test_bootstrap_fans_out_and_equals_the_library(server, running_worker, pg_ur
     assert energy["low"] < energy["high"]  # the resamples differ: an interval, not a point
     workers = db_rows(pg_url, "SELECT count(*) FROM job_parts WHERE job_id = :j AND worker IS NOT "
                       "NULL AND status = 'done'", j=job["id"])  # fmt: skip
-    assert workers[0][0] == 7
+    assert workers[0][0] == 6
 
 
 def test_cancel_keeps_the_finished_resamples(server, running_worker, pg_url, tiny) -> None:

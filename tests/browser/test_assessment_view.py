@@ -1,0 +1,101 @@
+"""How sure are we, on the dashboard: an ioc job launched from the form with a bootstrap and the
+cross-validation; its page draws the interval bars from the API's numbers (read back from
+Plotly's data) and the cross-validation table (read from the DOM)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.browser.test_dashboard import goto, shot
+from tests.processes import wait_for
+
+COSTS = ["angle_acceleration", "energy"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    from reachlab.synth import write_study
+
+    folder = tmp_path_factory.mktemp("tiny-study")
+    manifest = write_study(folder, n_subjects=1, trials=3, postures=("P1", "P2"), nodes=12)
+    files = [(folder / t["file"], t["condition"]) for t in manifest["trials"]]
+    return {"record": manifest["subjects"][0], "files": files}
+
+
+def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
+    pg, console = page
+    api = service.client()
+    rec = tiny["record"]
+    subject = api.post(
+        "/subjects", json={"name": "tiny-assess", "mass": rec["mass"], "height": rec["height"]}
+    ).json()
+    for path, condition in tiny["files"]:
+        r = api.post(
+            "/trials",
+            data={"subject_id": str(subject["id"]), "condition": condition},
+            files={"file": (path.name, path.read_bytes())},
+        )
+        assert r.status_code == 201, r.text
+
+    # --- the form: the new parameters are inputs of the ioc form, sent with their types
+    goto(pg, "#/jobs?launch=ioc")
+    pg.select_option("#ioc-subject", str(subject["id"]))
+    for box in pg.query_selector_all("#form-ioc [data-param=costs] input"):
+        box.set_checked(box.get_attribute("value") in COSTS)
+    pg.select_option("#form-ioc [data-param=method] select", "fast")
+    pg.fill("#form-ioc [data-param=nodes] input", "10")
+    pg.fill("#form-ioc [data-param=bootstrap] input", "3")
+    pg.fill("#form-ioc [data-param=seed] input", "5")
+    pg.check("#ioc-cross-validate")
+    assert not pg.is_checked("#ioc-profile")
+    pg.click("#launch-button")
+    pg.wait_for_selector("#launched-link")
+    job_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
+    job = api.get(f"/jobs/{job_id}").json()
+    assert job["params"]["bootstrap"] == 3 and job["params"]["cross_validate"] is True
+    assert job["params"]["profile"] is False and job["parts_total"] == 6
+
+    def finished() -> bool:
+        return api.get(f"/jobs/{job_id}").json()["status"] not in ("queued", "running")
+
+    wait_for(finished, 240, f"job {job_id}", every=0.5)
+    assert api.get(f"/jobs/{job_id}").json()["status"] == "succeeded"
+    items = api.get(f"/jobs/{job_id}/result").json()["items"]
+    out = next(i["payload"] for i in items if i["part"] == "ioc/assessment")
+    unc = out["uncertainty"]["contributions"]
+
+    # --- the interval bars: median marker, error bars to the API's low / high (in %)
+    goto(pg, f"#/jobs/{job_id}")
+    pg.wait_for_selector("#fig-contribution-intervals.js-plotly-plot")
+    drawn = pg.evaluate(
+        """() => {
+          const t = document.getElementById('fig-contribution-intervals').data
+            .find((d) => d.name.startsWith('bootstrap'));
+          return { y: t.y, plus: t.error_y.array, minus: t.error_y.arrayminus,
+                   ticks: t.xaxis ?? document.getElementById('fig-contribution-intervals')
+                     .layout.xaxis.ticktext };
+        }"""
+    )
+    costs = [c for c in out["weights"]]  # the API's cost order, the chart's too
+    assert len(drawn["ticks"]) == len(costs)
+    for i, cost in enumerate(costs):
+        iv = unc[cost]
+        assert drawn["y"][i] == pytest.approx(100 * iv["median"], abs=1e-9)
+        assert drawn["y"][i] + drawn["plus"][i] == pytest.approx(100 * iv["high"], abs=1e-9)
+        assert drawn["y"][i] - drawn["minus"][i] == pytest.approx(100 * iv["low"], abs=1e-9)
+    assert unc["energy"]["high"] > unc["energy"]["low"]  # a real interval is drawn
+
+    # --- the cross-validation table: one row per left-out posture, the API's Φ1
+    cv = out["cross_validation"]
+    rows = pg.eval_on_selector_all(
+        "#cross-validation table tbody tr, #cross-validation table tr:has(td)",
+        "trs => trs.map(tr => [...tr.querySelectorAll('td')].map(td => td.textContent))",
+    )
+    rows = [r for r in rows if r]
+    assert sorted(r[0] for r in rows) == sorted(cv)
+    for r in rows:
+        assert float(r[1]) == pytest.approx(cv[r[0]]["phi"], abs=6e-5)  # shown to 4 decimals
+    traces = pg.evaluate("document.getElementById('fig-cross-validation').data.length")
+    assert traces == 1 + len(cv[rows[0][0]]["single_cost_phi"])
+    shot(pg, "20-ioc-assessment")
+    assert not console.unexpected(), console.errors
