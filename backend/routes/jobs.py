@@ -25,6 +25,7 @@ from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
+from backend.responses import json_bytes, json_response
 from backend.schemas import (
     MAX_ID,
     CompareJob,
@@ -39,8 +40,6 @@ from backend.schemas import (
     ResultItemHead,
     SimulateJob,
     StudyJob,
-    json_bytes,
-    json_response,
 )
 from backend.science import subject_model
 from backend.security import report_policy
@@ -221,6 +220,13 @@ async def cancel_job(job_id: JobId, caller: CallerDep) -> Response:
                 finished_at=now,
                 progress={**(job.progress or {}), "message": "cancelled"},
             )
+        )
+        # parts not started are cancelled now: some are sent only when their prerequisites are
+        # done (an assessment, a study's aggregate) and would otherwise stay queued for ever
+        session.execute(
+            update(JobPart)
+            .where(JobPart.job_id == job_id, JobPart.status == "queued")
+            .values(status="cancelled", finished_at=now)
         )
         audit(session, caller, "cancel", "job", job_id)
         session.commit()
