@@ -1,4 +1,6 @@
-"""Engine and sessions.
+"""Engine and sessions, for every process (API, workers, scripts): no web framework here (the
+routes' ``SessionDep`` is in ``backend.deps``; ``backend.problems`` turns ``DatabaseBusy`` into
+a 503 problem).
 
 The engine is made lazily and per process: a Celery prefork child (or any forked process) must
 not reuse the parent's connection pool, so ``get_engine`` rebuilds it when the PID changes.
@@ -17,19 +19,17 @@ import math
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Any, TypeVar
 
 import anyio
 import anyio.to_thread
 from anyio import CapacityLimiter
 from anyio.lowlevel import RunVar
-from fastapi import Depends
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.problems import ApiProblem
 from backend.settings import get_settings
 
 _engines: dict[tuple[int, str], Engine] = {}
@@ -101,8 +101,6 @@ def get_session() -> Iterator[Session]:
         yield session
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
-
 T = TypeVar("T")
 
 
@@ -131,14 +129,13 @@ def _no_limit() -> CapacityLimiter:
         return limiter
 
 
-def busy(detail: str) -> ApiProblem:
-    return ApiProblem(
-        503,
-        detail,
-        type_="urn:reachlab:problem:busy",
-        title="Service busy",
-        headers={"Retry-After": "1"},
-    )
+class DatabaseBusy(Exception):
+    """No database turn (or pool connection) within ``db_wait``: the API answers 503 with
+    Retry-After (``backend.problems``)."""
+
+
+def busy(detail: str) -> DatabaseBusy:
+    return DatabaseBusy(detail)
 
 
 async def run_in_session(work: Callable[[Session], T]) -> T:

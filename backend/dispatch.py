@@ -1,15 +1,30 @@
-"""Job planning and enqueueing, shared by the API (new jobs) and the sweeper (lost jobs)."""
+"""The job queue, shared by the API (new jobs), the workers (a study's aggregate) and the sweeper
+(lost jobs): the Celery app, the lanes, and enqueueing.
+
+The Celery app is built here, not in ``worker/``, so that enqueueing never imports the worker's
+modules (``worker.celery_app`` is only the ``celery -A`` entry point and its signal handlers).
+
+Reliability settings (engineering notes): late acks plus reject-on-worker-lost so that a killed
+task is redelivered, prefetch 1 for long tasks, a hard time limit below the broker's visibility
+timeout (no second delivery of a task that is still running), and a stale-job sweeper, slower
+than both, running in every worker (``worker.sweeper``).  No result backend: the jobs table holds
+status, progress and results.
+"""
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Iterable
+from functools import cache
 from typing import Any
 
+from celery import Celery, group
+from kombu import Queue
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.models import Job, JobPart
+from backend.settings import Settings, get_settings
 
 log = logging.getLogger("reachlab.dispatch")
 RUN_PART = "reachlab.run_part"
@@ -47,11 +62,7 @@ def enqueue(job_id: int, parts: Iterable[str], kind: str | None = None) -> bool:
     Called only after the job row is committed.  Returns False when the broker is unreachable:
     the job stays queued in the table and the sweeper sends it again later.
     """
-    from celery import group
-
-    from backend.settings import get_settings
-    from worker.celery_app import app
-
+    app = celery_app()
     parts = list(parts)
     if not parts:
         return True
@@ -77,3 +88,66 @@ def unfinished_parts(session: Session, job_id: int) -> list[str]:
         )
     )
     return list(rows)
+
+
+def broker_options(settings: Settings) -> dict[str, Any]:
+    if settings.broker_url.startswith("filesystem"):
+        # kombu's filesystem transport: one folder of message files shared by API and worker.
+        folder = settings.broker_folder.resolve()
+        for sub in ("queue", "processed"):
+            (folder / sub).mkdir(parents=True, exist_ok=True)
+        return {
+            "data_folder_in": str(folder / "queue"),
+            "data_folder_out": str(folder / "queue"),
+            "processed_folder": str(folder / "processed"),
+            "store_processed": False,
+            "polling_interval": 0.2,
+        }
+    return {
+        "visibility_timeout": settings.visibility_timeout,
+        "socket_connect_timeout": 3,
+        "socket_timeout": 10,
+    }
+
+
+def make_app(settings: Settings | None = None) -> Celery:
+    settings = settings or get_settings()
+    app = Celery("reachlab", broker=settings.broker_url, include=["worker.tasks"])
+    app.conf.update(
+        broker_transport_options=broker_options(settings),
+        broker_connection_retry_on_startup=True,
+        broker_connection_timeout=3,
+        # Two lanes (lane above): a worker consumes REACHLAB_WORKER_QUEUES' lanes.
+        task_default_queue=settings.queue_name("interactive"),
+        task_queues=[Queue(name, routing_key=name) for name in settings.consumed_queues],
+        task_serializer="json",
+        accept_content=["json"],
+        task_ignore_result=True,
+        result_backend=None,
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        # No soft limit: its exception can land in the middle of a database call (seen: a
+        # psycopg connection left mid-query).  Long library calls stop through should_stop at
+        # a deadline instead (worker.tasks); the hard limit is the backstop.
+        task_time_limit=settings.task_time_limit,
+        worker_prefetch_multiplier=1,
+        worker_send_task_events=False,
+        # Publishing while the broker is down must not hang an API request: the job row is
+        # committed already and the sweeper enqueues it once the broker is back.
+        task_publish_retry_policy={
+            "max_retries": 2,
+            "interval_start": 0,
+            "interval_step": 0.5,
+            "interval_max": 1,
+        },
+        broker_pool_limit=10,
+        timezone="UTC",
+    )
+    return app
+
+
+@cache
+def celery_app() -> Celery:
+    """The process's Celery app, built on first use from the settings of that moment (the API
+    and the worker share it: ``worker.celery_app.app`` is this object)."""
+    return make_app()

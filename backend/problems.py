@@ -13,6 +13,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
 
+from backend.db import DatabaseBusy
 from reachlab.errors import ReachlabError
 
 log = logging.getLogger("reachlab.api")
@@ -184,6 +185,17 @@ def install(app: FastAPI) -> None:
             headers = {**(headers or {}), "Allow": _allowed_methods(request)}
         return problem(request, exc.status_code, detail, headers=headers)
 
+    @app.exception_handler(DatabaseBusy)
+    async def _busy(request: Request, exc: DatabaseBusy) -> ProblemResponse:
+        return problem(
+            request,
+            503,
+            str(exc),
+            type_="urn:reachlab:problem:busy",
+            title="Service busy",
+            headers={"Retry-After": "1"},
+        )
+
     @app.exception_handler(ReachlabError)
     async def _reachlab(request: Request, exc: ReachlabError) -> ProblemResponse:
         from backend.science import api_text  # the library writes for the CLI too
@@ -224,8 +236,8 @@ def document(openapi: dict[str, Any]) -> dict[str, Any]:
                     "description": HTTPStatus(int(code)).phrase,
                     "content": {PROBLEM_JSON: {"schema": ref}},
                 }
-            # A database turn not had within REACHLAB_DB_WAIT (backend.db.busy); /health keeps
-            # its own 503 body.
+            # A database turn not had within REACHLAB_DB_WAIT (backend.db.DatabaseBusy); /health
+            # keeps its own 503 body.
             responses.setdefault(
                 "503",
                 {"description": "Service Unavailable", "content": {PROBLEM_JSON: {"schema": ref}}},

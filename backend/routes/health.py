@@ -57,10 +57,10 @@ def check_database() -> str:
 
 
 def check_broker() -> str:
-    from worker.celery_app import app
+    from backend.dispatch import celery_app
 
     try:
-        with app.connection_for_write() as conn:
+        with celery_app().connection_for_write() as conn:
             conn.ensure_connection(max_retries=1, interval_start=0, timeout=2)
     except Exception as exc:
         return f"error: {type(exc).__name__}: {exc}"[:300]
