@@ -20,7 +20,7 @@ app = celery_app()
 def _start_sweeper(sender: Any = None, **_: Any) -> None:
     from worker.sweeper import start_sweeper_thread
 
-    start_sweeper_thread(app, getattr(sender, "hostname", None))
+    start_sweeper_thread(getattr(sender, "hostname", None))
 
 
 @signals.worker_process_init.connect

@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 import threading
 from datetime import timedelta
-from typing import Any
 
 from sqlalchemy import func, select, update
 
@@ -118,7 +117,7 @@ def recover_own(hostname: str) -> list[int]:
     return list(jobs)
 
 
-def start_sweeper_thread(app: Any, hostname: str | None = None) -> threading.Thread:
+def start_sweeper_thread(hostname: str | None = None) -> threading.Thread:
     interval = get_settings().sweep_interval
 
     def loop() -> None:

@@ -8,7 +8,6 @@ Celery.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import io
 import math
 import secrets
@@ -49,24 +48,9 @@ from backend.security import report_policy
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 JobId = Annotated[int, Path(ge=1, le=MAX_ID)]
 
-# The library module each kind needs; a kind whose module has not landed is refused up front.
-KIND_MODULE = {
-    "simulate": "reachlab.ocp",
-    "ioc": "reachlab.ioc",
-    "compare": "reachlab.compare",
-    "study": "reachlab.study",
-}
-
 
 def _unprocessable(detail: str) -> ApiProblem:
     return ApiProblem(422, detail, type_="urn:reachlab:problem:invalid-job", title="Invalid job")
-
-
-def _available(kind: str) -> bool:
-    try:
-        return importlib.util.find_spec(KIND_MODULE[kind]) is not None
-    except ModuleNotFoundError:
-        return False
 
 
 def _check_trials(session: Session, body: IocJob | CompareJob) -> None:
@@ -140,8 +124,6 @@ def _get_job(session: Session, job_id: int) -> Job:
 async def create_job(body: JobCreate, caller: CallerDep) -> Response:
     """One model per kind, told apart by ``kind``: its ``params`` (all optional) are that kind's
     *Params schema.  The row stores them with every default filled in."""
-    if not _available(body.kind):
-        raise _unprocessable(f"job kind {body.kind!r} is not available yet on this server")
 
     def create(session: Session) -> tuple[Job, bytes]:
         if body.subject_id is not None and session.get(Subject, body.subject_id) is None:
