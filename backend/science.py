@@ -3,29 +3,15 @@
 from __future__ import annotations
 
 import json
-import math
 import re
 from typing import Any
 
 from backend.models import Subject as SubjectRow
 from backend.models import Trial as TrialRow
+from reachlab.jsonsafe import json_safe
 
-
-def jsonable(obj: Any) -> Any:
-    """JSON-safe copy: NumPy to Python, and NaN/inf to null (PostgreSQL's JSON rejects NaN)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, bool) or obj is None or isinstance(obj, str | int):
-        return obj
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if hasattr(obj, "tolist"):  # numpy arrays and scalars
-        return jsonable(obj.tolist())
-    if hasattr(obj, "to_dict"):
-        return jsonable(obj.to_dict())
-    return str(obj)
+# The API's and the worker's name for the library's one sanitiser.
+jsonable = json_safe
 
 
 def subject_model(row: SubjectRow | None, *, plane: str = "vertical") -> Any:

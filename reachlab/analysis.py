@@ -27,6 +27,7 @@ from reachlab.io import MarkerData, read_markers
 from reachlab.io._common import DEFAULT_MAX_GAP, source_name
 from reachlab.io.markers import Landmark
 from reachlab.io.vertical import CALLER_WHY, DEFAULT_UP, normalise_axis
+from reachlab.jsonsafe import json_safe
 from reachlab.planar import PlanarArm, Plane, lab_vertical, planar_arm
 from reachlab.sides import choose_arm, mirror, reflect, travel
 
@@ -103,7 +104,7 @@ class TrialAnalysis:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able: lists and floats, None for what is unknown (never NaN)."""
-        return _jsonable(
+        return json_safe(
             {
                 "source": self.source,
                 "fmt": self.fmt,
@@ -135,21 +136,6 @@ class TrialAnalysis:
                 "onset_rule": self.onset_rule,
             }
         )
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    return obj
 
 
 def lowpass(x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
@@ -670,7 +656,7 @@ class ConditionSummary:
     consistency_index: float | None  # end-height sd / length of the reachable bar
 
     def to_dict(self) -> dict[str, Any]:
-        return _jsonable(self.__dict__)
+        return json_safe(self.__dict__)
 
 
 def summarise_condition(

@@ -6,7 +6,6 @@ solver of the same ``_structure`` (reachlab.ocp.solver) and for the sensitivitie
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,6 +13,7 @@ import numpy as np
 
 from reachlab import costs
 from reachlab.features import PathFeatures
+from reachlab.jsonsafe import json_safe
 
 
 @dataclass
@@ -72,7 +72,7 @@ class OcpSolution:
             "joint_coupling_r2": _num(f.joint_coupling_r2),
             "endpoint": {"x": _num(self.hand[-1, 0]), "y": _num(self.hand[-1, 1])},
             "features": {k: _num(v) for k, v in f.to_dict().items()},
-            "certificate": _jsonable(self.certificate),
+            "certificate": json_safe(self.certificate),
             "trajectory": {
                 "t": _arr(self.t),
                 "theta": _arr(self.theta),
@@ -86,26 +86,9 @@ class OcpSolution:
 
 
 def _num(v: Any) -> float | None:
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
+    return None if v is None else json_safe(float(v))
 
 
 def _arr(a: np.ndarray) -> list:
     a = np.asarray(a, dtype=float)
     return np.where(np.isfinite(a), a, np.nan).round(10).tolist()
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (bool, str)) or obj is None:
-        return obj
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    return _num(obj)
