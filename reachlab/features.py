@@ -35,15 +35,28 @@ def resample_uniform(
     return t_new, CubicSpline(t, np.asarray(values, dtype=float), axis=0)(t_new)
 
 
-def resample_arclength(path: np.ndarray, n: int = 200) -> np.ndarray:
-    """``n`` points equally spaced in arc length along a path (linear between samples)."""
+def resample_arclength(
+    path: np.ndarray, n: int = 200, carry: np.ndarray | None = None
+) -> np.ndarray:
+    """``n`` points equally spaced in arc length along a path (linear between samples): (n, 2).
+
+    ``carry`` ((N,) or (N, k) values at the path's points, e.g. their times) is interpolated at
+    the same arc lengths and appended as columns: (n, 2 + k).  A path that does not move has
+    no arc length to follow: its samples are spread evenly in their order instead (``n`` copies
+    of the point, and carried times still running from the first to the last).
+    """
     path = _as_path(path)
+    columns = path
+    if carry is not None:
+        carry = np.asarray(carry, dtype=float).reshape(len(path), -1)
+        columns = np.column_stack([path, carry])
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     if s[-1] == 0.0:
-        return np.repeat(path[:1], n, axis=0)
-    keep = np.concatenate([[True], np.diff(s) > 0])
+        s, s_new = np.arange(len(path), dtype=float), np.linspace(0.0, len(path) - 1.0, n)
+        return np.column_stack([np.interp(s_new, s, c) for c in columns.T])
+    keep = np.concatenate([[True], np.diff(s) > 0])  # drop repeated points (arm at rest)
     s_new = np.linspace(0.0, s[-1], n)
-    return np.column_stack([np.interp(s_new, s[keep], path[keep, k]) for k in range(2)])
+    return np.column_stack([np.interp(s_new, s[keep], c[keep]) for c in columns.T])
 
 
 def tangential_speed(t: np.ndarray, path: np.ndarray) -> np.ndarray:

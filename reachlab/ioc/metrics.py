@@ -15,7 +15,12 @@ import numpy as np
 from sklearn.mixture import GaussianMixture
 
 from reachlab.errors import ParameterError
-from reachlab.features import cartesian_error, curvature_error, resample_uniform
+from reachlab.features import (
+    cartesian_error,
+    curvature_error,
+    resample_arclength,
+    resample_uniform,
+)
 
 N_SAMPLES = 200  # samples per trajectory (time-normalised), as in the paper
 GMM_COMPONENTS = 5
@@ -32,15 +37,8 @@ def arclength_samples(path: np.ndarray, n: int = N_SAMPLES) -> np.ndarray:
     ``path`` is sampled at equally spaced normalised times in [0, 1]; the time of each arc-length
     sample is read back from the path (Text S2 §4.1.2: "the time was then retrieved from it").
     """
-    path = np.asarray(path, dtype=float)
     t = np.linspace(0.0, 1.0, len(path))
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    if s[-1] == 0.0:  # no movement: every sample at the start
-        return np.column_stack([t, np.repeat(path[:1], len(path), axis=0)])[:n]
-    keep = np.concatenate([[True], np.diff(s) > 0])  # drop repeated points (arm at rest)
-    s_new = np.linspace(0.0, s[-1], n)
-    cols = [np.interp(s_new, s[keep], c[keep]) for c in (t, path[:, 0], path[:, 1])]
-    return np.column_stack(cols)
+    return resample_arclength(path, n, carry=t)[:, [2, 0, 1]]
 
 
 @dataclass

@@ -49,6 +49,10 @@ def test_arclength_samples_are_equally_spaced_and_keep_time() -> None:
     # time of the arc-length midpoint: minimum-jerk s(t) = 1/2 at t = 1/2
     assert samples[50, 0] == pytest.approx(0.5, abs=1e-3)
     assert samples[0, 0] == 0.0 and samples[-1, 0] == pytest.approx(1.0)
+    # a hand that never moves stays at its start for the whole (normalised) time
+    still = arclength_samples(np.full((200, 2), 0.3), 101)
+    assert np.array_equal(still[:, 1:], np.full((101, 2), 0.3))
+    assert np.allclose(still[:, 0], np.linspace(0.0, 1.0, 101))
 
 
 def test_phi2_matches_the_mixture_density_computed_by_hand() -> None:
