@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,55 +27,16 @@ from reachlab.features import (
     sipc,
     tangential_speed,
 )
+from reachlab.ioc.conditions import Condition
+from reachlab.ioc.metrics import N_SAMPLES
 from reachlab.ocp import OcpSolution, get_solver
 
 PARAMETERS = ("rp", "mv_deg", "sipc", "joint_coupling_r2")
-N_SAMPLES = 200
+# A condition's recorded trials: the IOC's class (the compare module's former name kept).
+MeasuredCondition = Condition
 
 
-@dataclass
-class MeasuredCondition:
-    """The recorded trials of one condition, each time-normalised to ``N_SAMPLES`` points."""
-
-    name: str
-    theta0: np.ndarray  # mean start posture (θ1, θ2), rad
-    duration: float  # mean movement duration, s
-    paths: np.ndarray  # (n_trials, N, 2) fingertip, shoulder at the origin
-    theta: np.ndarray | None = None  # (n_trials, N, 2) joint angles, rad
-    speed: np.ndarray | None = None  # (n_trials, N) fingertip speed, m/s
-    end_point: tuple[float, float] | None = None  # for the point-to-point variant
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def mean_path(self) -> np.ndarray:
-        return self.paths.mean(axis=0)
-
-    def parameter_values(self, arm_length: float) -> dict[str, float | None]:
-        """Trial-averaged RP, MV, sIPC and r² (each computed per trial, then averaged)."""
-        return self.parameter_stats(arm_length)[0]
-
-    def parameter_stats(
-        self, arm_length: float
-    ) -> tuple[dict[str, float | None], dict[str, float | None]]:
-        """Mean and standard deviation across trials (ddof 0, as the path sd) of RP, MV, sIPC
-        and r², each computed per trial (Fig. 9's bars and their ±1 sd)."""
-        per_trial = [
-            _parameters(p, arm_length, None if self.theta is None else th)
-            for p, th in zip(self.paths, self._thetas(), strict=True)
-        ]
-        mean: dict[str, float | None] = {}
-        sd: dict[str, float | None] = {}
-        for name in PARAMETERS:
-            values = [v[name] for v in per_trial if v[name] is not None]
-            mean[name] = float(np.mean(values)) if values else None
-            sd[name] = float(np.std(values)) if values else None
-        return mean, sd
-
-    def _thetas(self) -> list[np.ndarray | None]:
-        return [None] * len(self.paths) if self.theta is None else list(self.theta)
-
-
-def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> MeasuredCondition:
+def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> Condition:
     """Build a condition from stored trial analyses (``TrialAnalysis.to_dict()`` objects)."""
     if not trials:
         raise ParameterError(f"condition {name!r} has no trials")
@@ -99,7 +59,7 @@ def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> Measur
         t0s.append(theta[0])
         durations.append(float(t[-1] - t[0]))
     paths_arr = np.array(paths)
-    return MeasuredCondition(
+    return Condition(
         name=name,
         theta0=np.mean(t0s, axis=0),
         duration=float(np.mean(durations)),
@@ -108,6 +68,24 @@ def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> Measur
         speed=np.array(speeds),
         end_point=(float(paths_arr[:, -1, 0].mean()), float(paths_arr[:, -1, 1].mean())),
     )
+
+
+def parameter_stats(
+    condition: Condition, arm_length: float
+) -> tuple[dict[str, float | None], dict[str, float | None]]:
+    """Mean and standard deviation across trials (ddof 0, as the path sd) of RP, MV, sIPC and
+    r², each computed per trial (Fig. 9's bars and their ±1 sd)."""
+    thetas = [None] * len(condition.paths) if condition.theta is None else list(condition.theta)
+    per_trial = [
+        _parameters(p, arm_length, th) for p, th in zip(condition.paths, thetas, strict=True)
+    ]
+    mean: dict[str, float | None] = {}
+    sd: dict[str, float | None] = {}
+    for name in PARAMETERS:
+        values = [v[name] for v in per_trial if v[name] is not None]
+        mean[name] = float(np.mean(values)) if values else None
+        sd[name] = float(np.std(values)) if values else None
+    return mean, sd
 
 
 def _parameters(path: np.ndarray, arm_length: float, theta: np.ndarray | None) -> dict:
@@ -149,7 +127,7 @@ def d_and_r(predicted: Sequence[float | None], measured: Sequence[float | None])
 def bar_costs(
     weights: np.ndarray,
     subject: Subject,
-    condition: MeasuredCondition,
+    condition: Condition,
     *,
     step: float = 0.03,
     nodes: int | None = None,
@@ -194,7 +172,7 @@ def bar_costs(
 
 def compare_models(
     subject: Subject,
-    conditions: Sequence[MeasuredCondition],
+    conditions: Sequence[Condition],
     *,
     models: Sequence[str] | None = None,
     target: str = "bar",
@@ -235,16 +213,16 @@ def compare_models(
 
     measured: dict[str, Any] = {}
     for cond in conditions:
-        meas_params, meas_sd = cond.parameter_stats(arm_length)
+        meas_params, meas_sd = parameter_stats(cond, arm_length)
         entry: dict[str, Any] = {
             "n_trials": len(cond.paths),
             "theta0_deg": np.degrees(cond.theta0).tolist(),
             "duration": cond.duration,
             "mean_path": cond.mean_path.tolist(),
-            "paths": cond.paths.tolist(),
+            "paths": np.asarray(cond.paths).tolist(),
             "parameters": meas_params,
             "parameters_sd": meas_sd,
-            "t": np.linspace(0.0, 1.0, cond.paths.shape[1]).tolist(),
+            "t": np.linspace(0.0, 1.0, len(cond.mean_path)).tolist(),
         }
         if cond.theta is not None:
             entry["theta_mean"] = cond.theta.mean(axis=0).tolist()

@@ -15,10 +15,15 @@ from reachlab.ioc.metrics import N_SAMPLES
 
 @dataclass
 class Condition:
-    """One condition of a subject: start posture, duration and the measured fingertip paths.
+    """One condition of a subject: the measured trials that share a start posture, with their
+    mean start posture θ0 (rad), mean duration (s) and fingertip paths.  The IOC fits to it
+    (``run_ioc``) and the model comparison measures against it (``reachlab.compare``).
 
-    ``paths`` are time-normalised (each (200, 2), metres, shoulder at the origin).  With
-    ``end_point`` the inner OCP is the point-to-point variant instead of the bar.
+    ``paths`` are time-normalised (each (200, 2), metres, shoulder at the origin; others are
+    brought onto 200 samples).  ``end_point`` is the end of the point-to-point variant of the
+    task (used with the "point" target; ``run_ioc``'s "auto" picks it when every condition has
+    one).  ``theta`` ((n_trials, 200, 2), rad) and ``speed`` ((n_trials, 200), m/s), the trials'
+    joint angles and fingertip speeds on the same times, when known (Figs. 9 r² and 10).
     """
 
     name: str
@@ -26,13 +31,15 @@ class Condition:
     duration: float
     paths: list[np.ndarray] = field(default_factory=list)
     end_point: tuple[float, float] | None = None
+    theta: np.ndarray | None = field(default=None, kw_only=True)
+    speed: np.ndarray | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
         self.theta0 = np.asarray(self.theta0, dtype=float).reshape(2)
         self.duration = float(self.duration)
         if not np.isfinite(self.duration) or self.duration <= 0:
             raise ParameterError(f"condition {self.name!r}: duration {self.duration} s is not > 0")
-        if not self.paths:
+        if len(self.paths) == 0:
             raise ParameterError(f"condition {self.name!r} has no measured trial")
         paths = []
         for i, p in enumerate(self.paths):
@@ -50,6 +57,15 @@ class Condition:
         self.paths = paths
         if self.end_point is not None:
             self.end_point = (float(self.end_point[0]), float(self.end_point[1]))
+        if self.theta is not None:
+            self.theta = np.asarray(self.theta, dtype=float)
+        if self.speed is not None:
+            self.speed = np.asarray(self.speed, dtype=float)
+
+    @property
+    def mean_path(self) -> np.ndarray:
+        """The trial-averaged path, (200, 2)."""
+        return np.mean(self.paths, axis=0)
 
 
 def nearest_posture(theta0: np.ndarray) -> str:
