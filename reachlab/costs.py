@@ -114,7 +114,10 @@ def dynamics(p: arm.ArmParams, q: Any, u: Any) -> Any:
 
 
 def joint_powers(q: Any) -> Any:
-    """The two joint powers θ̇i τi (W)."""
+    """The two joint powers θ̇i τi (W) of a state q: CasADi in, CasADi out; a NumPy state gives
+    a NumPy (2,) array."""
+    if isinstance(q, np.ndarray):
+        return np.array([q[2] * q[4], q[3] * q[5]])
     return ca.vertcat(q[2] * q[4], q[3] * q[5])
 
 

@@ -450,7 +450,7 @@ def transfer(
         for key, idx in dst._index.items():
             if key[0] == "S" and key not in src._index:
                 k, j = key[1], key[2]
-                z = costs_powers(src.states(w)[k * DEGREE + j])
+                z = costs.joint_powers(src.states(w)[k * DEGREE + j])
                 w2[idx] = (np.abs(z) + 1e-3) / pb.POWER_SCALE
     lg2[dst.g_term] = lam_g[src.g_term]
     return w2, lx2, lg2
@@ -470,7 +470,3 @@ def _implicit_residuals(prm: arm.ArmParams, q: ca.SX, acc: ca.SX, jrk: ca.SX) ->
         ca.vertcat(th, dth, tau, a, j, dtau),
         ca.vertcat(q[0:2], q[2:4], q[4:6], acc, jrk, q[6:8]),
     )
-
-
-def costs_powers(q: np.ndarray) -> np.ndarray:
-    return np.array([q[2] * q[4], q[3] * q[5]])
