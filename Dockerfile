@@ -7,11 +7,12 @@ WORKDIR /app
 # curl for the compose health checks.
 RUN apt-get update && apt-get install -y --no-install-recommends curl \
     && rm -rf /var/lib/apt/lists/*
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md requirements.lock ./
 COPY reachlab ./reachlab
 COPY backend ./backend
 COPY worker ./worker
-RUN pip install ".[service]"
+# the exact versions the tests passed with (requirements.lock; pyproject.toml has the ranges)
+RUN pip install -c requirements.lock ".[service]"
 COPY migrations ./migrations
 COPY alembic.ini ./
 COPY frontend ./frontend

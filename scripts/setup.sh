@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Creates .venv and installs reachlab with the service and test extras (idempotent, quick when
-# nothing changed).  Sourced by scripts/test.sh and scripts/serve.sh.
+# Creates .venv and installs reachlab with the service and test extras at the exact versions of
+# requirements.lock (what the tests passed with; pyproject.toml has the ranges), idempotent and
+# quick when nothing changed.  Sourced by scripts/test.sh and scripts/serve.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -8,8 +9,8 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 stamp=.venv/.reachlab-installed
-if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-  .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[dev]"
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ requirements.lock -nt "$stamp" ]; then
+  .venv/bin/python -m pip install -q -c requirements.lock pip
+  .venv/bin/python -m pip install -q -c requirements.lock -e ".[dev]"
   touch "$stamp"
 fi

@@ -94,7 +94,8 @@ def test_dockerfile_has_what_the_commands_need() -> None:
     text = (ROOT / "Dockerfile").read_text()
     for path in ("reachlab", "backend", "worker", "migrations", "alembic.ini", "frontend"):
         assert re.search(rf"^COPY {re.escape(path)}\b", text, re.M), path
-    assert re.search(r"pip install .*\[service\]", text)
+    assert re.search(r"pip install -c requirements.lock .*\[service\]", text)  # exact versions
+    assert re.search(r"^COPY .*requirements.lock", text, re.M)
     assert "curl" in text  # the api health check uses it
 
 
