@@ -4,6 +4,7 @@ framework, and no module of reachlab, backend or worker takes part in an import 
 from __future__ import annotations
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -28,14 +29,16 @@ SERVICE_CODE = (
 WEB_CODE = ("fastapi", "starlette", "uvicorn")
 
 
-def modules() -> dict[str, tuple[Path, bool]]:
-    """Dotted name -> (file, is a package) of every module of the three packages."""
+@functools.cache
+def modules() -> dict[str, tuple[ast.Module, bool]]:
+    """Dotted name -> (parsed source, is a package) of every module of the three packages."""
     found = {}
     for package in PACKAGES:
         for path in sorted((ROOT / package).rglob("*.py")):
             parts = list(path.relative_to(ROOT).with_suffix("").parts)
             is_package = parts[-1] == "__init__"
-            found[".".join(parts[:-1] if is_package else parts)] = (path, is_package)
+            tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+            found[".".join(parts[:-1] if is_package else parts)] = (tree, is_package)
     return found
 
 
@@ -47,6 +50,7 @@ def _type_checking_only(node: ast.AST, parents: dict[ast.AST, ast.AST]) -> bool:
     return False
 
 
+@functools.cache
 def import_graph() -> dict[str, set[str]]:
     """Module -> the project modules it imports, wherever the import statement is (a function's
     lazy import runs too: it only hides a cycle until the function is called).  ``from a import
@@ -60,8 +64,7 @@ def import_graph() -> dict[str, set[str]]:
         return name or None
 
     graph: dict[str, set[str]] = {}
-    for name, (path, is_package) in mods.items():
-        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    for name, (tree, is_package) in mods.items():
         parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
         targets: set[str | None] = set()
         for node in ast.walk(tree):
@@ -123,10 +126,10 @@ def test_the_library_imports_no_service_code_directly() -> None:
     """No import statement of `reachlab/` names a web, queue or database package."""
     mods = modules()
     bad = []
-    for name, (path, _) in mods.items():
+    for name, (tree, _) in mods.items():
         if not name.startswith("reachlab"):
             continue
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in ast.walk(tree):
             names = []
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
