@@ -8,34 +8,20 @@ import pytest
 
 from tests.browser.test_dashboard import goto, shot
 from tests.processes import wait_for
+from tests.tiny_subject import tiny_study, upload_tiny
 
 COSTS = ["angle_acceleration", "energy"]
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    from reachlab.synth import write_study
-
-    folder = tmp_path_factory.mktemp("tiny-study")
-    manifest = write_study(folder, n_subjects=1, trials=3, postures=("P1", "P2"), nodes=12)
-    files = [(folder / t["file"], t["condition"]) for t in manifest["trials"]]
-    return {"record": manifest["subjects"][0], "files": files}
+    return tiny_study(tmp_path_factory.mktemp("tiny-study"))
 
 
 def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     pg, console = page
     api = service.client()
-    rec = tiny["record"]
-    subject = api.post(
-        "/subjects", json={"name": "tiny-assess", "mass": rec["mass"], "height": rec["height"]}
-    ).json()
-    for path, condition in tiny["files"]:
-        r = api.post(
-            "/trials",
-            data={"subject_id": str(subject["id"]), "condition": condition},
-            files={"file": (path.name, path.read_bytes())},
-        )
-        assert r.status_code == 201, r.text
+    subject = {"id": upload_tiny(api, tiny, "tiny-assess")}
 
     # --- the form: the new parameters are inputs of the ioc form, sent with their types
     goto(pg, "#/jobs?launch=ioc")

@@ -6,10 +6,10 @@ A tiny synthetic subject (two postures x three trials, two searched costs, 10 no
 
 from __future__ import annotations
 
-import httpx
 import pytest
 
 from tests.service.conftest import db_rows, poll_job, problem_ok, wait_for
+from tests.tiny_subject import tiny_study, upload_tiny
 
 pytestmark = [pytest.mark.service, pytest.mark.slow]
 
@@ -19,28 +19,7 @@ FIT = {"method": "fast", "costs": ["angle_acceleration", "energy"], "nodes": NOD
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    from reachlab.synth import write_study
-
-    folder = tmp_path_factory.mktemp("tiny-study")
-    manifest = write_study(folder, n_subjects=1, trials=3, postures=("P1", "P2"), nodes=12)
-    record = manifest["subjects"][0]
-    files = [(folder / t["file"], t["condition"]) for t in manifest["trials"]]
-    return {"record": record, "files": files}
-
-
-def _upload(client: httpx.Client, tiny: dict) -> int:
-    rec = tiny["record"]
-    subject = client.post(
-        "/subjects", json={"name": "tiny", "mass": rec["mass"], "height": rec["height"]}
-    ).json()
-    for path, condition in tiny["files"]:
-        r = client.post(
-            "/trials",
-            data={"subject_id": str(subject["id"]), "condition": condition},
-            files={"file": (path.name, path.read_bytes())},
-        )
-        assert r.status_code == 201, r.text
-    return subject["id"]
+    return tiny_study(tmp_path_factory.mktemp("tiny-study"))
 
 
 def _library_bootstrap(tiny: dict, fit_payload: dict, b: int, seed: int) -> dict:
@@ -71,7 +50,7 @@ def _flat(tree: dict, prefix: str = "") -> dict[str, float]:
 
 def test_bootstrap_fans_out_and_equals_the_library(server, running_worker, pg_url, tiny) -> None:
     with server.client() as client:
-        subject_id = _upload(client, tiny)
+        subject_id = upload_tiny(client, tiny)
         # (the profile and the cross-validation are the library's, tested there, and drawn by the
         # browser test: left out here for time)
         params = {**FIT, "bootstrap": 4, "seed": 3}
@@ -107,7 +86,7 @@ def test_bootstrap_fans_out_and_equals_the_library(server, running_worker, pg_ur
 
 def test_cancel_keeps_the_finished_resamples(server, running_worker, pg_url, tiny) -> None:
     with server.client() as client:
-        subject_id = _upload(client, tiny)
+        subject_id = upload_tiny(client, tiny)
         params = {**FIT, "bootstrap": 40}
         job = client.post("/jobs", json={"kind": "ioc", "subject_id": subject_id,
                                          "params": params}).json()  # fmt: skip
@@ -165,3 +144,27 @@ def test_the_schema_states_the_cap(server) -> None:
 
     # a profile alone runs (and stores) the resamples its Φ floor needs, as the CLI does
     assert IocParams(profile=True).bootstrap == 20
+
+
+def test_a_study_subject_fans_out_and_its_assessment_reaches_the_aggregate(
+    server, running_worker, tiny
+) -> None:
+    with server.client() as client:
+        subject_id = upload_tiny(client, tiny, "tiny-study", generating=True)
+        params = {"subject_ids": [subject_id], "models": ["hybrid"], "max_evaluations": 2,
+                  "bootstrap": 2, "seed": 1}  # fmt: skip
+        job = client.post("/jobs", json={"kind": "study", "params": params}).json()
+        s = f"subject/{subject_id}"
+        assert job["parts_total"] == 1 + 2 + 1 + 1  # subject, resamples, assessment, aggregate
+        done = poll_job(client, job["id"], timeout=240)
+        assert done["status"] == "succeeded", done
+        result = client.get(f"/jobs/{job['id']}/result").json()
+    items = {i["part"]: i["payload"] for i in result["items"]}
+    assert set(items) == {s, f"{s}/bootstrap/0", f"{s}/bootstrap/1", f"{s}/assessment", "aggregate"}
+    unc = items[f"{s}/assessment"]["uncertainty"]
+    assert unc["bootstrap"] == 2 and unc["completed"] == 2
+    agg = items["aggregate"]
+    (name,) = agg["subjects"]
+    assert agg["contribution_intervals"][name] == unc["contributions"]
+    # the recovery check saw the intervals: coverage per cost against the generating mix
+    assert "interval_covers" in agg["recovery"]["per_subject"][name]

@@ -1,0 +1,36 @@
+"""A tiny synthetic subject for the service and browser tests of the assessment: two postures x
+three trials of ``reachlab.synth`` (TRC files), and its upload through the API."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+
+def tiny_study(folder: Path) -> dict[str, Any]:
+    """{"record": the subject's manifest record, "files": [(path, condition), ...]}."""
+    from reachlab.synth import write_study
+
+    manifest = write_study(folder, n_subjects=1, trials=3, postures=("P1", "P2"), nodes=12)
+    files = [(folder / t["file"], t["condition"]) for t in manifest["trials"]]
+    return {"record": manifest["subjects"][0], "files": files}
+
+
+def upload_tiny(
+    client: Any, tiny: dict[str, Any], name: str = "tiny", *, generating: bool = False
+) -> int:
+    """The subject and its trials (each labelled with its posture) through the API; its id.
+    ``generating``: with its generating mix in its attributes (a study checks the recovery)."""
+    rec = tiny["record"]
+    body = {"name": name, "mass": rec["mass"], "height": rec["height"]}
+    if generating:
+        body["attributes"] = {"generating_mix": {"weights": rec["weights"]}}
+    subject = client.post("/subjects", json=body).json()
+    for path, condition in tiny["files"]:
+        r = client.post(
+            "/trials",
+            data={"subject_id": str(subject["id"]), "condition": condition},
+            files={"file": (path.name, path.read_bytes())},
+        )
+        assert r.status_code == 201, r.text
+    return subject["id"]
