@@ -32,14 +32,15 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     pg.fill("#form-ioc [data-param=nodes] input", "10")
     pg.fill("#form-ioc [data-param=bootstrap] input", "3")
     pg.fill("#form-ioc [data-param=seed] input", "5")
+    assert not pg.is_checked("#ioc-profile") and not pg.is_checked("#ioc-cross-validate")
     pg.check("#ioc-cross-validate")
-    assert not pg.is_checked("#ioc-profile")
+    pg.check("#ioc-profile")
     pg.click("#launch-button")
     pg.wait_for_selector("#launched-link")
     job_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
     job = api.get(f"/jobs/{job_id}").json()
     assert job["params"]["bootstrap"] == 3 and job["params"]["cross_validate"] is True
-    assert job["params"]["profile"] is False and job["parts_total"] == 6
+    assert job["params"]["profile"] is True and job["parts_total"] == 6
 
     def finished() -> bool:
         return api.get(f"/jobs/{job_id}").json()["status"] not in ("queued", "running")
@@ -53,14 +54,17 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     # --- the interval bars: median marker, error bars to the API's low / high (in %)
     goto(pg, f"#/jobs/{job_id}")
     pg.wait_for_selector("#fig-contribution-intervals.js-plotly-plot")
-    drawn = pg.evaluate(
-        """() => {
-          const t = document.getElementById('fig-contribution-intervals').data
-            .find((d) => d.name.startsWith('bootstrap'));
+    drawn, ranges = (
+        pg.evaluate(
+            """(name) => {
+          const gd = document.getElementById('fig-contribution-intervals');
+          const t = gd.data.find((d) => d.name.startsWith(name));
           return { y: t.y, plus: t.error_y.array, minus: t.error_y.arrayminus,
-                   ticks: t.xaxis ?? document.getElementById('fig-contribution-intervals')
-                     .layout.xaxis.ticktext };
-        }"""
+                   ticks: gd.layout.xaxis.ticktext };
+        }""",
+            name,
+        )
+        for name in ("bootstrap", "identifiability")
     )
     costs = [c for c in out["weights"]]  # the API's cost order, the chart's too
     assert len(drawn["ticks"]) == len(costs)
@@ -70,6 +74,12 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
         assert drawn["y"][i] + drawn["plus"][i] == pytest.approx(100 * iv["high"], abs=1e-9)
         assert drawn["y"][i] - drawn["minus"][i] == pytest.approx(100 * iv["low"], abs=1e-9)
     assert unc["energy"]["high"] > unc["energy"]["low"]  # a real interval is drawn
+    # beside them, the identifiability ranges: min-max over the mixes within the Φ floor
+    ident = out["identifiability"]
+    for i, cost in enumerate(costs):
+        assert ranges["y"][i] + ranges["plus"][i] == pytest.approx(100 * ident[cost]["max"])
+        assert ranges["y"][i] - ranges["minus"][i] == pytest.approx(100 * ident[cost]["min"])
+    assert pg.locator("#identifiability table tr:has(td)").count() == len(COSTS)
 
     # --- the cross-validation table: one row per left-out posture, the API's Φ1
     cv = out["cross_validation"]
