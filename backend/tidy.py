@@ -19,6 +19,7 @@ import io
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
+from backend.dispatch import ASSESSING
 from reachlab.compare import PARAMETERS
 from reachlab.costs import COST_NAMES
 
@@ -150,8 +151,8 @@ def rows(
     """The rows of ``table`` from a job's result rows (objects with .part and .payload)."""
     out: list[dict[str, Any]] = []
     for result in results:
-        if result.part == "aggregate":
-            continue
+        if result.part == "aggregate" or any(a in result.part for a in ASSESSING):
+            continue  # a resample, fold or assessment adds no row: the fit's rows are the mix
         payload = result.payload
         key = {
             "job_id": job_id,

@@ -168,3 +168,9 @@ def test_a_study_subject_fans_out_and_its_assessment_reaches_the_aggregate(
     assert agg["contribution_intervals"][name] == unc["contributions"]
     # the recovery check saw the intervals: coverage per cost against the generating mix
     assert "interval_covers" in agg["recovery"]["per_subject"][name]
+    # the tidy table holds the subject's fit, once: the resamples and the assessment add no rows
+    with server.client() as client:
+        tidy = client.get(f"/jobs/{job['id']}/tidy/contributions.csv")
+    assert tidy.status_code == 200, tidy.text
+    parts = {line.split(",")[2] for line in tidy.text.splitlines()[1:]}
+    assert parts == {s}
