@@ -326,6 +326,11 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
                     .values(status="queued", attempts=JobPart.attempts - 1)
                 )
                 s.commit()
+                # its last prerequisite may have finished while this part was claimed (and so
+                # not sent it): send it now rather than wait for the sweeper
+                statuses = _part_statuses(s, job_id)
+            if all(statuses[p] == "done" for p in prerequisites(part_key, statuses)):
+                enqueue(job_id, [part_key], job.kind)
             return "not ready"
         except (ReachlabError, JobFailed) as exc:
             _fail_job(job_id, part_key, f"{part_key}: {exc}")

@@ -339,6 +339,9 @@ PARAMS = {
     "compare": "CompareParams",
     "study": "StudyParams",
 }
+# how sure are we (reachlab.ioc.uncertainty): after each fit's own parameters
+ASSESSMENT = ["bootstrap", "level", "profile", "cross_validate", "seed"]
+NO_ASSESSMENT = {"bootstrap": 0, "level": 0.9, "profile": False, "cross_validate": False, "seed": 0}
 
 
 def test_openapi_documents_every_job_kind(client) -> None:
@@ -363,11 +366,12 @@ def test_openapi_documents_every_job_kind(client) -> None:
         ],
         "IocParams": [
             "trial_ids", "metric", "method", "costs", "fixed", "starts", "target",
-            "max_evaluations", "nodes",
+            "max_evaluations", "nodes", *ASSESSMENT,
         ],
         "CompareParams": ["models", "trial_ids", "target", "nodes", "bar_cost_models", "bar_step"],
         "StudyParams": [
             "subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations",
+            *ASSESSMENT,
         ],
     }  # fmt: skip
     for name, names in fields.items():
@@ -460,7 +464,7 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
         "ioc": {
             "trial_ids": None, "metric": "phi1", "method": "bilevel", "costs": None,
             "fixed": "auto", "starts": 1, "target": "bar", "max_evaluations": None,
-            "nodes": None,
+            "nodes": None, **NO_ASSESSMENT,
         },
         "compare": {
             "models": None, "trial_ids": None, "target": "bar", "nodes": None,
@@ -468,7 +472,7 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
         },
         "study": {
             "ioc_method": "fast", "metric": "phi1", "target": "bar", "models": None,
-            "max_evaluations": None,
+            "max_evaluations": None, **NO_ASSESSMENT,
         },
     }  # fmt: skip
     jobs = []
