@@ -35,7 +35,8 @@ function intervalTrace(name, xs, mid, low, high, { color = "#111", symbol = "dia
 // bars low–high) and its identifiability range (min–max over the mixes within the Φ floor).
 export function drawContributionIntervals(parent, r, prefix = "") {
   const unc = r.uncertainty?.contributions;
-  const ident = r.identifiability;
+  const ident = r.identifiability?.status === "failed" ? null : r.identifiability;
+  if (r.uncertainty && !unc) parent.append(h("div", { class: "notice warn", id: `${prefix}uncertainty-failed` }, `The bootstrap has no usable resample (${r.uncertainty.status}): no interval to draw.`));
   if (!unc && !ident) return;
   const idx = COSTS.map((_, i) => i);
   const traces = [
@@ -45,7 +46,7 @@ export function drawContributionIntervals(parent, r, prefix = "") {
     const get = (k) => COSTS.map((c) => pct(unc[c]?.[k]));
     traces.push(intervalTrace(`bootstrap ${Math.round(100 * (r.uncertainty.level ?? 0.9))} % interval`, idx.map((i) => i + BOOT_DX), get("median"), get("low"), get("high")));
   }
-  if (ident && ident.status !== "failed") {
+  if (ident) {
     const lo = COSTS.map((c) => pct(ident[c]?.min));
     const hi = COSTS.map((c) => pct(ident[c]?.max));
     const mid = COSTS.map((c) => pct(ident[c]?.optimum ?? r.mean_contributions?.[c]));
@@ -65,7 +66,7 @@ export function drawContributionIntervals(parent, r, prefix = "") {
     csv: () => [["cost", "fit", "boot_median", "boot_low", "boot_high", "ident_min", "ident_max", "trades_with"], COSTS.map((c) => [c, r.mean_contributions?.[c], unc?.[c]?.median, unc?.[c]?.low, unc?.[c]?.high, ident?.[c]?.min, ident?.[c]?.max, ident?.[c]?.max_trades_with ?? ident?.[c]?.min_trades_with ?? ""])],
     height: 380,
   });
-  if (ident && ident.status !== "failed") {
+  if (ident) {
     const rows = COSTS.filter((c) => ident[c]?.searched).map((c) => ({ c, ...ident[c] }));
     parent.append(
       h(
