@@ -95,3 +95,42 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     assert traces == 1 + len(cv[rows[0][0]]["single_cost_phi"])
     shot(pg, "20-ioc-assessment")
     assert not console.unexpected(), console.errors
+
+
+def test_study_intervals_and_a_subjects_assessment(page) -> None:
+    # the study view's pieces on a constructed aggregate and result: no job needed
+    pg, console = page
+    goto(pg, "#/jobs")
+    drawn = pg.evaluate(
+        """async () => {
+          const m = await import('/static/views/assessment.js');
+          const div = document.createElement('div');
+          document.getElementById('main').append(div);
+          const iv = (lo, med, hi) => ({ low: lo, median: med, high: hi });
+          const zero = iv(0, 0, 0);
+          const costs = ['hand_jerk', 'angle_jerk', 'angle_acceleration', 'torque_change',
+                         'torque', 'geodesic', 'energy', 'effort'];
+          const row = (e) => Object.fromEntries(costs.map((c) => [c, c === 'energy' ? e : zero]));
+          m.drawStudyIntervals(div, { contribution_intervals: {
+            A: row(iv(0.5, 0.6, 0.7)), B: row(iv(0.2, 0.25, 0.4)) } });
+          const gd = div.querySelector('.js-plotly-plot');
+          const t = gd.data;
+          const merged = m.withAssessments({ items: [
+            { part: 'subject/3', payload: { ioc: { weights: {} }, compare: {} } },
+            { part: 'subject/3/assessment', payload: { uncertainty: { level: 0.9 } } },
+            { part: 'subject/3/bootstrap/0', payload: { index: 0 } },
+          ] });
+          return { id: gd.id, n: t.length, name: t[0].name, x: t[0].x, y: t[0].y,
+                   plus: t[0].error_y.array, minus: t[0].error_y.arrayminus,
+                   merged: merged.items[0].payload.ioc.uncertainty };
+        }"""
+    )
+    # only costs with a share are drawn; each subject's median and interval in %
+    assert drawn["id"] == "fig6b-intervals" and drawn["n"] == 1 and drawn["name"] == "C7 energy"
+    assert drawn["x"] == ["A", "B"]
+    lows = [y - m for y, m in zip(drawn["y"], drawn["minus"], strict=True)]
+    highs = [y + p for y, p in zip(drawn["y"], drawn["plus"], strict=True)]
+    assert drawn["y"] == pytest.approx([60, 25]) and lows == pytest.approx([50, 20])
+    assert highs == pytest.approx([70, 40])
+    assert drawn["merged"] == {"level": 0.9}  # a subject's assessment goes with its IOC
+    assert not console.unexpected(), console.errors
