@@ -314,9 +314,12 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
                     log.exception("cancellation check of job %s failed", job_id)
             return stop_flag
 
+        waiting = False  # sent before its prerequisites were done (a sweep re-sends them all)
         try:
             with part_heartbeat(job_id, part_key):  # the sweeper's sign that this part lives
-                _require_prerequisites(session, job_id, part_key)
+                if not _prerequisites_done(session, job_id, part_key):
+                    waiting = True
+                    raise NotReady
                 payload = runner(session, job, part, progress=progress, should_stop=should_stop)
         except NotReady:
             with new_session() as s:  # back to the queue: its last prerequisite sends it
@@ -329,7 +332,7 @@ def run_part(self: Any, job_id: int, part_key: str) -> str:
                 # its last prerequisite may have finished while this part was claimed (and so
                 # not sent it): send it now rather than wait for the sweeper
                 statuses = _part_statuses(s, job_id)
-            if all(statuses[p] == "done" for p in prerequisites(part_key, statuses)):
+            if waiting and all(statuses[p] == "done" for p in prerequisites(part_key, statuses)):
                 enqueue(job_id, [part_key], job.kind)
             return "not ready"
         except (ReachlabError, JobFailed) as exc:
@@ -357,12 +360,11 @@ def _part_statuses(session: Session, job_id: int) -> dict[str, str]:
     return dict(rows.tuples().all())
 
 
-def _require_prerequisites(session: Session, job_id: int, part_key: str) -> None:
-    """A part sent before its prerequisites are done (a sweep re-sends every unfinished part)
-    goes back to the queue: the last prerequisite sends it again."""
+def _prerequisites_done(session: Session, job_id: int, part_key: str) -> bool:
+    """False for a part sent before its prerequisites are done: it goes back to the queue and
+    the last prerequisite sends it again."""
     statuses = _part_statuses(session, job_id)
-    if any(statuses[p] != "done" for p in prerequisites(part_key, statuses)):
-        raise NotReady
+    return all(statuses[p] == "done" for p in prerequisites(part_key, statuses))
 
 
 def _send_ready(job_id: int, finished: str, kind: str) -> None:
