@@ -28,7 +28,7 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   and the hybrid's.
 
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
-processes (``bootstrap_resamples`` is the unit of work a job part runs).
+processes (``bootstrap_resample`` is the unit of work a job part runs).
 """
 
 from __future__ import annotations
