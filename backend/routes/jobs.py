@@ -57,6 +57,9 @@ KIND_MODULE = {
 }
 
 
+MAX_STUDY_RESAMPLES = 4000  # bootstrap parts of one study (20 subjects x B = 200); in the schema
+
+
 def _unprocessable(detail: str) -> ApiProblem:
     return ApiProblem(422, detail, type_="urn:reachlab:problem:invalid-job", title="Invalid job")
 
@@ -96,6 +99,12 @@ def _check_study(session: Session, body: StudyJob) -> None:
     if missing:
         raise _unprocessable(f"subjects {missing} do not exist or have no trials")
     body.params.subject_ids = list(dict.fromkeys(ids))
+    resamples = len(body.params.subject_ids) * body.params.bootstrap
+    if resamples > MAX_STUDY_RESAMPLES:
+        raise _unprocessable(
+            f"{len(body.params.subject_ids)} subjects x bootstrap {body.params.bootstrap} = "
+            f"{resamples} resamples, one job part each; at most {MAX_STUDY_RESAMPLES} per study"
+        )
 
 
 def _check_end_point(session: Session, body: SimulateJob) -> None:

@@ -79,7 +79,7 @@ class AssessmentParams(BaseModel):
         default=0,
         description="bootstrap resamples B of the trials within each condition (0: none; at "
         f"least 2, at most {MAX_BOOTSTRAP}), each one job part on the batch lane, warm-started "
-        "from the fit",
+        "from the fit (a study: per subject, at most 4000 resamples in all)",
     )
     level: Annotated[float, Field(ge=0.5, le=0.99), JsonNumber] = Field(
         default=0.9, description="level of the bootstrap's percentile intervals"

@@ -174,3 +174,4 @@ def test_a_study_subject_fans_out_and_its_assessment_reaches_the_aggregate(
     assert tidy.status_code == 200, tidy.text
     parts = {line.split(",")[2] for line in tidy.text.splitlines()[1:]}
     assert parts == {s}
+
