@@ -8,34 +8,20 @@ import pytest
 
 from tests.browser.test_dashboard import goto, shot
 from tests.processes import wait_for
+from tests.tiny_subject import tiny_study, upload_tiny
 
 COSTS = ["angle_acceleration", "energy"]
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    from reachlab.synth import write_study
-
-    folder = tmp_path_factory.mktemp("tiny-study")
-    manifest = write_study(folder, n_subjects=1, trials=3, postures=("P1", "P2"), nodes=12)
-    files = [(folder / t["file"], t["condition"]) for t in manifest["trials"]]
-    return {"record": manifest["subjects"][0], "files": files}
+    return tiny_study(tmp_path_factory.mktemp("tiny-study"))
 
 
 def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     pg, console = page
     api = service.client()
-    rec = tiny["record"]
-    subject = api.post(
-        "/subjects", json={"name": "tiny-assess", "mass": rec["mass"], "height": rec["height"]}
-    ).json()
-    for path, condition in tiny["files"]:
-        r = api.post(
-            "/trials",
-            data={"subject_id": str(subject["id"]), "condition": condition},
-            files={"file": (path.name, path.read_bytes())},
-        )
-        assert r.status_code == 201, r.text
+    subject = {"id": upload_tiny(api, tiny, "tiny-assess")}
 
     # --- the form: the new parameters are inputs of the ioc form, sent with their types
     goto(pg, "#/jobs?launch=ioc")
@@ -46,14 +32,15 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     pg.fill("#form-ioc [data-param=nodes] input", "10")
     pg.fill("#form-ioc [data-param=bootstrap] input", "3")
     pg.fill("#form-ioc [data-param=seed] input", "5")
+    assert not pg.is_checked("#ioc-profile") and not pg.is_checked("#ioc-cross-validate")
     pg.check("#ioc-cross-validate")
-    assert not pg.is_checked("#ioc-profile")
+    pg.check("#ioc-profile")
     pg.click("#launch-button")
     pg.wait_for_selector("#launched-link")
     job_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
     job = api.get(f"/jobs/{job_id}").json()
     assert job["params"]["bootstrap"] == 3 and job["params"]["cross_validate"] is True
-    assert job["params"]["profile"] is False and job["parts_total"] == 6
+    assert job["params"]["profile"] is True and job["parts_total"] == 6
 
     def finished() -> bool:
         return api.get(f"/jobs/{job_id}").json()["status"] not in ("queued", "running")
@@ -67,14 +54,17 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     # --- the interval bars: median marker, error bars to the API's low / high (in %)
     goto(pg, f"#/jobs/{job_id}")
     pg.wait_for_selector("#fig-contribution-intervals.js-plotly-plot")
-    drawn = pg.evaluate(
-        """() => {
-          const t = document.getElementById('fig-contribution-intervals').data
-            .find((d) => d.name.startsWith('bootstrap'));
+    drawn, ranges = (
+        pg.evaluate(
+            """(name) => {
+          const gd = document.getElementById('fig-contribution-intervals');
+          const t = gd.data.find((d) => d.name.startsWith(name));
           return { y: t.y, plus: t.error_y.array, minus: t.error_y.arrayminus,
-                   ticks: t.xaxis ?? document.getElementById('fig-contribution-intervals')
-                     .layout.xaxis.ticktext };
-        }"""
+                   ticks: gd.layout.xaxis.ticktext };
+        }""",
+            name,
+        )
+        for name in ("bootstrap", "identifiability")
     )
     costs = [c for c in out["weights"]]  # the API's cost order, the chart's too
     assert len(drawn["ticks"]) == len(costs)
@@ -84,6 +74,12 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
         assert drawn["y"][i] + drawn["plus"][i] == pytest.approx(100 * iv["high"], abs=1e-9)
         assert drawn["y"][i] - drawn["minus"][i] == pytest.approx(100 * iv["low"], abs=1e-9)
     assert unc["energy"]["high"] > unc["energy"]["low"]  # a real interval is drawn
+    # beside them, the identifiability ranges: min-max over the mixes within the Φ floor
+    ident = out["identifiability"]
+    for i, cost in enumerate(costs):
+        assert ranges["y"][i] + ranges["plus"][i] == pytest.approx(100 * ident[cost]["max"])
+        assert ranges["y"][i] - ranges["minus"][i] == pytest.approx(100 * ident[cost]["min"])
+    assert pg.locator("#identifiability table tr:has(td)").count() == len(COSTS)
 
     # --- the cross-validation table: one row per left-out posture, the API's Φ1
     cv = out["cross_validation"]
@@ -98,4 +94,43 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     traces = pg.evaluate("document.getElementById('fig-cross-validation').data.length")
     assert traces == 1 + len(cv[rows[0][0]]["single_cost_phi"])
     shot(pg, "20-ioc-assessment")
+    assert not console.unexpected(), console.errors
+
+
+def test_study_intervals_and_a_subjects_assessment(page) -> None:
+    # the study view's pieces on a constructed aggregate and result: no job needed
+    pg, console = page
+    goto(pg, "#/jobs")
+    drawn = pg.evaluate(
+        """async () => {
+          const m = await import('/static/views/assessment.js');
+          const div = document.createElement('div');
+          document.getElementById('main').append(div);
+          const iv = (lo, med, hi) => ({ low: lo, median: med, high: hi });
+          const zero = iv(0, 0, 0);
+          const costs = ['hand_jerk', 'angle_jerk', 'angle_acceleration', 'torque_change',
+                         'torque', 'geodesic', 'energy', 'effort'];
+          const row = (e) => Object.fromEntries(costs.map((c) => [c, c === 'energy' ? e : zero]));
+          m.drawStudyIntervals(div, { contribution_intervals: {
+            A: row(iv(0.5, 0.6, 0.7)), B: row(iv(0.2, 0.25, 0.4)) } });
+          const gd = div.querySelector('.js-plotly-plot');
+          const t = gd.data;
+          const merged = m.withAssessments({ items: [
+            { part: 'subject/3', payload: { ioc: { weights: {} }, compare: {} } },
+            { part: 'subject/3/assessment', payload: { uncertainty: { level: 0.9 } } },
+            { part: 'subject/3/bootstrap/0', payload: { index: 0 } },
+          ] });
+          return { id: gd.id, n: t.length, name: t[0].name, x: t[0].x, y: t[0].y,
+                   plus: t[0].error_y.array, minus: t[0].error_y.arrayminus,
+                   merged: merged.items[0].payload.ioc.uncertainty };
+        }"""
+    )
+    # only costs with a share are drawn; each subject's median and interval in %
+    assert drawn["id"] == "fig6b-intervals" and drawn["n"] == 1 and drawn["name"] == "C7 energy"
+    assert drawn["x"] == ["A", "B"]
+    lows = [y - m for y, m in zip(drawn["y"], drawn["minus"], strict=True)]
+    highs = [y + p for y, p in zip(drawn["y"], drawn["plus"], strict=True)]
+    assert drawn["y"] == pytest.approx([60, 25]) and lows == pytest.approx([50, 20])
+    assert highs == pytest.approx([70, 40])
+    assert drawn["merged"] == {"level": 0.9}  # a subject's assessment goes with its IOC
     assert not console.unexpected(), console.errors
