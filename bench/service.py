@@ -33,6 +33,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 
@@ -59,10 +60,10 @@ def free_port() -> int:
 
 
 class Proc:
-    def __init__(self, args: list[str], env: dict, log: Path) -> None:
+    def __init__(self, args: list[str], env: dict, log: Path, cwd: Path = ROOT) -> None:
         with open(log, "ab") as out:
             self.p = subprocess.Popen(
-                args, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
+                args, cwd=cwd, env=env, stdout=out, stderr=subprocess.STDOUT,
                 start_new_session=True,
             )  # fmt: skip
         self.log = log
@@ -84,6 +85,58 @@ def wait_until(pred, timeout: float, what: str) -> None:
             return
         time.sleep(0.2)
     raise SystemExit(f"bench: timed out waiting for {what}")
+
+
+@contextlib.contextmanager
+def bench_database(prefix: str) -> Iterator[tuple[dict, Path]]:
+    """A fresh PostgreSQL database at the head revision and a work folder: yields the service
+    processes' environment for them (database, data folder, this checkout on PYTHONPATH, no
+    other REACHLAB_ setting) and the folder; the database is dropped at the end."""
+    name = f"reachlab_bench_{secrets.token_hex(3)}"
+    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    work = Path(tempfile.mkdtemp(prefix=prefix))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_")}
+    env.update({
+        "REACHLAB_DATABASE_URL": f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}",
+        "REACHLAB_DATA_DIR": str(work / "var"),
+        "PYTHONPATH": str(ROOT),
+    })  # fmt: skip
+    try:
+        done = subprocess.run([str(BIN / "alembic"), "upgrade", "head"], cwd=ROOT, env=env,
+                              capture_output=True, text=True)  # fmt: skip
+        if done.returncode:
+            raise SystemExit(done.stderr)
+        yield env, work
+    finally:
+        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def start_api(env: dict, log: Path, workers: int = 1, root: Path = ROOT) -> tuple[Proc, str]:
+    """uvicorn on a free port with the code of checkout ``root``; returns once /health answers."""
+    port = free_port()
+    api = Proc(
+        [str(BIN / "uvicorn"), "backend.main:app", "--host", "127.0.0.1", "--port", str(port),
+         "--log-level", "warning", "--no-access-log", "--workers", str(workers)],
+        {**env, "PYTHONPATH": str(root)}, log, cwd=root,
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+
+    def up() -> bool:
+        if api.p.poll() is not None:
+            raise SystemExit(f"bench: the API died at start-up, see {log}")
+        try:
+            return httpx.get(url + "/health", timeout=2).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    try:
+        wait_until(up, 120, "the API")
+    except BaseException:
+        api.stop()
+        raise
+    return api, url
 
 
 def start_worker(env: dict, logs: Path, name: str) -> Proc:
@@ -128,6 +181,21 @@ def bench_uploads(client: httpx.Client, subject_id: int, n: int) -> tuple[dict, 
     }, ids
 
 
+async def _http_get(
+    reader: asyncio.StreamReader, writer: asyncio.StreamWriter, path: str, headers: str = ""
+) -> tuple[bytes, bytes]:
+    """One GET on a keep-alive HTTP/1.1 connection: (head, body).  ``headers``: more header
+    lines, each ending in CRLF."""
+    writer.write(f"GET {path} HTTP/1.1\r\nHost: bench\r\n{headers}\r\n".encode())
+    await writer.drain()
+    head = await reader.readuntil(b"\r\n\r\n")
+    length = 0
+    for line in head.split(b"\r\n"):
+        if line.lower().startswith(b"content-length:"):
+            length = int(line.split(b":", 1)[1])
+    return head, await reader.readexactly(length)
+
+
 async def _client(
     port: int,
     paths: list[str],
@@ -155,14 +223,7 @@ async def _client(
             k += 1
             kind = "trial" if path.startswith("/trials") else "job"
             t0 = time.perf_counter()
-            writer.write(f"GET {path} HTTP/1.1\r\nHost: bench\r\n\r\n".encode())
-            await writer.drain()
-            head = await reader.readuntil(b"\r\n\r\n")
-            length = 0
-            for line in head.split(b"\r\n"):
-                if line.lower().startswith(b"content-length:"):
-                    length = int(line.split(b":", 1)[1])
-            await reader.readexactly(length)
+            head, _ = await _http_get(reader, writer, path)
             dt = time.perf_counter() - t0
             if head.startswith(b"HTTP/1.1 200"):
                 lat[kind].append(dt)
@@ -285,25 +346,28 @@ def dashboard_paths(seeded: dict, job_id: int) -> list[str]:
     return paths
 
 
-async def _get(port: int, path: str, timeout: float, conn: list) -> tuple[int, float]:
+async def _get(
+    port: int, path: str, timeout: float, conn: list, etags: dict[str, str] | None = None
+) -> tuple[int, float]:
     """One GET on the keep-alive connection held in ``conn`` (opened when empty); returns
     (status, seconds).  Status 0: connection error; -1: the client gave up (the connection is
-    closed: the server sees the request abandoned)."""
+    closed: the server sees the request abandoned).  With ``etags`` the client revalidates as
+    a browser's HTTP cache does for the dashboard's fetch() calls: it sends the ETag it holds
+    for the path as If-None-Match (a 304 is an answer) and keeps the ones it is given."""
     t0 = time.perf_counter()
     try:
         async with asyncio.timeout(timeout):
             if not conn:
                 conn.extend(await asyncio.open_connection("127.0.0.1", port))
-            reader, writer = conn
-            writer.write(f"GET {path} HTTP/1.1\r\nHost: bench\r\n\r\n".encode())
-            await writer.drain()
-            head = await reader.readuntil(b"\r\n\r\n")
-            length = 0
-            for line in head.split(b"\r\n"):
-                if line.lower().startswith(b"content-length:"):
-                    length = int(line.split(b":", 1)[1])
-            await reader.readexactly(length)
-            return int(head[9:12]), time.perf_counter() - t0
+            held = etags.get(path) if etags is not None else None
+            extra = f"If-None-Match: {held}\r\n" if held else ""
+            head, _ = await _http_get(*conn, path, extra)
+            status = int(head[9:12])
+            if etags is not None and status == 200:
+                for line in head.split(b"\r\n"):
+                    if line.lower().startswith(b"etag:"):
+                        etags[path] = line.split(b":", 1)[1].strip().decode()
+            return status, time.perf_counter() - t0
     except (TimeoutError, OSError, asyncio.IncompleteReadError, ValueError) as exc:
         if conn:
             conn[1].close()
@@ -312,16 +376,18 @@ async def _get(port: int, path: str, timeout: float, conn: list) -> tuple[int, f
 
 
 async def _crowd_client(
-    port: int, paths: list[str], i: int, t0: float, deadline: float, out: list
+    port: int, paths: list[str], i: int, t0: float, deadline: float, out: list, conditional: bool
 ) -> None:
     conn: list = []
+    etags: dict[str, str] | None = {} if conditional else None
     k = 0
     while True:
         at = t0 + k  # one request a second, every client at the same instants: a burst each
         if at >= deadline:
             break
         await asyncio.sleep(max(0.0, at - time.perf_counter()))
-        out.append(await _get(port, paths[(i + k) % len(paths)], CLIENT_GIVES_UP, conn))
+        status, dt = await _get(port, paths[(i + k) % len(paths)], CLIENT_GIVES_UP, conn, etags)
+        out.append((status, dt, k))
         k += 1
     if conn:
         conn[1].close()
@@ -343,25 +409,71 @@ async def _probe_health(port: int, stop: dict, out: list) -> None:
     await asyncio.gather(*probes)
 
 
-async def crowd_burst(port: int, paths: list[str], clients: int, duration: float) -> dict:
+async def _running_job(dsn: str, job_id: int, stop: asyncio.Event) -> int:
+    """What a worker running a job writes: its progress and heartbeat, here once a second
+    (the worker's heartbeat is every 5 s), so the jobs routes' answers change during the burst
+    as they do while a job runs.  Returns the number of writes."""
+    n = 0
+    async with await psycopg.AsyncConnection.connect(dsn, autocommit=True) as conn:
+        while not stop.is_set():
+            n += 1
+            progress = json.dumps({"fraction": 0.5, "message": f"bench tick {n}"})
+            await conn.execute(
+                "UPDATE jobs SET progress = %s, heartbeat_at = now() WHERE id = %s",
+                (progress, job_id),
+            )
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 1.0)
+    return n
+
+
+def group_cpu_s(pgid: int) -> float:
+    """CPU seconds (user + system) used so far by the processes of group ``pgid`` (an API
+    server started by ``Proc``: uvicorn, its worker processes, its reader processes)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:
+            total += int(fields[11]) + int(fields[12])
+    return total / tick
+
+
+async def crowd_burst(
+    port: int, paths: list[str], clients: int, duration: float, writer: tuple[str, int] | None,
+    conditional: bool, pgid: int | None = None,
+) -> dict:  # fmt: skip
+    """``clients`` dashboards for ``duration`` s.  Besides the latencies: the server's CPU time
+    per request (``pgid``: its process group) and this client's, which share the machine's
+    cores with it; on a shared machine these say what the latencies would be on a quiet one."""
     after = 5.0  # s of /health probes once the burst's clients are gone
+    cpu0, mine0 = (group_cpu_s(pgid) if pgid else 0.0), time.process_time()
     t0 = time.perf_counter() + 0.3
     end = t0 + duration
-    results: list[tuple[int, float]] = []
+    results: list[tuple[int, float, int]] = []  # (status, seconds, second of the burst)
     health: list[tuple[float, int, float]] = []
     stop = {"at": float("inf")}
     probe = asyncio.create_task(_probe_health(port, stop, health))
-    await asyncio.gather(*(_crowd_client(port, paths, i, t0, end, results)
+    writes_stop = asyncio.Event()
+    writes = asyncio.create_task(_running_job(*writer, writes_stop)) if writer else None
+    await asyncio.gather(*(_crowd_client(port, paths, i, t0, end, results, conditional)
                            for i in range(clients)))  # fmt: skip
     done = time.perf_counter()
+    cpu, mine = (group_cpu_s(pgid) if pgid else 0.0) - cpu0, time.process_time() - mine0
+    writes_stop.set()
     stop["at"] = done + after
     # Right after the burst (its clients gone): how long does a fresh list request take?
     first_after = await _get(port, "/jobs?limit=20", 30.0, [])
     await probe
-    ok = [dt for status, dt in results if status == 200]
+    ok = [dt for status, dt, _ in results if status in (200, 304)]
+    # The first second is a cold start: nothing in memory yet (as after a restart).
+    warm = [dt for status, dt, k in results if status in (200, 304) and k > 0]
     errors: dict[str, int] = {}
-    for status, _ in results:
-        if status != 200:
+    for status, _, _ in results:
+        if status not in (200, 304):
             key = {-1: "gave_up", 0: "connection"}.get(status, str(status))
             errors[key] = errors.get(key, 0) + 1
 
@@ -377,11 +489,16 @@ async def crowd_burst(port: int, paths: list[str], clients: int, duration: float
     return {
         "clients": clients,
         "requests": len(results),
+        "not_modified": sum(1 for status, _, _ in results if status == 304),
         "p50_ms": round(1e3 * pct(ok, 0.5), 1),
         "p99_ms": round(1e3 * pct(ok, 0.99), 1),
+        "p99_ms_after_first_second": round(1e3 * pct(warm, 0.99), 1),
         "max_ms": round(1e3 * max(ok), 1) if ok else None,
         "errors": sum(errors.values()),
         "errors_by_kind": errors,
+        "job_writes": await writes if writes else 0,
+        "server_cpu_ms_per_request": round(1e3 * cpu / len(results), 2) if pgid else None,
+        "client_cpu_ms_per_request": round(1e3 * mine / len(results), 2),
         "first_request_after_ms": round(1e3 * first_after[1], 1),
         "first_request_after_status": first_after[0],
         "health_during": summary([h for h in health if h[0] < done]),
@@ -389,11 +506,31 @@ async def crowd_burst(port: int, paths: list[str], clients: int, duration: float
     }
 
 
-def bench_crowd(port: int, paths: list[str], duration: float) -> dict:
-    out = {}
+def bench_crowd(
+    servers: dict[str, tuple[int, int]], paths: list[str], duration: float,
+    writer: tuple[str, int] | None, conditional: bool,
+) -> dict:  # fmt: skip
+    """Bursts of 50, 100 and 200 clients on each server in ``servers`` (label: (port, process
+    group)), the servers' turns alternating so that the machine's drifting load falls on all
+    alike."""
+    out: dict[str, dict] = {label: {} for label in servers}
+    order = list(servers)
     for clients in (50, 100, 200):
-        out[f"clients_{clients}"] = asyncio.run(crowd_burst(port, paths, clients, duration))
-        time.sleep(2.0)
+        for label in order:
+            port, pgid = servers[label]
+            burst = crowd_burst(port, paths, clients, duration, writer, conditional, pgid)
+            out[label][f"clients_{clients}"] = asyncio.run(burst)
+            time.sleep(2.0)
+        order.reverse()
+    if len(servers) == 1:
+        return out[order[0]]
+    first, *others = list(servers)
+    for other in others:  # > 1: the first server is faster
+        out[f"p99_ratio_{other}_to_{first}"] = {
+            f"clients_{n}": round(out[other][f"clients_{n}"]["p99_ms"]
+                                  / out[first][f"clients_{n}"]["p99_ms"], 2)
+            for n in (50, 100, 200)
+        }  # fmt: skip
     return out
 
 
@@ -436,6 +573,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="runs of each worker count")
     ap.add_argument("--skip-jobs", action="store_true", help="no job throughput phase")
     ap.add_argument("--only", choices=["crowd"], help="one phase (after one upload)")
+    ap.add_argument(
+        "--baseline", type=Path, metavar="CHECKOUT",
+        help="crowd phase: also a server with this checkout's code (e.g. a worktree of main) on "
+        "the same database, the bursts alternating between the two; prints their p99 ratios",
+    )  # fmt: skip
+    ap.add_argument("--no-conditional", action="store_true",
+                    help="crowd clients never send If-None-Match (no HTTP cache)")  # fmt: skip
+    ap.add_argument("--no-job-writes", action="store_true",
+                    help="crowd phase without the running job's progress writes")  # fmt: skip
     args = ap.parse_args()
     n_uploads, duration, n_jobs = (5, 5.0, 10) if args.quick else (30, 30.0, 50)
     if args.only:
@@ -443,98 +589,87 @@ def main() -> None:
     if not UE_ADL.is_dir():
         raise SystemExit(f"bench: {UE_ADL} is absent")
 
-    name = f"reachlab_bench_{secrets.token_hex(3)}"
-    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    work = Path(tempfile.mkdtemp(prefix="reachlab-bench-"))
-    env = {k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_")}
-    env.update({
-        "REACHLAB_DATABASE_URL": f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}",
-        "REACHLAB_BROKER_URL": "redis://127.0.0.1:6379/12",
-        "REACHLAB_QUEUE": f"bench-{name}",
-        "REACHLAB_DATA_DIR": str(work / "var"),
-        "PYTHONPATH": str(ROOT),
-    })  # fmt: skip
     procs: list[Proc] = []
     result: dict = {"machine": {"cpus": os.cpu_count(), "loadavg_1m": os.getloadavg()[0]}}
+    queue = f"bench-{secrets.token_hex(3)}"
     try:
-        done = subprocess.run([str(BIN / "alembic"), "upgrade", "head"], cwd=ROOT, env=env,
-                              capture_output=True, text=True)  # fmt: skip
-        if done.returncode:
-            raise SystemExit(done.stderr)
-        port = free_port()
-        url = f"http://127.0.0.1:{port}"
-        api = Proc(
-            [str(BIN / "uvicorn"), "backend.main:app", "--host", "127.0.0.1", "--port", str(port),
-             "--log-level", "warning", "--no-access-log", "--workers", str(args.server_workers)],
-            env, work / "api.log",
-        )  # fmt: skip
-        procs.append(api)
-
-        def up() -> bool:
-            try:
-                return httpx.get(url + "/health", timeout=2).status_code == 200
-            except httpx.HTTPError:
-                return False
-
-        wait_until(up, 90, "the API")
-        with httpx.Client(base_url=url, timeout=120) as client:
-            subject = client.post("/subjects", json=subject_row()).json()
-            result["upload"], trial_ids = bench_uploads(client, subject["id"], n_uploads)
-            job = client.post("/jobs", json={"kind": "simulate"}).json()  # a job row to read
-            paths = [f"/trials/{trial_ids[0]}", f"/jobs/{job['id']}"]
-            for p in paths:
-                client.get(p).raise_for_status()
-            if args.only:
-                reads = {}
-            else:
-                reads = {
-                    "server_workers": args.server_workers,
-                    "trial_bytes": len(client.get(paths[0]).content),
-                    # Discarded from the figures below, reported: each API process opens its pool's
-                    # connections and fills SQLAlchemy's statement cache on its first requests.
-                    "warmup": asyncio.run(bench_reads(port, paths, 50, duration / 6, 300.0)),
-                    "at_300_per_s": asyncio.run(bench_reads(port, paths, 50, duration, 300.0)),
-                    "at_500_per_s": asyncio.run(bench_reads(port, paths, 50, duration / 2, 500.0)),
-                    "closed_loop": asyncio.run(bench_reads(port, paths, 50, duration / 2, None)),
-                }
-            if reads:
-                result["reads"] = reads
-            seeded = seed_crowd(env["REACHLAB_DATABASE_URL"].replace("+psycopg", ""),
-                                subject["id"], trial_ids[0], job["id"])  # fmt: skip
-            crowd_paths = dashboard_paths(seeded, job["id"])
-            result["crowd"] = {
-                "server_workers": args.server_workers,
-                "content": {k: v for k, v in seeded.items() if not k.endswith("_ids")},
-                "client_gives_up_s": CLIENT_GIVES_UP,
-                **bench_crowd(port, crowd_paths, 4.0 if args.quick else 10.0),
-            }
-            # Alternate 1, 2, 1, 2 workers: the machine's load drifts; medians of each.
-            runs: dict[int, list[dict]] = {1: [], 2: []}
-            for workers in () if args.skip_jobs else (1, 2) * args.repeats:
-                runs[workers].append(bench_jobs(client, env, work, n_jobs, workers))
-        if not args.skip_jobs:
-            med = {w: round(statistics.median(r["jobs_per_min"] for r in runs[w]), 1) for w in runs}
-            result["jobs"] = {
-                "kind": "simulate hybrid P1 (one part each)",
-                "jobs_per_run": n_jobs,
-                "one_worker_jobs_per_min": med[1],
-                "two_workers_jobs_per_min": med[2],
-                "speedup": round(med[2] / med[1], 2),
-                "runs": runs,
-            }
-        result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
+        with bench_database("reachlab-bench-") as (env, work):
+            env.update({"REACHLAB_BROKER_URL": "redis://127.0.0.1:6379/12",
+                        "REACHLAB_QUEUE": queue})  # fmt: skip
+            api, url = start_api(env, work / "api.log", args.server_workers)
+            procs.append(api)
+            port = int(url.rsplit(":", 1)[1])
+            with httpx.Client(base_url=url, timeout=120) as client:
+                run_phases(args, client, env, work, port, n_uploads, duration, n_jobs, procs,
+                           result)  # fmt: skip
+            result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
+            for p in procs:
+                p.stop()
     finally:
         for p in procs:
             p.stop()
-        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
         import redis
 
         r = redis.Redis(host="127.0.0.1", port=6379, db=12)
-        r.delete(env["REACHLAB_QUEUE"])
+        r.delete(queue, f"{queue}.interactive", f"{queue}.batch")
         r.close()
     print(json.dumps(result, indent=2))
+
+
+def run_phases(
+    args: argparse.Namespace, client: httpx.Client, env: dict, work: Path, port: int,
+    n_uploads: int, duration: float, n_jobs: int, procs: list[Proc], result: dict,
+) -> None:  # fmt: skip
+    subject = client.post("/subjects", json=subject_row()).json()
+    result["upload"], trial_ids = bench_uploads(client, subject["id"], n_uploads)
+    job = client.post("/jobs", json={"kind": "simulate"}).json()  # a job row to read
+    paths = [f"/trials/{trial_ids[0]}", f"/jobs/{job['id']}"]
+    for p in paths:
+        client.get(p).raise_for_status()
+    if not args.only:
+        result["reads"] = {
+            "server_workers": args.server_workers,
+            "trial_bytes": len(client.get(paths[0]).content),
+            # Discarded from the figures below, reported: each API process opens its pool's
+            # connections and fills SQLAlchemy's statement cache on its first requests.
+            "warmup": asyncio.run(bench_reads(port, paths, 50, duration / 6, 300.0)),
+            "at_300_per_s": asyncio.run(bench_reads(port, paths, 50, duration, 300.0)),
+            "at_500_per_s": asyncio.run(bench_reads(port, paths, 50, duration / 2, 500.0)),
+            "closed_loop": asyncio.run(bench_reads(port, paths, 50, duration / 2, None)),
+        }
+    dsn = env["REACHLAB_DATABASE_URL"].replace("+psycopg", "")
+    seeded = seed_crowd(dsn, subject["id"], trial_ids[0], job["id"])
+    servers = {"this": (port, procs[0].p.pid)}
+    if args.baseline:
+        base, base_url = start_api(env, work / "api-baseline.log", args.server_workers,
+                                   root=args.baseline.resolve())  # fmt: skip
+        procs.append(base)
+        servers["baseline"] = (int(base_url.rsplit(":", 1)[1]), base.p.pid)
+    conditional = not args.no_conditional
+    result["crowd"] = {
+        "server_workers": args.server_workers,
+        "content": {k: v for k, v in seeded.items() if not k.endswith("_ids")},
+        "client_gives_up_s": CLIENT_GIVES_UP,
+        "conditional_requests": conditional,
+        "job_writes_per_s": 0 if args.no_job_writes else 1,
+        "baseline": str(args.baseline.resolve()) if args.baseline else None,
+        **bench_crowd(servers, dashboard_paths(seeded, job["id"]), 4.0 if args.quick else 10.0,
+                      None if args.no_job_writes else (dsn, job["id"]), conditional),
+    }  # fmt: skip
+    # Alternate 1, 2, 1, 2 workers: the machine's load drifts; medians of each.
+    runs: dict[int, list[dict]] = {1: [], 2: []}
+    for workers in () if args.skip_jobs else (1, 2) * args.repeats:
+        runs[workers].append(bench_jobs(client, env, work, n_jobs, workers))
+    if not args.skip_jobs:
+        med = {w: round(statistics.median(r["jobs_per_min"] for r in runs[w]), 1) for w in runs}
+        result["jobs"] = {
+            "kind": "simulate hybrid P1 (one part each)",
+            "jobs_per_run": n_jobs,
+            "one_worker_jobs_per_min": med[1],
+            "two_workers_jobs_per_min": med[2],
+            "speedup": round(med[2] / med[1], 2),
+            "runs": runs,
+        }
 
 
 if __name__ == "__main__":

@@ -13,21 +13,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import secrets
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import httpx
-import psycopg
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "bench")]
 
-from service import PG_ADMIN, UE_ADL, Proc, free_port, pct, wait_until  # noqa: E402
+from service import UE_ADL, Proc, bench_database, pct, start_api  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 BIN = Path(sys.executable).parent
@@ -53,74 +49,51 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=15, help="uploads of each file on each server")
     args = ap.parse_args()
-    name = f"reachlab_bench_{secrets.token_hex(3)}"
-    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    work = Path(tempfile.mkdtemp(prefix="reachlab-bench-upload-"))
-    base = {k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_")}
-    base.update({
-        "REACHLAB_DATABASE_URL": f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}",
-        "REACHLAB_DATA_DIR": str(work / "var"),
-        "PYTHONPATH": str(ROOT),
-    })  # fmt: skip
     servers: dict[str, tuple[Proc, str]] = {}
     machine = {"cpus": os.cpu_count(), "loadavg_1m": os.getloadavg()[0]}
     result: dict = {"benchmark": "upload", "unit": "ms", "n": args.n, "machine": machine}
-    try:
-        done = subprocess.run([str(BIN / "alembic"), "upgrade", "head"], cwd=ROOT, env=base,
-                              capture_output=True, text=True)  # fmt: skip
-        if done.returncode:
-            raise SystemExit(done.stderr)
-        for label, processes in (("sandbox", "2"), ("in_process", "0")):
-            port = free_port()
-            env = {**base, "REACHLAB_READER_PROCESSES": processes}
-            args_ = [str(BIN / "uvicorn"), "backend.main:app", "--host", "127.0.0.1",
-                     "--port", str(port), "--log-level", "warning", "--no-access-log"]  # fmt: skip
-            servers[label] = (Proc(args_, env, work / f"{label}.log"), f"http://127.0.0.1:{port}")
-        for _, url in servers.values():
-
-            def up(url: str = url) -> bool:
-                try:
-                    return httpx.get(url + "/health", timeout=2).status_code == 200
-                except httpx.HTTPError:
-                    return False
-
-            wait_until(up, 120, "the API")
-        files = _files(work)
-        times: dict[str, dict[str, list[float]]] = {f: {s: [] for s in servers} for f in files}
-        clients = {s: httpx.Client(base_url=url, timeout=120) for s, (_, url) in servers.items()}
-        subjects = {
-            s: c.post("/subjects", json={"name": "bench", "mass": 70, "height": 1.75}).json()["id"]
-            for s, c in clients.items()
-        }
-        for i in range(args.n + 1):  # the first round warms up (discarded)
-            for fname, parts in files.items():
-                for s in servers if i % 2 else reversed(servers):
-                    t0 = time.perf_counter()
-                    r = clients[s].post("/trials", data={"subject_id": str(subjects[s])},
-                                        files=parts)  # fmt: skip
-                    if i:
-                        times[fname][s].append(time.perf_counter() - t0)
-                    if r.status_code != 201:
-                        raise SystemExit(f"bench: {fname} on {s}: {r.status_code} {r.text[:300]}")
-        for fname, per in times.items():
-            row = {
-                s: {"median_ms": round(1e3 * statistics.median(v), 1),
-                    "p90_ms": round(1e3 * pct(v, 0.9), 1)}
-                for s, v in per.items()
-            }  # fmt: skip
-            row["median_ratio_sandbox_to_in_process"] = round(
-                row["sandbox"]["median_ms"] / row["in_process"]["median_ms"], 3
-            )
-            row["bytes"] = len(files[fname]["file"][1])
-            result[fname] = row
-        result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
-    finally:
-        for proc, _ in servers.values():
-            proc.stop()
-        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with bench_database("reachlab-bench-upload-") as (base, work):
+        try:
+            for label, processes in (("sandbox", "2"), ("in_process", "0")):
+                env = {**base, "REACHLAB_READER_PROCESSES": processes}
+                servers[label] = start_api(env, work / f"{label}.log")
+            measure(args.n, work, servers, result)
+        finally:
+            for proc, _ in servers.values():
+                proc.stop()
     print(json.dumps(result, indent=2))
+
+
+def measure(n: int, work: Path, servers: dict[str, tuple[Proc, str]], result: dict) -> None:
+    files = _files(work)
+    times: dict[str, dict[str, list[float]]] = {f: {s: [] for s in servers} for f in files}
+    clients = {s: httpx.Client(base_url=url, timeout=120) for s, (_, url) in servers.items()}
+    subjects = {
+        s: c.post("/subjects", json={"name": "bench", "mass": 70, "height": 1.75}).json()["id"]
+        for s, c in clients.items()
+    }
+    for i in range(n + 1):  # the first round warms up (discarded)
+        for fname, parts in files.items():
+            for s in servers if i % 2 else reversed(servers):
+                t0 = time.perf_counter()
+                r = clients[s].post("/trials", data={"subject_id": str(subjects[s])},
+                                    files=parts)  # fmt: skip
+                if i:
+                    times[fname][s].append(time.perf_counter() - t0)
+                if r.status_code != 201:
+                    raise SystemExit(f"bench: {fname} on {s}: {r.status_code} {r.text[:300]}")
+    for fname, per in times.items():
+        row = {
+            s: {"median_ms": round(1e3 * statistics.median(v), 1),
+                "p90_ms": round(1e3 * pct(v, 0.9), 1)}
+            for s, v in per.items()
+        }  # fmt: skip
+        row["median_ratio_sandbox_to_in_process"] = round(
+            row["sandbox"]["median_ms"] / row["in_process"]["median_ms"], 3
+        )
+        row["bytes"] = len(files[fname]["file"][1])
+        result[fname] = row
+    result["machine"]["loadavg_1m_end"] = os.getloadavg()[0]
 
 
 if __name__ == "__main__":
