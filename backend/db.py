@@ -141,7 +141,9 @@ def busy(detail: str) -> ApiProblem:
     )
 
 
-async def run_in_session(work: Callable[[Session], T]) -> T:
+async def run_in_session(
+    work: Callable[[Session], T], ready: Callable[[], T | None] | None = None
+) -> T:
     """``work(session)`` on one worker thread: all of a route's DB work costs one thread hop,
     where a sync route with a session dependency and a response model costs four (dependency
     in, endpoint, response validation, dependency out) and holds its connection across them,
@@ -150,13 +152,17 @@ async def run_in_session(work: Callable[[Session], T]) -> T:
 
     The wait for a turn is bounded (503 + Retry-After) and cancellable: a request whose client
     has gone (``backend.disconnect``) never starts its work.  Once started the work runs to its
-    end (a commit is never cut in half)."""
+    end (a commit is never cut in half).  ``ready()``, asked once the turn has come, may give
+    the answer without the work (one another request has just made: ``backend.cache``)."""
     limiter = db_limiter()
     wait = get_settings().db_wait
     with anyio.move_on_after(wait) as waited:
         await limiter.acquire()
     if waited.cancelled_caught:
         raise busy(f"the database is busy: no turn within {wait:g} s, try again shortly")
+    if ready is not None and (done := ready()) is not None:
+        limiter.release()
+        return done
 
     def call() -> T:
         try:

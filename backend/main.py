@@ -20,7 +20,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from backend import problems
+from backend import cache, problems
 from backend.auth import check_deployment
 from backend.deps import ReadAccess
 from backend.disconnect import CancelOnDisconnect
@@ -90,11 +90,13 @@ async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
     import reachlab.analysis  # noqa: F401
 
     readers = start_readers(get_settings())
+    cache.start_feed(get_settings().database_url)  # the polled answers, kept until they change
     gc.collect()
     gc.freeze()
     try:
         yield
     finally:
+        cache.stop_feed()
         sandbox.install(None)
         if readers is not None:
             readers.close()

@@ -14,13 +14,14 @@ import math
 import secrets
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Path, Query, Response, status
+from fastapi import APIRouter, Path, Query, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from sqlalchemy import Text, cast, func, select, update
 from sqlalchemy.orm import Session, defer
 from starlette.concurrency import run_in_threadpool
 
 from backend.auth import audit
+from backend.cache import cached_json
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, plan_parts
@@ -184,6 +185,7 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
 
 @router.get("", response_model=JobList)
 async def list_jobs(
+    request: Request,
     status_: Annotated[JobStatus | None, Query(alias="status")] = None,
     kind: JobKind | None = None,
     subject_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
@@ -202,19 +204,22 @@ async def list_jobs(
     if subject_id is not None:
         query = query.where(Job.subject_id == subject_id)
 
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
         rows = session.scalars(query.order_by(Job.id.desc()).limit(limit).offset(offset)).all()
         page = {"items": rows, "total": total, "limit": limit, "offset": offset}
-        return json_response(JobList, page)
+        return json_bytes(JobList, page)
 
-    return await run_in_session(load)
+    key = ("jobs", status_, kind, subject_id, outcome, limit, offset)
+    return await cached_json(request, key, ("jobs",), load)
 
 
 @router.get("/{job_id}", response_model=JobOut)
-async def get_job(job_id: JobId) -> Response:
-    # Polled by every client watching a job: one thread hop, serialised in one step.
-    return await run_in_session(lambda session: json_response(JobOut, _get_job(session, job_id)))
+async def get_job(request: Request, job_id: JobId) -> Response:
+    # Polled every second by every client watching a job.
+    return await cached_json(
+        request, ("job", job_id), ("jobs",), lambda s: json_bytes(JobOut, _get_job(s, job_id))
+    )
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=[WriteAccess])

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, Response, status
+from fastapi import APIRouter, Path, Query, Request, Response, status
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
 from backend.auth import audit
+from backend.cache import cached_json
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.models import Job, Subject, Trial
@@ -59,23 +60,27 @@ async def create_subject(body: SubjectCreate, caller: CallerDep) -> Response:
 
 @router.get("", response_model=SubjectList)
 async def list_subjects(
+    request: Request,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 ) -> Response:
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         total = session.scalar(select(func.count()).select_from(Subject)) or 0
         query = select(Subject).order_by(Subject.id).limit(limit).offset(offset)
         rows = session.scalars(query).all()
         page = {"items": rows, "total": total, "limit": limit, "offset": offset}
-        return json_response(SubjectList, page)
+        return json_bytes(SubjectList, page)
 
-    return await run_in_session(load)
+    return await cached_json(request, ("subjects", limit, offset), ("subjects",), load)
 
 
 @router.get("/{subject_id}", response_model=SubjectOut)
-async def get_subject(subject_id: SubjectId) -> Response:
-    return await run_in_session(
-        lambda session: json_response(SubjectOut, get_subject_or_404(session, subject_id))
+async def get_subject(request: Request, subject_id: SubjectId) -> Response:
+    return await cached_json(
+        request,
+        ("subject", subject_id),
+        ("subjects",),
+        lambda session: json_bytes(SubjectOut, get_subject_or_404(session, subject_id)),
     )
 
 

@@ -7,12 +7,13 @@ import json
 import logging
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, File, Form, Path, Query, Response, UploadFile, status
+from fastapi import APIRouter, File, Form, Path, Query, Request, Response, UploadFile, status
 from sqlalchemy import Text, and_, cast, func, or_, select
 from sqlalchemy.orm import Session, undefer
 from starlette.concurrency import run_in_threadpool
 
 from backend.auth import audit
+from backend.cache import cached_json
 from backend.conditions import regroup_subject
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
@@ -259,6 +260,7 @@ async def upload_trial(
 
 @router.get("", response_model=TrialList)
 async def list_trials(
+    request: Request,
     subject_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     condition: Annotated[SafeStr | None, Query(max_length=100)] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
@@ -275,29 +277,30 @@ async def list_trials(
             )
         )
 
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
         rows = session.scalars(query.order_by(Trial.id).limit(limit).offset(offset)).all()
         page = {"items": rows, "total": total, "limit": limit, "offset": offset}
-        return json_response(TrialList, page)
+        return json_bytes(TrialList, page)
 
-    return await run_in_session(load)
+    key = ("trials", subject_id, condition, limit, offset)
+    return await cached_json(request, key, ("trials",), load)
 
 
 @router.get("/{trial_id}", response_model=TrialDetail)
-async def get_trial(trial_id: TrialId) -> Response:
+async def get_trial(request: Request, trial_id: TrialId) -> Response:
     # The stored analysis (~40 kB of JSON) goes out as the database's text: parsing it into
     # Python and writing it back was two thirds of this route's time.
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         row = session.execute(
             select(Trial, cast(Trial.analysis, Text)).where(Trial.id == trial_id)
         ).first()
         if row is None:
             raise not_found("trial", trial_id)
         trial, analysis = row
-        return json_response(TrialOut, trial, b'"analysis":' + analysis.encode())
+        return json_bytes(TrialOut, trial, b'"analysis":' + analysis.encode())
 
-    return await run_in_session(load)
+    return await cached_json(request, ("trial", trial_id), ("trials",), load)
 
 
 @router.get(

@@ -8,7 +8,8 @@
 
 The database work is held up for real where a test needs it: the test takes an ACCESS EXCLUSIVE
 lock on the jobs table, so requests reading jobs block inside PostgreSQL, and ``pg_locks`` shows
-which of them reached the database.
+which of them reached the database.  Those requests ask for distinct pages (``offset``): an
+answer already in memory (backend/cache.py) would not need the database at all.
 """
 
 from __future__ import annotations
@@ -134,7 +135,9 @@ def test_burst_of_list_requests_no_500_and_health_answers(crowd) -> None:
                 results.append(await _get(server.port, paths[(i + k) % len(paths)], 60))
 
         async def probe() -> None:
-            while not done.is_set():
+            # During the burst, and a few probes more if it was over sooner (answers from
+            # memory can take less time than three probes).
+            while not done.is_set() or len(health) < 3:
                 health.append(await _get(server.port, "/health", 10))
                 await asyncio.sleep(0.2)
 
@@ -166,7 +169,8 @@ def test_bounded_wait_is_503_with_retry_after(crowd) -> None:
 
         async def run() -> tuple[list, tuple]:
             requests = [
-                asyncio.create_task(_get(server.port, "/jobs?limit=20", 60)) for _ in range(n)
+                asyncio.create_task(_get(server.port, f"/jobs?limit=20&offset={1 + i}", 60))
+                for i in range(n)
             ]
             await asyncio.sleep(1.0)
             during = await _get(server.port, "/health", 10)
@@ -199,7 +203,8 @@ def test_abandoned_requests_never_start(crowd) -> None:
             # Clients that give up after 1.5 s (their connections close): DB_THREADS of the
             # requests are blocked inside PostgreSQL by then, the others wait for a turn.
             requests = [
-                asyncio.create_task(_get(server.port, "/jobs?limit=20", 1.5)) for _ in range(n)
+                asyncio.create_task(_get(server.port, f"/jobs?limit=20&offset={100 + i}", 1.5))
+                for i in range(n)
             ]
             results = await asyncio.gather(*requests)
             assert all(status == 0 for status, _, _ in results), results
@@ -218,3 +223,64 @@ def test_abandoned_requests_never_start(crowd) -> None:
     assert late == 0, f"{late} abandoned requests reached the database after their clients left"
     status, _, dt = _run_async(_get(server.port, "/jobs?limit=20", 30))
     assert status == 200 and dt < 1.0, (status, dt)
+
+
+def _conditional(server: Server, path: str, etag: str | None = None) -> tuple[int, dict, bytes]:
+    import httpx
+
+    headers = {"If-None-Match": etag} if etag else {}
+    r = httpx.get(server.url + path, headers=headers, timeout=30)
+    return r.status_code, dict(r.headers), r.content
+
+
+def test_polls_are_304_until_their_table_changes(crowd) -> None:
+    """Answers carry a content ETag; a poll sending it back is a bodiless 304 until the table
+    behind the answer is written, by anyone (here psql-like, as a worker writes progress):
+    then the next poll is a 200 with the new content, while answers of other tables stay 304."""
+    import json
+
+    server, dsn = crowd
+    status, headers, body = _conditional(server, "/jobs/3")
+    assert status == 200 and headers["etag"].startswith('W/"')
+    assert headers["cache-control"] == "private, no-cache"
+    job_tag = headers["etag"]
+    subjects_tag = _conditional(server, "/subjects")[1]["etag"]
+    status, headers, body = _conditional(server, "/jobs/3", job_tag)
+    assert (status, body, headers["etag"]) == (304, b"", job_tag)
+    # Kept in memory: answered while the jobs table cannot even be read.
+    with psycopg.connect(dsn) as lock:
+        lock.execute("LOCK TABLE jobs IN ACCESS EXCLUSIVE MODE")
+        status, _, dt = _run_async(_get(server.port, "/jobs/3", 3.0))
+        blocked, _, _ = _run_async(_get(server.port, "/jobs/4", 1.0))  # not in memory
+    assert status == 200 and dt < 1.0, (status, dt)
+    assert blocked == 0  # no answer: it waited for the table
+    message = f"written outside the API {time.time()}"
+    with psycopg.connect(dsn) as conn:
+        conn.execute(
+            "UPDATE jobs SET progress = %s WHERE id = 3",
+            (json.dumps({"fraction": 0.5, "message": message}),),
+        )
+    deadline = time.monotonic() + 5.0  # the notification arrives within milliseconds
+    while (answer := _conditional(server, "/jobs/3", job_tag))[0] == 304:
+        assert time.monotonic() < deadline, "the write never reached the API's answers"
+        time.sleep(0.05)
+    status, headers, body = answer
+    assert status == 200 and headers["etag"] != job_tag
+    assert json.loads(body)["progress"]["message"] == message
+    assert _conditional(server, "/subjects", subjects_tag)[0] == 304
+
+
+def test_own_writes_are_read_at_once(crowd) -> None:
+    """A client reads its own write in the very next request (no wait for the notification)."""
+    import httpx
+
+    server, _ = crowd
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        before = client.get("/subjects/2").json()
+        for i in range(3):
+            name = f"renamed-{i}-{time.time()}"
+            assert client.patch("/subjects/2", json={"name": name}).status_code == 200
+            assert client.get("/subjects/2").json()["name"] == name
+            listed = client.get("/subjects", params={"limit": 1000}).json()["items"]
+            assert {s["id"]: s["name"] for s in listed}[2] == name
+        client.patch("/subjects/2", json={"name": before["name"]})
