@@ -106,6 +106,8 @@ class Trial(Base):
     # that moved); the analysis says which axis and side were used and why.
     up: Mapped[str | None] = mapped_column(String(2))  # x, y, z, -x, -y, -z
     arm: Mapped[str | None] = mapped_column(String(5))  # left, right
+    # The movement-onset rule (reachlab.analysis.ONSET_RULES; None: the library's default).
+    onset_rule: Mapped[str | None] = mapped_column(String(20))
     # reachlab.analysis.TrialAnalysis.to_dict(): trajectory, parameters, the marker map used.
     analysis: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True)
     features: Mapped[dict[str, Any]] = mapped_column(JSON)

@@ -289,6 +289,11 @@ UpAxis = Literal["x", "y", "z", "-x", "-y", "-z"]
 ArmSide = Literal["left", "right"]
 UP_DOC = "the lab's vertical axis (null: the format's convention, e.g. Y for TRC, Z for Vicon)"
 ARM_DOC = "the arm analysed (null: the side whose fingertip travels)"
+OnsetRule = Literal["paper", "ue-adl"]  # reachlab.analysis.ONSET_RULES
+ONSET_DOC = (
+    "how movement onset and offset are found: paper (the default) or ue-adl, as the UE-ADL "
+    "database's processed files do (null: the library's default)"
+)
 
 
 class TrialOut(BaseModel):
@@ -315,6 +320,7 @@ class TrialOut(BaseModel):
     marker_map: dict[str, Any] | None
     up: UpAxis | None = Field(description=UP_DOC)
     arm: ArmSide | None = Field(description=ARM_DOC)
+    onset_rule: OnsetRule | None = Field(default=None, description=ONSET_DOC)
     static_filename: str | None
     features: dict[str, Any]
     created_at: Timestamp
@@ -335,8 +341,9 @@ MarkerSpec = Annotated[SafeStr, Field(max_length=1000)]
 
 
 class TrialUpdate(BaseModel):
-    """``PATCH /trials/{id}``: a field left out is unchanged.  Changing ``up``, ``arm`` or
-    ``marker_map`` (null: back to the default) analyses the stored file(s) again."""
+    """``PATCH /trials/{id}``: a field left out is unchanged.  Changing ``up``, ``arm``,
+    ``onset_rule`` or ``marker_map`` (null: back to the default) analyses the stored file(s)
+    again."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -345,6 +352,7 @@ class TrialUpdate(BaseModel):
     )
     up: UpAxis | None = Field(default=None, description=UP_DOC)
     arm: ArmSide | None = Field(default=None, description=ARM_DOC)
+    onset_rule: OnsetRule | None = Field(default=None, description=ONSET_DOC)
     marker_map: dict[MarkerRole, MarkerSpec] | None = Field(
         default=None,
         max_length=20,

@@ -90,9 +90,11 @@ def analyse(
     bar_distance: float | None = None,
     up: str | None = None,
     arm: str | None = None,
+    onset_rule: str | None = None,
 ) -> Any:
     """reachlab.analysis.load_trial on uploaded bytes; raises ReachlabError (in the API's words)
-    on a bad file.  ``up`` / ``arm`` None: the format's vertical axis, the arm that moved."""
+    on a bad file.  ``up`` / ``arm`` / ``onset_rule`` None: the format's vertical axis, the arm
+    that moved, the library's onset rule."""
     from reachlab.analysis import load_trial
     from reachlab.errors import ReachlabError
 
@@ -102,6 +104,8 @@ def analyse(
         reading["up"] = up
     if arm is not None:
         reading["arm"] = arm
+    if onset_rule is not None:
+        reading["onset_rule"] = onset_rule
     try:
         return load_trial(
             content,
@@ -129,4 +133,5 @@ def reanalyse(trial: TrialRow, subject: SubjectRow | None) -> Any:
         bar_distance=trial.bar_distance,
         up=trial.up,
         arm=trial.arm,
+        onset_rule=trial.onset_rule,
     )

@@ -22,8 +22,10 @@ from backend.problems import ApiProblem, not_found
 from backend.schemas import (
     ARM_DOC,
     MAX_ID,
+    ONSET_DOC,
     UP_DOC,
     ArmSide,
+    OnsetRule,
     TrialDetail,
     TrialList,
     TrialOut,
@@ -95,6 +97,7 @@ def _reading(
     bar_distance: float | None,
     up: str | None,
     arm: str | None,
+    onset_rule: str | None = None,
 ) -> dict[str, Any]:
     """The trial row's fields that come from reading the file(s) with these settings."""
     static_content, static_name = static if static is not None else (None, None)
@@ -108,6 +111,7 @@ def _reading(
         bar_distance=bar_distance,
         up=up,
         arm=arm,
+        onset_rule=onset_rule,
     )
     analysis = jsonable(result.to_dict())
     return {
@@ -117,6 +121,7 @@ def _reading(
         "marker_map": marker_map,
         "up": up,
         "arm": arm,
+        "onset_rule": onset_rule,
         "analysis": analysis,
         "features": analysis.get("features") or {},
     }
@@ -133,6 +138,7 @@ def build_trial(
     bar_distance: float | None = None,
     up: str | None = None,
     arm: str | None = None,
+    onset_rule: str | None = None,
 ) -> Trial:
     """Analyse the file with reachlab and make its row (not added to any session yet)."""
     static_content, static_name = static if static is not None else (None, None)
@@ -145,6 +151,7 @@ def build_trial(
         bar_distance=bar_distance,
         up=up,
         arm=arm,
+        onset_rule=onset_rule,
     )
     return Trial(
         subject_id=subject.id,
@@ -204,6 +211,9 @@ async def upload_trial(
     arm: Annotated[Literal[ArmSide, ""] | None, Form(description=f"{ARM_DOC}; empty: null")] = (
         None
     ),
+    onset_rule: Annotated[
+        Literal[OnsetRule, ""] | None, Form(description=f"{ONSET_DOC}; empty: null")
+    ] = None,
     allow_duplicate: Annotated[
         bool, Form(description="store a file this subject already has (else 409)")
     ] = False,
@@ -237,6 +247,7 @@ async def upload_trial(
         bar_distance=bar_distance,
         up=up or None,
         arm=arm or None,
+        onset_rule=onset_rule or None,
     )
 
     def save(session: Session) -> Response:
@@ -340,8 +351,8 @@ async def get_trial_file(
 
 @router.patch("/{trial_id}", response_model=TrialDetail, dependencies=[WriteAccess])
 async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) -> Response:
-    """Relabel, or read the stored file(s) again with another vertical axis, arm or marker map:
-    one transaction; a reading that fails is a 422 and leaves the trial as it was."""
+    """Relabel, or read the stored file(s) again with another vertical axis, arm, onset rule or
+    marker map: one transaction; a reading that fails is a 422 and leaves the trial as it was."""
 
     def update(session: Session) -> Response:
         # The re-reading runs inside this hop: the row stays locked until its new fields land.
@@ -354,10 +365,10 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
         if trial is None:
             raise not_found("trial", trial_id)
         given = body.model_fields_set
-        if given & {"up", "arm", "marker_map"}:
+        reading = ("up", "arm", "onset_rule", "marker_map")
+        if given & set(reading):
             settings = {
-                key: getattr(body, key) if key in given else getattr(trial, key)
-                for key in ("up", "arm", "marker_map")
+                key: getattr(body, key) if key in given else getattr(trial, key) for key in reading
             }
             static = None
             if trial.static_content is not None:

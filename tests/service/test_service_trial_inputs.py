@@ -113,6 +113,8 @@ def test_empty_up_and_arm_are_the_defaults(client, subject, y_up, pg_url) -> Non
 
 
 def test_openapi_documents_up_arm_and_allow_duplicate(client) -> None:
+    from reachlab.analysis import ONSET_RULES
+
     schema = client.get("/openapi.json").json()
     components = schema["components"]["schemas"]
     ref = schema["paths"]["/trials"]["post"]["requestBody"]["content"]["multipart/form-data"]
@@ -120,18 +122,19 @@ def test_openapi_documents_up_arm_and_allow_duplicate(client) -> None:
     enums = {
         # optional multipart fields are documented as never null (backend.main): one enum
         name: sorted(e for s in form[name].get("anyOf", [form[name]]) for e in s.get("enum", []))
-        for name in ("up", "arm")
+        for name in ("up", "arm", "onset_rule")
     }
     assert enums == {
         "up": sorted(["", "x", "y", "z", "-x", "-y", "-z"]),
         "arm": ["", "left", "right"],
+        "onset_rule": sorted(["", *ONSET_RULES]),  # the library's list
     }
     assert form["allow_duplicate"]["default"] is False
     assert "existing_trial_id" in components["Problem"]["properties"]
     patch = schema["paths"]["/trials/{trial_id}"]["patch"]
     body = patch["requestBody"]["content"]["application/json"]["schema"]["$ref"]
     assert sorted(components[body.rsplit("/", 1)[-1]]["properties"]) == [
-        "arm", "condition", "marker_map", "up",
+        "arm", "condition", "marker_map", "onset_rule", "up",
     ]  # fmt: skip
 
 
@@ -247,6 +250,53 @@ def test_patch_reads_the_stored_files_again(client, subject, y_up, pg_url) -> No
     assert r.json()["marker_map"] == good and r.json()["analysis"]["marker_map"]["finger"]
     r = client.patch(f"/trials/{trial['id']}", json={"marker_map": None, "up": None})
     assert r.json()["marker_map"] is None and r.json()["up"] is None
+
+
+def test_onset_rule_at_upload_stored_and_read_again_by_patch(client, subject, y_up, pg_url) -> None:
+    """``onset_rule`` (the library's "ue-adl" option) at upload, stored on the row like ``up``,
+    changed by PATCH (the files read again) and used by the jobs' bridge; each reading agrees
+    with the library called directly on the same files with that rule."""
+    from backend.science import jsonable
+    from reachlab.analysis import load_trial
+    from reachlab.arm import Subject
+
+    def direct(rule: str) -> dict:
+        found = load_trial(
+            y_up["vicon"],
+            static=y_up["vicon_static"],
+            onset_rule=rule,
+            subject=Subject.from_anthropometry(subject["mass"], subject["height"]),
+        )
+        return jsonable(found.to_dict())
+
+    r = _post(client, subject["id"], y_up["vicon"], y_up["vicon_static"], onset_rule="ue-adl")
+    assert r.status_code == 201, r.text
+    trial = r.json()
+    assert trial["onset_rule"] == "ue-adl" and trial["analysis"]["onset_rule"] == "ue-adl"
+    _features_match(trial["features"], direct("ue-adl")["features"])
+    assert db_rows(pg_url, "SELECT onset_rule FROM trials WHERE id = :i", i=trial["id"]) == [
+        ("ue-adl",)
+    ]
+    from backend.db import new_session
+    from backend.models import Trial
+    from backend.science import reanalyse
+
+    with new_session() as session:
+        row = session.get(Trial, trial["id"])
+        assert reanalyse(row, row.subject).onset_rule == "ue-adl"
+
+    r = client.patch(f"/trials/{trial['id']}", json={"onset_rule": "paper"})
+    assert r.status_code == 200, r.text
+    assert r.json()["onset_rule"] == "paper" and r.json()["analysis"]["onset_rule"] == "paper"
+    _features_match(r.json()["features"], direct("paper")["features"])
+    r = client.patch(f"/trials/{trial['id']}", json={"onset_rule": None})
+    assert r.json()["onset_rule"] is None and r.json()["analysis"]["onset_rule"] == "paper"
+
+    problem = problem_ok(
+        _post(client, subject["id"], y_up["vicon"], y_up["vicon_static"], onset_rule="later"),
+        422,
+    )
+    assert "onset_rule" in json.dumps(problem)
 
 
 def test_patch_refuses_bad_bodies(client, subject, y_up) -> None:
