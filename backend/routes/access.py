@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Query, Request, Response, status
 from pydantic import BaseModel, ConfigDict
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
 from backend.auth import (
     ANONYMOUS,
@@ -16,9 +17,10 @@ from backend.auth import (
     resolve_secret_async,
     unauthorized,
 )
-from backend.deps import AdminAccess, SessionDep
+from backend.db import run_in_session
+from backend.deps import AdminAccess
 from backend.models import AuditEntry
-from backend.schemas import MAX_ID, Timestamp
+from backend.schemas import MAX_ID, Timestamp, json_response
 
 router = APIRouter(tags=["access"])
 
@@ -107,13 +109,12 @@ def close_session() -> Response:
 
 
 @router.get("/audit", response_model=AuditList, dependencies=[AdminAccess])
-def list_audit(
-    session: SessionDep,
+async def list_audit(
     target: Literal["subject", "trial", "job"] | None = None,
     target_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
-) -> dict:
+) -> Response:
     """Who created, changed, read the raw file of, cancelled or deleted what; newest first.
     Admin keys only."""
     query = select(AuditEntry)
@@ -121,6 +122,12 @@ def list_audit(
         query = query.where(AuditEntry.target == target)
     if target_id is not None:
         query = query.where(AuditEntry.target_id == target_id)
-    total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
-    rows = session.scalars(query.order_by(AuditEntry.id.desc()).limit(limit).offset(offset)).all()
-    return {"items": rows, "total": total, "limit": limit, "offset": offset}
+
+    def load(session: Session) -> Response:
+        total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+        page = query.order_by(AuditEntry.id.desc()).limit(limit).offset(offset)
+        rows = session.scalars(page).all()
+        body = {"items": rows, "total": total, "limit": limit, "offset": offset}
+        return json_response(AuditList, body)
+
+    return await run_in_session(load)
