@@ -385,7 +385,6 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
                 setattr(trial, key, value)
         if "condition" in given:
             trial.condition = _label(body.condition)
-        session.flush()
         regroup_subject(session, trial.subject_id)  # a relabel or a new start posture
         audit(session, caller, "update", "trial", trial_id, {"fields": sorted(given)})
         session.commit()
