@@ -14,13 +14,13 @@ CSV or Parquet, and the column lists below are the ones documented in backend/RE
 
 from __future__ import annotations
 
-import csv
 import io
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
 from reachlab.compare import PARAMETERS
 from reachlab.costs import COST_NAMES
+from reachlab.tables import csv_records
 
 # Column name -> Arrow type name (for Parquet; CSV writes the same columns in this order).
 KEY_COLUMNS = {"job_id": "int64", "kind": "string", "part": "string", "subject_id": "int64"}
@@ -173,11 +173,8 @@ def rows(
 
 
 def to_csv(table: str, records: list[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(TABLES[table]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(records)
-    return buf.getvalue()
+    # Subject names and condition labels are the users': never a formula in a spreadsheet.
+    return csv_records(list(TABLES[table]), records)
 
 
 def to_parquet(table: str, records: list[dict[str, Any]]) -> bytes:

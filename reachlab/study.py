@@ -22,6 +22,7 @@ from reachlab.arm import Subject
 from reachlab.compare import PARAMETERS, compare_models, measured_condition
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
+from reachlab.tables import csv_text
 
 TABLE2_FEATURES = ("md", "pv", "mean_velocity", "tpv", "vpeak_vmean", "cd", "rp", "mv_deg", "sipc")
 
@@ -397,12 +398,7 @@ def _outcome_counts(recovery: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]
 def csv_tables(result: Mapping[str, Any]) -> dict[str, str]:
     """The study's tables as CSV texts: table2, table3, contributions, delta_paths."""
 
-    def to_csv(header: list[str], rows: list[list[Any]]) -> str:
-        buf = io.StringIO()
-        writer = csv.writer(buf)
-        writer.writerow(header)
-        writer.writerows(rows)
-        return buf.getvalue()
+    to_csv = csv_text  # subject names and labels are the users': no formulas
 
     t2_rows = []
     for key, entry in result["table2"].items():

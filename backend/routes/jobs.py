@@ -7,9 +7,7 @@ Celery.
 
 from __future__ import annotations
 
-import csv
 import importlib.util
-import io
 import math
 import secrets
 from typing import Annotated, Any, Literal
@@ -46,6 +44,7 @@ from backend.schemas import (
 )
 from backend.science import subject_model
 from backend.security import report_policy
+from reachlab.tables import csv_records
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 JobId = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -318,12 +317,10 @@ def _result_csv(job: Job, rows: list[Result]) -> Response:
     columns: list[str] = []
     for record in records:
         columns.extend(k for k in record if k not in columns)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns or ["part", "model", "condition"])
-    writer.writeheader()
-    writer.writerows(records)
+    # Condition labels are the users': never a formula in a spreadsheet.
+    text = csv_records(columns or ["part", "model", "condition"], records)
     return Response(
-        buf.getvalue(),
+        text,
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="job-{job.id}.csv"'},
     )
