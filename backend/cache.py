@@ -37,8 +37,10 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
 from starlette.requests import Request
 from starlette.responses import Response
+from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.db import run_in_session
+from backend.security import security_headers
 
 log = logging.getLogger("reachlab.api")
 
@@ -154,6 +156,9 @@ class AnswerCache:
 
 _feed: ChangeFeed | None = None
 answers = AnswerCache()
+# (path, raw query string) of a request a route answered -> its key and tables, for ``FastPath``
+_index: dict[tuple[str, bytes], tuple[Hashable, tuple[str, ...]]] = {}
+MAX_INDEX = 10_000
 
 
 def start_feed(database_url: str) -> ChangeFeed | None:
@@ -204,6 +209,10 @@ async def cached_json(
     """The JSON answer ``work(session)`` for ``key`` (the route and its validated parameters:
     the same for every caller allowed to read), from memory while ``tables`` are unchanged."""
     version = _feed.version(tables) if _feed is not None else None
+    if version is not None:
+        if len(_index) >= MAX_INDEX:
+            _index.clear()
+        _index[(request.url.path, request.scope.get("query_string", b""))] = (key, tables)
     hit = answers.get(key, version)
     if hit is None:
         # A crowd asking for one answer queues for database turns: those whose turn comes
@@ -214,3 +223,45 @@ async def cached_json(
         )
         answers.put(key, hit)
     return respond(request, hit)
+
+
+class FastPath:
+    """The outermost layer: a GET whose exact path and query a route answered before, while
+    the answer's tables are unchanged, is answered from memory without routing, parameter
+    parsing or dependencies (most of a cached answer's CPU time).  The caller must still be
+    allowed to read (``backend.auth``: the same checks as the routes' ``ReadAccess``); anything
+    else (a miss, a 401, a large body a client wants gzipped) goes to the app as usual."""
+
+    def __init__(self, app: ASGIApp, gzip_min_bytes: int) -> None:
+        self.app = app
+        self.gzip_min_bytes = gzip_min_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        found = None
+        if scope["type"] == "http" and scope["method"] == "GET" and _feed is not None:
+            found = _index.get((scope["path"], scope.get("query_string", b"")))
+        answer = None
+        if found is not None:
+            answer = answers.get(found[0], _feed.version(found[1]) if _feed else None)
+        if answer is None or not await self._may_read(scope, answer):
+            await self.app(scope, receive, send)
+            return
+        request = Request(scope)
+        response = respond(request, answer)
+        response.headers.update(security_headers())
+        await response(scope, receive, send)
+
+    async def _may_read(self, scope: Scope, answer: Answer) -> bool:
+        from backend.auth import check_scope, current_caller
+        from backend.problems import ApiProblem
+
+        request = Request(scope)
+        if len(answer.body) >= self.gzip_min_bytes and "gzip" in request.headers.get(
+            "accept-encoding", ""
+        ):
+            return False
+        try:
+            check_scope(await current_caller(request), "read")
+        except ApiProblem:
+            return False  # the app answers it (401 / 403 problem)
+        return True

@@ -193,7 +193,9 @@ def create_app() -> FastAPI:
     # Starlette's default level 9 takes 12x the CPU for 6 % fewer bytes.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=1)
     app.add_middleware(SecurityHeaders)  # on every response, errors included
-    app.add_middleware(CancelOnDisconnect)  # outermost: a gone client's request stops whole
+    app.add_middleware(CancelOnDisconnect)  # a gone client's request stops whole
+    # Outermost: an unchanged polled answer costs no routing (backend/cache.py).
+    app.add_middleware(cache.FastPath, gzip_min_bytes=GZIP_MIN_BYTES)
     return app
 
 

@@ -23,6 +23,11 @@ HEADERS = {
 }
 
 
+def security_headers() -> dict[str, str]:
+    """The headers every response gets (the dashboard's policy unless a route sets its own)."""
+    return {**HEADERS, "Content-Security-Policy": DASHBOARD_POLICY}
+
+
 def report_policy(nonce: str) -> str:
     """The study report: only its own two scripts run, in a sandbox without the dashboard's
     origin (no cookie, no localStorage, no API call with the user's key)."""

@@ -284,3 +284,32 @@ def test_own_writes_are_read_at_once(crowd) -> None:
             listed = client.get("/subjects", params={"limit": 1000}).json()["items"]
             assert {s["id"]: s["name"] for s in listed}[2] == name
         client.patch("/subjects/2", json={"name": before["name"]})
+
+
+def test_answers_in_memory_still_need_a_key(crowd) -> None:
+    """Last in this module (it turns keys on for its server): once a key exists, an answer
+    kept in memory is a 401 without it and the same answer with it."""
+    import httpx
+
+    from backend.auth import new_secret, secret_hash
+
+    server, dsn = crowd
+    for _ in range(2):  # the second one is answered from memory
+        open_tag = _conditional(server, "/subjects")[1]["etag"]
+    secret = new_secret()  # a key row as reachlab-admin keys create writes it
+    with psycopg.connect(dsn) as conn:
+        conn.execute(
+            "INSERT INTO api_keys (name, scope, secret_sha256, prefix, created_at) "
+            "VALUES ('crowd', 'read', %s, %s, now())",
+            (secret_hash(secret), secret[:8]),
+        )
+    deadline = time.monotonic() + 10.0  # "no key exists" is cached for a few seconds
+    while (status := _conditional(server, "/subjects")[0]) == 200:
+        assert time.monotonic() < deadline, "keys never enforced"
+        time.sleep(0.2)
+    assert status == 401
+    assert _conditional(server, "/subjects", open_tag)[0] == 401  # no 304 without a key either
+    r = httpx.get(
+        server.url + "/subjects", headers={"Authorization": f"Bearer {secret}"}, timeout=30
+    )
+    assert r.status_code == 200 and r.headers["etag"] == open_tag
