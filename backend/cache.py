@@ -31,6 +31,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 
+import anyio
 import psycopg
 from sqlalchemy import event
 from sqlalchemy.engine import make_url
@@ -41,6 +42,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.db import run_in_session
 from backend.security import security_headers
+from backend.settings import get_settings
 
 log = logging.getLogger("reachlab.api")
 
@@ -159,6 +161,9 @@ answers = AnswerCache()
 # (path, raw query string) of a request a route answered -> its key and tables, for ``FastPath``
 _index: dict[tuple[str, bytes], tuple[Hashable, tuple[str, ...]]] = {}
 MAX_INDEX = 10_000
+# Answers being made (key -> their version and an event set once made or failed): a crowd
+# asking for the same changed answer waits for the one request making it (single flight).
+_making: dict[Hashable, tuple[Version, anyio.Event]] = {}
 
 
 def start_feed(database_url: str) -> ChangeFeed | None:
@@ -214,15 +219,35 @@ async def cached_json(
             _index.clear()
         _index[(request.url.path, request.scope.get("query_string", b""))] = (key, tables)
     hit = answers.get(key, version)
+    if hit is None and version is not None:
+        hit = await _made_by_another(key, version)
     if hit is None:
-        # A crowd asking for one answer queues for database turns: those whose turn comes
-        # after the first has filed it take it from memory.
-        hit = await run_in_session(
-            lambda session: answer_of(work(session), version),
-            ready=lambda: answers.get(key, version),
-        )
-        answers.put(key, hit)
+        done = anyio.Event()
+        if version is not None:
+            _making[key] = (version, done)
+        try:
+            # Those queued for a database turn when the answer is filed take it from memory.
+            hit = await run_in_session(
+                lambda session: answer_of(work(session), version),
+                ready=lambda: answers.get(key, version),
+            )
+            answers.put(key, hit)
+        finally:
+            done.set()
+            if _making.get(key, (None, None))[1] is done:
+                del _making[key]
     return respond(request, hit)
+
+
+async def _made_by_another(key: Hashable, version: Version) -> Answer | None:
+    """The answer another request is making for ``key`` at this version, once made (None: no
+    one is, or it failed: a 404, a 503, its client gone)."""
+    making = _making.get(key)
+    if making is None or making[0] != version:
+        return None
+    with anyio.move_on_after(get_settings().db_wait):
+        await making[1].wait()
+    return answers.get(key, version)
 
 
 class FastPath:
@@ -241,8 +266,11 @@ class FastPath:
         if scope["type"] == "http" and scope["method"] == "GET" and _feed is not None:
             found = _index.get((scope["path"], scope.get("query_string", b"")))
         answer = None
-        if found is not None:
-            answer = answers.get(found[0], _feed.version(found[1]) if _feed else None)
+        if found is not None and _feed is not None:
+            version = _feed.version(found[1])
+            answer = answers.get(found[0], version)
+            if answer is None and version is not None:
+                answer = await _made_by_another(found[0], version)
         if answer is None or not await self._may_read(scope, answer):
             await self.app(scope, receive, send)
             return

@@ -8,6 +8,7 @@ Migrations are not run here: ``alembic upgrade head`` runs before the app (serve
 from __future__ import annotations
 
 import gc
+import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -34,6 +35,7 @@ from reachlab import sandbox
 ROOT = Path(__file__).resolve().parents[1]
 FRONTEND = ROOT / "frontend"
 GZIP_MIN_BYTES = 64 * 1024
+NO_TELEMETRY: dict[str, Any] = {"tracing": False, "metrics": False, "logs": False}
 
 
 class UploadLimit:
@@ -136,6 +138,9 @@ def _form_fields_not_null(schema: dict[str, Any]) -> dict[str, Any]:
 def create_app() -> FastAPI:
     settings = get_settings()
     app = FastAPI(
+        # FastAPI's OpenTelemetry hooks asked the OTel globals (and the environment) three
+        # times per request, ~7 % of a polled answer's CPU: on only where OTel is configured.
+        telemetry=None if any(k.startswith("OTEL_") for k in os.environ) else NO_TELEMETRY,
         lifespan=lifespan,
         title="reachlab",
         version="0.1.0",
