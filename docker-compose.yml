@@ -57,7 +57,10 @@ services:
 
   api:
     build: .
-    command: ["uvicorn", "backend.main:app", "--host", "0.0.0.0", "--port", "8000"]
+    # Two processes: requests are CPU-bound Python (one core each); each keeps its own answers
+    # in memory (backend/cache.py) and holds db_threads + 1 database connections.
+    command: ["uvicorn", "backend.main:app", "--host", "0.0.0.0", "--port", "8000",
+              "--workers", "2"]
     environment: *reachlab-env
     ports:
       - "8000:8000"

@@ -139,6 +139,8 @@ class Server(Proc):
         args[0] = str(BIN / args[0])
         args[args.index("--host") + 1] = "127.0.0.1"
         args[args.index("--port") + 1] = str(self.port)
+        if "--workers" in args:  # one process: the crowd tests count its database turns
+            del args[args.index("--workers") : args.index("--workers") + 2]
         super().__init__(args, env, log)
         self.url = f"http://127.0.0.1:{self.port}"
 
