@@ -76,8 +76,9 @@ def measure(n: int, work: Path, servers: dict[str, tuple[Proc, str]], result: di
         for fname, parts in files.items():
             for s in servers if i % 2 else reversed(servers):
                 t0 = time.perf_counter()
-                r = clients[s].post("/trials", data={"subject_id": str(subjects[s])},
-                                    files=parts)  # fmt: skip
+                # the same files again and again: duplicates on purpose (else a 409)
+                form = {"subject_id": str(subjects[s]), "allow_duplicate": "true"}
+                r = clients[s].post("/trials", data=form, files=parts)
                 if i:
                     times[fname][s].append(time.perf_counter() - t0)
                 if r.status_code != 201:
