@@ -8,6 +8,7 @@ Migrations are not run here: ``alembic upgrade head`` runs before the app (serve
 from __future__ import annotations
 
 import gc
+import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -20,7 +21,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from backend import problems
+from backend import cache, problems
 from backend.auth import check_deployment
 from backend.deps import ReadAccess
 from backend.disconnect import CancelOnDisconnect
@@ -34,6 +35,7 @@ from reachlab import sandbox
 ROOT = Path(__file__).resolve().parents[1]
 FRONTEND = ROOT / "frontend"
 GZIP_MIN_BYTES = 64 * 1024
+NO_TELEMETRY: dict[str, Any] = {"tracing": False, "metrics": False, "logs": False}
 
 
 class UploadLimit:
@@ -90,11 +92,13 @@ async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
     import reachlab.analysis  # noqa: F401
 
     readers = start_readers(get_settings())
+    cache.start_feed(get_settings().database_url)  # the polled answers, kept until they change
     gc.collect()
     gc.freeze()
     try:
         yield
     finally:
+        cache.stop_feed()
         sandbox.install(None)
         if readers is not None:
             readers.close()
@@ -134,6 +138,9 @@ def _form_fields_not_null(schema: dict[str, Any]) -> dict[str, Any]:
 def create_app() -> FastAPI:
     settings = get_settings()
     app = FastAPI(
+        # FastAPI's OpenTelemetry hooks asked the OTel globals (and the environment) three
+        # times per request, ~7 % of a polled answer's CPU: on only where OTel is configured.
+        telemetry=None if any(k.startswith("OTEL_") for k in os.environ) else NO_TELEMETRY,
         lifespan=lifespan,
         title="reachlab",
         version="0.1.0",
@@ -191,7 +198,9 @@ def create_app() -> FastAPI:
     # Starlette's default level 9 takes 12x the CPU for 6 % fewer bytes.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=1)
     app.add_middleware(SecurityHeaders)  # on every response, errors included
-    app.add_middleware(CancelOnDisconnect)  # outermost: a gone client's request stops whole
+    app.add_middleware(CancelOnDisconnect)  # a gone client's request stops whole
+    # Outermost: an unchanged polled answer costs no routing (backend/cache.py).
+    app.add_middleware(cache.FastPath, gzip_min_bytes=GZIP_MIN_BYTES)
     return app
 
 

@@ -7,19 +7,18 @@ Celery.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import secrets
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Path, Query, Response, status
+from fastapi import APIRouter, Path, Query, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from sqlalchemy import Text, cast, func, select, update
 from sqlalchemy.orm import Session, defer
 from starlette.concurrency import run_in_threadpool
 
 from backend.auth import audit
+from backend.cache import cached_json
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, plan_parts
@@ -43,6 +42,7 @@ from backend.schemas import (
 )
 from backend.science import subject_model
 from backend.security import report_policy
+from reachlab.tables import csv_records
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 JobId = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -174,6 +174,7 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
 
 @router.get("", response_model=JobList)
 async def list_jobs(
+    request: Request,
     status_: Annotated[JobStatus | None, Query(alias="status")] = None,
     kind: JobKind | None = None,
     subject_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
@@ -192,19 +193,22 @@ async def list_jobs(
     if subject_id is not None:
         query = query.where(Job.subject_id == subject_id)
 
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
         rows = session.scalars(query.order_by(Job.id.desc()).limit(limit).offset(offset)).all()
         page = {"items": rows, "total": total, "limit": limit, "offset": offset}
-        return json_response(JobList, page)
+        return json_bytes(JobList, page)
 
-    return await run_in_session(load)
+    key = ("jobs", status_, kind, subject_id, outcome, limit, offset)
+    return await cached_json(request, key, ("jobs",), load)
 
 
 @router.get("/{job_id}", response_model=JobOut)
-async def get_job(job_id: JobId) -> Response:
-    # Polled by every client watching a job: one thread hop, serialised in one step.
-    return await run_in_session(lambda session: json_response(JobOut, _get_job(session, job_id)))
+async def get_job(request: Request, job_id: JobId) -> Response:
+    # Polled every second by every client watching a job.
+    return await cached_json(
+        request, ("job", job_id), ("jobs",), lambda s: json_bytes(JobOut, _get_job(s, job_id))
+    )
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=[WriteAccess])
@@ -310,12 +314,10 @@ def _result_csv(job: Job, rows: list[Result]) -> Response:
     columns: list[str] = []
     for record in records:
         columns.extend(k for k in record if k not in columns)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns or ["part", "model", "condition"])
-    writer.writeheader()
-    writer.writerows(records)
+    # Condition labels are the users': never a formula in a spreadsheet.
+    text = csv_records(columns or ["part", "model", "condition"], records)
     return Response(
-        buf.getvalue(),
+        text,
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="job-{job.id}.csv"'},
     )

@@ -7,12 +7,13 @@ import json
 import logging
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, File, Form, Path, Query, Response, UploadFile, status
+from fastapi import APIRouter, File, Form, Path, Query, Request, Response, UploadFile, status
 from sqlalchemy import Text, and_, cast, func, or_, select
 from sqlalchemy.orm import Session, undefer
 from starlette.concurrency import run_in_threadpool
 
 from backend.auth import audit
+from backend.cache import cached_json
 from backend.conditions import regroup_subject
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
@@ -22,8 +23,10 @@ from backend.responses import json_bytes, json_response
 from backend.schemas import (
     ARM_DOC,
     MAX_ID,
+    ONSET_DOC,
     UP_DOC,
     ArmSide,
+    OnsetRule,
     TrialDetail,
     TrialList,
     TrialOut,
@@ -93,6 +96,7 @@ def _reading(
     bar_distance: float | None,
     up: str | None,
     arm: str | None,
+    onset_rule: str | None = None,
 ) -> dict[str, Any]:
     """The trial row's fields that come from reading the file(s) with these settings."""
     static_content, static_name = static if static is not None else (None, None)
@@ -106,6 +110,7 @@ def _reading(
         bar_distance=bar_distance,
         up=up,
         arm=arm,
+        onset_rule=onset_rule,
     )
     analysis = jsonable(result.to_dict())
     return {
@@ -115,6 +120,7 @@ def _reading(
         "marker_map": marker_map,
         "up": up,
         "arm": arm,
+        "onset_rule": onset_rule,
         "analysis": analysis,
         "features": analysis.get("features") or {},
     }
@@ -131,6 +137,7 @@ def build_trial(
     bar_distance: float | None = None,
     up: str | None = None,
     arm: str | None = None,
+    onset_rule: str | None = None,
 ) -> Trial:
     """Analyse the file with reachlab and make its row (not added to any session yet)."""
     static_content, static_name = static if static is not None else (None, None)
@@ -143,6 +150,7 @@ def build_trial(
         bar_distance=bar_distance,
         up=up,
         arm=arm,
+        onset_rule=onset_rule,
     )
     return Trial(
         subject_id=subject.id,
@@ -202,6 +210,9 @@ async def upload_trial(
     arm: Annotated[Literal[ArmSide, ""] | None, Form(description=f"{ARM_DOC}; empty: null")] = (
         None
     ),
+    onset_rule: Annotated[
+        Literal[OnsetRule, ""] | None, Form(description=f"{ONSET_DOC}; empty: null")
+    ] = None,
     allow_duplicate: Annotated[
         bool, Form(description="store a file this subject already has (else 409)")
     ] = False,
@@ -235,6 +246,7 @@ async def upload_trial(
         bar_distance=bar_distance,
         up=up or None,
         arm=arm or None,
+        onset_rule=onset_rule or None,
     )
 
     def save(session: Session) -> Response:
@@ -258,6 +270,7 @@ async def upload_trial(
 
 @router.get("", response_model=TrialList)
 async def list_trials(
+    request: Request,
     subject_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     condition: Annotated[SafeStr | None, Query(max_length=100)] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
@@ -274,29 +287,30 @@ async def list_trials(
             )
         )
 
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
         rows = session.scalars(query.order_by(Trial.id).limit(limit).offset(offset)).all()
         page = {"items": rows, "total": total, "limit": limit, "offset": offset}
-        return json_response(TrialList, page)
+        return json_bytes(TrialList, page)
 
-    return await run_in_session(load)
+    key = ("trials", subject_id, condition, limit, offset)
+    return await cached_json(request, key, ("trials",), load)
 
 
 @router.get("/{trial_id}", response_model=TrialDetail)
-async def get_trial(trial_id: TrialId) -> Response:
+async def get_trial(request: Request, trial_id: TrialId) -> Response:
     # The stored analysis (~40 kB of JSON) goes out as the database's text: parsing it into
     # Python and writing it back was two thirds of this route's time.
-    def load(session: Session) -> Response:
+    def load(session: Session) -> bytes:
         row = session.execute(
             select(Trial, cast(Trial.analysis, Text)).where(Trial.id == trial_id)
         ).first()
         if row is None:
             raise not_found("trial", trial_id)
         trial, analysis = row
-        return json_response(TrialOut, trial, b'"analysis":' + analysis.encode())
+        return json_bytes(TrialOut, trial, b'"analysis":' + analysis.encode())
 
-    return await run_in_session(load)
+    return await cached_json(request, ("trial", trial_id), ("trials",), load)
 
 
 @router.get(
@@ -336,8 +350,8 @@ async def get_trial_file(
 
 @router.patch("/{trial_id}", response_model=TrialDetail, dependencies=[WriteAccess])
 async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) -> Response:
-    """Relabel, or read the stored file(s) again with another vertical axis, arm or marker map:
-    one transaction; a reading that fails is a 422 and leaves the trial as it was."""
+    """Relabel, or read the stored file(s) again with another vertical axis, arm, onset rule or
+    marker map: one transaction; a reading that fails is a 422 and leaves the trial as it was."""
 
     def update(session: Session) -> Response:
         # The re-reading runs inside this hop: the row stays locked until its new fields land.
@@ -350,10 +364,10 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
         if trial is None:
             raise not_found("trial", trial_id)
         given = body.model_fields_set
-        if given & {"up", "arm", "marker_map"}:
+        reading = ("up", "arm", "onset_rule", "marker_map")
+        if given & set(reading):
             settings = {
-                key: getattr(body, key) if key in given else getattr(trial, key)
-                for key in ("up", "arm", "marker_map")
+                key: getattr(body, key) if key in given else getattr(trial, key) for key in reading
             }
             static = None
             if trial.static_content is not None:
@@ -370,7 +384,6 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
                 setattr(trial, key, value)
         if "condition" in given:
             trial.condition = _label(body.condition)
-        session.flush()
         regroup_subject(session, trial.subject_id)  # a relabel or a new start posture
         audit(session, caller, "update", "trial", trial_id, {"fields": sorted(given)})
         session.commit()

@@ -65,10 +65,12 @@ from backend.schemas.subjects import (
 )
 from backend.schemas.trials import (
     ARM_DOC,
+    ONSET_DOC,
     UP_DOC,
     ArmSide,
     MarkerRole,
     MarkerSpec,
+    OnsetRule,
     TrialDetail,
     TrialList,
     TrialOut,
@@ -82,6 +84,7 @@ __all__ = [
     "MAX_ATTRIBUTES",
     "MAX_ATTRIBUTES_BYTES",
     "MAX_ID",
+    "ONSET_DOC",
     "UP_DOC",
     "ArmSide",
     "AttributeKey",
@@ -112,6 +115,7 @@ __all__ = [
     "ModelList",
     "ModelName",
     "Nodes",
+    "OnsetRule",
     "Page",
     "PostureName",
     "Problem",
