@@ -7,7 +7,12 @@ Migrations are not run here: ``alembic upgrade head`` runs before the app (serve
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import gc
+import gzip
+import os
+import tempfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -15,9 +20,10 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.gzip import GZipMiddleware
+from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend import problems
@@ -25,7 +31,7 @@ from backend.auth import check_deployment
 from backend.deps import ReadAccess
 from backend.disconnect import CancelOnDisconnect
 from backend.problems import PayloadTooLarge
-from backend.routes import access, exports, health, jobs, subjects, trials
+from backend.routes import access, conventions, exports, health, jobs, subjects, trials
 from backend.schemas import Problem
 from backend.security import SecurityHeaders
 from backend.settings import Settings, get_settings
@@ -67,8 +73,6 @@ class UploadLimit:
         await self.app(scope, counted, send)
 
     async def _refuse(self, scope: Scope, send: Send) -> None:
-        from starlette.requests import Request
-
         exc = PayloadTooLarge(self.limit)
         response = problems.problem(
             Request(scope), 413, exc.detail, type_=exc.type_, title=exc.title
@@ -131,6 +135,86 @@ def _form_fields_not_null(schema: dict[str, Any]) -> dict[str, Any]:
     return schema
 
 
+PLOTLY_PATH = "/static/vendor/plotly-{version}.min.js"
+ICON = ROOT / "reachlab" / "report" / "favicon.svg"
+YEAR = 365 * 24 * 3600
+
+
+@functools.cache
+def plotly_bundle() -> tuple[str, bytes, bytes]:
+    """The pinned plotly package's own plotly.js: (its version, the bytes, gzipped once)."""
+    import plotly
+    from plotly.offline import get_plotlyjs_version
+
+    version = get_plotlyjs_version()
+    raw = (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_bytes()
+    # gzip 6 takes 0.6 s of CPU: once per machine and version, then read back by every process
+    cached = Path(tempfile.gettempdir()) / f"reachlab-plotly-{version}-{len(raw)}.js.gz"
+    try:
+        return version, raw, cached.read_bytes()
+    except OSError:
+        pass
+    packed = gzip.compress(raw, 6)
+    with contextlib.suppress(OSError):
+        part = cached.with_suffix(f".{os.getpid()}.part")
+        part.write_bytes(packed)
+        part.replace(cached)  # whole or absent, whatever other processes do meanwhile
+    return version, raw, packed
+
+
+def plotly_src() -> str:
+    from plotly.offline import get_plotlyjs_version
+
+    return PLOTLY_PATH.format(version=get_plotlyjs_version())
+
+
+def plotly_response(request: Request, cache_control: str) -> Response:
+    version, raw, packed = plotly_bundle()
+    headers = {"Cache-Control": cache_control, "Vary": "Accept-Encoding", "ETag": f'"{version}"'}
+    if request.headers.get("if-none-match") == headers["ETag"]:
+        return Response(status_code=304, headers=headers)
+    # 4.8 MB as 1.5 MB (gzip 6, made once per process; the middleware's level 1 gives 1.7)
+    if "gzip" in request.headers.get("accept-encoding", ""):
+        headers["Content-Encoding"] = "gzip"
+        return Response(packed, media_type="text/javascript", headers=headers)
+    return Response(raw, media_type="text/javascript", headers=headers)
+
+
+async def _versioned_plotly(request: Request) -> Response:
+    if request.path_params["version"] != plotly_bundle()[0]:
+        return Response("not this server's plotly.js version", 404, media_type="text/plain")
+    # the address names the version: a browser keeps it until the package changes
+    return plotly_response(request, f"public, max-age={YEAR}, immutable")
+
+
+async def _favicon(_request: Request) -> Response:
+    # one icon for the dashboard and the study report (which inlines it)
+    return FileResponse(
+        ICON,
+        media_type="image/svg+xml",
+        headers={"Cache-Control": "public, max-age=86400"},
+    )
+
+
+@functools.cache
+def dashboard_page(page: Path) -> str:
+    """index.html with the versioned address of the Plotly bundle, loaded only by the views
+    with figures (frontend/ui.js reads it from <html data-plotly>)."""
+    return page.read_text().replace(
+        'data-plotly="/static/plotly.min.js"', f'data-plotly="{plotly_src()}"'
+    )
+
+
+class RevalidatedStatic(StaticFiles):
+    """The dashboard's own files: the browser asks again each time (a 304 while unchanged),
+    never running yesterday's app.js against today's API."""
+
+    def file_response(self, *args: Any, **kwargs: Any) -> Response:
+        response = super().file_response(*args, **kwargs)
+        response.headers.setdefault("Cache-Control", "no-cache")
+        return response
+
+
 def create_app() -> FastAPI:
     settings = get_settings()
     app = FastAPI(
@@ -148,28 +232,26 @@ def create_app() -> FastAPI:
     # /openapi.json.  Everything else needs a key once any exists (backend/auth.py).
     for router in (health.router, access.router):
         app.include_router(router)
-    for router in (subjects.router, trials.router, jobs.router, exports.router):
+    for router in (subjects.router, trials.router, jobs.router, exports.router, conventions.router):
         app.include_router(router, dependencies=[ReadAccess])
 
     @app.get("/", include_in_schema=False, response_model=None)
-    def index() -> FileResponse | HTMLResponse:
+    def index() -> HTMLResponse:
         page = FRONTEND / "index.html"
         if page.is_file():
-            return FileResponse(page)
+            return HTMLResponse(dashboard_page(page), headers={"Cache-Control": "no-cache"})
         return HTMLResponse("<p>reachlab API: see <a href='/openapi.json'>/openapi.json</a></p>")
 
     @app.get("/static/plotly.min.js", include_in_schema=False)
-    def plotly_js() -> FileResponse:
-        # Served from the plotly package itself when the dashboard does not ship a copy.
-        local = FRONTEND / "plotly.min.js"
-        if local.is_file():
-            return FileResponse(local, media_type="text/javascript")
-        import plotly
+    def plotly_js(request: Request) -> Response:
+        # the unversioned address (scripts, older pages): revalidated on every use
+        return plotly_response(request, "no-cache")
 
-        bundled = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
-        return FileResponse(bundled, media_type="text/javascript")
-
-    app.mount("/static", StaticFiles(directory=FRONTEND, check_dir=False), name="static")
+    # Static assets outside the API's routes table (like the /static mount below): the
+    # versioned Plotly bundle the dashboard loads, and the icon browsers ask for by themselves.
+    app.add_route(PLOTLY_PATH, _versioned_plotly, include_in_schema=False)
+    app.add_route("/favicon.ico", _favicon, include_in_schema=False)
+    app.mount("/static", RevalidatedStatic(directory=FRONTEND, check_dir=False), name="static")
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:

@@ -9,19 +9,20 @@
 //                            study results ?subject=NAME&part=ioc|compare
 //   #/study?job=ID           across subjects (a study job, or assembled from IOC jobs)
 import { api } from "./api.js";
-import { clear, errorBox, h } from "./ui.js";
+import { clear, errorBox, h, loadPlotly } from "./ui.js";
 import { subjectsView, trialsView, trialView } from "./views/data.js";
 import { jobsView, jobView } from "./views/jobs.js";
 import { studyView } from "./views/study.js";
 
+// [path, nav entry, view, draws figures (Plotly starts loading beside the view's requests)]
 const ROUTES = [
-  [/^\/?$/, "subjects", () => subjectsView],
-  [/^\/subjects$/, "subjects", () => subjectsView],
-  [/^\/trials$/, "trials", () => trialsView],
-  [/^\/trials\/(\d+)$/, "trials", () => trialView],
-  [/^\/jobs$/, "jobs", () => jobsView],
-  [/^\/jobs\/(\d+)$/, "jobs", () => jobView],
-  [/^\/study$/, "study", () => studyView],
+  [/^\/?$/, "subjects", () => subjectsView, false],
+  [/^\/subjects$/, "subjects", () => subjectsView, false],
+  [/^\/trials$/, "trials", () => trialsView, false],
+  [/^\/trials\/(\d+)$/, "trials", () => trialView, true],
+  [/^\/jobs$/, "jobs", () => jobsView, false],
+  [/^\/jobs\/(\d+)$/, "jobs", () => jobView, true],
+  [/^\/study$/, "study", () => studyView, true],
 ];
 
 let cleanup = null;
@@ -70,6 +71,7 @@ async function render() {
     return;
   }
   const params = path.match(route[0]).slice(1);
+  if (route[3]) loadPlotly().catch(() => {}); // (a failure is shown where a figure would be)
   clear(main, h("p", { class: "muted" }, "Loading…"));
   const view = route[2]();
   const ctx = {

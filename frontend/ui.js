@@ -7,7 +7,6 @@ export function h(tag, attrs = {}, ...children) {
     if (k === "class") el.className = v;
     else if (k === "style" && typeof v === "object") Object.assign(el.style, v);
     else if (k.startsWith("on") && typeof v === "function") el.addEventListener(k.slice(2), v);
-    else if (k === "html") el.innerHTML = v;
     else if (v === true) el.setAttribute(k, "");
     else el.setAttribute(k, v);
   }
@@ -100,18 +99,97 @@ export const COLORS = [
 ];
 
 export function baseLayout(extra = {}) {
-  return {
+  const layout = {
     margin: { l: 60, r: 20, t: 30, b: 50 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff",
     plot_bgcolor: "#fff",
-    legend: { orientation: "h", y: -0.28, yanchor: "top" },
     hovermode: "closest",
+    // hover labels name the whole trace ("C4 torque change", not "C4 torque cha...")
+    hoverlabel: { namelength: -1 },
     ...extra,
+    // the legend in the traces' order (stacked bars: C1 first, not reversed)
+    legend: { orientation: "h", y: -0.28, yanchor: "top", traceorder: "normal", ...(extra.legend || {}) },
   };
+  if (!layout.xaxis) layout.xaxis = {};
+  if (!layout.yaxis) layout.yaxis = {};
+  // tick labels and axis titles get the margin they need instead of being cut at the edge
+  for (const [k, v] of Object.entries(layout)) {
+    if (/^[xy]axis\d*$/.test(k) && v && v.automargin === undefined) layout[k] = { ...v, automargin: true };
+  }
+  return layout;
 }
 
-// A titled card holding one Plotly figure, with PNG / SVG / CSV downloads.
+// ---------- Plotly, loaded and drawn on demand ----------
+// The bundle is 4.8 MB of script: only the views with figures load it (once per page, from
+// the versioned address index.html names, which the browser keeps), and figures are drawn
+// one at a time, those on the screen first, the rest after, between frames.
+
+let plotlyLoading = null;
+export function loadPlotly() {
+  if (window.Plotly) return Promise.resolve(window.Plotly);
+  if (!plotlyLoading) {
+    plotlyLoading = new Promise((resolve, reject) => {
+      const s = document.createElement("script");
+      s.src = document.documentElement.dataset.plotly || "/static/plotly.min.js";
+      s.onload = () => resolve(window.Plotly);
+      s.onerror = () => {
+        plotlyLoading = null; // tried again by the next figure
+        s.remove();
+        reject(new Error(`Could not load the figure library (${s.src}).`));
+      };
+      document.head.append(s);
+    });
+  }
+  return plotlyLoading;
+}
+
+const waiting = []; // figures to draw: {gd, draw, tries}
+const drawing = new Map(); // gd -> promise of its drawing
+let pumping = false;
+const frame = () => new Promise((r) => requestAnimationFrame(() => setTimeout(r, 0)));
+
+function onScreen(gd) {
+  const r = gd.getBoundingClientRect();
+  return r.bottom > -100 && r.top < window.innerHeight + 100;
+}
+
+async function pump() {
+  if (pumping) return;
+  pumping = true;
+  try {
+    await loadPlotly();
+    while (waiting.length) {
+      // on the screen first, then the rest of the page, then those not (yet) in it
+      let i = waiting.findIndex((w) => w.gd.isConnected && onScreen(w.gd));
+      if (i < 0) i = Math.max(0, waiting.findIndex((w) => w.gd.isConnected));
+      const [w] = waiting.splice(i, 1);
+      if (!w.gd.isConnected) {
+        // not in the page yet (its view is still being built), or left behind by navigation
+        if (++w.tries < 20) waiting.push(w);
+        await frame();
+        continue;
+      }
+      await w.draw();
+      await frame(); // the browser paints what is drawn before the next figure
+    }
+  } catch (err) {
+    for (const w of waiting.splice(0)) w.gd.replaceChildren(errorBox(err));
+  } finally {
+    pumping = false;
+  }
+}
+
+// Draws gd now if it is still waiting (a download button pressed before its turn).
+function drawNow(gd) {
+  const i = waiting.findIndex((w) => w.gd === gd);
+  if (i >= 0) waiting.splice(i, 1)[0].draw();
+  return drawing.get(gd) || Promise.resolve();
+}
+
+// A titled card holding one Plotly figure, with PNG / SVG / CSV downloads; drawn when its turn
+// comes (see above), or once `traces` resolves when it is a promise. Returns the plot's div;
+// `gd.drawn` is the promise of its drawing.
 // `csv` (optional) returns [columns, rows] for a tidier table than the generic trace dump.
 export function figure(parent, { id, title, caption, traces, layout, height = 420, csv }) {
   const gd = h("div", { class: "plot", id, style: { height: `${height}px` } });
@@ -125,7 +203,8 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
       "button",
       {
         class: "small",
-        onclick: () => {
+        onclick: async () => {
+          await drawNow(gd);
           const text = csv ? toCsv(...csv()) : figureCsv(gd);
           download(`${fname}.csv`, text);
         },
@@ -133,7 +212,8 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
       "CSV",
     ),
   );
-  function img(format) {
+  async function img(format) {
+    await drawNow(gd);
     window.Plotly.downloadImage(gd, { format, filename: fname, width: 1000, height });
   }
   const card = h(
@@ -144,33 +224,54 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
     gd,
   );
   parent.append(card);
-  const lay = baseLayout(layout);
-  window.Plotly.newPlot(gd, traces, lay, {
-    ...CONFIG,
-    toImageButtonOptions: { format: "png", filename: fname, width: 1000, height },
-    // the modebar's camera gives PNG; this one gives SVG
-    modeBarButtonsToAdd: [
-      { name: "Download plot as SVG", icon: window.Plotly.Icons.disk, click: () => img("svg") },
-    ],
-  });
-  // Plotly sizes a figure once; the grid around it may still change as later cards arrive.
-  let pending = false;
-  let lastWidth = gd.clientWidth;
-  new ResizeObserver(() => {
-    if (pending || !gd.isConnected || gd.clientWidth === lastWidth) return;
-    pending = true;
-    requestAnimationFrame(() => {
-      pending = false;
-      lastWidth = gd.clientWidth;
-      if (gd.isConnected) window.Plotly.Plots.resize(gd);
+  let done;
+  gd.drawn = new Promise((r) => (done = r));
+  async function plot() {
+    const Plotly = window.Plotly;
+    await Plotly.newPlot(gd, await traces, baseLayout(layout), {
+      ...CONFIG,
+      toImageButtonOptions: { format: "png", filename: fname, width: 1000, height },
+      // the modebar's camera gives PNG; this one gives SVG
+      modeBarButtonsToAdd: [
+        { name: "Download plot as SVG", icon: Plotly.Icons.disk, click: () => img("svg") },
+      ],
     });
-  }).observe(gd);
+    done(gd);
+    // Plotly sizes a figure once; the grid around it may still change as later cards arrive.
+    let pending = false;
+    let lastWidth = gd.clientWidth;
+    new ResizeObserver(() => {
+      if (pending || !gd.isConnected || gd.clientWidth === lastWidth) return;
+      pending = true;
+      requestAnimationFrame(() => {
+        pending = false;
+        lastWidth = gd.clientWidth;
+        if (gd.isConnected) Plotly.Plots.resize(gd);
+      });
+    }).observe(gd);
+  }
+  const draw = () => {
+    const p = plot().catch((err) => {
+      console.warn(err);
+      gd.replaceChildren(errorBox(err));
+    });
+    drawing.set(gd, p);
+    return p;
+  };
+  const enqueue = () => {
+    waiting.push({ gd, draw, tries: 0 });
+    pump();
+  };
+  if (traces && typeof traces.then === "function") {
+    traces.then(enqueue, (err) => gd.replaceChildren(errorBox(err)));
+  } else enqueue();
   return gd;
 }
 
 // ---------- tables ----------
 
-// columns: [{key, label, fmt?: (v,row)=>node|string, csv?: (row)=>value}]
+// columns: [{key, label, fmt?: (v,row)=>node|string, csv?: (row)=>value, num?, wrap?}]
+// (wrap: long free text that wraps inside its cell instead of widening the table)
 export function table(columns, rows, { csvName, empty = "Nothing here yet.", caption } = {}) {
   const head = h("tr", {}, columns.map((c) => h("th", { title: c.title || "" }, c.label)));
   const body = rows.length
@@ -181,7 +282,7 @@ export function table(columns, rows, { csvName, empty = "Nothing here yet.", cap
           columns.map((c) => {
             const v = typeof c.key === "function" ? c.key(r) : r[c.key];
             const shown = c.fmt ? c.fmt(v, r) : fmt(v);
-            return h("td", { class: c.num ? "num" : "" }, shown);
+            return h("td", { class: [c.num ? "num" : "", c.wrap ? "wrap" : ""].join(" ").trim() || null }, shown);
           }),
         ),
       )

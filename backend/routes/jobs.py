@@ -353,7 +353,7 @@ def _study_aggregate(session: Session, job_id: int) -> tuple[Job, dict[str, Any]
 async def get_study_report(job_id: JobId) -> Response:
     """A study's report: one self-contained HTML page with its figures and tables, under its
     own Content-Security-Policy (its two scripts by nonce, in a sandbox)."""
-    from reachlab.study import html_report
+    from reachlab.report import html_report
 
     job, result = await run_in_session(lambda session: _study_aggregate(session, job_id))
     nonce = secrets.token_urlsafe(16)
@@ -381,7 +381,7 @@ async def get_study_table(
 ) -> Response:
     """A study table as CSV: Table 2 features with the ANOVA, Table 3 errors, the contributions
     per subject (Fig. 6B) or Δpaths per model (Fig. 8)."""
-    from reachlab.study import csv_tables
+    from reachlab.report import csv_tables
 
     job, result = await run_in_session(lambda session: _study_aggregate(session, job_id))
     tables = await run_in_threadpool(csv_tables, result)

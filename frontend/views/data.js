@@ -4,6 +4,8 @@ import { href, setQuery } from "../app.js";
 import { clear, COLORS, errorBox, field, figure, fmt, fmtTime, h, table } from "../ui.js";
 
 const BAR_FRACTION = 0.85; // science.md §4: the bar stands at x = 0.85 L
+const SUBJECT_PAGE = 500; // subjects listed at once (the search filters them in the page)
+const fixed = (digits) => (v) => (v == null || v === "" ? "–" : Number(v).toFixed(digits));
 const UP_AXES = ["x", "y", "z", "-x", "-y", "-z"]; // TrialOut.up in /openapi.json
 
 export const FEATURE_COLUMNS = [
@@ -52,21 +54,25 @@ export async function subjectMap() {
 // ---------------- subjects ----------------
 
 export async function subjectsView(ctx) {
-  const { main, query } = ctx;
-  const subjects = items(await api("/subjects"));
-  // trials per subject from each list's total (one tiny request per subject, not every trial)
-  const trialCounts = new Map(
-    await Promise.all(
-      subjects.map(async (s) => {
-        try {
-          const page = await api(`/trials?subject_id=${s.id}&limit=1`);
-          return [String(s.id), page.total];
-        } catch {
-          return [String(s.id), null];
-        }
-      }),
-    ),
-  );
+  const { main, query, alive } = ctx;
+  const page = await api(`/subjects?limit=${SUBJECT_PAGE}`);
+  const subjects = items(page);
+  const total = page.total ?? subjects.length;
+  // Trials per subject from each list's total (one tiny request per subject, not every trial),
+  // asked for once the table is on the screen: each count fills its cell when it comes.
+  const trialCounts = new Map();
+  async function countTrials() {
+    for (const s of subjects) {
+      if (!alive()) return;
+      try {
+        const n = (await api(`/trials?subject_id=${s.id}&limit=1`)).total;
+        trialCounts.set(String(s.id), n);
+        for (const cell of main.querySelectorAll(`[data-trials-of="${s.id}"]`)) cell.textContent = String(n);
+      } catch {
+        trialCounts.set(String(s.id), null);
+      }
+    }
+  }
   const search = h("input", { type: "search", placeholder: "Search name, notes or attributes", value: query.q || "", id: "subject-search", style: { width: "18rem" } });
   const holder = h("div");
   const msg = h("div", { id: "subject-msg" });
@@ -83,13 +89,19 @@ export async function subjectsView(ctx) {
         [
           { key: "id", label: "id", num: true },
           { key: "name", label: "name", fmt: (v, r) => h("a", { href: href("/trials", { subject_id: r.id }) }, v) },
-          { key: "mass", label: "mass (kg)", num: true },
-          { key: "height", label: "height (m)", num: true },
-          { key: "upper_arm_length", label: "upper arm (m)", num: true },
-          { key: "forearm_hand_length", label: "forearm+hand (m)", num: true },
-          { key: (r) => trialCounts.get(String(r.id)) ?? 0, label: "trials", num: true },
-          { key: "notes", label: "notes" },
-          { key: "attributes", label: "attributes", fmt: attributesText, csv: (r) => JSON.stringify(r.attributes || {}) },
+          // one number of decimals per column, whether the value is whole or not (70.0, 70.8)
+          { key: "mass", label: "mass (kg)", num: true, fmt: fixed(1) },
+          { key: "height", label: "height (m)", num: true, fmt: fixed(2) },
+          { key: "upper_arm_length", label: "upper arm (m)", num: true, fmt: fixed(3) },
+          { key: "forearm_hand_length", label: "forearm+hand (m)", num: true, fmt: fixed(3) },
+          {
+            key: (r) => trialCounts.get(String(r.id)),
+            label: "trials",
+            num: true,
+            fmt: (v, r) => h("span", { "data-trials-of": r.id }, trialCounts.has(String(r.id)) ? fmt(v) : "…"),
+          },
+          { key: "notes", label: "notes", wrap: true },
+          { key: "attributes", label: "attributes", wrap: true, fmt: attributesText, csv: (r) => JSON.stringify(r.attributes || {}) },
           {
             key: "id",
             label: "",
@@ -121,7 +133,11 @@ export async function subjectsView(ctx) {
           },
         ],
         rows,
-        { csvName: "subjects", caption: `${rows.length} of ${subjects.length} subjects`, empty: "No subject yet: create one below." },
+        {
+          csvName: "subjects",
+          caption: `${rows.length} of ${total} subjects${total > subjects.length ? ` (the first ${subjects.length} listed)` : ""}`,
+          empty: "No subject yet: create one below.",
+        },
       ),
     );
   }
@@ -175,14 +191,13 @@ export async function subjectsView(ctx) {
     h("section", { class: "card" }, h("h2", {}, "New subject"), form, msg),
   );
   draw();
+  countTrials();
 }
 
 // ---------------- trials ----------------
 
 export async function trialsView(ctx) {
   const { main, query } = ctx;
-  const subjects = items(await api("/subjects"));
-  const byId = new Map(subjects.map((s) => [String(s.id), s]));
   const pageSize = 50;
   const state = {
     subject_id: query.subject_id || "",
@@ -190,6 +205,17 @@ export async function trialsView(ctx) {
     q: query.q || "",
     offset: Number(query.offset || 0),
   };
+  const pagePath = () => {
+    const qs = new URLSearchParams({ limit: pageSize, offset: state.offset });
+    if (state.subject_id) qs.set("subject_id", state.subject_id);
+    if (state.condition) qs.set("condition", state.condition);
+    return `/trials?${qs}`;
+  };
+  // the first page is asked for beside the subjects, not after them
+  let firstPage = api(pagePath());
+  firstPage.catch(() => {}); // (its error is shown by load())
+  const subjects = items(await api(`/subjects?limit=${SUBJECT_PAGE}`));
+  const byId = new Map(subjects.map((s) => [String(s.id), s]));
 
   const subjectSel = h(
     "select",
@@ -205,16 +231,15 @@ export async function trialsView(ctx) {
 
   async function load() {
     setQuery({ ...state, offset: state.offset || "" });
-    const qs = new URLSearchParams({ limit: pageSize, offset: state.offset });
-    if (state.subject_id) qs.set("subject_id", state.subject_id);
-    if (state.condition) qs.set("condition", state.condition);
     let data;
     try {
-      data = await api(`/trials?${qs}`);
+      data = await (firstPage || api(pagePath()));
     } catch (err) {
+      firstPage = null;
       clear(holder, errorBox(err));
       return;
     }
+    firstPage = null;
     const all = items(data);
     const total = data && typeof data.total === "number" ? data.total : all.length;
     const seen = new Set([...knownConditions.children].map((o) => o.value));
@@ -605,10 +630,11 @@ export async function trialView(ctx) {
   });
 
   function show(k) {
-    window.Plotly.restyle(stick, stickAt(k), [2]);
     tlabel.textContent = `t = ${fmt(d.t[k])} s`;
-    window.Plotly.relayout(speedGd, { [`shapes[${shapes.length}].x0`]: d.t[k], [`shapes[${shapes.length}].x1`]: d.t[k] });
-    window.Plotly.relayout(anglesGd, { "shapes[0].x0": d.t[k], "shapes[0].x1": d.t[k] });
+    // (a figure still waiting for its turn to be drawn has nothing to move yet)
+    if (stick.data) window.Plotly.restyle(stick, stickAt(k), [2]);
+    if (speedGd.data) window.Plotly.relayout(speedGd, { [`shapes[${shapes.length}].x0`]: d.t[k], [`shapes[${shapes.length}].x1`]: d.t[k] });
+    if (anglesGd.data) window.Plotly.relayout(anglesGd, { "shapes[0].x0": d.t[k], "shapes[0].x1": d.t[k] });
   }
   slider.addEventListener("input", () => show(Number(slider.value)));
   let timer = null;

@@ -54,11 +54,21 @@ async function cancelJob(id, after) {
 
 // ---------------- the list ----------------
 
+const JOB_PAGE = 50; // jobs per page of the list (it is asked for again every 2 s)
+
 export async function jobsView(ctx) {
   const { main, query, onLeave, alive } = ctx;
-  const subjects = items(await api("/subjects"));
+  const state = { status: query.status || "", kind: query.kind || "", subject_id: query.subject_id || "", offset: Number(query.offset || 0) };
+  const pagePath = () => {
+    const qs = new URLSearchParams({ limit: JOB_PAGE, offset: state.offset });
+    for (const k of ["status", "kind", "subject_id"]) if (state[k]) qs.set(k, state[k]);
+    return `/jobs?${qs}`;
+  };
+  // the first page is asked for beside the subjects, not after them
+  let firstPage = api(pagePath());
+  firstPage.catch(() => {}); // (its error is shown by load())
+  const subjects = items(await api("/subjects?limit=500"));
   const names = new Map(subjects.map((s) => [String(s.id), s.name]));
-  const state = { status: query.status || "", kind: query.kind || "", subject_id: query.subject_id || "" };
   const opt = (vals, cur, all) => [h("option", { value: "" }, all), vals.map((v) => h("option", { value: v, selected: v === cur }, v))];
   const statusSel = h("select", { id: "job-status-filter" }, opt(["queued", "running", "succeeded", "failed", "cancelled"], state.status, "any status"));
   const kindSel = h("select", { id: "job-kind-filter" }, opt(["simulate", "ioc", "compare", "study"], state.kind, "any kind"));
@@ -73,21 +83,32 @@ export async function jobsView(ctx) {
   const stamp = h("span", { class: "muted" });
 
   async function load() {
-    setQuery(state);
-    const qs = new URLSearchParams();
-    if (state.status) qs.set("status", state.status);
-    if (state.kind) qs.set("kind", state.kind);
-    if (state.subject_id) qs.set("subject_id", state.subject_id);
-    let jobs;
+    setQuery({ ...state, offset: state.offset || "" });
+    let page;
     try {
-      jobs = items(await api(`/jobs${qs.size ? `?${qs}` : ""}`));
+      page = await (firstPage || api(pagePath()));
     } catch (err) {
       clear(holder, errorBox(err));
       return;
+    } finally {
+      firstPage = null;
     }
     if (!alive()) return;
+    let jobs = items(page);
+    const total = typeof page?.total === "number" ? page.total : jobs.length;
     if (state.subject_id) jobs = jobs.filter((j) => String(j.subject_id) === state.subject_id);
     jobs.sort((a, b) => b.id - a.id);
+    const move = (offset) => () => {
+      state.offset = Math.max(0, offset);
+      load();
+    };
+    const pager = h(
+      "div",
+      { class: "row", style: { marginTop: "0.5rem" } },
+      h("button", { class: "small", id: "jobs-newer", disabled: state.offset <= 0, onclick: move(state.offset - JOB_PAGE) }, "← newer"),
+      h("span", { class: "muted" }, total ? `${state.offset + 1}–${state.offset + jobs.length} of ${total}` : "0 jobs"),
+      h("button", { class: "small", id: "jobs-older", disabled: state.offset + jobs.length >= total, onclick: move(state.offset + JOB_PAGE) }, "older →"),
+    );
     clear(
       holder,
       table(
@@ -132,14 +153,15 @@ export async function jobsView(ctx) {
           },
         ],
         jobs,
-        { csvName: "jobs", caption: `${jobs.length} jobs`, empty: "No job yet: launch one below." },
+        { csvName: "jobs", caption: `${total} jobs${total > jobs.length ? `, the ${state.offset ? "" : "newest "}${jobs.length} on this page` : ""}`, empty: "No job yet: launch one below." },
       ),
+      pager,
     );
     stamp.textContent = `updated ${new Date().toLocaleTimeString(undefined, { hour12: false })}`;
   }
-  statusSel.addEventListener("change", () => { state.status = statusSel.value; load(); });
-  kindSel.addEventListener("change", () => { state.kind = kindSel.value; load(); });
-  subjSel.addEventListener("change", () => { state.subject_id = subjSel.value; load(); });
+  statusSel.addEventListener("change", () => { state.status = statusSel.value; state.offset = 0; load(); });
+  kindSel.addEventListener("change", () => { state.kind = kindSel.value; state.offset = 0; load(); });
+  subjSel.addEventListener("change", () => { state.subject_id = subjSel.value; state.offset = 0; load(); });
   const timer = setInterval(() => { if (auto.checked) load(); }, 2000);
   onLeave(() => clearInterval(timer));
 
@@ -351,6 +373,10 @@ export async function jobView(ctx) {
   clear(main, head, body);
   let rendered = false;
   const phiSeen = new Map();
+  // The result is asked for beside the job (most jobs opened have finished); kept only if the
+  // job had finished when its status came back.
+  let early = api(`/jobs/${id}/result`);
+  early.catch(() => {});
 
   async function tick() {
     let job;
@@ -392,11 +418,15 @@ export async function jobView(ctx) {
       const xs = [...phiSeen.keys()].sort((a, b) => a - b);
       figure(body, { id: "fig-phi-live", title: "Φ per outer iteration (live)", traces: [{ x: xs, y: xs.map((k) => phiSeen.get(k)), mode: "lines+markers", name: "Φ" }], layout: { xaxis: { title: { text: "outer iteration" } }, yaxis: { title: { text: "Φ" } } }, height: 300 });
     }
+    if (ACTIVE.has(job.status)) early = null; // asked for before the job finished
     if (!ACTIVE.has(job.status) && !rendered) {
       rendered = true;
       clear(body, h("p", { class: "muted" }, "Loading the result…"));
       try {
-        const result = await api(`/jobs/${id}/result`);
+        let result = await (early || api(`/jobs/${id}/result`));
+        // read while the last parts were still being stored: read again, whole
+        if (early && !result.complete) result = await api(`/jobs/${id}/result`);
+        early = null;
         if (!alive()) return true;
         clear(body);
         if (job.status !== "succeeded") {

@@ -4,18 +4,42 @@ import { href } from "../app.js";
 import { COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
 import { trialData } from "./data.js";
 
-const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
-const COST_SHORT = {
-  hand_jerk: "C1 hand jerk",
-  angle_jerk: "C2 angle jerk",
-  angle_acceleration: "C3 angle acc.",
-  torque_change: "C4 torque change",
-  torque: "C5 torque",
-  geodesic: "C6 geodesic",
-  energy: "C7 energy",
-  effort: "C8 effort",
-};
-const MODEL_ORDER = [...COSTS, "hybrid"];
+// The costs C1…C8 in the paper's order, the models' weights and the bar's place come from the
+// API (GET /conventions, asked once per page): the renderers await conventions() first.
+export let COSTS = [];
+export let COST_SHORT = {};
+let MODEL_ORDER = [];
+let MODEL_WEIGHTS = {};
+let BAR_FRACTION = null;
+let BAR_REACH = null; // reachable part of the bar, in units of L
+let convLoading = null;
+
+const SHORTER = { angle_acceleration: "angle acc." }; // keeps the C3 label as short as the others
+
+export function conventions() {
+  if (!convLoading) {
+    convLoading = api("/conventions").then((c) => {
+      COSTS = c.costs;
+      COST_SHORT = Object.fromEntries(COSTS.map((k, i) => [k, `C${i + 1} ${SHORTER[k] || k.replaceAll("_", " ")}`]));
+      MODEL_WEIGHTS = c.models;
+      MODEL_ORDER = [...COSTS, ...Object.keys(c.models).filter((m) => !COSTS.includes(m))];
+      BAR_FRACTION = c.bar_fraction;
+      BAR_REACH = Math.sqrt(1 - BAR_FRACTION ** 2);
+      return c;
+    });
+    convLoading.catch(() => {
+      convLoading = null; // asked again by the next view
+    });
+  }
+  return convLoading;
+}
+
+// models in the paper's order (C1…C8, then the mixes), unknown names last
+export function modelOrder(models) {
+  const rank = (m) => (MODEL_ORDER.includes(m) ? MODEL_ORDER.indexOf(m) : MODEL_ORDER.length);
+  return [...models].sort((a, b) => rank(a) - rank(b));
+}
+
 export const MODEL_COLORS = {
   hand_jerk: "#1f77b4",
   angle_jerk: "#17becf",
@@ -28,13 +52,17 @@ export const MODEL_COLORS = {
   hybrid: "#d62728",
 };
 // a single cost has the same colour as the single-cost model made of it
-export const COST_COLORS = Object.fromEntries(COSTS.map((c) => [c, MODEL_COLORS[c]]));
+export const COST_COLORS = MODEL_COLORS;
 const PARAM_LABELS = { rp: "RP (end height / L)", mv_deg: "MV (°)", sipc: "sIPC", joint_coupling_r2: "joint coupling r²" };
 const MEASURED = "#111";
-const BAR_REACH = Math.sqrt(1 - 0.85 ** 2); // reachable part of the bar, in units of L
 
+// "C3 angle acc.", or a mix as its weights: "hybrid 0.1 C3 + C7"
 export function modelLabel(m) {
-  return m === "hybrid" ? "hybrid 0.1 C3 + C7" : COST_SHORT[m] || m;
+  if (COST_SHORT[m]) return COST_SHORT[m];
+  const w = MODEL_WEIGHTS[m];
+  if (!w) return m;
+  const terms = COSTS.filter((c) => w[c]).map((c) => `${w[c] === 1 ? "" : `${fmt(w[c], 2).replace(/0+$/, "").replace(/\.$/, "")} `}C${COSTS.indexOf(c) + 1}`);
+  return `${m} ${terms.join(" + ")}`;
 }
 
 function xs(path) {
@@ -65,7 +93,7 @@ export function subplots(rows, cols, { titles = [], gap: gapCell = 0.18, vgap: v
       const x1 = x0 + cellW;
       const y1 = 1 - r * (cellH + vgap);
       const y0 = y1 - cellH;
-      layout[`xaxis${n}`] = { domain: [x0, x1], anchor: `y${n}`, zeroline: false, title: xtitle && r === rows - 1 ? { text: xtitle, standoff: 4 } : undefined };
+      layout[`xaxis${n}`] = { domain: [x0, x1], anchor: `y${n}`, zeroline: false, title: xtitle && (r === rows - 1 || (titles.length && i + cols >= titles.length)) ? { text: xtitle, standoff: 4 } : undefined };
       layout[`yaxis${n}`] = { domain: [y0, y1], anchor: `x${n}`, zeroline: false, title: ytitle && c === 0 ? { text: ytitle, standoff: 4 } : undefined };
       if (equal) {
         // same metre on both axes; shrink the panel rather than pad the data range
@@ -83,6 +111,23 @@ export function subplots(rows, cols, { titles = [], gap: gapCell = 0.18, vgap: v
   return { layout, axis };
 }
 
+// One x range and one y range for every panel of a grid (paths: arrays of [x, y] points), so
+// the panels compare at a glance and, at one metre per metre, all have the same size.
+export function shareRanges(layout, panels, paths, extraX = []) {
+  const px = [...extraX];
+  const py = [];
+  for (const path of paths) for (const p of path || []) px.push(p[0]), py.push(p[1]);
+  if (!px.length || !py.length) return { span: [1, 1] };
+  const span = [Math.max(...px) - Math.min(...px), Math.max(...py) - Math.min(...py)];
+  const pad = 0.06 * Math.max(...span);
+  for (let i = 0; i < panels; i++) {
+    const n = i === 0 ? "" : String(i + 1);
+    Object.assign(layout[`xaxis${n}`], { range: [Math.min(...px) - pad, Math.max(...px) + pad], constrain: "domain" });
+    Object.assign(layout[`yaxis${n}`], { range: [Math.min(...py) - pad, Math.max(...py) + pad], constrain: "domain" });
+  }
+  return { span: [span[0] + 2 * pad, span[1] + 2 * pad] };
+}
+
 function resultItems(result) {
   return (result && Array.isArray(result.items) ? result.items : []).map((it) => ({ ...it, payload: it.payload || {} }));
 }
@@ -90,6 +135,7 @@ function resultItems(result) {
 // ---------------- simulate ----------------
 
 export async function renderSimulate(body, result) {
+  await conventions();
   const sols = resultItems(result).map((it) => ({ model: it.model ?? it.payload.model, condition: it.condition ?? it.payload.posture, ...it.payload }));
   if (!sols.length) return body.append(errorBox("The job has no result rows."));
   body.append(
@@ -125,7 +171,7 @@ export async function renderSimulate(body, result) {
   figure(grid, {
     id: "fig-sim-paths",
     title: "Hand paths",
-    caption: "Shoulder at the origin; the bar at x = 0.85 L.",
+    caption: `Shoulder at the origin; the bar at x = ${BAR_FRACTION} L.`,
     traces: [
       ...sols.map((s, i) => ({ x: xs(s.trajectory?.hand), y: ys(s.trajectory?.hand), mode: "lines", name: key(s), line: { color: color(i), width: 2 } })),
       ...barTrace(sols[0]),
@@ -174,7 +220,7 @@ function barTrace(sol) {
   // the bar from an OCP solution's own end point (x = 0.85 L) when no subject record is at hand
   const ex = sol?.endpoint?.x;
   if (ex == null || (sol.target && sol.target !== "bar")) return [];
-  const L = ex / 0.85;
+  const L = ex / BAR_FRACTION;
   return [{ x: [ex, ex], y: [-BAR_REACH * L, BAR_REACH * L], mode: "lines", name: "bar", line: { color: "#666", width: 3 } }];
 }
 
@@ -206,9 +252,11 @@ async function measuredByCondition(job) {
 }
 
 export async function renderIoc(body, result, { job }) {
+  await conventions();
   const r = iocPayload(result);
   if (!r) return body.append(errorBox("The job has no IOC result."));
-  renderIocPayload(body, r, { measured: await measuredByCondition(job).catch(() => ({})), prefix: "" });
+  // the recorded paths (one request per trial) come after the figures that do not need them
+  renderIocPayload(body, r, { measured: measuredByCondition(job).catch(() => ({})), prefix: "" });
 }
 
 export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
@@ -260,7 +308,8 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
     height: 380,
   });
 
-  // Fig. 5C: measured vs fitted hand paths, one panel per posture
+  // Fig. 5C: measured vs fitted hand paths, one panel per posture (the recorded paths may still
+  // be on their way: the figure is drawn when they are)
   if (conds.length) {
     const cols = Math.min(conds.length, 5);
     const rows = Math.ceil(conds.length / cols);
@@ -268,23 +317,29 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
       titles: conds.map((c) => `${c}<br>E_Cart ${fmt(100 * (r.e_cart?.[c] ?? NaN), 1)} cm · E_Curv ${fmt(100 * (r.e_curv?.[c] ?? NaN), 1)} cm`),
       equal: true,
       gap: 0.15,
+      xtitle: "x (m)",
+      ytitle: "y (m)",
     });
-    const traces = [];
-    conds.forEach((c, i) => {
-      const ax = sp.axis(i);
-      for (const [j, path] of (measured[c] || []).entries()) {
-        traces.push({ ...ax, x: xs(path), y: ys(path), mode: "lines", name: "measured", legendgroup: "measured", showlegend: i === 0 && j === 0, line: { color: "#9aa0a6", width: 1 } });
-      }
-      const fit = r.fitted?.[c] || {};
-      const hand = fit.hand || fit.trajectory?.hand;
-      traces.push({ ...ax, x: xs(hand), y: ys(hand), mode: "lines", name: "fitted", legendgroup: "fitted", showlegend: i === 0, line: { color: COLORS[1], width: 2.5 } });
+    const fitted = (c) => r.fitted?.[c]?.hand || r.fitted?.[c]?.trajectory?.hand;
+    const traces = Promise.resolve(measured).then((byCond) => {
+      const out = [];
+      conds.forEach((c, i) => {
+        const ax = sp.axis(i);
+        for (const [j, path] of (byCond[c] || []).entries()) {
+          out.push({ ...ax, x: xs(path), y: ys(path), mode: "lines", name: "measured", legendgroup: "measured", showlegend: i === 0 && j === 0, line: { color: "#9aa0a6", width: 1 } });
+        }
+        const hand = fitted(c);
+        out.push({ ...ax, x: xs(hand), y: ys(hand), mode: "lines", name: "fitted", legendgroup: "fitted", showlegend: i === 0, line: { color: COLORS[1], width: 2.5 } });
+      });
+      shareRanges(sp.layout, conds.length, [...conds.map(fitted), ...Object.values(byCond).flat()]);
+      return out;
     });
     const fig = h("div");
     body.append(fig);
     figure(fig, {
       id: `${prefix}fig-fit`,
       title: "Measured vs fitted hand paths (Fig. 5C)",
-      caption: `Grey: the recorded trials of the condition (up to ${MAX_DRAWN}); red: the movement predicted with the recovered weights.`,
+      caption: `Grey: the recorded trials of the condition (up to ${MAX_DRAWN}); red: the movement predicted with the recovered weights. One scale for every panel.`,
       traces,
       layout: { ...sp.layout, margin: { l: 50, r: 20, t: 40, b: 40 } },
       height: 300 * rows + 60,
@@ -370,6 +425,7 @@ const COMPARE_VIEWS = [
 ];
 
 export async function renderCompare(body, result, { id, query, prefix = "", path }) {
+  await conventions();
   const c = mergeCompare(result);
   if (!c) return body.append(errorBox("The job has no comparison result."));
   const view = COMPARE_VIEWS.some(([k]) => k === query.view) ? query.view : "paths";
@@ -377,10 +433,10 @@ export async function renderCompare(body, result, { id, query, prefix = "", path
   tabs(body, COMPARE_VIEWS, view, (k) => href(base, { ...query, view: k }));
   const panel = h("div", { id: "compare-view", "data-view": view });
   body.append(panel);
-  const models = (c.models || []).slice().sort((a, b) => MODEL_ORDER.indexOf(a) - MODEL_ORDER.indexOf(b));
+  const models = modelOrder(c.models || []);
   const conds = c.conditions || Object.keys(c.measured || {});
   const L = c.subject?.L;
-  const barX = c.subject?.bar_x ?? (L ? 0.85 * L : null);
+  const barX = c.subject?.bar_x ?? (L ? BAR_FRACTION * L : null);
   const reach = c.subject?.bar_reach ?? (L ? BAR_REACH * L : null);
   if (c.status === "cancelled") panel.append(h("div", { class: "notice" }, "The comparison was cancelled: only part of the models were computed."));
   const missing = Object.entries(c.not_converged || {}).filter(([, v]) => v.length);
@@ -398,26 +454,17 @@ function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
   const rows = Math.ceil(models.length / cols);
   const sp = subplots(rows, cols, { titles: models.map(modelLabel), equal: true, xtitle: "x (m)", ytitle: "y (m)" });
   // one scale for every panel, so the models compare at a glance
-  const px = [];
-  const py = [];
-  for (const cond of conds) {
-    for (const p of c.measured?.[cond]?.mean_path || []) px.push(p[0]), py.push(p[1]);
-    for (const m of models) for (const p of c.predicted?.[m]?.[cond]?.hand || []) px.push(p[0]), py.push(p[1]);
-  }
   const showBar = barX != null && c.target !== "point"; // point-to-point: no bar in the task
-  if (showBar) px.push(barX); // the bar's x, but only its stretch near the paths
-  const span = Math.max(Math.max(...px) - Math.min(...px), Math.max(...py) - Math.min(...py));
-  const pad = 0.06 * span;
+  const paths = conds.flatMap((cond) => [c.measured?.[cond]?.mean_path, ...models.map((m) => c.predicted?.[m]?.[cond]?.hand)]);
+  // the bar's x, but only its stretch near the paths
+  const { span } = shareRanges(sp.layout, models.length, paths, showBar ? [barX] : []);
   // rows tall enough that a panel is as wide as its cell at one metre per metre
-  const aspect = (Math.max(...py) - Math.min(...py) + 2 * pad) / (Math.max(...px) - Math.min(...px) + 2 * pad);
+  const aspect = span[1] / span[0];
   const cellPx = ((panel.clientWidth || 1300) / cols) * 0.82;
   const rowHeight = Math.max(260, Math.min(560, (cellPx * aspect) / 0.7));
   const traces = [];
   models.forEach((m, i) => {
     const ax = sp.axis(i);
-    const n = i === 0 ? "" : String(i + 1);
-    Object.assign(sp.layout[`xaxis${n}`], { range: [Math.min(...px) - pad, Math.max(...px) + pad], constrain: "domain" });
-    Object.assign(sp.layout[`yaxis${n}`], { range: [Math.min(...py) - pad, Math.max(...py) + pad], constrain: "domain" });
     conds.forEach((cond, j) => {
       const meas = c.measured?.[cond]?.mean_path;
       traces.push({ ...ax, x: xs(meas), y: ys(meas), mode: "lines", name: `measured ${cond}`, legendgroup: `m-${cond}`, showlegend: i === 0, line: { color: condColor(j), width: 2, dash: "dot" } });
@@ -429,7 +476,7 @@ function drawPaths(panel, c, { models, conds, barX, reach, prefix }) {
   figure(panel, {
     id: `${prefix}fig7-paths`,
     title: "Hand paths of every model beside the measured ones (Fig. 7)",
-    caption: `Dotted: the measured mean path of each condition; solid: the model's prediction from the same start posture and duration${c.target === "point" ? ", to the measured mean end point (point-to-point)" : ", to the bar at x = 0.85 L"} (faded if the solver did not converge). Shoulder at the origin.`,
+    caption: `Dotted: the measured mean path of each condition; solid: the model's prediction from the same start posture and duration${c.target === "point" ? ", to the measured mean end point (point-to-point)" : `, to the bar at x = ${BAR_FRACTION} L`} (faded if the solver did not converge). Shoulder at the origin.`,
     traces,
     layout: { ...sp.layout, legend: { orientation: "h", y: -0.1 / rows, yanchor: "top" }, margin: { l: 50, r: 10, t: 40, b: 40 } },
     height: rowHeight * rows + 90,

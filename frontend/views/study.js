@@ -4,10 +4,8 @@
 import { api, items, listAll } from "../api.js";
 import { href } from "../app.js";
 import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table, tabs } from "../ui.js";
-import { COST_COLORS, MODEL_COLORS, modelLabel, renderCompare, renderIocPayload } from "./results.js";
+import { conventions, COST_COLORS, COST_SHORT, COSTS, MODEL_COLORS, modelLabel, modelOrder, renderCompare, renderIocPayload } from "./results.js";
 
-const COSTS = ["hand_jerk", "angle_jerk", "angle_acceleration", "torque_change", "torque", "geodesic", "energy", "effort"];
-const COST_SHORT = ["C1 hand jerk", "C2 angle jerk", "C3 angle acc.", "C4 torque change", "C5 torque", "C6 geodesic", "C7 energy", "C8 effort"];
 const TABLE2 = [
   ["md", "MD (s)"],
   ["pv", "PV (m/s)"],
@@ -33,6 +31,7 @@ function aggregateOf(result) {
 
 // A study job: the aggregate, or (?subject=NAME) one subject's IOC and model comparison.
 export async function renderStudy(body, result, { id, query = {} } = {}) {
+  await conventions();
   const agg = aggregateOf(result);
   const perSubject = (result?.items || []).map((it) => it.payload || {}).filter((p) => p.ioc && p.compare);
   const names = perSubject.map((p) => p.subject?.name ?? "?");
@@ -125,7 +124,7 @@ export function drawStudy(body, agg, prefix = "") {
       id: `${prefix}fig6b-contributions`,
       title: "Cost contributions per subject (Fig. 6B)",
       caption: "αᵢCᵢ / C(α), averaged over the subject's conditions, from each subject's IOC.",
-      traces: COSTS.map((c, i) => ({ type: "bar", name: COST_SHORT[i], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
+      traces: COSTS.map((c) => ({ type: "bar", name: COST_SHORT[c], x: subjects, y: subjects.map((s) => 100 * (contrib[s]?.[c] ?? 0)), marker: { color: COST_COLORS[c] } })),
       layout: { barmode: "stack", yaxis: { title: { text: "contribution (%)" }, range: [0, 100] }, margin: { l: 60, r: 20, t: 30, b: 90 } },
       height: 420,
       csv: () => [["subject", ...COSTS], subjects.map((s) => [s, ...COSTS.map((c) => contrib[s]?.[c])])],
@@ -163,7 +162,7 @@ export function drawStudy(body, agg, prefix = "") {
           { key: "label", label: "feature" },
           ...conds.map((c) => ({ key: c, label: `${c} (mean ± sd)`, num: true, fmt: (v) => pm(v, 3), csv: (r) => (r[c] ? `${r[c].mean} ± ${r[c].sd}` : "") })),
           { key: "anova", label: "one-way ANOVA of posture", fmt: anovaText, csv: (r) => anovaText(r.anova) },
-          { key: "anova", label: "Scheffé p < 0.05", fmt: (v) => posthocText(v) || "–", csv: (r) => posthocText(r.anova) },
+          { key: "anova", label: "Scheffé p < 0.05", wrap: true, fmt: (v) => posthocText(v) || "–", csv: (r) => posthocText(r.anova) },
         ],
         t2rows,
         { csvName: `${prefix}table2`, caption: `n = ${agg.table2_subjects ?? subjects.length} subjects; * p < 0.05`, empty: "No feature table in this result." },
@@ -181,7 +180,7 @@ export function drawStudy(body, agg, prefix = "") {
   if (excluded.length) {
     body.append(h("div", { class: "notice warn", id: `${prefix}study-excluded` }, "Predictions that did not converge, left out of Δpaths and of d and r (count over subjects and conditions): ", excluded.map(([m, v]) => `${modelLabel(m)} ${v.n_not_converged}`).join(" · "), "."));
   }
-  const models = Object.keys(dp);
+  const models = modelOrder(Object.keys(dp)); // C1…C8 then the hybrid, not the result's order
   if (models.length) {
     const g2 = h("div", { class: "grid2" });
     body.append(g2);
@@ -238,11 +237,18 @@ export function drawStudy(body, agg, prefix = "") {
         "section",
         { class: "card", id: "study-recovery" },
         h("h2", {}, "Was the generating mix recovered?"),
-        h("p", {}, `${rec.typical_recovered} of ${rec.typical_total} typical subjects within 5 percentage points; median largest gap ${fmt(rec.median_max_abs_difference_pp, 1)} pp.`),
-        // results made before Φ was compared carry no "missed" count
-        rec.missed === undefined
-          ? null
-          : h("p", { class: "hint" }, `Of the ${rec.missed} missed, ${rec.missed_fitting_as_well_as_truth} have a fitted mix whose movements match the recordings at least as well as the generating mix's (Φ fitted ≤ Φ true): there the recordings cannot tell the two mixes apart.`),
+        // each group's counts over its own subjects: typical and atypical mixes are not mixed
+        recoveryGroups(rec).map(([group, g]) =>
+          h(
+            "p",
+            { id: `${prefix}recovery-${group}` },
+            `${group === "typical" ? "Typical" : "Atypical"} mixes: ${g.recovered} of ${g.total} subjects within 5 percentage points.`,
+            g.missed && g.asWell != null
+              ? ` Of the ${g.missed} missed, ${g.asWell} ${g.asWell === 1 ? "has" : "have"} a fitted mix whose movements match the recordings at least as well as the generating mix's (Φ fitted ≤ Φ true): there the recordings cannot tell the two mixes apart.`
+              : "",
+          ),
+        ),
+        h("p", { class: "hint" }, `Median largest gap over the ${recoveryGroups(rec).reduce((a, [, g]) => a + g.total, 0)} subjects: ${fmt(rec.median_max_abs_difference_pp, 1)} pp.`),
         rec.truth_not_converged
           ? h("div", { class: "notice warn", id: `${prefix}truth-not-converged` }, `${rec.truth_not_converged} subject(s) left out of these counts: the generating mix's own solve did not converge in some condition, so its "true" contributions are not an optimum's.`)
           : null,
@@ -262,6 +268,21 @@ export function drawStudy(body, agg, prefix = "") {
       ),
     );
   }
+}
+
+// The recovery counts per kind of generating mix, over the subjects whose true mix converged
+// (as the aggregate's typical_recovered / typical_total, which count the typical ones only).
+function recoveryGroups(rec) {
+  const per = Object.values(rec.per_subject || {}).filter((v) => v.truth_converged !== false);
+  const out = [];
+  for (const group of ["typical", "atypical"]) {
+    const of = per.filter((v) => Boolean(v.atypical) === (group === "atypical"));
+    if (!of.length) continue;
+    const missed = of.filter((v) => !v.recovered_within_5pp);
+    const known = missed.every((v) => v.fits_as_well_as_truth !== undefined);
+    out.push([group, { total: of.length, recovered: of.length - missed.length, missed: missed.length, asWell: known ? missed.filter((v) => v.fits_as_well_as_truth).length : null }]);
+  }
+  return out;
 }
 
 // Without a study job: each subject's latest succeeded IOC job and its trials' features.
@@ -330,7 +351,7 @@ export async function studyView(ctx) {
   } else {
     sel.value = "";
     const subjects = items(await api("/subjects"));
-    const agg = await assembled(subjects);
+    const [agg] = await Promise.all([assembled(subjects), conventions()]);
     if (!agg.subjects.length && !agg.conditions.length) {
       body.append(h("div", { class: "notice" }, "No study job and no finished IOC job yet: launch one from the Jobs page."));
       return;

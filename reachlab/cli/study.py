@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from reachlab.cli.ioc import uncertainty_options
-    from reachlab.study import run_study_dir, write_report
+    from reachlab.report import write_report
+    from reachlab.study import run_study_dir
 
     assessing = uncertainty_options(args)
     result = run_study_dir(

@@ -138,6 +138,7 @@ ROUTES: list[tuple[str, str, str | None, dict]] = [
     ("GET", "/jobs/{j}/tidy/{table}.csv", "read", {}),
     ("GET", "/jobs/{j}/tidy/{table}.parquet", "read", {}),
     ("GET", "/audit", "admin", {}),
+    ("GET", "/conventions", "read", {}),
 ]
 TEMPLATE_IDS = {"s": "subject_id", "t": "trial_id", "j": "job_id"}
 

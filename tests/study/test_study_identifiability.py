@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from reachlab.compare import PARAMETERS
 from reachlab.costs import COST_NAMES
-from reachlab.study import TABLE2_FEATURES, aggregate, html_report
+from reachlab.report import html_report
+from reachlab.study import TABLE2_FEATURES, aggregate
 
 FIT = {n: 0.0 for n in COST_NAMES} | {"angle_acceleration": 0.4, "energy": 0.6}
 

@@ -1,4 +1,4 @@
-"""The study report's HTML (reachlab.study.html_report): every user-given value is text, never
+"""The study report's HTML (reachlab.report.html_report): every user-given value is text, never
 markup, and the only scripts are the page's own two, carrying the nonce a policy can require."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 from html.parser import HTMLParser
 
 from reachlab.costs import COST_NAMES
-from reachlab.study import html_report
+from reachlab.report import html_report
 
 HOSTILE = '<img src=x onerror="alert(1)"></script><script>alert(2)</script>'
 
