@@ -130,15 +130,20 @@ export function loadPlotly() {
   if (window.Plotly) return Promise.resolve(window.Plotly);
   if (!plotlyLoading) {
     plotlyLoading = new Promise((resolve, reject) => {
-      const s = document.createElement("script");
-      s.src = document.documentElement.dataset.plotly || "/static/plotly.min.js";
-      s.onload = () => resolve(window.Plotly);
-      s.onerror = () => {
+      // the one boot.js started for a page opened on a view with figures, else a new one
+      let s = document.getElementById("plotly-js");
+      if (!s) {
+        s = document.createElement("script");
+        s.id = "plotly-js";
+        s.src = document.documentElement.dataset.plotly || "/static/plotly.min.js";
+        document.head.append(s);
+      }
+      s.addEventListener("load", () => resolve(window.Plotly));
+      s.addEventListener("error", () => {
         plotlyLoading = null; // tried again by the next figure
         s.remove();
         reject(new Error(`Could not load the figure library (${s.src}).`));
-      };
-      document.head.append(s);
+      });
     });
   }
   return plotlyLoading;
