@@ -6,16 +6,17 @@ model comparison of every model, an IOC, a study over the synthetic subjects), t
 bench/service.py (24 more subjects of 20 trials each, 60 finished jobs, inserted directly).
 
 Two API servers read that one database: "before" (main at ``--before``, 8f1e37d by default,
-unpacked with ``git archive``) and "after" (this tree).  Each view is opened in headless
-chromium, alternately on either server, ``--repeats`` times: cold (a new browser context, empty
-cache) and warm (a reload in the same context).  A view's paint time is from navigation start
-to the first animation frame at which its content is in the page: the table rows of a list, the
-figures of a trial or a job that stand in the first screen (1400 x 900).  ``done`` is when the
-view said it had drawn itself (``#main[data-rendered]``) and every figure of the page is drawn.
+unpacked with ``git archive``) and "after" (a copy of this work tree taken at the start).
+Each view is opened in headless chromium, alternately on either server, ``--repeats`` times:
+cold (a new browser context, empty cache) and warm (a reload in the same context).  A view's
+paint time is from navigation start to the first animation frame at which its content is in
+the page: the table rows of a list, the figures of a trial or a job that stand in the first
+screen (1400 x 900).  ``done`` is when the view said it had drawn itself
+(``#main[data-rendered]``) and every figure of the page is drawn.
 Also reported per view: requests and bytes over the wire, the slowest resources.
 
 Usage: .venv/bin/python bench/dashboard.py [--repeats 5] [--before 8f1e37d] [--nodes N]
-       [--keep-db NAME]   (reuse a database an earlier run left with --keep-db; skips the jobs)
+       [--only VIEW,...] [--keep-db NAME]   (reuse a database an earlier run kept; no jobs)
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import importlib.util
 import json
 import os
 import secrets
+import shutil
 import statistics
 import subprocess
 import sys
@@ -249,6 +251,15 @@ def main() -> None:
     subprocess.run(["tar", "-x", "-C", str(before)], input=archive.stdout, check=True)
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()  # fmt: skip
+    # "after": this work tree as it is now (its tracked and new files), copied, so that edits
+    # made while the benchmark runs do not change what it measures
+    after = work / "after"
+    listed = ["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard"]
+    files = subprocess.run(listed, capture_output=True, text=True, check=True).stdout.split("\n")
+    for name in filter(None, files):
+        if (ROOT / name).is_file():
+            (after / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, after / name)
     result: dict = {"machine": {"cpus": os.cpu_count(), "loadavg_1m": os.getloadavg()[0]}}
     procs = []
     try:
@@ -264,7 +275,7 @@ def main() -> None:
                 manifest.write_text(json.dumps(content))
         result["content"] = content
         servers = {}
-        for label, tree in (("before", before), ("after", ROOT)):
+        for label, tree in (("before", before), ("after", after)):
             proc, url = start_api_in(tree, env, work / f"api-{label}.log")
             procs.append(proc)
             servers[label] = url
