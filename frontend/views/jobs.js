@@ -14,7 +14,7 @@ import {
   statusBadge,
   table,
 } from "../ui.js";
-import { renderCompare, renderIoc, renderSimulate } from "./results.js";
+import { conventions, renderCompare, renderIoc, renderSimulate } from "./results.js";
 import { renderStudy } from "./study.js";
 
 const ACTIVE = new Set(["queued", "running"]);
@@ -377,6 +377,7 @@ export async function jobView(ctx) {
   // job had finished when its status came back.
   let early = api(`/jobs/${id}/result`);
   early.catch(() => {});
+  conventions().catch(() => {}); // (the renderers wait for it; a failure is shown by them)
 
   async function tick() {
     let job;

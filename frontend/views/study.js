@@ -328,6 +328,10 @@ async function assembled(subjects) {
 
 export async function studyView(ctx) {
   const { main, query } = ctx;
+  // a study named in the address: its result is asked for beside the list of studies
+  const early = /^\d+$/.test(query.job || "") ? api(`/jobs/${query.job}/result`) : null;
+  early?.catch(() => {});
+  conventions().catch(() => {});
   const studies = items(await api("/jobs?kind=study")).sort((a, b) => b.id - a.id);
   const done = studies.filter((j) => j.status === "succeeded");
   const chosen = query.job ? studies.find((j) => String(j.id) === query.job) : done[0];
@@ -347,7 +351,9 @@ export async function studyView(ctx) {
       body.append(h("div", { class: "notice" }, `Study job ${chosen.id} is ${chosen.status} (${Math.round(100 * (chosen.progress?.fraction || 0))} %).`));
       return;
     }
-    await renderStudy(body, await api(`/jobs/${chosen.id}/result`), { id: chosen.id });
+    let result = String(chosen.id) === query.job && early ? await early : null;
+    if (!result?.complete) result = await api(`/jobs/${chosen.id}/result`); // (read before it finished)
+    await renderStudy(body, result, { id: chosen.id });
   } else {
     sel.value = "";
     const subjects = items(await api("/subjects"));
