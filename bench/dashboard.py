@@ -312,6 +312,7 @@ def main() -> None:
         if not args.keep_db:
             with psycopg.connect(service.PG_ADMIN, autocommit=True) as conn:
                 conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+            shutil.rmtree(work, ignore_errors=True)
     print(json.dumps(result, indent=1))
 
 
