@@ -10,7 +10,7 @@ import pytest
 
 from backend.tidy import FEATURE_COLUMNS, to_csv
 from reachlab.costs import COST_NAMES
-from reachlab.study import csv_tables
+from reachlab.report.tables import csv_tables
 from reachlab.tables import FORMULA_START, csv_text, spreadsheet_safe
 
 HOSTILE = ['=HYPERLINK("http://x","y")', "+1+2", "-2+3", "@SUM(A1:A9)", "\tx", "\rx"]
