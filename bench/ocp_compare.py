@@ -10,7 +10,11 @@ change of the objective (as in bench/ocp.py).  Where the time goes, per solve, s
 IPOPT runs of the solve strategy: ``evals`` (CasADi function evaluations, IPOPT's ``t_proc_nlp_*``
 statistics), ``ipopt`` (the rest of the IPOPT calls: linear algebra and the algorithm) and
 ``python`` (everything else: guesses, packing, solution object, certificate).  Also the largest
-end-point and cost differences between the two (equal optima).  Run:
+end-point and cost differences between the two (equal optima), the summed iterations, CPU time
+per iteration and split, the largest interior Hamiltonian variation of the certificate, and how
+many of the new engine's IPOPT instances call compiled C (reachlab.ocp.compiled: libraries
+already in the cache are used; ``REACHLAB_OCP_COMPILE=1`` compiles the missing ones during the
+warm-up, ``=0`` runs the virtual machine only).  Run:
 ``.venv/bin/python bench/ocp_compare.py [--baseline REV] [--models a,b]``.
 """
 
@@ -116,10 +120,13 @@ def main() -> None:
         probes[k].take()
     out: dict = {"baseline": rev, "load_average_1min": os.getloadavg()[0], "models": {}}
     total = {k: 0.0 for k in engines}
+    iters = {k: 0 for k in engines}
+    parts = {k: {"evals": 0.0, "ipopt": 0.0, "python": 0.0} for k in engines}
+    cert = {k: 0.0 for k in engines}
     d_end, d_cost = 0.0, 0.0
     for m in models:
         rec: dict = {k: {"cold": [], "warm": [], "it_cold": [], "it_warm": [], "ok": 0,
-                         "split": []} for k in engines}  # fmt: skip
+                         "split": [], "split_warm": []} for k in engines}  # fmt: skip
         for p in postures:
             ends = {}
             for k, sv in solvers.items():
@@ -130,7 +137,7 @@ def main() -> None:
                 ev, ip = probes[k].take()
                 sol2 = sv.solve(perturbed(w, m), subjects[k], p.theta, p.duration, warm_start=sol)
                 c2 = time.process_time()
-                probes[k].take()
+                ev2, ip2 = probes[k].take()
                 r = rec[k]
                 r["cold"].append(c1 - c0)
                 r["warm"].append(c2 - c1)
@@ -138,7 +145,18 @@ def main() -> None:
                 r["it_warm"].append(sol2.iterations)
                 r["ok"] += sol.converged and sol2.converged
                 r["split"].append((ev, ip, (c1 - c0) - ev - ip))
+                r["split_warm"].append((ev2, ip2, (c2 - c1) - ev2 - ip2))
+                for part, v in zip(
+                    ("evals", "ipopt", "python"),
+                    np.add(r["split"][-1], r["split_warm"][-1]),
+                    strict=True,
+                ):
+                    parts[k][part] += v
                 total[k] += c2 - c0
+                iters[k] += sol.iterations + sol2.iterations
+                cert[k] = max(cert[k], *(abs(s.certificate.get("hamiltonian_interior_relative_"
+                                                                "variation", 0.0))
+                                         for s in (sol, sol2)))  # fmt: skip
                 ends[k] = (sol.endpoint, sol.cost, sol2.endpoint, sol2.cost)
             (e0, f0, e1, f1), (n0, g0, n1, g1) = ends["baseline"], ends["new"]
             d_end = max(
@@ -148,6 +166,7 @@ def main() -> None:
         row = {}
         for k, r in rec.items():
             split = np.median(np.array(r["split"]), axis=0)
+            split_w = np.median(np.array(r["split_warm"]), axis=0)
             row[k] = {
                 "cold_cpu_ms": 1000 * statistics.median(r["cold"]),
                 "warm_cpu_ms": 1000 * statistics.median(r["warm"]),
@@ -157,8 +176,19 @@ def main() -> None:
                 * statistics.median(
                     [t / max(i, 1) for t, i in zip(r["cold"], r["it_cold"], strict=True)]
                 ),
+                "warm_ms_per_iteration": 1000
+                * statistics.median(
+                    [t / max(i, 1) for t, i in zip(r["warm"], r["it_warm"], strict=True)]
+                ),
                 "cold_split_ms": dict(
                     zip(("evals", "ipopt", "python"), (1000 * split).round(2).tolist(), strict=True)
+                ),
+                "warm_split_ms": dict(
+                    zip(
+                        ("evals", "ipopt", "python"),
+                        (1000 * split_w).round(2).tolist(),
+                        strict=True,
+                    )
                 ),
                 "converged": f"{r['ok']}/{len(postures)}",
             }
@@ -167,6 +197,15 @@ def main() -> None:
         out["models"][m] = row
     out["summed_cpu_s"] = total
     out["ratio_summed"] = total["baseline"] / total["new"]
+    out["summed_iterations"] = iters
+    out["summed_ms_per_iteration"] = {k: 1000 * total[k] / max(iters[k], 1) for k in engines}
+    out["summed_split_s"] = parts  # evals / rest of IPOPT (linear algebra, algorithm) / Python
+    out["max_hamiltonian_interior_relative_variation"] = cert
+    new = solvers["new"]
+    out["new_compiled_instances"] = {
+        e: f"{sum(sib.compiled.values())}/{len(sib.compiled)}" for e, sib in new._siblings.items()
+    }
+    out["REACHLAB_OCP_COMPILE"] = os.environ.get("REACHLAB_OCP_COMPILE", "cached")
     out["max_end_point_difference_mm"] = d_end
     out["max_cost_difference_pct"] = d_cost
     out["load_average_1min_end"] = os.getloadavg()[0]

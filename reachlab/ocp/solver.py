@@ -36,6 +36,7 @@ from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
 from reachlab.features import path_features
+from reachlab.ocp import compiled
 from reachlab.ocp import problem as pb
 from reachlab.ocp.certificate import certificate
 from reachlab.ocp.collocation import DEGREE, Transcription, transfer
@@ -63,6 +64,10 @@ _IPOPT_BASE: dict[str, Any] = {
     # cold -5 %, warm -10 % CPU.
     "mumps_scaling": 0,
     "mumps_permuting_scaling": 0,
+    # No residual check of each linear solve (MUMPS' accuracy is ample on this well-scaled
+    # KKT system): measured (3 smooth models x 5 postures, one run) the same iterations and
+    # optima, -12 % CPU per iteration.
+    "fast_step_computation": "yes",
 }
 # Warm re-solves start near the optimum with a small barrier parameter; there the monotone
 # strategy is faster than the adaptive one, whose quality-function oracle costs several extra
@@ -120,6 +125,9 @@ class OcpSolver:
         self._user_ipopt = ipopt_options
         self._ipopt = {**_IPOPT_BASE, "max_wall_time": wall, **(ipopt_options or {})}
         self._instances: dict[tuple, Any] = {}
+        self._library: Any = False  # not looked up yet; then a Path or None
+        # per instance key: whether IPOPT calls compiled C (reachlab.ocp.compiled) or the VM
+        self.compiled: dict[tuple, bool] = {}
         self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
 
     def _sibling(self, energy: str) -> OcpSolver:
@@ -150,7 +158,14 @@ class OcpSolver:
             ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
             opts = {"print_time": False, "ipopt": ipopt}
             name = f"ocp_{kind}_{''.join('1' if a else '0' for a in active)}"
-            self._instances[key] = ca.nlpsol(name, "ipopt", self.tr.nlp(active), opts)
+            if self._library is False:  # one compiled NLP (all costs) serves every set
+                full = np.ones(costs.N_COSTS, dtype=bool)
+                self._library = compiled.library(lambda: self.tr.nlp(full))
+            if self._library is not None:
+                self._instances[key] = ca.nlpsol(name, "ipopt", str(self._library), opts)
+            else:
+                self._instances[key] = ca.nlpsol(name, "ipopt", self.tr.nlp(active), opts)
+            self.compiled[key] = self._library is not None
         return self._instances[key]
 
     # ------------------------------------------------------------------------------------
@@ -384,18 +399,14 @@ class OcpSolver:
         th, dth = q[:, 0:2], q[:, 2:4]
         hx, hy = arm.fingertip(subject, th[:, 0], th[:, 1])
         hand = np.column_stack([hx, hy])
-        # exact fingertip speed |J θ̇|
-        l1, l2 = subject.l1, subject.l2
-        s1, s12 = np.sin(th[:, 0]), np.sin(th[:, 0] + th[:, 1])
-        c1, c12 = np.cos(th[:, 0]), np.cos(th[:, 0] + th[:, 1])
-        vx = -l1 * s1 * dth[:, 0] - l2 * s12 * (dth[:, 0] + dth[:, 1])
-        vy = l1 * c1 * dth[:, 0] + l2 * c12 * (dth[:, 0] + dth[:, 1])
+        # exact fingertip velocity J(θ) θ̇
+        vel = np.einsum("tij,tj->ti", arm.fingertip_jacobian(subject, th[:, 0], th[:, 1]), dth)
         feats = path_features(
             t,
             hand,
             subject.L,
             theta=th,
-            speed=np.hypot(vx, vy),
+            speed=np.hypot(vel[:, 0], vel[:, 1]),
             bar_x=subject.bar_x if self.target == "bar" else None,
         )
         g_val = np.asarray(self._g_fn(w, p)).ravel()

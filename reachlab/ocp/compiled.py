@@ -1,0 +1,100 @@
+"""Compiled NLP functions: IPOPT's callbacks as C, compiled once per problem structure.
+
+CasADi evaluates the SX functions IPOPT calls (objective, constraints, their Jacobian and the
+Hessian of the Lagrangian) in its virtual machine.  Generated as C and compiled with gcc, the
+same functions evaluate 4-5x faster (hand jerk, 20 intervals: 9.5 -> 2.1 ms of function
+evaluations per solve, 42.6 -> 34.8 ms CPU per cold solve, bench/ocp_compare.py).  Compiling is
+expensive: ~5 s of CPU at -O1 for 4 intervals, ~15-30 s for the default 20, per set of active
+costs — it pays for itself after ~3000 solves of one structure (an IOC study, a service), not in
+a test run.  Hence:
+
+- one library per structure (target, grid, absolute-work realisation, user terms) holds the NLP
+  with *all* eight costs, the weights being parameters: it serves every set of active costs
+  (the virtual machine instead builds one NLP per set, dropping the inactive costs' second
+  derivatives); compiled, the extra terms cost little (the generated C is 5.0 MB against 4.1 MB
+  for hand jerk alone);
+- the library is cached on disk (``REACHLAB_CACHE_DIR``, default ``~/.cache/reachlab``, under
+  ``ocp/``), keyed by a hash of the NLP's expressions (its objective and constraints, which fix
+  every derivative), the CasADi version and the compiler flags; a change of the transcription
+  gives a new key, never a stale library;
+- ``REACHLAB_OCP_COMPILE`` chooses: ``cached`` (the default) uses a library already in the
+  cache and otherwise the virtual machine; ``1`` also compiles a missing one (e.g.
+  ``REACHLAB_OCP_COMPILE=1 python bench/ocp_compare.py`` fills the cache); ``0`` never uses
+  compiled code.
+
+The compiled functions are the same expressions: solutions agree with the virtual machine's to
+rounding (tests/ocp/test_compiled.py).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import casadi as ca
+
+# the oracle and the functions IPOPT's interface creates from it (nlp_grad: the multipliers)
+FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
+CFLAGS = ("-O1", "-fPIC", "-shared")
+MODES = ("0", "cached", "1")
+
+
+def mode() -> str:
+    value = os.environ.get("REACHLAB_OCP_COMPILE", "cached").strip().lower()
+    return value if value in MODES else "cached"
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("REACHLAB_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "reachlab"
+    )
+    return Path(root) / "ocp"
+
+
+def _oracle(nlp: dict) -> ca.Function:
+    return ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
+
+
+def structure_key(nlp: dict) -> str:
+    """Hash of the NLP's expressions, the CasADi version and the compiler flags."""
+    h = hashlib.sha256(_oracle(nlp).serialize().encode())
+    h.update(f"{ca.__version__}|{' '.join(CFLAGS)}".encode())
+    return h.hexdigest()[:24]
+
+
+def library(build_nlp: Callable[[], dict]) -> Path | None:
+    """Path of the compiled library of the NLP ``build_nlp()`` (cached, or compiled when the
+    mode is "1"), or None: then the caller uses the virtual machine.  The NLP is only built
+    (~0.5 s) when the cache holds libraries or one is to be compiled."""
+    if mode() == "0":
+        return None
+    folder = cache_dir()
+    if mode() == "cached" and not (folder.is_dir() and any(folder.glob("ocp_*.so"))):
+        return None
+    nlp = build_nlp()
+    path = folder / f"ocp_{structure_key(nlp)}.so"
+    if path.exists():
+        return path
+    if mode() != "1" or shutil.which("gcc") is None:
+        return None
+    ref = ca.nlpsol("reference", "ipopt", nlp, {"print_time": False})
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        cg = ca.CodeGenerator("nlp.c")
+        cg.add(_oracle(nlp))
+        for name in FUNCTIONS:
+            cg.add(ref.get_function(name))
+        cg.generate(tmp + os.sep)
+        out = Path(tmp) / "nlp.so"
+        try:
+            subprocess.run(["gcc", *CFLAGS, str(Path(tmp) / "nlp.c"), "-o", str(out), "-lm"],
+                           check=True, capture_output=True)  # fmt: skip
+        except (OSError, subprocess.CalledProcessError):
+            return None
+        os.replace(out, path)  # atomic: concurrent processes never load a partial file
+    return path
