@@ -309,11 +309,11 @@ class OcpSolver:
 
     def _guess(self, subject, theta0, duration, theta_end) -> np.ndarray:
         tr = self.tr
-        t_nodes = tr.node_times(duration)
-        q, _ = pb.guess_trajectory(subject, theta0, theta_end, duration, t_nodes)
-        t_coll = tr.collocation_times(duration)
-        _, u = pb.guess_trajectory(subject, theta0, theta_end, duration, t_coll.ravel())
-        return tr.pack_guess(q, u.reshape(tr.nodes, DEGREE, 2), subject.params_vector())
+        # every collocation point is a node (the last Radau point is the interval's end), so
+        # one evaluation at the nodes gives both the states and the controls
+        q, u = pb.guess_trajectory(subject, theta0, theta_end, duration, tr.node_times(duration))
+        u = u[tr._coll_rows].reshape(tr.nodes, DEGREE, 2)
+        return tr.pack_guess(q, u, subject.params_vector())
 
     # --- one IPOPT run -------------------------------------------------------------------
 
