@@ -48,22 +48,14 @@ def mesh_fractions(n: int, grading: float = MESH_GRADING) -> np.ndarray:
 
 
 def _radau_matrices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Roots (with 0), derivative matrix C[r, j], continuity D[r], quadrature B[j]."""
-    tau = np.array([0.0, *ca.collocation_points(d, "radau")])
+    """Roots (with 0), derivative matrix C[r, j], continuity D[r], quadrature B[j], indexed by
+    the d + 1 points of an interval (column/entry 0, the interval's start, is not a
+    collocation point: C[:, 0] and B[0] are zero), from ``casadi.collocation_coeff``."""
+    roots = ca.collocation_points(d, "radau")
+    c_cc, d_cc, b_cc = (np.asarray(m, dtype=float) for m in ca.collocation_coeff(roots))
     c = np.zeros((d + 1, d + 1))
-    dcoef = np.zeros(d + 1)
-    b = np.zeros(d + 1)
-    for r in range(d + 1):
-        poly = np.poly1d([1.0])
-        for s in range(d + 1):
-            if s != r:
-                poly *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
-        dcoef[r] = poly(1.0)
-        dpoly = np.polyder(poly)
-        for j in range(d + 1):
-            c[r, j] = dpoly(tau[j])
-        b[r] = np.polyint(poly)(1.0)
-    return tau, c, dcoef, b
+    c[:, 1:] = c_cc  # c[r, j] = L_r'(tau_j): the derivative at collocation point j
+    return np.array([0.0, *roots]), c, d_cc.ravel(), np.array([0.0, *b_cc.ravel()])
 
 
 def lagrange_basis(roots: np.ndarray, x: np.ndarray) -> np.ndarray:

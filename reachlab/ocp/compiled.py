@@ -8,11 +8,6 @@ expensive: ~5 s of CPU at -O1 for 4 intervals, ~15-30 s for the default 20, per 
 costs — it pays for itself after ~3000 solves of one structure (an IOC study, a service), not in
 a test run.  Hence:
 
-- one library per structure (target, grid, absolute-work realisation, user terms) holds the NLP
-  with *all* eight costs, the weights being parameters: it serves every set of active costs
-  (the virtual machine instead builds one NLP per set, dropping the inactive costs' second
-  derivatives); compiled, the extra terms cost little (the generated C is 5.0 MB against 4.1 MB
-  for hand jerk alone);
 - the library is cached on disk (``REACHLAB_CACHE_DIR``, default ``~/.cache/reachlab``, under
   ``ocp/``), keyed by a hash of the NLP's expressions (its objective and constraints, which fix
   every derivative), the CasADi version and the compiler flags; a change of the transcription
@@ -22,8 +17,15 @@ a test run.  Hence:
   ``REACHLAB_OCP_COMPILE=1 python bench/ocp_compare.py`` fills the cache); ``0`` never uses
   compiled code.
 
+One library per NLP, i.e. per structure *and set of active costs*, as the virtual machine's
+instances: a single library with all eight costs (the weights being parameters) would serve
+every set, but its Hessian pattern is the union of all costs' and MUMPS pays for the fill:
+measured hand jerk cold 42.6 ms against 44.1 ms in the VM (evaluations 2.9 vs 9.9 ms), while
+the hand-jerk-only library gives 34.8 ms.  Compile time (gcc 12, -O1, CPU): ~50 s for 20
+intervals, ~5 s for 4.
+
 The compiled functions are the same expressions: solutions agree with the virtual machine's to
-rounding (tests/ocp/test_compiled.py).
+rounding (tests/ocp/test_backends.py).
 """
 
 from __future__ import annotations

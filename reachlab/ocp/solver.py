@@ -20,6 +20,30 @@ Solve strategy (deterministic):
 
 A failed solve is returned with ``converged=False`` and IPOPT's status; numerical failures
 never raise.
+
+Backend and options, chosen from measurements (CPU time, interleaved in one run on a shared
+2-core machine; bench/ocp_compare.py unless said otherwise; hand jerk, 20 intervals):
+
+- IPOPT + MUMPS for every use.  Before this tuning a cold solve took ~2.7 ms per iteration:
+  ~0.7 ms function evaluations (CasADi's SX virtual machine), ~1.2 ms MUMPS + BLAS, ~0.4 ms
+  IPOPT itself, ~0.2 ms malloc (perf), plus ~2 ms of Python per solve.  The KKT matrix (1559
+  rows; 4278 Jacobian and 2265 Hessian nonzeros) has no dense row (the duration is a parameter,
+  no variable couples the stages); an interval couples ~78 KKT rows (8 mesh and 16 interior
+  states, 18 of μ/θ̈/θ⃛, 36 equations), so the ~3 Mflop factorisation is the problem's size.
+- ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
+  the evaluations (reachlab.ocp.compiled): a further -15 to -20 %, opt-in (compile time).
+- μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
+  with μ0 = 1e-6 warm (μ0 = 1e-4 halves torque and energy warm re-solves but costs the smooth
+  models 30-50 %; μ0 = 1e-5 or adaptive warm land energy in other local optima, 0.2 % cost).
+- No gain (within ±3 %): MUMPS pivtol 1e-8, mem_percent 5, pivot orders, no NLP scaling, the
+  loqo oracle, fewer quality-function section steps, glibc malloc thresholds.
+- FATROP (bench/ocp_fatrop.py; a stage = an interval: nx = 8, nu = 42, 36 stage equalities):
+  18 iterations at ~2.9 ms of its own per iteration vs IPOPT's 13 at ~2 ms: its Riccati
+  recursion pays (nx + nu)³ per stage with the collocation states as controls.
+- SQP (sqpmethod) warm re-solves: with qrqp 69 s for one (a sparse QR per active-set change);
+  osqp does not reach 1e-8.  Not usable.
+- A looser seed for absolute work (tol 1e-4: -5 iterations per seed) keeps hybrid's optimum but
+  moves energy to other local optima (P3: 5.673 vs 5.702): not taken.
 """
 
 from __future__ import annotations
@@ -125,7 +149,8 @@ class OcpSolver:
         self._user_ipopt = ipopt_options
         self._ipopt = {**_IPOPT_BASE, "max_wall_time": wall, **(ipopt_options or {})}
         self._instances: dict[tuple, Any] = {}
-        self._library: Any = False  # not looked up yet; then a Path or None
+        self._nlps: dict[tuple, dict] = {}  # per set of active costs: the NLP
+        self._libs: dict[tuple, Any] = {}  # and its compiled library (a Path) or None
         # per instance key: whether IPOPT calls compiled C (reachlab.ocp.compiled) or the VM
         self.compiled: dict[tuple, bool] = {}
         self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
@@ -158,15 +183,19 @@ class OcpSolver:
             ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
             opts = {"print_time": False, "ipopt": ipopt}
             name = f"ocp_{kind}_{''.join('1' if a else '0' for a in active)}"
-            if self._library is False:  # one compiled NLP (all costs) serves every set
-                full = np.ones(costs.N_COSTS, dtype=bool)
-                self._library = compiled.library(lambda: self.tr.nlp(full))
-            if self._library is not None:
-                self._instances[key] = ca.nlpsol(name, "ipopt", str(self._library), opts)
-            else:
-                self._instances[key] = ca.nlpsol(name, "ipopt", self.tr.nlp(active), opts)
-            self.compiled[key] = self._library is not None
+            if key[1] not in self._libs:  # cold and warm instances share NLP and library
+                self._libs[key[1]] = compiled.library(lambda: self._nlp(active))
+            lib = self._libs[key[1]]
+            source = str(lib) if lib is not None else self._nlp(active)
+            self._instances[key] = ca.nlpsol(name, "ipopt", source, opts)
+            self.compiled[key] = lib is not None
         return self._instances[key]
+
+    def _nlp(self, active: np.ndarray) -> dict:
+        key = tuple(active.tolist())
+        if key not in self._nlps:
+            self._nlps[key] = self.tr.nlp(active)
+        return self._nlps[key]
 
     # ------------------------------------------------------------------------------------
 
@@ -263,13 +292,13 @@ class OcpSolver:
         exact = self._sibling("exact")
         iters = 0
         if x0 is None:
-            seed = smooth._run(costs.MODELS["angle_acceleration"], *args)
+            seed = smooth._run(costs.MODELS["angle_acceleration"], *args, light=True)
             iters += seed.iterations
             x0 = seed._w
         x_ex = exact.tr.pack_guess(
             smooth.tr.states(x0), smooth.tr.controls(x0), args[0].params_vector()
         )
-        ex = exact._run(weights, *args, x0=x_ex)
+        ex = exact._run(weights, *args, x0=x_ex, light=self.energy != "exact")
         iters += ex.iterations
         w, lx, lg = transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
         sm = smooth._run(weights, *args, warm=_Warm(w, lx, lg))
@@ -328,7 +357,10 @@ class OcpSolver:
         x0: np.ndarray | None = None,
         warm: OcpSolution | _Warm | None = None,
         gain: float = costs.TANH_GAIN,
+        light: bool = False,
     ) -> OcpSolution:
+        """One IPOPT run; ``light``: an intermediate result of a strategy (no certificate, no
+        path features: only the NLP values, costs and path are used)."""
         tr = self.tr
         p = pb.parameter_vector(weights, subject, duration, end_point, gain)
         lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
@@ -371,6 +403,7 @@ class OcpSolver:
             status,
             iterations,
             elapsed,
+            light=light,
         )
 
     def _solution(
@@ -388,6 +421,7 @@ class OcpSolver:
         status,
         iterations,
         elapsed,
+        light: bool = False,
     ) -> OcpSolution:
         tr = self.tr
         c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
@@ -399,21 +433,25 @@ class OcpSolver:
         th, dth = q[:, 0:2], q[:, 2:4]
         hx, hy = arm.fingertip(subject, th[:, 0], th[:, 1])
         hand = np.column_stack([hx, hy])
-        # exact fingertip velocity J(θ) θ̇
-        vel = np.einsum("tij,tj->ti", arm.fingertip_jacobian(subject, th[:, 0], th[:, 1]), dth)
-        feats = path_features(
-            t,
-            hand,
-            subject.L,
-            theta=th,
-            speed=np.hypot(vel[:, 0], vel[:, 1]),
-            bar_x=subject.bar_x if self.target == "bar" else None,
-        )
-        g_val = np.asarray(self._g_fn(w, p)).ravel()
-        try:
-            cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
-        except Exception as exc:  # a certificate must never kill a solve
-            cert = {"error": str(exc)}
+        if light:
+            feats, cert = None, {}
+        else:
+            # exact fingertip velocity J(θ) θ̇
+            jac = arm.fingertip_jacobian(subject, th[:, 0], th[:, 1])
+            vel = np.einsum("tij,tj->ti", jac, dth)
+            feats = path_features(
+                t,
+                hand,
+                subject.L,
+                theta=th,
+                speed=np.hypot(vel[:, 0], vel[:, 1]),
+                bar_x=subject.bar_x if self.target == "bar" else None,
+            )
+            g_val = np.asarray(self._g_fn(w, p)).ravel()
+            try:
+                cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
+            except Exception as exc:  # a certificate must never kill a solve
+                cert = {"error": str(exc)}
         cert["energy_c7_exact"] = float(c_exact[costs.ENERGY])
         cert["energy_c7_smoothed"] = float(c_smooth[costs.ENERGY])
         if self.extra_terms:  # unweighted values of the user's terms; not part of ``cost``

@@ -52,13 +52,18 @@ def test_compiled_library_gives_the_virtual_machines_optimum(tmp_path, monkeypat
     assert sol.certificate["hamiltonian_relative_variation"] == pytest.approx(
         ref.certificate["hamiltonian_relative_variation"], rel=1e-6, abs=1e-9
     )
-    # the one library (all costs, weights as parameters) serves another active set, warm too
-    mix = costs.weights_vector(weights={"effort": 1.0, "angle_acceleration": 1.0})
-    post = arm.get_posture("P2")
-    a = cc.solve(mix, SUBJECT, post.theta, post.duration, warm_start=sol)
-    b = vm.solve(mix, SUBJECT, post.theta, post.duration, warm_start=ref)
+    # a warm re-solve (same active costs, other weights, other posture) uses the library too
+    post = arm.get_posture("P4")
+    w = 1.1 * costs.MODELS["effort"]
+    a = cc.solve(w, SUBJECT, post.theta, post.duration, warm_start=sol)
+    b = vm.solve(w, SUBJECT, post.theta, post.duration, warm_start=ref)
     _assert_same_optimum(a, b)
+    assert all(cc.compiled.values()) and len(cc.compiled) == 2
     assert len(list(tmp_path.rglob("ocp_*.so"))) == 1
+    # another set of active costs is another NLP, hence another key
+    mix = np.asarray(costs.weights_vector(weights={"effort": 1.0, "torque": 1.0})) > 0
+    only = costs.MODELS["effort"] > 0
+    assert compiled.structure_key(cc.tr.nlp(mix)) != compiled.structure_key(cc.tr.nlp(only))
 
     # "cached": a new process (here: solver) finds it; another structure gets another key
     monkeypatch.setenv("REACHLAB_OCP_COMPILE", "cached")
