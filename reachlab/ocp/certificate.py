@@ -70,7 +70,7 @@ def certificate(
         ),
         "transversality_residual": None,
     }
-    if tr.target == "bar":
+    if tr.manifold.tangent_dim == 1:  # the tangent space is a line: transversality a test
         out["transversality_residual"] = transversality_residual(
             tr, q_nodes[-1], costate[-1, -1], p
         )

@@ -81,6 +81,7 @@ class Transcription:
 
     def __post_init__(self) -> None:
         n, d = self.nodes, DEGREE
+        self.manifold = pb.target_manifold(self.target)
         self.tau, self.C, self.D, self.B = _radau_matrices(d)
         self.slacks = self.energy == "exact"
         lay = pb.LAYOUT
@@ -268,13 +269,8 @@ class Transcription:
         )
         self._obj_extra = obj_extra
         x_end = xs[n] * pb.Q_SCALE
-        term = pb.terminal_residual(self.target, prm, x_end, point)
-        term_scale = (
-            np.array([0.1, 0.1, 10.0, 10.0])
-            if self.target == "point"
-            else np.array([0.1, 10.0, 10.0])
-        )
-        g.append(term / term_scale)
+        term = self.manifold.rows(prm, x_end, point)
+        g.append(term / self.manifold.row_scale)
         self.g_term = np.arange(goff, goff + term.numel())
         goff += term.numel()
         self.g = ca.vertcat(*g)
@@ -292,7 +288,7 @@ class Transcription:
             [q_s, p],
             [
                 ca.mtimes(
-                    ca.jacobian(pb.manifold(self.target, prm, q, point), q_s),
+                    ca.jacobian(pb.manifold(self.manifold, prm, q, point), q_s),
                     np.diag(1 / pb.Q_SCALE),
                 )
             ],

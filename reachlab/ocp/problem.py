@@ -56,9 +56,6 @@ U_UPPER = np.full(2, arm.BOUNDS["mu"][1])
 # moving the optimum measurably (its share of the objective is ~1e-7).
 CONTROL_REGULARISER = 1e-6
 
-TARGETS = ("bar", "point")
-
-
 _NA = arm.N_ARM_PARAMS
 
 
@@ -106,39 +103,93 @@ def equilibrium_state(subject: arm.Subject, theta: np.ndarray) -> np.ndarray:
     return q
 
 
-def terminal_residual(target: str, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
-    """The rows of the terminal manifold m(q) = 0 that are not simple bounds.
+class TargetManifold:
+    """The end condition x(T) ∈ manifold (Text S1 Eq. 6), declared once; the transcription and
+    the certificate ask it, instead of branching on the target's name.
 
-    Text S1 Eq. 6: on the bar, x(T) = 0.85 L and τ(T) = G(θ(T)); θ̇(T) = 0 and τ̇(T) = 0 are
-    bounds on the last state.  For a point target, both fingertip coordinates are fixed.
+    Every target ends at rest: θ̇(T) = 0 and τ̇(T) = 0 are bounds on the last state, and
+    τ(T) = G(θ(T)) (equilibrium) is a row of ``rows``, with the target's own rows.
     """
-    hx, hy = arm.fingertip(p, q[0], q[1])
-    g1, g2 = arm.gravity(p, q[0], q[1])
-    torque = ca.vertcat(q[4] - g1, q[5] - g2)
-    if target == "bar":
-        return ca.vertcat(hx - arm.BAR_FRACTION * (p.l1 + p.l2), torque)
-    return ca.vertcat(hx - point[0], hy - point[1], torque)
+
+    name: str = ""
+    row_scale: np.ndarray  # scales of the rows of ``rows`` (the NLP sees O(1) residuals)
+    needs_point: bool = False  # whether the end point p[LAYOUT.target] is an input
+    # dimension of the tangent space of the full manifold; 1 makes transversality a test
+    tangent_dim: int = 0
+
+    def fingertip_rows(self, p: arm.ArmParams, hand: tuple, point: ca.SX) -> list:
+        raise NotImplementedError
+
+    def end_fingertip(self, subject: arm.Subject, theta0: np.ndarray, end_point) -> tuple:
+        """The fingertip end of the default initial guess."""
+        raise NotImplementedError
+
+    def bar_x(self, subject: arm.Subject) -> float | None:
+        """The bar's abscissa for the path features, if the target is the bar."""
+        return None
+
+    def rows(self, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
+        """The rows of m(q) = 0 that are not simple bounds (unscaled)."""
+        hand = arm.fingertip(p, q[0], q[1])
+        g1, g2 = arm.gravity(p, q[0], q[1])
+        return ca.vertcat(*self.fingertip_rows(p, hand, point), q[4] - g1, q[5] - g2)
 
 
-def manifold(target: str, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
+class Bar(TargetManifold):
+    """The vertical bar x(T) = 0.85 L at a free height (Text S1 Eq. 6)."""
+
+    name = "bar"
+    row_scale = np.array([0.1, 10.0, 10.0])
+    tangent_dim = 1  # 7 conditions in R^8
+
+    def fingertip_rows(self, p, hand, point) -> list:
+        return [hand[0] - arm.BAR_FRACTION * (p.l1 + p.l2)]
+
+    def end_fingertip(self, subject, theta0, end_point) -> tuple:
+        # the bar point at the start's height, clipped to 80 % of the reachable half-height
+        _, y0 = arm.fingertip(subject, float(theta0[0]), float(theta0[1]))
+        lim = 0.8 * subject.bar_reach
+        return subject.bar_x, float(np.clip(y0, -lim, lim))
+
+    def bar_x(self, subject) -> float:
+        return subject.bar_x
+
+
+class Point(TargetManifold):
+    """A given fingertip point (x, y): both coordinates fixed."""
+
+    name = "point"
+    row_scale = np.array([0.1, 0.1, 10.0, 10.0])
+    needs_point = True
+
+    def fingertip_rows(self, p, hand, point) -> list:
+        return [hand[0] - point[0], hand[1] - point[1]]
+
+    def end_fingertip(self, subject, theta0, end_point) -> tuple:
+        return float(end_point[0]), float(end_point[1])
+
+
+MANIFOLDS: dict[str, TargetManifold] = {m.name: m for m in (Bar(), Point())}
+TARGETS = tuple(MANIFOLDS)
+
+
+def target_manifold(target: str | TargetManifold) -> TargetManifold:
+    return target if isinstance(target, TargetManifold) else MANIFOLDS[target]
+
+
+def terminal_residual(target, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
+    """The rows of the terminal manifold m(q) = 0 that are not simple bounds."""
+    return target_manifold(target).rows(p, q, point)
+
+
+def manifold(target, p: arm.ArmParams, q: ca.SX, point: ca.SX) -> ca.SX:
     """The full terminal manifold m(q) (Text S1 Eq. 6), for the transversality check."""
     return ca.vertcat(terminal_residual(target, p, q, point), q[2], q[3], q[6], q[7])
 
 
-def default_end_angles(
-    subject: arm.Subject, theta0: np.ndarray, target: str, end_point
-) -> np.ndarray:
-    """End posture of the default initial guess.
-
-    For the bar: the bar point at the start's fingertip height (clipped to 80 % of the
-    reachable half-height), i.e. a horizontal reach; for a point target, that point.
-    """
-    if target == "point":
-        x, y = end_point
-    else:
-        _, y0 = arm.fingertip(subject, float(theta0[0]), float(theta0[1]))
-        lim = 0.8 * subject.bar_reach
-        x, y = subject.bar_x, float(np.clip(y0, -lim, lim))
+def default_end_angles(subject: arm.Subject, theta0: np.ndarray, target, end_point) -> np.ndarray:
+    """End posture of the default initial guess (the target's ``end_fingertip``)."""
+    x, y = target_manifold(target).end_fingertip(subject, theta0, end_point)
     th1, th2 = arm.inverse_kinematics(subject, x, y)
     return np.array([float(th1), float(th2)])
 

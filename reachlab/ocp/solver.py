@@ -146,6 +146,7 @@ class OcpSolver:
         self._siblings: dict[str, OcpSolver] = {energy: self}
         tr = Transcription(target, nodes, energy, extra_terms)
         self.tr = tr
+        self.manifold = tr.manifold
         self._user_ipopt = ipopt_options
         self._ipopt = {**_IPOPT_BASE, "max_wall_time": wall, **(ipopt_options or {})}
         self._instances: dict[tuple, Any] = {}
@@ -226,7 +227,7 @@ class OcpSolver:
         duration = float(duration)
         if not (math.isfinite(duration) and 0.1 <= duration <= 5.0):
             raise ParameterError(f"duration {duration} s is outside 0.1-5 s")
-        if self.target == "point":
+        if self.manifold.needs_point:
             if end_point is None:
                 raise ParameterError("a point target needs end_point=(x, y)")
             end_point = (float(end_point[0]), float(end_point[1]))
@@ -324,7 +325,7 @@ class OcpSolver:
 
     def _extra_guesses(self, subject, theta0, duration, end_point, count):
         """Guesses ending at other bar heights (deterministic, spread over the bar)."""
-        if self.target != "bar" or count <= 0:
+        if not isinstance(self.manifold, pb.Bar) or count <= 0:
             return []
         heights = np.linspace(-0.7, 0.7, count + 2)[1:-1] if count > 1 else np.array([0.0])
         out = []
@@ -445,7 +446,7 @@ class OcpSolver:
                 subject.L,
                 theta=th,
                 speed=np.hypot(vel[:, 0], vel[:, 1]),
-                bar_x=subject.bar_x if self.target == "bar" else None,
+                bar_x=self.manifold.bar_x(subject),
             )
             g_val = np.asarray(self._g_fn(w, p)).ravel()
             try:
