@@ -4,12 +4,16 @@ Each cost is the integral over [0, T] of an integrand of the state
 ``q = (θ1, θ2, θ̇1, θ̇2, τ1, τ2, τ̇1, τ̇2)`` and control ``u = μ``.  Higher derivatives come from
 the dynamics: ``θ⃛ = ∂θ̈/∂q · q̇`` (θ̈ is a function of the state), so jerks need no extra states.
 The integrands are written once, on CasADi SX symbols, and used both by the NLP and to evaluate
-every Ci on a solution.
+every Ci on a solution.  Each cost is declared as a residual and an activation (``COSTS``,
+Crocoddyl's shape, the same as the user terms of reachlab.ocp.terms): e.g. hand jerk is the
+fingertip jerk with a square activation, the absolute work the joint powers with an |·|
+activation whose realisation (smooth tanh, exact, or slacks) the transcription chooses.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -118,6 +122,91 @@ def joint_powers(q: Any) -> Any:
     return ca.vertcat(q[2] * q[4], q[3] * q[5])
 
 
+@dataclass(frozen=True)
+class Point:
+    """Symbols at one point of the trajectory, unscaled SI units: what a cost's residual sees."""
+
+    q: Any  # (8,) state
+    prm: arm.ArmParams
+    u: Any = None  # (2,) control μ
+    accel: Any = None  # (2,) θ̈
+    jerk: Any = None  # (2,) θ⃛
+
+    @property
+    def hand(self) -> Any:
+        """Fingertip (x, y)."""
+        return ca.vertcat(*arm.fingertip(self.prm, self.q[0], self.q[1]))
+
+
+def _abs(r: Any, realisation: str = "smooth", gain: Any = TANH_GAIN) -> Any:
+    """Σ|ri|: "smooth" is the paper's Σ tanh(k ri) ri, "exact" the kink itself.  A
+    transcription may also realise it with slacks (s ≥ ±r, Σ s), then it does not call this."""
+    if realisation == "smooth":
+        return ca.sum1(ca.tanh(gain * r) * r)
+    if realisation == "exact":
+        return ca.sum1(ca.fabs(r))
+    raise ParameterError(f"energy mode must be 'smooth' or 'exact', not {realisation!r}")
+
+
+# activation a(r) of a residual r; the "abs" one has realisations (see _abs)
+ACTIVATIONS: dict[str, Callable[..., Any]] = {
+    "square": lambda r, *_: ca.sumsqr(r),  # ‖r‖²
+    "identity": lambda r, *_: ca.sum1(r),  # Σ r (r must be bounded below)
+    "abs": _abs,
+    # sqrt(r + ε²) − ε: √r smoothed at 0 (zero at rest, within ε of √r)
+    "sqrt_eps": lambda r, *_: ca.sqrt(r + GEODESIC_EPS**2) - GEODESIC_EPS,
+}
+
+
+@dataclass(frozen=True)
+class Cost:
+    """One of the eight costs: its integrand is ``activation(residual(point))``."""
+
+    name: str
+    residual: Callable[[Point], Any]
+    activation: str
+
+    def value(self, pt: Point, realisation: str = "smooth", gain: Any = TANH_GAIN) -> Any:
+        return ACTIVATIONS[self.activation](self.residual(pt), realisation, gain)
+
+
+def _hand_jerk(pt: Point) -> Any:
+    # Fingertip jerk in closed form: with φ1 = θ1, φ2 = θ1 + θ2 the fingertip is
+    # Σ lk e^{iφk}, whose third derivative is Σ lk e^{iφk} (−3 φ̇k φ̈k + i (φ⃛k − φ̇k³)).  It re-uses
+    # θ̈ and θ⃛ (far cheaper in the NLP's Hessian than differentiating the kinematics thrice).
+    p, th, dth, ddth, jerk = pt.prm, pt.q[0:2], pt.q[2:4], pt.accel, pt.jerk
+    hand_jerk = ca.SX.zeros(2)
+    for length, phi, dphi, ddphi, dddphi in (
+        (p.l1, th[0], dth[0], ddth[0], jerk[0]),
+        (p.l2, th[0] + th[1], dth[0] + dth[1], ddth[0] + ddth[1], jerk[0] + jerk[1]),
+    ):
+        radial, tangential = -3 * dphi * ddphi, dddphi - dphi**3
+        c, s = ca.cos(phi), ca.sin(phi)
+        hand_jerk += length * ca.vertcat(radial * c - tangential * s, radial * s + tangential * c)
+    return hand_jerk
+
+
+def _kinetic2(pt: Point) -> Any:
+    """θ̇ᵀ M θ̇ (twice the kinetic energy): the geodesic cost is its square root."""
+    dth = pt.q[2:4]
+    m11, m12, m22 = arm.mass_matrix(pt.prm, pt.q[1])
+    return m11 * dth[0] ** 2 + 2 * m12 * dth[0] * dth[1] + m22 * dth[1] ** 2
+
+
+# The eight costs as residual + activation (Crocoddyl's shape), in COST_NAMES order.
+COSTS: tuple[Cost, ...] = (
+    Cost("hand_jerk", _hand_jerk, "square"),
+    Cost("angle_jerk", lambda pt: pt.jerk, "square"),
+    Cost("angle_acceleration", lambda pt: pt.accel, "square"),
+    Cost("torque_change", lambda pt: pt.q[6:8], "square"),
+    Cost("torque", lambda pt: pt.q[4:6], "square"),
+    Cost("geodesic", _kinetic2, "sqrt_eps"),
+    Cost("energy", lambda pt: joint_powers(pt.q), "abs"),  # the joint powers θ̇i τi
+    Cost("effort", lambda pt: pt.u, "square"),
+)
+assert tuple(c.name for c in COSTS) == COST_NAMES
+
+
 def integrands(
     p: arm.ArmParams,
     q: ca.SX,
@@ -130,53 +219,19 @@ def integrands(
 ) -> list[ca.SX]:
     """The eight integrands (SX) in COST_NAMES order.
 
-    ``energy``: "smooth" gives the paper's Σ tanh(k zi) zi (k = ``gain``, 10 in the paper),
-    "exact" gives Σ |zi|, "none" gives zero (the transcription then supplies the term itself,
-    e.g. with power slacks).  ``accel`` (θ̈) and ``jerk`` (θ⃛) may be given, e.g. as NLP
-    variables of an implicit-dynamics transcription; otherwise they follow from the forward
-    dynamics, θ⃛ = ∂θ̈/∂q · q̇ (θ̈ depends on (θ, θ̇, τ) only, so θ⃛ needs no control).
+    ``energy``: the realisation of the absolute work's |·| activation, "smooth" (the paper's
+    Σ tanh(k zi) zi, k = ``gain``, 10 in the paper) or "exact" (Σ |zi|).  ``accel`` (θ̈) and
+    ``jerk`` (θ⃛) may be given, e.g. as NLP variables of an implicit-dynamics transcription;
+    otherwise they follow from the forward dynamics, θ⃛ = ∂θ̈/∂q · q̇ (θ̈ depends on (θ, θ̇, τ)
+    only, so θ⃛ needs no control).
     """
     if accel is not None and jerk is not None:
-        return _terms(p, q, u, accel, jerk, energy, gain)
+        pt = Point(q=q, prm=p, u=u, accel=accel, jerk=jerk)
+        return [c.value(pt, energy, gain) for c in COSTS]
     # differentiate with respect to fresh symbols, then substitute the (possibly scaled) inputs
     q0, u0 = ca.SX.sym("q", 8), ca.SX.sym("u", 2)
     f = dynamics(p, q0, u0)
     ddth = f[2:4]
-    out = _terms(p, q0, u0, ddth, ca.jtimes(ddth, q0, f), energy, gain)
+    pt = Point(q=q0, prm=p, u=u0, accel=ddth, jerk=ca.jtimes(ddth, q0, f))
+    out = [c.value(pt, energy, gain) for c in COSTS]
     return ca.vertsplit(ca.substitute(ca.vertcat(*out), ca.vertcat(q0, u0), ca.vertcat(q, u)))
-
-
-def _terms(p, q, u, ddth, jerk, energy: str, gain: Any) -> list[ca.SX]:
-    th, dth = q[0:2], q[2:4]
-    # Fingertip jerk in closed form: with φ1 = θ1, φ2 = θ1 + θ2 the fingertip is
-    # Σ lk e^{iφk}, whose third derivative is Σ lk e^{iφk} (−3 φ̇k φ̈k + i (φ⃛k − φ̇k³)).  It re-uses
-    # θ̈ and θ⃛ (far cheaper in the NLP's Hessian than differentiating the kinematics thrice).
-    hand_jerk = ca.SX.zeros(2)
-    for length, phi, dphi, ddphi, dddphi in (
-        (p.l1, th[0], dth[0], ddth[0], jerk[0]),
-        (p.l2, th[0] + th[1], dth[0] + dth[1], ddth[0] + ddth[1], jerk[0] + jerk[1]),
-    ):
-        radial, tangential = -3 * dphi * ddphi, dddphi - dphi**3
-        c, s = ca.cos(phi), ca.sin(phi)
-        hand_jerk += length * ca.vertcat(radial * c - tangential * s, radial * s + tangential * c)
-    m11, m12, m22 = arm.mass_matrix(p, th[1])
-    kinetic2 = m11 * dth[0] ** 2 + 2 * m12 * dth[0] * dth[1] + m22 * dth[1] ** 2
-    z = joint_powers(q)
-    if energy == "smooth":
-        c7 = ca.sum1(ca.tanh(gain * z) * z)
-    elif energy == "exact":
-        c7 = ca.sum1(ca.fabs(z))
-    elif energy == "none":
-        c7 = ca.SX(0)
-    else:
-        raise ParameterError(f"energy mode must be 'smooth' or 'exact', not {energy!r}")
-    return [
-        ca.sumsqr(hand_jerk),
-        ca.sumsqr(jerk),
-        ca.sumsqr(ddth),
-        ca.sumsqr(q[6:8]),
-        ca.sumsqr(q[4:6]),
-        ca.sqrt(kinetic2 + GEODESIC_EPS**2) - GEODESIC_EPS,
-        c7,
-        ca.sumsqr(u),
-    ]

@@ -84,6 +84,8 @@ class Transcription:
         self.manifold = pb.target_manifold(self.target)
         self.tau, self.C, self.D, self.B = _radau_matrices(d)
         self.slacks = self.energy == "exact"
+        # the one |·|-activated cost, the absolute work: two slacks per collocation point
+        (power,) = (c for c in costs.COSTS if c.activation == "abs")
         lay = pb.LAYOUT
         p = ca.SX.sym("p", lay.size)
         self.p = p
@@ -110,16 +112,22 @@ class Transcription:
         f_s = ca.vertcat(q[2], q[3], acc, q[6], q[7], u) / pb.Q_SCALE
         resid = _implicit_residuals(prm, q, acc, jrk) / pb.RESIDUAL_SCALE
         gain = p[lay.gain]
-        kw = {"accel": acc, "jerk": jrk}
-        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy, gain, **kw)
-        terms_exact = costs.integrands(prm, q, u, "exact", **kw)
-        terms_smooth = costs.integrands(prm, q, u, "smooth", **kw)
+        here = Point(q=q, prm=prm, u=u, accel=acc, jerk=jrk)
         slack = ca.SX.sym("s", 2)
-        if self.slacks:  # the absolute work is Σ s with s ≥ |θ̇i τi|
-            terms[costs.ENERGY] = ca.sum1(slack) * pb.POWER_SCALE
+        # Each cost is residual + activation (reachlab.costs.COSTS); how an activation is
+        # realised is this transcription's choice: the |·| of the absolute work either as the
+        # energy mode's function ("smooth" tanh, "exact" kink) or, with power slacks, as Σ s
+        # subject to s ≥ ±z (rows below).
+        terms = [
+            ca.sum1(slack) * pb.POWER_SCALE
+            if self.slacks and c.activation == "abs"
+            else c.value(here, self.energy, gain)
+            for c in costs.COSTS
+        ]
+        terms_exact = [c.value(here, "exact") for c in costs.COSTS]
+        terms_smooth = [c.value(here, "smooth") for c in costs.COSTS]
         reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
         running = [t for t in self.extra_terms if t.at is None]
-        here = Point(q=q, prm=prm, u=u, accel=acc, jerk=jrk)
         extra = sum((t.weight * t.value(here) for t in running), ca.SX(0))
         self.point_fn = ca.Function(
             "point",
@@ -245,7 +253,7 @@ class Transcription:
                 cost_smooth += self.B[j] * h * csm
                 if ss is not None:
                     # s ≥ |z| as s - z ≥ 0 and s + z ≥ 0 (scaled by POWER_SCALE)
-                    z = costs.joint_powers(pts[j] * pb.Q_SCALE) / pb.POWER_SCALE
+                    z = power.residual(Point(q=pts[j] * pb.Q_SCALE, prm=prm)) / pb.POWER_SCALE
                     g.append(ca.vertcat(sl - z, sl + z))
                     ineq_rows.extend(range(goff, goff + 4))
                     goff += 4

@@ -12,7 +12,8 @@ user adds a term without touching the transcription::
 Point terms see the state only (``accel``, ``jerk``, ``u`` are None there).  A solution's
 ``cost``/``costs`` stay those of the eight costs; the terms' unweighted values are in
 ``certificate["extra_terms"]`` (multistart still ranks starts by the eight-cost total).  The
-eight costs of Berret et al. are not (yet) declared this way: they stay in reachlab.costs.
+eight costs of Berret et al. are declared the same way (reachlab.costs.COSTS), with the same
+``Point`` and activations.
 """
 
 from __future__ import annotations
@@ -22,29 +23,15 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from reachlab import arm
+from reachlab import arm, costs
+from reachlab.costs import Point
 from reachlab.errors import ParameterError
 
-
-@dataclass(frozen=True)
-class Point:
-    """Symbols at one point of the trajectory, unscaled SI units."""
-
-    q: ca.SX  # (8,) state
-    prm: arm.ArmParams
-    u: ca.SX | None = None  # (2,) control μ
-    accel: ca.SX | None = None  # (2,) θ̈
-    jerk: ca.SX | None = None  # (2,) θ⃛
-
-    @property
-    def hand(self) -> ca.SX:
-        """Fingertip (x, y)."""
-        return ca.vertcat(*arm.fingertip(self.prm, self.q[0], self.q[1]))
-
-
+# the activations a user term may use (the absolute work's "abs" needs the transcription's
+# realisation, the geodesic's "sqrt_eps" a non-negative residual: the eight costs only)
+USER_ACTIVATIONS = ("square", "identity")
 ACTIVATIONS: dict[str, Callable[[ca.SX], ca.SX]] = {
-    "square": ca.sumsqr,  # ‖r‖²
-    "identity": ca.sum1,  # Σ r (r must be bounded below, e.g. a square already)
+    name: costs.ACTIVATIONS[name] for name in USER_ACTIVATIONS
 }
 
 
@@ -81,10 +68,8 @@ def via_point(x: float, y: float, at: float, weight: float = 1.0) -> CostTerm:
 
 def explicit_point(prm: arm.ArmParams, q: ca.SX, u: ca.SX) -> Point:
     """A point whose θ̈ and θ⃛ follow from the forward dynamics (no implicit variables)."""
-    from reachlab.costs import dynamics
-
     q0, u0 = ca.SX.sym("q", 8), ca.SX.sym("u", 2)
-    f = dynamics(prm, q0, u0)
+    f = costs.dynamics(prm, q0, u0)
     aj = ca.vertcat(f[2:4], ca.jtimes(f[2:4], q0, f))
     aj = ca.substitute(aj, ca.vertcat(q0, u0), ca.vertcat(q, u))
     return Point(q=q, prm=prm, u=u, accel=aj[0:2], jerk=aj[2:4])
