@@ -6,7 +6,8 @@ warm re-solve after a 10 % change of the objective (10 % of the model's typical 
 as another cost: angle acceleration, or effort for the angle-acceleration model), started from
 the cold solution.  Reported: median and max wall time, IPOPT iterations, converged counts, plus
 the one-off build time of each structure, the machine load, the grid-refinement check (end-point
-shift when the intervals are doubled) and the exact-vs-smoothed absolute work difference.  Run:
+shift when the intervals are doubled), the exact-vs-smoothed absolute work difference and how
+many IPOPT instances ran compiled C (libraries in the cache, reachlab.ocp.compiled).  Run:
 ``.venv/bin/python bench/ocp.py [--repeats R] [--nodes N]``.
 """
 
@@ -131,6 +132,11 @@ def main() -> None:
             "max_cost_difference_pct": max(dcost),
         }
     out["exact_vs_smoothed"] = smoothing
+    # which IPOPT instances called compiled C (reachlab.ocp.compiled; REACHLAB_OCP_COMPILE)
+    out["compiled_instances"] = {
+        e: f"{sum(sib.compiled.values())}/{len(sib.compiled)}"
+        for e, sib in solver._siblings.items()
+    }
     out["load_average_1min_end"] = os.getloadavg()[0]
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")

@@ -390,6 +390,7 @@ class OcpSolver:
         w = np.asarray(res["x"]).ravel()
         lam_x = np.asarray(res["lam_x"]).ravel()
         lam_g = np.asarray(res["lam_g"]).ravel()
+        g_val = np.asarray(res["g"]).ravel() if "g" in res else None  # g(x*), from IPOPT
         return self._solution(
             w,
             lam_x,
@@ -405,6 +406,7 @@ class OcpSolver:
             iterations,
             elapsed,
             light=light,
+            g_val=g_val,
         )
 
     def _solution(
@@ -423,6 +425,7 @@ class OcpSolver:
         iterations,
         elapsed,
         light: bool = False,
+        g_val: np.ndarray | None = None,
     ) -> OcpSolution:
         tr = self.tr
         c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
@@ -448,7 +451,8 @@ class OcpSolver:
                 speed=np.hypot(vel[:, 0], vel[:, 1]),
                 bar_x=self.manifold.bar_x(subject),
             )
-            g_val = np.asarray(self._g_fn(w, p)).ravel()
+            if g_val is None:
+                g_val = np.asarray(self._g_fn(w, p)).ravel()
             try:
                 cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
             except Exception as exc:  # a certificate must never kill a solve
