@@ -43,7 +43,17 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
 - SQP (sqpmethod) warm re-solves: with qrqp 69 s for one (a sparse QR per active-set change);
   osqp does not reach 1e-8.  Not usable.
 - A looser seed for absolute work (tol 1e-4: -5 iterations per seed) keeps hybrid's optimum but
-  moves energy to other local optima (P3: 5.673 vs 5.702): not taken.
+  moves energy to other local optima (P3: 5.673 vs 5.702): not taken.  A looser exact stage
+  (tol 1e-4: -20 % of the pipeline's iterations, same smoothed optima) would blur the
+  ``energy_smoothing`` report: not taken.
+
+Result (bench/ocp_compare.py against 8f1e37d, the 45 model x posture pairs, cold + warm, one
+interleaved run at load 10-14, virtual machine only): 6.50 -> 5.84 s CPU (1.11x), 3.48 -> 3.11
+ms per iteration, the same iterations (1868 / 1876), end points within 1e-4 mm, costs within
+3e-8 %, every solve converged.  The remaining time is IPOPT + MUMPS (80 %): the floor of this
+transcription; a smaller KKT block per interval (explicit dynamics without the θ̈/θ⃛ variables:
+54 instead of 78 rows, ~3x fewer factorisation flops, with a Hessian only compiled code makes
+cheap) or a condensed multiple-shooting form would be the next step.
 """
 
 from __future__ import annotations
