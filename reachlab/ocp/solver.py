@@ -52,8 +52,9 @@ interleaved run at load 10-14, virtual machine only): 6.50 -> 5.84 s CPU (1.11x)
 ms per iteration, the same iterations (1868 / 1876), end points within 1e-4 mm, costs within
 3e-8 %, every solve converged.  The remaining time is IPOPT + MUMPS (80 %): the floor of this
 transcription; a smaller KKT block per interval (explicit dynamics without the θ̈/θ⃛ variables:
-54 instead of 78 rows, ~3x fewer factorisation flops, with a Hessian only compiled code makes
-cheap) or a condensed multiple-shooting form would be the next step.
+54 instead of 78 rows, so by estimate (54/78)³ ≈ 1/3 of the factorisation's flops, with a
+Hessian only compiled code makes cheap; not measured) or a condensed multiple-shooting form
+would be the next step.
 """
 
 from __future__ import annotations
