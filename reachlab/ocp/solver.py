@@ -29,7 +29,12 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   IPOPT itself, ~0.2 ms malloc (perf), plus ~2 ms of Python per solve.  The KKT matrix (1559
   rows; 4278 Jacobian and 2265 Hessian nonzeros) has no dense row (the duration is a parameter,
   no variable couples the stages); an interval couples ~78 KKT rows (8 mesh and 16 interior
-  states, 18 of μ/θ̈/θ⃛, 36 equations), so the ~3 Mflop factorisation is the problem's size.
+  states, 18 of μ/θ̈/θ⃛, 36 equations).  Per iteration MUMPS factorises once and back-solves
+  twice (the adaptive μ oracle's affine and centring directions; monotone: once; residual
+  checks: +1), one analysis per solve (perf uprobes).  The per-iteration cost is mostly
+  fixed: IPOPT + MUMPS time per iteration 1.3 / 1.9 / 2.4 / 4.3 ms for 5 / 10 / 20 / 40
+  intervals (401-3131 KKT rows), and the same NLP with θ̈, θ⃛ eliminated (explicit
+  dynamics, 1091 rows) takes the same 2.2 ms per iteration, at 2.6x the evaluation time.
 - ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
   the evaluations (reachlab.ocp.compiled): a further -15 to -20 %, opt-in (compile time).
 - μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
@@ -50,11 +55,10 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
 Result (bench/ocp_compare.py against 8f1e37d, the 45 model x posture pairs, cold + warm, one
 interleaved run at load 10-14, virtual machine only): 6.50 -> 5.84 s CPU (1.11x), 3.48 -> 3.11
 ms per iteration, the same iterations (1868 / 1876), end points within 1e-4 mm, costs within
-3e-8 %, every solve converged.  The remaining time is IPOPT + MUMPS (80 %): the floor of this
-transcription; a smaller KKT block per interval (explicit dynamics without the θ̈/θ⃛ variables:
-54 instead of 78 rows, so by estimate (54/78)³ ≈ 1/3 of the factorisation's flops, with a
-Hessian only compiled code makes cheap; not measured) or a condensed multiple-shooting form
-would be the next step.
+3e-8 %, every solve converged.  The remaining time is IPOPT + MUMPS (80 %), mostly a fixed
+cost per iteration (above): fewer iterations (better warm starts, e.g. a sensitivity
+predictor step) or a solver with less per-iteration overhead would be the next step, not a
+smaller KKT system.
 """
 
 from __future__ import annotations
