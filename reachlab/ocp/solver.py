@@ -34,7 +34,8 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   checks: +1), one analysis per solve (perf uprobes).  The per-iteration cost is mostly
   fixed: IPOPT + MUMPS time per iteration 1.3 / 1.9 / 2.4 / 4.3 ms for 5 / 10 / 20 / 40
   intervals (401-3131 KKT rows), and the same NLP with θ̈, θ⃛ eliminated (explicit
-  dynamics, 1091 rows) takes the same 2.2 ms per iteration, at 2.6x the evaluation time.
+  dynamics, 1091 instead of 1571 rows; bench/ocp_explicit.py) spends 1.8-2.2 against
+  2.0-2.3 ms per iteration there (two runs), at 2.6x the evaluation time: slower overall.
 - ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
   the evaluations (reachlab.ocp.compiled): a further -15 to -20 %, opt-in (compile time).
 - μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
