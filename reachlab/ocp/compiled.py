@@ -2,11 +2,13 @@
 
 CasADi evaluates the SX functions IPOPT calls (objective, constraints, their Jacobian and the
 Hessian of the Lagrangian) in its virtual machine.  Generated as C and compiled with gcc, the
-same functions evaluate 4-5x faster (hand jerk, 20 intervals: 9.5 -> 2.1 ms of function
-evaluations per solve, 42.6 -> 34.8 ms CPU per cold solve, bench/ocp_compare.py).  Compiling is
-expensive: ~5 s of CPU at -O1 for 4 intervals, ~15-30 s for the default 20, per set of active
-costs — it pays for itself after ~3000 solves of one structure (an IOC study, a service), not in
-a test run.  Hence:
+same functions evaluate 3-5x faster (hand jerk, 20 intervals: 9.4 -> 3.0 ms of function
+evaluations per cold solve).  bench/ocp_compare.py, the 45 model x posture pairs cold + warm
+with their 17 libraries cached, against 8f1e37d in one run: 5.60 -> 4.43 s CPU (1.26x), 3.00 ->
+2.36 ms per iteration (the virtual machine alone: 1.11x).  Compiling is expensive: gcc -O1 CPU
+5.6 s for 4 intervals, 30 s for the default 20 (hand jerk), per set of active costs — it pays
+for itself after ~3000 solves of one structure (an IOC study, a service), not in a test run.
+Hence:
 
 - the library is cached on disk (``REACHLAB_CACHE_DIR``, default ``~/.cache/reachlab``, under
   ``ocp/``), keyed by a hash of the NLP's expressions (its objective and constraints, which fix
@@ -21,8 +23,7 @@ One library per NLP, i.e. per structure *and set of active costs*, as the virtua
 instances: a single library with all eight costs (the weights being parameters) would serve
 every set, but its Hessian pattern is the union of all costs' and MUMPS pays for the fill:
 measured hand jerk cold 42.6 ms against 44.1 ms in the VM (evaluations 2.9 vs 9.9 ms), while
-the hand-jerk-only library gives 34.8 ms.  Compile time (gcc 12, -O1, CPU): ~50 s for 20
-intervals, ~5 s for 4.
+the hand-jerk-only library gives 34.8 ms (one run; compiling the all-costs one took 50 s CPU).
 
 The compiled functions are the same expressions: solutions agree with the virtual machine's to
 rounding (tests/ocp/test_backends.py).

@@ -56,10 +56,11 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
 Result (bench/ocp_compare.py against 8f1e37d, the 45 model x posture pairs, cold + warm, one
 interleaved run at load 10-14, virtual machine only): 6.50 -> 5.84 s CPU (1.11x), 3.48 -> 3.11
 ms per iteration, the same iterations (1868 / 1876), end points within 1e-4 mm, costs within
-3e-8 %, every solve converged.  The remaining time is IPOPT + MUMPS (80 %), mostly a fixed
-cost per iteration (above): fewer iterations (better warm starts, e.g. a sensitivity
-predictor step) or a solver with less per-iteration overhead would be the next step, not a
-smaller KKT system.
+3e-8 %, every solve converged; with the bench's 17 compiled libraries cached (compiled.py)
+5.60 -> 4.43 s (1.26x), 3.00 -> 2.36 ms per iteration, at the same optima.  The remaining
+time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewer iterations
+(better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
+overhead would be the next step, not a smaller KKT system.
 """
 
 from __future__ import annotations
