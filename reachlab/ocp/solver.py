@@ -37,7 +37,8 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   dynamics, 1091 instead of 1571 rows; bench/ocp_explicit.py) spends 1.8-2.2 against
   2.0-2.3 ms per iteration there (two runs), at 2.6x the evaluation time: slower overall.
 - ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
-  the evaluations (reachlab.ocp.compiled): a further -15 to -20 %, opt-in (compile time).
+  the evaluations (reachlab.ocp.compiled): a further ~12 % (1.11x -> 1.26x against the old
+  engine), used when the library is cached (compile time).
 - μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
   with μ0 = 1e-6 warm (μ0 = 1e-4 halves torque and energy warm re-solves but costs the smooth
   models 30-50 %; μ0 = 1e-5 or adaptive warm land energy in other local optima, 0.2 % cost).
