@@ -4,8 +4,8 @@ CasADi evaluates the SX functions IPOPT calls (objective, constraints, their Jac
 Hessian of the Lagrangian) in its virtual machine.  Generated as C and compiled with gcc, the
 same functions evaluate 3-5x faster (hand jerk, 20 intervals: 9.4 -> 3.0 ms of function
 evaluations per cold solve).  bench/ocp_compare.py, the 45 model x posture pairs cold + warm
-with their 17 libraries cached, against 8f1e37d in one run: 5.60 -> 4.43 s CPU (1.26x), 3.00 ->
-2.36 ms per iteration (the virtual machine alone: 1.11x).  Compiling is expensive: gcc -O1 CPU
+with their 17 libraries cached, against 8f1e37d in one run: 4.96 -> 3.70 s CPU (1.34x), 2.65 ->
+1.97 ms per iteration (the virtual machine alone: 1.14x).  Compiling is expensive: gcc -O1 CPU
 5.6 s for 4 intervals, 30 s for the default 20 (hand jerk), per set of active costs — it pays
 for itself after ~3000 solves of one structure (an IOC study, a service), not in a test run.
 Hence:

@@ -37,8 +37,8 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   dynamics, 1091 instead of 1571 rows; bench/ocp_explicit.py) spends 1.8-2.2 against
   2.0-2.3 ms per iteration there (two runs), at 2.6x the evaluation time: slower overall.
 - ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
-  the evaluations (reachlab.ocp.compiled): a further ~12 % (1.11x -> 1.26x against the old
-  engine), used when the library is cached (compile time).
+  the evaluations (reachlab.ocp.compiled): 1.14x -> 1.34x against the old engine, used when
+  the library is cached (compile time).
 - μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
   with μ0 = 1e-6 warm (μ0 = 1e-4 halves torque and energy warm re-solves but costs the smooth
   models 30-50 %; μ0 = 1e-5 or adaptive warm land energy in other local optima, 0.2 % cost).
@@ -55,10 +55,11 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   ``energy_smoothing`` report: not taken.
 
 Result (bench/ocp_compare.py against 8f1e37d, the 45 model x posture pairs, cold + warm, one
-interleaved run at load 10-14, virtual machine only): 6.50 -> 5.84 s CPU (1.11x), 3.48 -> 3.11
-ms per iteration, the same iterations (1868 / 1876), end points within 1e-4 mm, costs within
-3e-8 %, every solve converged; with the bench's 17 compiled libraries cached (compiled.py)
-5.60 -> 4.43 s (1.26x), 3.00 -> 2.36 ms per iteration, at the same optima.  The remaining
+interleaved run each at load ≈ 2.8): virtual machine only 5.09 -> 4.49 s CPU (1.14x), 2.73 ->
+2.39 ms per iteration; with the bench's 17 compiled libraries cached (compiled.py) 4.96 ->
+3.70 s (1.34x), 2.65 -> 1.97 ms per iteration (hand jerk cold 42 -> 28 ms, energy cold 250 ->
+191 ms, hybrid cold 124 -> 90 ms); both at the same iterations (1868 / 1876), end points
+within 1e-4 mm, costs within 3e-8 %, every solve converged cold and warm.  The remaining
 time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewer iterations
 (better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
 overhead would be the next step, not a smaller KKT system.
