@@ -48,22 +48,14 @@ def mesh_fractions(n: int, grading: float = MESH_GRADING) -> np.ndarray:
 
 
 def _radau_matrices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Roots (with 0), derivative matrix C[r, j], continuity D[r], quadrature B[j]."""
-    tau = np.array([0.0, *ca.collocation_points(d, "radau")])
+    """Roots (with 0), derivative matrix C[r, j], continuity D[r], quadrature B[j], indexed by
+    the d + 1 points of an interval (column/entry 0, the interval's start, is not a
+    collocation point: C[:, 0] and B[0] are zero), from ``casadi.collocation_coeff``."""
+    roots = ca.collocation_points(d, "radau")
+    c_cc, d_cc, b_cc = (np.asarray(m, dtype=float) for m in ca.collocation_coeff(roots))
     c = np.zeros((d + 1, d + 1))
-    dcoef = np.zeros(d + 1)
-    b = np.zeros(d + 1)
-    for r in range(d + 1):
-        poly = np.poly1d([1.0])
-        for s in range(d + 1):
-            if s != r:
-                poly *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
-        dcoef[r] = poly(1.0)
-        dpoly = np.polyder(poly)
-        for j in range(d + 1):
-            c[r, j] = dpoly(tau[j])
-        b[r] = np.polyint(poly)(1.0)
-    return tau, c, dcoef, b
+    c[:, 1:] = c_cc  # c[r, j] = L_r'(tau_j): the derivative at collocation point j
+    return np.array([0.0, *roots]), c, d_cc.ravel(), np.array([0.0, *b_cc.ravel()])
 
 
 def lagrange_basis(roots: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -89,8 +81,11 @@ class Transcription:
 
     def __post_init__(self) -> None:
         n, d = self.nodes, DEGREE
+        self.manifold = pb.target_manifold(self.target)
         self.tau, self.C, self.D, self.B = _radau_matrices(d)
         self.slacks = self.energy == "exact"
+        # the one |·|-activated cost, the absolute work: two slacks per collocation point
+        (power,) = (c for c in costs.COSTS if c.activation == "abs")
         lay = pb.LAYOUT
         p = ca.SX.sym("p", lay.size)
         self.p = p
@@ -117,16 +112,22 @@ class Transcription:
         f_s = ca.vertcat(q[2], q[3], acc, q[6], q[7], u) / pb.Q_SCALE
         resid = _implicit_residuals(prm, q, acc, jrk) / pb.RESIDUAL_SCALE
         gain = p[lay.gain]
-        kw = {"accel": acc, "jerk": jrk}
-        terms = costs.integrands(prm, q, u, "none" if self.slacks else self.energy, gain, **kw)
-        terms_exact = costs.integrands(prm, q, u, "exact", **kw)
-        terms_smooth = costs.integrands(prm, q, u, "smooth", **kw)
+        here = Point(q=q, prm=prm, u=u, accel=acc, jerk=jrk)
         slack = ca.SX.sym("s", 2)
-        if self.slacks:  # the absolute work is Σ s with s ≥ |θ̇i τi|
-            terms[costs.ENERGY] = ca.sum1(slack) * pb.POWER_SCALE
+        # Each cost is residual + activation (reachlab.costs.COSTS); how an activation is
+        # realised is this transcription's choice: the |·| of the absolute work either as the
+        # energy mode's function ("smooth" tanh, "exact" kink) or, with power slacks, as Σ s
+        # subject to s ≥ ±z (rows below).
+        terms = [
+            ca.sum1(slack) * pb.POWER_SCALE
+            if self.slacks and c.activation == "abs"
+            else c.value(here, self.energy, gain)
+            for c in costs.COSTS
+        ]
+        terms_exact = [c.value(here, "exact") for c in costs.COSTS]
+        terms_smooth = [c.value(here, "smooth") for c in costs.COSTS]
         reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
         running = [t for t in self.extra_terms if t.at is None]
-        here = Point(q=q, prm=prm, u=u, accel=acc, jerk=jrk)
         extra = sum((t.weight * t.value(here) for t in running), ca.SX(0))
         self.point_fn = ca.Function(
             "point",
@@ -252,7 +253,7 @@ class Transcription:
                 cost_smooth += self.B[j] * h * csm
                 if ss is not None:
                     # s ≥ |z| as s - z ≥ 0 and s + z ≥ 0 (scaled by POWER_SCALE)
-                    z = costs.joint_powers(pts[j] * pb.Q_SCALE) / pb.POWER_SCALE
+                    z = power.residual(Point(q=pts[j] * pb.Q_SCALE, prm=prm)) / pb.POWER_SCALE
                     g.append(ca.vertcat(sl - z, sl + z))
                     ineq_rows.extend(range(goff, goff + 4))
                     goff += 4
@@ -276,13 +277,8 @@ class Transcription:
         )
         self._obj_extra = obj_extra
         x_end = xs[n] * pb.Q_SCALE
-        term = pb.terminal_residual(self.target, prm, x_end, point)
-        term_scale = (
-            np.array([0.1, 0.1, 10.0, 10.0])
-            if self.target == "point"
-            else np.array([0.1, 10.0, 10.0])
-        )
-        g.append(term / term_scale)
+        term = self.manifold.rows(prm, x_end, point)
+        g.append(term / self.manifold.row_scale)
         self.g_term = np.arange(goff, goff + term.numel())
         goff += term.numel()
         self.g = ca.vertcat(*g)
@@ -300,7 +296,7 @@ class Transcription:
             [q_s, p],
             [
                 ca.mtimes(
-                    ca.jacobian(pb.manifold(self.target, prm, q, point), q_s),
+                    ca.jacobian(pb.manifold(self.manifold, prm, q, point), q_s),
                     np.diag(1 / pb.Q_SCALE),
                 )
             ],

@@ -20,6 +20,49 @@ Solve strategy (deterministic):
 
 A failed solve is returned with ``converged=False`` and IPOPT's status; numerical failures
 never raise.
+
+Backend and options, chosen from measurements (CPU time, interleaved in one run on a shared
+2-core machine; bench/ocp_compare.py unless said otherwise; hand jerk, 20 intervals):
+
+- IPOPT + MUMPS for every use.  Before this tuning a cold solve took ~2.7 ms per iteration:
+  ~0.7 ms function evaluations (CasADi's SX virtual machine), ~1.2 ms MUMPS + BLAS, ~0.4 ms
+  IPOPT itself, ~0.2 ms malloc (perf), plus ~2 ms of Python per solve.  The KKT matrix (1559
+  rows; 4278 Jacobian and 2265 Hessian nonzeros) has no dense row (the duration is a parameter,
+  no variable couples the stages); an interval couples ~78 KKT rows (8 mesh and 16 interior
+  states, 18 of μ/θ̈/θ⃛, 36 equations).  Per iteration MUMPS factorises once and back-solves
+  twice (the adaptive μ oracle's affine and centring directions; monotone: once; residual
+  checks: +1), one analysis per solve (perf uprobes).  The per-iteration cost is mostly
+  fixed: IPOPT + MUMPS time per iteration 1.3 / 1.9 / 2.4 / 4.3 ms for 5 / 10 / 20 / 40
+  intervals (401-3131 KKT rows), and the same NLP with θ̈, θ⃛ eliminated (explicit
+  dynamics, 1091 instead of 1571 rows; bench/ocp_explicit.py) spends 1.8-2.2 against
+  2.0-2.3 ms per iteration there (two runs), at 2.6x the evaluation time: slower overall.
+- ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
+  the evaluations (reachlab.ocp.compiled): 1.14x -> 1.34x against the old engine, used when
+  the library is cached (compile time).
+- μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
+  with μ0 = 1e-6 warm (μ0 = 1e-4 halves torque and energy warm re-solves but costs the smooth
+  models 30-50 %; μ0 = 1e-5 or adaptive warm land energy in other local optima, 0.2 % cost).
+- No gain (within ±3 %): MUMPS pivtol 1e-8, mem_percent 5, pivot orders, no NLP scaling, the
+  loqo oracle, fewer quality-function section steps, glibc malloc thresholds.
+- FATROP (bench/ocp_fatrop.py; a stage = an interval: nx = 8, nu = 42, 36 stage equalities):
+  18 iterations at ~2.9 ms of its own per iteration vs IPOPT's 13 at ~2 ms: its Riccati
+  recursion pays (nx + nu)³ per stage with the collocation states as controls.
+- SQP (sqpmethod) warm re-solves: with qrqp 69 s for one (a sparse QR per active-set change);
+  osqp does not reach 1e-8.  Not usable.
+- A looser seed for absolute work (tol 1e-4: -5 iterations per seed) keeps hybrid's optimum but
+  moves energy to other local optima (P3: 5.673 vs 5.702): not taken.  A looser exact stage
+  (tol 1e-4: -20 % of the pipeline's iterations, same smoothed optima) would blur the
+  ``energy_smoothing`` report: not taken.
+
+Result (bench/ocp_compare.py against 8f1e37d, the 45 model x posture pairs, cold + warm, one
+interleaved run each at load ≈ 2.8): virtual machine only 5.09 -> 4.49 s CPU (1.14x), 2.73 ->
+2.39 ms per iteration; with the bench's 17 compiled libraries cached (compiled.py) 4.96 ->
+3.70 s (1.34x), 2.65 -> 1.97 ms per iteration (hand jerk cold 42 -> 28 ms, energy cold 250 ->
+191 ms, hybrid cold 124 -> 90 ms); both at the same iterations (1868 / 1876), end points
+within 1e-4 mm, costs within 3e-8 %, every solve converged cold and warm.  The remaining
+time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewer iterations
+(better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
+overhead would be the next step, not a smaller KKT system.
 """
 
 from __future__ import annotations
@@ -36,6 +79,7 @@ from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
 from reachlab.features import path_features
+from reachlab.ocp import compiled
 from reachlab.ocp import problem as pb
 from reachlab.ocp.certificate import certificate
 from reachlab.ocp.collocation import DEGREE, Transcription, transfer
@@ -63,6 +107,10 @@ _IPOPT_BASE: dict[str, Any] = {
     # cold -5 %, warm -10 % CPU.
     "mumps_scaling": 0,
     "mumps_permuting_scaling": 0,
+    # No residual check of each linear solve (MUMPS' accuracy is ample on this well-scaled
+    # KKT system): measured (3 smooth models x 5 postures, one run) the same iterations and
+    # optima, -12 % CPU per iteration.
+    "fast_step_computation": "yes",
 }
 # Warm re-solves start near the optimum with a small barrier parameter; there the monotone
 # strategy is faster than the adaptive one, whose quality-function oracle costs several extra
@@ -117,9 +165,14 @@ class OcpSolver:
         self._siblings: dict[str, OcpSolver] = {energy: self}
         tr = Transcription(target, nodes, energy, extra_terms)
         self.tr = tr
+        self.manifold = tr.manifold
         self._user_ipopt = ipopt_options
         self._ipopt = {**_IPOPT_BASE, "max_wall_time": wall, **(ipopt_options or {})}
         self._instances: dict[tuple, Any] = {}
+        self._nlps: dict[tuple, dict] = {}  # per set of active costs: the NLP
+        self._libs: dict[tuple, Any] = {}  # and its compiled library (a Path) or None
+        # per instance key: whether IPOPT calls compiled C (reachlab.ocp.compiled) or the VM
+        self.compiled: dict[tuple, bool] = {}
         self._g_fn = ca.Function("g", [tr.w, tr.p], [tr.g])
 
     def _sibling(self, energy: str) -> OcpSolver:
@@ -150,8 +203,19 @@ class OcpSolver:
             ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
             opts = {"print_time": False, "ipopt": ipopt}
             name = f"ocp_{kind}_{''.join('1' if a else '0' for a in active)}"
-            self._instances[key] = ca.nlpsol(name, "ipopt", self.tr.nlp(active), opts)
+            if key[1] not in self._libs:  # cold and warm instances share NLP and library
+                self._libs[key[1]] = compiled.library(lambda: self._nlp(active))
+            lib = self._libs[key[1]]
+            source = str(lib) if lib is not None else self._nlp(active)
+            self._instances[key] = ca.nlpsol(name, "ipopt", source, opts)
+            self.compiled[key] = lib is not None
         return self._instances[key]
+
+    def _nlp(self, active: np.ndarray) -> dict:
+        key = tuple(active.tolist())
+        if key not in self._nlps:
+            self._nlps[key] = self.tr.nlp(active)
+        return self._nlps[key]
 
     # ------------------------------------------------------------------------------------
 
@@ -182,7 +246,7 @@ class OcpSolver:
         duration = float(duration)
         if not (math.isfinite(duration) and 0.1 <= duration <= 5.0):
             raise ParameterError(f"duration {duration} s is outside 0.1-5 s")
-        if self.target == "point":
+        if self.manifold.needs_point:
             if end_point is None:
                 raise ParameterError("a point target needs end_point=(x, y)")
             end_point = (float(end_point[0]), float(end_point[1]))
@@ -248,13 +312,13 @@ class OcpSolver:
         exact = self._sibling("exact")
         iters = 0
         if x0 is None:
-            seed = smooth._run(costs.MODELS["angle_acceleration"], *args)
+            seed = smooth._run(costs.MODELS["angle_acceleration"], *args, light=True)
             iters += seed.iterations
             x0 = seed._w
         x_ex = exact.tr.pack_guess(
             smooth.tr.states(x0), smooth.tr.controls(x0), args[0].params_vector()
         )
-        ex = exact._run(weights, *args, x0=x_ex)
+        ex = exact._run(weights, *args, x0=x_ex, light=self.energy != "exact")
         iters += ex.iterations
         w, lx, lg = transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
         sm = smooth._run(weights, *args, warm=_Warm(w, lx, lg))
@@ -280,7 +344,7 @@ class OcpSolver:
 
     def _extra_guesses(self, subject, theta0, duration, end_point, count):
         """Guesses ending at other bar heights (deterministic, spread over the bar)."""
-        if self.target != "bar" or count <= 0:
+        if not isinstance(self.manifold, pb.Bar) or count <= 0:
             return []
         heights = np.linspace(-0.7, 0.7, count + 2)[1:-1] if count > 1 else np.array([0.0])
         out = []
@@ -294,11 +358,11 @@ class OcpSolver:
 
     def _guess(self, subject, theta0, duration, theta_end) -> np.ndarray:
         tr = self.tr
-        t_nodes = tr.node_times(duration)
-        q, _ = pb.guess_trajectory(subject, theta0, theta_end, duration, t_nodes)
-        t_coll = tr.collocation_times(duration)
-        _, u = pb.guess_trajectory(subject, theta0, theta_end, duration, t_coll.ravel())
-        return tr.pack_guess(q, u.reshape(tr.nodes, DEGREE, 2), subject.params_vector())
+        # every collocation point is a node (the last Radau point is the interval's end), so
+        # one evaluation at the nodes gives both the states and the controls
+        q, u = pb.guess_trajectory(subject, theta0, theta_end, duration, tr.node_times(duration))
+        u = u[tr._coll_rows].reshape(tr.nodes, DEGREE, 2)
+        return tr.pack_guess(q, u, subject.params_vector())
 
     # --- one IPOPT run -------------------------------------------------------------------
 
@@ -313,7 +377,10 @@ class OcpSolver:
         x0: np.ndarray | None = None,
         warm: OcpSolution | _Warm | None = None,
         gain: float = costs.TANH_GAIN,
+        light: bool = False,
     ) -> OcpSolution:
+        """One IPOPT run; ``light``: an intermediate result of a strategy (no certificate, no
+        path features: only the NLP values, costs and path are used)."""
         tr = self.tr
         p = pb.parameter_vector(weights, subject, duration, end_point, gain)
         lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
@@ -342,6 +409,7 @@ class OcpSolver:
         w = np.asarray(res["x"]).ravel()
         lam_x = np.asarray(res["lam_x"]).ravel()
         lam_g = np.asarray(res["lam_g"]).ravel()
+        g_val = np.asarray(res["g"]).ravel() if "g" in res else None  # g(x*), from IPOPT
         return self._solution(
             w,
             lam_x,
@@ -356,6 +424,8 @@ class OcpSolver:
             status,
             iterations,
             elapsed,
+            light=light,
+            g_val=g_val,
         )
 
     def _solution(
@@ -373,6 +443,8 @@ class OcpSolver:
         status,
         iterations,
         elapsed,
+        light: bool = False,
+        g_val: np.ndarray | None = None,
     ) -> OcpSolution:
         tr = self.tr
         c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
@@ -384,25 +456,26 @@ class OcpSolver:
         th, dth = q[:, 0:2], q[:, 2:4]
         hx, hy = arm.fingertip(subject, th[:, 0], th[:, 1])
         hand = np.column_stack([hx, hy])
-        # exact fingertip speed |J θ̇|
-        l1, l2 = subject.l1, subject.l2
-        s1, s12 = np.sin(th[:, 0]), np.sin(th[:, 0] + th[:, 1])
-        c1, c12 = np.cos(th[:, 0]), np.cos(th[:, 0] + th[:, 1])
-        vx = -l1 * s1 * dth[:, 0] - l2 * s12 * (dth[:, 0] + dth[:, 1])
-        vy = l1 * c1 * dth[:, 0] + l2 * c12 * (dth[:, 0] + dth[:, 1])
-        feats = path_features(
-            t,
-            hand,
-            subject.L,
-            theta=th,
-            speed=np.hypot(vx, vy),
-            bar_x=subject.bar_x if self.target == "bar" else None,
-        )
-        g_val = np.asarray(self._g_fn(w, p)).ravel()
-        try:
-            cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
-        except Exception as exc:  # a certificate must never kill a solve
-            cert = {"error": str(exc)}
+        if light:
+            feats, cert = None, {}
+        else:
+            # exact fingertip velocity J(θ) θ̇
+            jac = arm.fingertip_jacobian(subject, th[:, 0], th[:, 1])
+            vel = np.einsum("tij,tj->ti", jac, dth)
+            feats = path_features(
+                t,
+                hand,
+                subject.L,
+                theta=th,
+                speed=np.hypot(vel[:, 0], vel[:, 1]),
+                bar_x=self.manifold.bar_x(subject),
+            )
+            if g_val is None:
+                g_val = np.asarray(self._g_fn(w, p)).ravel()
+            try:
+                cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
+            except Exception as exc:  # a certificate must never kill a solve
+                cert = {"error": str(exc)}
         cert["energy_c7_exact"] = float(c_exact[costs.ENERGY])
         cert["energy_c7_smoothed"] = float(c_smooth[costs.ENERGY])
         if self.extra_terms:  # unweighted values of the user's terms; not part of ``cost``
