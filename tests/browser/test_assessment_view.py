@@ -104,6 +104,8 @@ def test_study_intervals_and_a_subjects_assessment(page) -> None:
     drawn = pg.evaluate(
         """async () => {
           const m = await import('/static/views/assessment.js');
+          // the costs' names and order come from GET /conventions, asked once per page
+          await (await import('/static/views/results.js')).conventions();
           const div = document.createElement('div');
           document.getElementById('main').append(div);
           const iv = (lo, med, hi) => ({ low: lo, median: med, high: hi });
@@ -113,7 +115,8 @@ def test_study_intervals_and_a_subjects_assessment(page) -> None:
           const row = (e) => Object.fromEntries(costs.map((c) => [c, c === 'energy' ? e : zero]));
           m.drawStudyIntervals(div, { contribution_intervals: {
             A: row(iv(0.5, 0.6, 0.7)), B: row(iv(0.2, 0.25, 0.4)) } });
-          const gd = div.querySelector('.js-plotly-plot');
+          const gd = div.querySelector('.plot');
+          await gd.drawn;  // figures are drawn in turn, after Plotly has loaded
           const t = gd.data;
           const merged = m.withAssessments({ items: [
             { part: 'subject/3', payload: { ioc: { weights: {} }, compare: {} } },

@@ -20,7 +20,7 @@ import httpx
 import pytest
 
 from tests.mocap.mocap_synth import reach_markers, synthetic_reach
-from tests.service.conftest import Server, db_rows
+from tests.service.conftest import Server, db_rows, wait_for
 
 pytestmark = pytest.mark.service
 
@@ -195,7 +195,13 @@ def test_mutated_c3d_uploads_never_take_the_api_down(
     readers = server.children()
     assert len(readers) == 2, readers
     for pid in readers:
-        assert _address_limit(pid) == READER_MEMORY_MB * 1024 * 1024
+        # A reader replaced after a crash sets its limit first thing, before it says "ready"
+        # and is given a file: one found still starting gets that moment.
+        wait_for(
+            lambda pid=pid: _address_limit(pid) == READER_MEMORY_MB * 1024 * 1024,
+            10,
+            f"reader {pid}'s address-space limit",
+        )
     # no temporary file left behind, and a row only for the files that parsed
     assert sorted(p.name for p in tmpdir.iterdir()) == []
     rows = db_rows(pg_url, "SELECT count(*) FROM trials")[0][0]
