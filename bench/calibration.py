@@ -54,6 +54,8 @@ def main() -> None:
     ap.add_argument("--costs", default=",".join(SEARCHED))
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument("--seed", type=int, default=7, help="synth seed (develop and report on others)")
+    ap.add_argument("--out", help="also write the JSON here, updated after every mix")
     args = ap.parse_args()
     postures = tuple(args.postures.split(","))
     costs = args.costs.split(",")
@@ -66,7 +68,7 @@ def main() -> None:
             t0 = time.perf_counter()
             write_study(
                 folder, n_subjects=args.subjects, trials=args.trials, postures=postures,
-                model=None if mix == "default" else mix, seed=7,
+                model=None if mix == "default" else mix, seed=args.seed,
             )  # fmt: skip
             synth_s = time.perf_counter() - t0
             study = run_study_dir(
@@ -100,6 +102,15 @@ def main() -> None:
                         if isinstance(ident.get(n), dict) and ident[n].get("searched")
                     },
                     "phi_floor": unc.get("phi_floor"),
+                    "phi_true": r.get("phi_true"),
+                    "phi_fitted": r.get("phi_fitted"),
+                    "phi_threshold": ident.get("phi_threshold"),
+                    "true_within_phi_floor": r.get("true_within_phi_floor"),
+                    "resample_contributions": [
+                        [round(v, 4) for v in x["mean_contributions"]]
+                        for x in unc.get("resamples", [])
+                        if "mean_contributions" in x
+                    ],
                     "bootstrap_wall_s": unc.get("wall_time_s"),
                     "profile_wall_s": ident.get("wall_time_s"),
                     "ioc_wall_s": ioc.get("wall_time_s"),
@@ -113,6 +124,16 @@ def main() -> None:
                 "subjects": subjects,
             }
             print(f"{mix}: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+            if args.out:  # a long run keeps what it has measured
+                partial = summary(args, pooled, per_mix, costs, postures, t_start)
+                Path(args.out).write_text(json.dumps(partial, indent=1) + "\n")
+    out = summary(args, pooled, per_mix, costs, postures, t_start)
+    json.dump(out, sys.stdout, indent=1)
+    sys.stdout.write("\n")
+
+
+def summary(args, pooled, per_mix, costs, postures, t_start) -> dict:
+    """Coverage, widths and outcomes over every subject so far."""
     coverage = {}
     for n in COST_NAMES:
         rel = [r for r in pooled if r["true_contributions"][n] >= 0.05 and "interval_covers" in r]
@@ -127,7 +148,7 @@ def main() -> None:
                 "meets_85pct": hits / len(rel) >= 0.85,
             }
     outcomes = [r["outcome"] for r in pooled]
-    out = {
+    return {
         "benchmark": "calibration",
         "load_average_1min": os.getloadavg()[0],
         "cpu_count": os.cpu_count(),
@@ -140,6 +161,7 @@ def main() -> None:
             "level": args.level,
             "searched_costs": costs,
             "profile": not args.no_profile,
+            "seed": args.seed,
         },
         "coverage_true_share_ge_5pct": coverage,
         "outcomes": {k: outcomes.count(k) for k in OUTCOMES},
@@ -147,8 +169,6 @@ def main() -> None:
         "wall_s": time.perf_counter() - t_start,
         "target": "coverage >= 0.85 at level 0.9 for every cost with true share >= 5 %",
     }
-    json.dump(out, sys.stdout, indent=1)
-    sys.stdout.write("\n")
 
 
 if __name__ == "__main__":

@@ -109,6 +109,31 @@ class InnerEvaluator:
     def reset(self) -> None:
         self.warm.clear()
 
+    def archive(self) -> dict[str, list[tuple[np.ndarray, Any, float]]]:
+        """A copy of the warm-start archive, to start other searches from the same state."""
+        return {name: list(entries) for name, entries in self.warm.items()}
+
+    def use_recordings(
+        self,
+        conditions: Sequence[Condition],
+        metrics: Sequence[Phi1],
+        archive: dict[str, list[tuple[np.ndarray, Any, float]]] | None = None,
+    ) -> None:
+        """Compare with other recordings of the same OCPs (e.g. a bootstrap resample of the
+        trials): the OCPs (start posture, duration, end point) must be those of the current
+        conditions, so the solutions and warm starts stay valid.  The warm-start archive
+        (``archive``, by default the current one) is re-scored against the new metrics, so the
+        basin check compares Φ of one recording set with Φ of the same set."""
+        if [c.name for c in conditions] != [c.name for c in self.conditions]:
+            raise ValueError("use_recordings: the conditions must be the same OCPs, in order")
+        self.conditions, self.metrics = list(conditions), list(metrics)
+        source = self.warm if archive is None else archive
+        by_name = {c.name: m for c, m in zip(self.conditions, self.metrics, strict=True)}
+        self.warm = {
+            name: [(u, sol, self._record(by_name[name], sol)[0].phi) for (u, sol, _) in entries]
+            for name, entries in source.items()
+        }
+
     def _scale(self, alpha: np.ndarray) -> np.ndarray:
         return np.ones_like(alpha) if self.config.scale is None else np.asarray(self.config.scale)
 
@@ -246,17 +271,27 @@ class InnerPool:
         metrics: Sequence[Phi1],
         config: InnerConfig,
         processes: int = 1,
+        *,
+        local: InnerEvaluator | None = None,
+        seed: tuple[np.ndarray, list[SolveRecord]] | None = None,
     ) -> None:
+        """``local``: solve in-process with this evaluator (its warm starts) instead of new
+        ones; ``seed``: (α, records) already solved at α, returned by the first evaluations at
+        that α instead of solving again (a search restarted from a known point)."""
         self.conditions = list(conditions)
         self.n_solves = 0
+        self.seed = seed
         self.processes = max(1, min(int(processes), len(self.conditions)))
         self.note = ""
         if self.processes > 1 and mp.current_process().daemon:
             # e.g. inside a Celery prefork child: daemonic processes cannot have children
             self.note = "running in a daemonic process: conditions solved in-process"
             self.processes = 1
-        self.local: InnerEvaluator | None = None
+        self.local: InnerEvaluator | None = local
         self.workers: list[tuple[Any, Any, list[int]]] = []
+        if local is not None:
+            self.processes = 1
+            return
         if self.processes == 1:
             self.local = InnerEvaluator(subject, conditions, metrics, config)
             return
@@ -315,6 +350,8 @@ class InnerPool:
     ) -> list[SolveRecord] | None:
         """Records in condition order, or None when ``should_stop`` interrupted the solves."""
         alpha = np.asarray(alpha, dtype=float)
+        if self.seed is not None and np.allclose(alpha, self.seed[0], rtol=1e-12, atol=0):
+            return list(self.seed[1])
         if self.local is not None:
             records = self.local.solve_all(alpha, should_stop, sensitivity)
         else:

@@ -50,7 +50,7 @@ from reachlab.errors import ParameterError
 from reachlab.ioc.bilevel import X_MAX, Evaluation, Search, Tracker
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.fast import _linear_terms, fast_search_from, lp_rows
-from reachlab.ioc.inner import InnerConfig, InnerEvaluator, SolveRecord
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool, SolveRecord
 from reachlab.ioc.metrics import Phi1, make_metric, time_normalised
 from reachlab.ioc.result import IocResult
 
@@ -113,34 +113,6 @@ class Setup:
         )  # fmt: skip
 
 
-class _Pool:
-    """The part of ``InnerPool`` that ``Tracker`` uses, over one in-process evaluator; the first
-    evaluation at the seeded α returns the seeded records instead of solving again."""
-
-    def __init__(self, evaluator: InnerEvaluator, seed: tuple[np.ndarray, list] | None) -> None:
-        self.evaluator = evaluator
-        self.seed = seed
-        self.n_solves = 0
-        self.note = ""
-
-    def evaluate(
-        self,
-        alpha: np.ndarray,
-        should_stop: Callable[[], bool] | None = None,
-        sensitivity: bool = False,
-    ) -> list[SolveRecord] | None:
-        alpha = np.asarray(alpha, dtype=float)
-        if self.seed is not None and np.allclose(alpha, self.seed[0], rtol=1e-12, atol=0):
-            return list(self.seed[1])
-        records = self.evaluator.solve_all(alpha, should_stop, sensitivity)
-        if records is not None:
-            self.n_solves += sum(r.n_solves for r in records)
-        return records
-
-    def reset(self) -> None:
-        self.evaluator.reset()
-
-
 def _rescored(records: Sequence[SolveRecord], metrics: Sequence[Phi1]) -> list[SolveRecord]:
     out = []
     for rec, metric in zip(records, metrics, strict=True):
@@ -171,7 +143,7 @@ def _seeded(token: str, setup: Setup) -> tuple[InnerEvaluator, list[SolveRecord]
         ev = InnerEvaluator(setup.subject, setup.conditions, metrics, setup.config())
         records = ev.solve_all(setup.alpha, None, sensitivity=True)
         assert records is not None
-        _SEEDED[token] = (ev, records, {k: list(v) for k, v in ev.warm.items()})
+        _SEEDED[token] = (ev, records, ev.archive())
     return _SEEDED[token]
 
 
@@ -231,14 +203,13 @@ def _resample(
     ev, seed_records, warm = _seeded(token, setup)
     conds = resample_conditions(setup.conditions, seed, index)
     metrics = [make_metric(setup.metric, c.paths) for c in conds]
-    ev.conditions, ev.metrics = list(conds), list(metrics)
-    seeded = _rescored(seed_records, metrics)
     # the same warm-start archive for every resample: a result does not depend on which
     # process ran which resamples before it
-    phis = {rec.name: rec.phi for rec in seeded}
-    ev.warm = {name: [(u, sol, phis[name]) for (u, sol, _) in e] for name, e in warm.items()}
-    pool = _Pool(ev, (setup.alpha, seeded))
-    tracker = Tracker(pool, setup.metric)  # type: ignore[arg-type]
+    ev.use_recordings(conds, metrics, warm)
+    seeded = _rescored(seed_records, metrics)
+    pool = InnerPool(setup.subject, conds, metrics, setup.config(), local=ev,
+                     seed=(setup.alpha, seeded))  # fmt: skip
+    tracker = Tracker(pool, setup.metric)
     search = setup.search()
     _, _, status, notes = fast_search_from(
         tracker, search, metrics, search.x_of(setup.alpha), max_iterations=max_iterations,
@@ -386,6 +357,7 @@ def bootstrap(
     out["wall_time_s"] = time.perf_counter() - t0
     out["resamples"] = [
         {k: r[k] for k in ("index", "status", "phi", "phi_gain", "iterations", "n_solves")}
+        | {"mean_contributions": r["mean_contributions"]}
         for r in res
     ]
     return out
@@ -455,7 +427,8 @@ def _profile_lp(
 def _profile_task(job: tuple) -> dict[str, Any]:
     token, setup, cost, sign, threshold, rounds, radius = job
     ev0, records0, warm = _seeded(token, setup)
-    ev0.warm = {k: list(v) for k, v in warm.items()}
+    metrics = [Phi1(c.paths) for c in setup.conditions]
+    ev0.use_recordings(setup.conditions, metrics, warm)  # every direction from the same state
     # parametrise so that the extreme sits on a bound of x: to maximise a share, fix that cost
     # (the others can go to 0); to minimise it, fix the largest other share (it can go to 0)
     # (the fixed cost needs a positive weight at α*: otherwise the fit's fixed cost stays)
@@ -466,7 +439,6 @@ def _profile_task(job: tuple) -> dict[str, Any]:
     else:
         fixed = max(others, key=lambda j: shares[j]) if others else setup.fixed
     search = Search(list(setup.searched), fixed, setup.rescaling)
-    metrics = [Phi1(c.paths) for c in setup.conditions]
     x_star = search.x_of(setup.alpha)
     current = Evaluation(setup.alpha, _phi(records0), records0, 0)
     x_cur = x_star
