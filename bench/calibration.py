@@ -96,6 +96,20 @@ def main() -> None:
                         for n, iv in unc.get("contributions", {}).items()
                         if iv["high"] > 1e-3 or r["true_contributions"][n] > 1e-3
                     },
+                    "percentile_intervals": {
+                        n: [
+                            round(iv.get("percentile_low", iv["low"]), 4),
+                            round(iv.get("percentile_high", iv["high"]), 4),
+                        ]
+                        for n, iv in unc.get("contributions", {}).items()
+                        if iv["high"] > 1e-3 or r["true_contributions"][n] > 1e-3
+                    },
+                    "processing_bias": {
+                        n: round(v, 4)
+                        for n, v in unc.get("processing_bias", {}).get("contributions", {}).items()
+                        if abs(v) > 1e-3
+                    },
+                    "processing_phi_gap": unc.get("processing_bias", {}).get("phi_gap"),
                     "ranges": {
                         n: [round(ident[n]["min"], 4), round(ident[n]["max"], 4)]
                         for n in COST_NAMES
@@ -114,6 +128,15 @@ def main() -> None:
                     "bootstrap_wall_s": unc.get("wall_time_s"),
                     "profile_wall_s": ident.get("wall_time_s"),
                     "ioc_wall_s": ioc.get("wall_time_s"),
+                }
+                # the plain bootstrap percentile interval, for comparison with the reported one
+                r["percentile_covers"] = {
+                    n: bool(
+                        iv.get("percentile_low", iv["low"])
+                        <= r["true_contributions"][n]
+                        <= iv.get("percentile_high", iv["high"])
+                    )
+                    for n, iv in unc.get("contributions", {}).items()
                 }
                 pooled.append(r)
             per_mix[mix] = {
@@ -141,6 +164,7 @@ def summary(args, pooled, per_mix, costs, postures, t_start) -> dict:
             hits = sum(r["interval_covers"][n] for r in rel)
             widths = sorted(r["interval_width_pp"][n] for r in rel)
             coverage[n] = {
+                "percentile_covered": sum(r["percentile_covers"][n] for r in rel),
                 "covered": hits,
                 "subjects": len(rel),
                 "share": hits / len(rel),

@@ -5,12 +5,19 @@ speed-up of 2 workers over 1, and the recovery of the generating mix.  Workers a
 running ``reachlab.study.run_subject`` (what a Celery worker runs per subject).
 
     .venv/bin/python bench/study.py [--subjects 20] [--trials 20] [--workers 1,2]
+        [--bootstrap B [--profile]] [--postures P1,...]
+
+With --bootstrap every subject's fit is followed by B bootstrap resamples and the processing
+bias (and with --profile the identifiability profile), as ``reachlab study --bootstrap``
+runs them; issue 12's target: 20 subjects, B = 20, 2 workers ≤ 30 min.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
 import sys
 import tempfile
 import time
@@ -37,20 +44,30 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--workers", default="1,2")
     parser.add_argument("--method", default="fast", choices=("fast", "bilevel"))
+    parser.add_argument("--bootstrap", type=int, default=0)
+    parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--postures", default=None, help="comma-separated (default: all five)")
     args = parser.parse_args()
+    uncertainty = {"bootstrap": args.bootstrap, "profile": args.profile} if args.bootstrap else None
+    postures = {} if args.postures is None else {"postures": tuple(args.postures.split(","))}
     out: dict = {
         "subjects": args.subjects,
         "trials_per_condition": args.trials,
         "ioc_method": args.method,
+        "bootstrap": args.bootstrap,
+        "profile": args.profile,
+        "postures": args.postures or "P1-P5",
         "runs": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        write_study(tmp, n_subjects=args.subjects, trials=args.trials)
+        write_study(tmp, n_subjects=args.subjects, trials=args.trials, **postures)
         out["synthesis_s"] = time.perf_counter() - t0
         for workers in (int(w) for w in args.workers.split(",")):
             t0 = time.perf_counter()
-            study = run_study_dir(tmp, processes=workers, ioc_method=args.method)
+            study = run_study_dir(
+                tmp, processes=workers, ioc_method=args.method, uncertainty=uncertainty
+            )
             wall = time.perf_counter() - t0
             solves, failed = count_solves(study)
             out["runs"][str(workers)] = {
@@ -58,7 +75,16 @@ def main() -> None:
                 "ocp_solves": solves,
                 "solves_per_s": solves / wall,
                 "failed_share": failed / max(solves, 1),
+                "load_average_1min_after": os.getloadavg()[0],
             }
+            if uncertainty:
+                per = [r["ioc"] for r in study["per_subject"].values()]
+                out["runs"][str(workers)]["median_s_per_subject"] = {
+                    k: statistics.median(
+                        float((p.get(k) or {}).get("wall_time_s") or 0.0) for p in per
+                    )
+                    for k in ("uncertainty", "identifiability")
+                } | {"ioc": statistics.median(p["wall_time_s"] for p in per)}
             rec = study.get("recovery", {})
             out["recovery"] = {
                 k: rec.get(k)

@@ -161,6 +161,16 @@ class InnerEvaluator:
         sol.contributions = alpha * sol.costs / total if total > 0 else sol.contributions
         return sol
 
+    def solve_ocp(
+        self, alpha: np.ndarray, theta0: np.ndarray, duration: float, warm: Any = None
+    ) -> Any:
+        """One OCP of this evaluator's solver outside its conditions (e.g. another start
+        posture), with the same flooring of zero searched weights (the same NLP instance)."""
+        return self.solver.solve(
+            self._floored(np.asarray(alpha, dtype=float)), self.subject, theta0, duration,
+            warm_start=warm,
+        )  # fmt: skip
+
     def _floored(self, alpha: np.ndarray) -> np.ndarray:
         idx = [i for i in self.config.searched if alpha[i] <= 0]
         if not idx:

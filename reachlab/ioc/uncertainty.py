@@ -27,6 +27,19 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   the left-out condition, and compare its Φ1 (E_Cart + E_Curv) with each single-cost model's
   and the hybrid's.
 
+- **Processing bias and the reported intervals** (``processing_bias``, ``reported_intervals``).
+  Measured on synthetic studies (bench/calibration.py), the percentile interval alone covered
+  the true contributions in 1 of 12 cases at level 0.9 (0 of 8 in a development study): the
+  resamples, all searched from α*, measure the sampling spread around α* but not how far α*
+  itself is from the truth.  Two
+  causes were found: the motion analysis's onset/offset trimming biases every fit (noise-free
+  recordings of a mix are fitted best by another mix; ``reachlab.ioc.recording``), and mixes
+  the data cannot tell apart (the profile's set).  So the bias is estimated by refitting
+  simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias at the
+  truth), and the reported ``low``/``high`` are the hull of the percentile interval, that
+  interval shifted by −δ, and (with a profile) the identifiability range; the percentile
+  interval stays as ``percentile_low``/``percentile_high``.
+
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
 processes (``bootstrap_resamples`` is the unit of work a job part runs).
 """
@@ -52,6 +65,7 @@ from reachlab.ioc.conditions import Condition
 from reachlab.ioc.fast import _linear_terms, fast_search_from, lp_rows
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool, SolveRecord
 from reachlab.ioc.metrics import Phi1, make_metric, time_normalised
+from reachlab.ioc.recording import recorded_path
 from reachlab.ioc.result import IocResult
 
 FLOOR_RULE = (
@@ -200,10 +214,19 @@ def _resample(
     token: str, setup: Setup, index: int, seed: int, max_iterations: int, radius: float
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
-    ev, seed_records, warm = _seeded(token, setup)
     conds = resample_conditions(setup.conditions, seed, index)
+    out = {"index": int(index), **_refit(token, setup, conds, max_iterations, radius)}
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def _refit(
+    token: str, setup: Setup, conds: Sequence[Condition], max_iterations: int, radius: float
+) -> dict[str, Any]:
+    """The fast search from α* against other recordings ``conds`` of the same OCPs."""
+    ev, seed_records, warm = _seeded(token, setup)
     metrics = [make_metric(setup.metric, c.paths) for c in conds]
-    # the same warm-start archive for every resample: a result does not depend on which
+    # the same warm-start archive for every refit: a result does not depend on which
     # process ran which resamples before it
     ev.use_recordings(conds, metrics, warm)
     seeded = _rescored(seed_records, metrics)
@@ -220,7 +243,6 @@ def _resample(
     phi_at_full = _phi(seeded)
     w = best.alpha / max(float(best.alpha.sum()), 1e-300)
     return {
-        "index": int(index),
         "status": "failed" if best.failed else status,
         "phi": best.phi,
         "phi_at_full_optimum": phi_at_full,
@@ -233,7 +255,6 @@ def _resample(
         "iterations": tracker.evaluations,
         "n_solves": pool.n_solves,
         "notes": notes,
-        "wall_time_s": time.perf_counter() - t0,
     }
 
 
@@ -673,6 +694,152 @@ def cross_validation_summary(cv: dict[str, Any]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------
+# 4. the processing bias, and the reported intervals
+
+BIAS_RULE = (
+    "processing bias δ = contributions of the refit of noise-free recordings of α* (the OCP "
+    "from a rest posture, analysed by the motion analysis: reachlab.ioc.recording) − those of "
+    "α*: what the onset/offset trimming alone moves the fit by"
+)
+INTERVAL_RULE = (
+    "low/high = the hull of the bootstrap percentile interval, that interval shifted by −δ "
+    "(the processing bias) and, with a profile, the identifiability range [min, max]; the "
+    "plain percentile interval is percentile_low/percentile_high"
+)
+
+
+def _bias_task(job: tuple) -> dict[str, Any]:
+    token, setup, max_iterations, radius = job
+    t0 = time.perf_counter()
+    ev, _, _ = _seeded(token, setup)
+    recorded = []
+    for c in setup.conditions:
+        rec = recorded_path(
+            lambda th, dur, warm: ev.solve_ocp(setup.alpha, th, dur, warm),
+            setup.subject, c.theta0, c.duration,
+        )  # fmt: skip
+        if rec is None:
+            return {"status": "failed", "reason": f"{c.name}: the OCP of α* did not converge"}
+        recorded.append(rec)
+    conds = [
+        dataclasses.replace(c, paths=[r.path])
+        for c, r in zip(setup.conditions, recorded, strict=True)
+    ]
+    out = _refit(token, setup, conds, max_iterations, radius)
+    _, at_full, _ = _seeded(token, setup)
+    out["at_full_optimum"] = {r.name: r.contributions for r in at_full}
+    out["matched"] = {c.name: r.matched for c, r in zip(setup.conditions, recorded, strict=True)}
+    out["recording_solves"] = int(sum(r.solves for r in recorded))
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def processing_bias(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    *,
+    nodes: int | None = None,
+    energy: str = "smooth",
+    max_iterations: int = 20,
+    radius: float = 0.5,
+) -> dict[str, Any]:
+    """How far the motion analysis alone moves the fit from α* (see ``reachlab.ioc.recording``):
+    ``{"contributions": {cost: δ}, "weights": {cost: δ}, "by_condition": {c: {cost: δ}},
+    "phi_gap": Φ(α*) − Φ(refit) on those recordings, ...}``, or ``{"status": "failed"}``."""
+    setup = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
+    token = f"{id(setup)}-{time.time_ns()}"
+    try:
+        res = _bias_task((token, setup, max_iterations, radius))
+    finally:
+        _SEEDED.pop(token, None)
+    if res["status"] == "failed":
+        return {"status": "failed", "reason": res.get("reason", "the refit failed")}
+    # against α* as solved here (the same solver and nodes as the refit)
+    by_cond0 = res["at_full_optimum"]
+    base = np.mean(list(by_cond0.values()), axis=0)
+    w0 = setup.alpha / max(float(setup.alpha.sum()), 1e-300)
+    return {
+        "status": "complete" if all(res["matched"].values()) else "partial",
+        "contributions": _named(np.asarray(res["mean_contributions"]) - base),
+        "weights": _named(np.asarray(res["weights_normalised"]) - w0),
+        "by_condition": {
+            c: _named(np.asarray(v) - by_cond0[c]) for c, v in res["contributions"].items()
+        },
+        "phi_at_full_optimum": res["phi_at_full_optimum"],
+        "phi_gap": res["phi_gain"],
+        "refit_status": res["status"],
+        "conditions_matched": res["matched"],
+        "n_solves": res["n_solves"] + res["recording_solves"],
+        "rule": BIAS_RULE,
+        "wall_time_s": res["wall_time_s"],
+    }
+
+
+def _named(v: np.ndarray) -> dict[str, float]:
+    return {n: float(x) for n, x in zip(COST_NAMES, v, strict=True)}
+
+
+def _widened(
+    iv: dict[str, float], shift: float = 0.0, span: tuple[float, float] | None = None
+) -> dict[str, float]:
+    """One reported interval: the percentile one, its hull with itself shifted by −``shift``
+    and with ``span``, within [0, 1]."""
+    lo, hi = iv.get("percentile_low", iv["low"]), iv.get("percentile_high", iv["high"])
+    los, his = [lo, lo - shift], [hi, hi - shift]
+    if span is not None:
+        los.append(span[0])
+        his.append(span[1])
+    return {
+        **iv, "percentile_low": lo, "percentile_high": hi,
+        "low": float(max(0.0, min(los))), "high": float(min(1.0, max(his))),
+    }  # fmt: skip
+
+
+def reported_intervals(
+    uncertainty: dict[str, Any],
+    bias: dict[str, Any] | None = None,
+    identifiability: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The ``"uncertainty"`` report with honest intervals (``INTERVAL_RULE``): a bootstrap over
+    trials sees the sampling spread only, not the processing bias nor the mixes the data cannot
+    tell apart.  Idempotent: the percentile interval is kept and always the starting point."""
+    if "contributions" not in uncertainty:
+        return uncertainty
+    ok_bias = bias is not None and bias.get("status") in ("complete", "partial")
+    ok_ident = identifiability is not None and identifiability.get("status") == "complete"
+    out = dict(uncertainty)
+
+    def shift(kind: str, name: str, cond: str | None = None) -> float:
+        if not ok_bias:
+            return 0.0
+        src = bias[kind] if cond is None else bias["by_condition"].get(cond, {})  # type: ignore[index]
+        return float(src.get(name, 0.0))
+
+    def span(name: str) -> tuple[float, float] | None:
+        entry = identifiability.get(name) if ok_ident else None  # type: ignore[union-attr]
+        if isinstance(entry, dict) and entry.get("searched"):
+            return float(entry["min"]), float(entry["max"])
+        return None
+
+    out["contributions"] = {
+        n: _widened(iv, shift("contributions", n), span(n))
+        for n, iv in uncertainty["contributions"].items()
+    }
+    out["weights"] = {
+        n: _widened(iv, shift("weights", n)) for n, iv in uncertainty["weights"].items()
+    }
+    out["by_condition"] = {
+        c: {n: _widened(iv, shift("by_condition", n, c)) for n, iv in per.items()}
+        for c, per in uncertainty["by_condition"].items()
+    }
+    out["interval_rule"] = INTERVAL_RULE
+    out["intervals_include"] = ["bootstrap"] + ["processing_bias"] * ok_bias + [
+        "identifiability"] * ok_ident  # fmt: skip
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
 # all three, as the CLI and the study run them
 
 DEFAULT_PROFILE_BOOTSTRAP = 20  # resamples run for the Φ floor when a profile is asked alone
@@ -694,9 +861,12 @@ def assess(
     ioc_options: dict[str, Any] | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    bias: bool = True,
 ) -> dict[str, Any]:
     """``{"uncertainty", "identifiability", "cross_validation"}`` as asked (a profile without a
-    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor)."""
+    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor).  With a bootstrap
+    (and ``bias``) the processing bias is estimated too and the intervals reported are the
+    honest ones of ``reported_intervals``."""
     opts = dict(ioc_options or {})
     nodes, energy = opts.get("nodes"), opts.get("energy", "smooth")
     out: dict[str, Any] = {}
@@ -717,6 +887,15 @@ def assess(
                 subject, conditions, result, floor, processes=processes, nodes=nodes,
                 energy=energy, progress=progress, should_stop=should_stop,
             )  # fmt: skip
+    if bootstrap and "contributions" in out["uncertainty"]:
+        unc = out["uncertainty"]
+        if not bias or result.metric != "phi1" or result.extra.get("target", "bar") != "bar":
+            # the simulated recordings are reaches to the bar, compared by Φ1
+            found: dict[str, Any] = {"status": "not_assessed"}
+        else:
+            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
+        unc["processing_bias"] = found
+        out["uncertainty"] = reported_intervals(unc, found, out.get("identifiability"))
     if cross_validate:
         cv = _cross_validate(
             subject, conditions, costs=list(result.searched), metric=result.metric,

@@ -1,0 +1,108 @@
+"""Calibration of the reported intervals against known truth, on recordings that went through
+the real motion analysis (onset/offset trimming included), and the simulated recording that
+estimates the processing's bias.
+
+Tiny problems (two postures, a few trials, 12 collocation intervals, few resamples);
+bench/calibration.py measures coverage at study scale.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reachlab.analysis import analyse_landmarks
+from reachlab.arm import POSTURES, Subject
+from reachlab.costs import COST_NAMES, weights_vector
+from reachlab.ioc import run_ioc
+from reachlab.ioc.conditions import conditions_from_trials
+from reachlab.ioc.recording import recorded_path
+from reachlab.ioc.uncertainty import assess
+from reachlab.ocp import get_solver
+from reachlab.synth import RATE_HZ, markers_from_angles, trial_angles
+
+NODES = 12
+
+
+@pytest.fixture(scope="module")
+def subject() -> Subject:
+    return Subject.from_anthropometry(70.0, 1.76)
+
+
+def _recorded_conditions(subject, weights, postures, trials, seed):
+    """Trials drawn as ``reachlab synth`` draws them, read through the motion analysis."""
+    solver = get_solver(nodes=NODES)
+    rng = np.random.default_rng(seed)
+    analysed, labels = [], []
+    for name in postures:
+        post = POSTURES[name]
+        nominal = solver.solve(weights, subject, post.theta, post.duration)
+        assert nominal.converged
+        for _ in range(trials):
+            _, theta = trial_angles(nominal, subject, rng, endpoint_sd=0.015)
+            mm = markers_from_angles(subject, theta, rng)
+            landmarks = {
+                "shoulder": mm[:, 0] / 1e3,
+                "elbow": mm[:, 1] / 1e3,
+                "finger": mm[:, 3] / 1e3,
+            }
+            analysed.append(analyse_landmarks(landmarks, RATE_HZ, subject=subject)[0])
+            labels.append(name)
+    return conditions_from_trials(analysed, labels)
+
+
+def test_the_simulated_recording_finds_the_planned_start_and_duration(subject) -> None:
+    # a noise-free recording of a known movement: its rest posture and planned duration are
+    # what the fixed point must find from the measured (trimmed) ones
+    solver = get_solver(nodes=NODES)
+    weights = weights_vector("hybrid")
+    post = POSTURES["P4"]
+    planned = solver.solve(weights, subject, post.theta, post.duration)
+    rng = np.random.default_rng(0)
+    _, theta = trial_angles(planned, subject, rng, endpoint_sd=0.0, posture_sd_deg=0.0,
+                            duration_sd=0.0)  # fmt: skip
+    mm = markers_from_angles(subject, theta, rng, noise_mm=0.0)
+    lm = {"shoulder": mm[:, 0] / 1e3, "elbow": mm[:, 1] / 1e3, "finger": mm[:, 3] / 1e3}
+    measured = analyse_landmarks(lm, RATE_HZ, subject=subject)[0]
+    assert measured.features.md < post.duration - 0.03  # the 5 % rule trims the ends
+
+    def solve(theta0, duration, warm):
+        return solver.solve(weights, subject, theta0, duration, warm_start=warm)
+
+    rec = recorded_path(solve, subject, measured.theta0, measured.features.md)
+    assert rec is not None and rec.matched
+    assert np.degrees(np.abs(rec.rest_theta - post.theta)).max() < 0.3
+    assert rec.planned_duration == pytest.approx(post.duration, abs=0.015)
+    # and the analysed path is the recording's (0.5 mm of marker jitter was added to it)
+    assert np.abs(rec.path - measured.hand).max() < 2e-3
+
+
+@pytest.mark.slow
+def test_reported_intervals_cover_the_truth_of_analysed_recordings(subject) -> None:
+    # the hybrid with its two costs searched, three independent data sets: the reported
+    # interval must hold the true mean contribution in at least two of them per cost
+    # (the plain percentile interval misses all three here: the trimming biases the fit)
+    truth = weights_vector(weights={"angle_acceleration": 0.1, "energy": 1.0})
+    solver = get_solver(nodes=NODES)
+    covered = {n: 0 for n in ("angle_acceleration", "energy")}
+    for seed in (11, 12, 13):
+        conds = _recorded_conditions(subject, truth, ("P1", "P2"), trials=4, seed=seed)
+        true_mean = np.mean(
+            [solver.solve(truth, subject, c.theta0, c.duration).contributions for c in conds],
+            axis=0,
+        )
+        fit = run_ioc(subject, conds, method="fast", costs=list(covered), nodes=NODES)
+        out = assess(
+            subject, conds, fit, bootstrap=4, seed=seed, processes=2, ioc_options={"nodes": NODES}
+        )
+        unc = out["uncertainty"]
+        assert unc["processing_bias"]["status"] in ("complete", "partial")
+        assert unc["intervals_include"] == ["bootstrap", "processing_bias"]
+        for n in covered:
+            iv = unc["contributions"][n]
+            t = true_mean[COST_NAMES.index(n)]
+            covered[n] += iv["low"] <= t <= iv["high"]
+            # the reported interval holds the percentile one and says something
+            assert iv["low"] <= iv["percentile_low"] <= iv["percentile_high"] <= iv["high"]
+            assert iv["high"] - iv["low"] < 0.5
+    assert all(c >= 2 for c in covered.values()), covered
