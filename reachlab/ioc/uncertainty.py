@@ -701,6 +701,11 @@ BIAS_RULE = (
     "from a rest posture, analysed by the motion analysis: reachlab.ioc.recording) − those of "
     "α*: what the onset/offset trimming alone moves the fit by"
 )
+PROCESSING_FLOOR_RULE = (
+    "; with the processing bias assessed, the profile's floor adds its phi_gap: Φ(α*) − Φ(refit) "
+    "on noise-free recordings of α*, how much worse than the best fit the generating mix looks "
+    "from the onset/offset trimming alone"
+)
 INTERVAL_RULE = (
     "low/high = the hull of the bootstrap percentile interval, that interval shifted by −δ "
     "(the processing bias) and, with a profile, the identifiability range [min, max]; the "
@@ -878,24 +883,31 @@ def assess(
             processes=processes, nodes=nodes, energy=energy, progress=progress,
             should_stop=should_stop,
         )  # fmt: skip
+    found: dict[str, Any] = {"status": "not_assessed"}
+    if bootstrap and "contributions" in out["uncertainty"] and bias:
+        # the simulated recordings are reaches to the bar, compared by Φ1
+        if result.metric == "phi1" and result.extra.get("target", "bar") == "bar":
+            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
+        out["uncertainty"]["processing_bias"] = found
     if profile:
         floor = out["uncertainty"].get("phi_floor")
         if floor is None:
             out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
         else:
+            # the processing alone makes the fitted mix's own noise-free recordings fit it
+            # worse than the best mix by phi_gap: a difference the data cannot resolve either
+            gap = float(found.get("phi_gap", 0.0)) if found.get("status") != "failed" else 0.0
             out["identifiability"] = _profile(
-                subject, conditions, result, floor, processes=processes, nodes=nodes,
+                subject, conditions, result, floor + gap, processes=processes, nodes=nodes,
                 energy=energy, progress=progress, should_stop=should_stop,
             )  # fmt: skip
-    if bootstrap and "contributions" in out["uncertainty"]:
-        unc = out["uncertainty"]
-        if not bias or result.metric != "phi1" or result.extra.get("target", "bar") != "bar":
-            # the simulated recordings are reaches to the bar, compared by Φ1
-            found: dict[str, Any] = {"status": "not_assessed"}
-        else:
-            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
-        unc["processing_bias"] = found
-        out["uncertainty"] = reported_intervals(unc, found, out.get("identifiability"))
+            out["identifiability"]["phi_floor_noise"] = float(floor)
+            out["identifiability"]["phi_floor_processing"] = gap
+            out["identifiability"]["phi_floor_rule"] = FLOOR_RULE + PROCESSING_FLOOR_RULE
+    if "contributions" in out.get("uncertainty", {}):
+        out["uncertainty"] = reported_intervals(
+            out["uncertainty"], found, out.get("identifiability")
+        )
     if cross_validate:
         cv = _cross_validate(
             subject, conditions, costs=list(result.searched), metric=result.metric,
