@@ -339,7 +339,8 @@ RANGE_TOLERANCE = 0.01  # profile ranges are spanned by verified mixes: inner bo
 def _uncertainty_check(
     ioc: Mapping[str, Any], truth: Mapping[str, float], phi_true: float | None, recovered: bool
 ) -> dict[str, Any]:
-    """Against the known truth: whether each bootstrap interval covers the true contribution,
+    """Against the known truth: whether each reported interval (``reachlab.ioc.uncertainty.
+    reported_intervals``) covers the true contribution,
     and the outcome "recovered" / "missed_not_identifiable" (the true mix lies inside every
     identifiability range: the recordings cannot tell it from the fit) / "missed"."""
     out: dict[str, Any] = {}
@@ -446,7 +447,9 @@ REPORT_TEMPLATE = """<!doctype html>
 {% endfor %}</ul>{% endif %}
 {% if recovery %}<h2>Recovery of the generating mix</h2><p>{{ recovery }}</p>{% endif %}
 {% if outcomes %}<p>{{ outcomes }}</p>{% endif %}
-{% if coverage %}<h3>Bootstrap interval coverage of the true contributions (true share ≥ 5 %)</h3>
+{% if coverage %}<h3>Coverage of the true contributions by the reported intervals
+(the bootstrap's, widened by the processing bias and the identifiability range;
+true share ≥ 5 %)</h3>
 <table border="1" cellspacing="0"><tr><th>cost</th><th>covered</th><th>median width (pp)</th></tr>
 {% for name, covered, width in coverage %}
 <tr><td>{{ name }}</td><td>{{ covered }}</td><td>{{ width }}</td></tr>
