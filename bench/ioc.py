@@ -170,12 +170,23 @@ def main() -> None:
 
 
 def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
-    from reachlab.ioc.uncertainty import bootstrap, profile
+    from reachlab.ioc.uncertainty import assess
 
-    fit = run_ioc(subject, conds, method="fast", costs=costs)
+    cpu0 = _cpu()
+    fit = run_ioc(subject, conds, method="fast", costs=costs, processes=args.processes)
+    cpu1 = _cpu()
     t0 = time.perf_counter()
-    unc = bootstrap(subject, conds, fit, args.bootstrap, processes=args.processes)
-    boot_wall = time.perf_counter() - t0
+    # what `reachlab ioc --bootstrap B [--profile]` runs: the bootstrap, the processing bias,
+    # (the profile, its floor including the processing gap) and the reported intervals
+    res = assess(
+        subject, conds, fit, bootstrap=args.bootstrap, profile=args.profile,
+        processes=args.processes,
+    )  # fmt: skip
+    total = time.perf_counter() - t0
+    cpu2 = _cpu()
+    unc = res["uncertainty"]
+    bias = unc.get("processing_bias", {})
+    boot_wall = unc["wall_time_s"]
     out: dict = {
         "benchmark": "ioc_uncertainty",
         "load_average_1min": os.getloadavg()[0],
@@ -198,12 +209,22 @@ def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
                 n: iv for n, iv in unc.get("contributions", {}).items() if iv["high"] > 1e-4
             },
         },
+        "processing_bias": {
+            k: bias.get(k) for k in ("status", "wall_time_s", "n_solves", "phi_gap")
+        },
+        "assess_wall_s": total,
+        "fit_plus_assess_wall_s": fit.wall_time_s + total,
+        # CPU seconds of this process and its reaped workers: the work, whatever else runs on
+        # the shared machine; on an idle machine the wall is about CPU / processes
+        "fit_cpu_s": cpu1 - cpu0,
+        "assess_cpu_s": cpu2 - cpu1,
         "targets": {"bootstrap_50_wall_s_max": 600.0, "profile_wall_s_max": 120.0},
     }
-    if args.profile and "phi_floor" in unc:
-        ident = profile(subject, conds, fit, unc["phi_floor"], processes=args.processes)
+    ident = res.get("identifiability")
+    if ident is not None and "wall_time_s" in ident:
         out["profile"] = {
             "wall_s": ident["wall_time_s"],
+            "phi_floor": ident["phi_floor"],
             "verification_rounds": ident["verification_rounds"],
             "ranges": {n: [ident[n]["min"], ident[n]["max"]] for n in costs},
         }

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import sys
 import tempfile
@@ -24,6 +25,13 @@ import time
 
 from reachlab.study import run_study_dir
 from reachlab.synth import write_study
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its reaped children (the subject workers)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def count_solves(study: dict) -> tuple[int, int]:
@@ -64,14 +72,18 @@ def main() -> None:
         write_study(tmp, n_subjects=args.subjects, trials=args.trials, **postures)
         out["synthesis_s"] = time.perf_counter() - t0
         for workers in (int(w) for w in args.workers.split(",")):
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), _cpu()
             study = run_study_dir(
                 tmp, processes=workers, ioc_method=args.method, uncertainty=uncertainty
             )
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, _cpu() - cpu0
             solves, failed = count_solves(study)
             out["runs"][str(workers)] = {
                 "wall_s": wall,
+                # the work done, whatever else runs on the shared machine: on an idle one the
+                # wall of a study is about CPU / workers
+                "cpu_s": cpu,
+                "cpu_s_per_subject": cpu / args.subjects,
                 "ocp_solves": solves,
                 "solves_per_s": solves / wall,
                 "failed_share": failed / max(solves, 1),
