@@ -31,13 +31,14 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   Measured on synthetic studies (bench/calibration.py), the percentile interval alone covered
   the true contributions in 1 of 12 cases at level 0.9 (0 of 8 in a development study): the
   resamples, all searched from α*, measure the sampling spread around α* but not how far α*
-  itself is from the truth.  Two
-  causes were found: the motion analysis's onset/offset trimming biases every fit (noise-free
-  recordings of a mix are fitted best by another mix; ``reachlab.ioc.recording``), and mixes
-  the data cannot tell apart (the profile's set).  So the bias is estimated by refitting
-  simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias at the
-  truth), and the reported ``low``/``high`` are the hull of the percentile interval, that
-  interval shifted by −δ, and (with a profile) the identifiability range; the percentile
+  itself is from the truth.  Two causes were found: the motion analysis's onset/offset
+  trimming biases every fit (noise-free recordings of a mix are fitted best by another mix:
+  ``reachlab.ioc.recording``; Φ of the true mix is then several mm above the optimum's, far
+  beyond the noise floor), and mixes the data cannot tell apart.  So the bias is estimated by
+  refitting simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias
+  at the truth; ``phi_gap`` = Φ(α*) − Φ(α̂) on them), the profile's floor is the noise floor
+  plus ``phi_gap``, and the reported ``low``/``high`` are the hull of the percentile interval,
+  that interval shifted by −δ, and (with a profile) the identifiability range; the percentile
   interval stays as ``percentile_low``/``percentile_high``.
 
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
@@ -811,18 +812,17 @@ def reported_intervals(
     tell apart.  Idempotent: the percentile interval is kept and always the starting point."""
     if "contributions" not in uncertainty:
         return uncertainty
-    ok_bias = bias is not None and bias.get("status") in ("complete", "partial")
+    found = bias if bias is not None and bias.get("status") in ("complete", "partial") else {}
     ok_ident = identifiability is not None and identifiability.get("status") == "complete"
+    ranges = identifiability if identifiability is not None and ok_ident else {}
     out = dict(uncertainty)
 
     def shift(kind: str, name: str, cond: str | None = None) -> float:
-        if not ok_bias:
-            return 0.0
-        src = bias[kind] if cond is None else bias["by_condition"].get(cond, {})  # type: ignore[index]
+        src = found.get(kind, {}) if cond is None else found.get(kind, {}).get(cond, {})
         return float(src.get(name, 0.0))
 
     def span(name: str) -> tuple[float, float] | None:
-        entry = identifiability.get(name) if ok_ident else None  # type: ignore[union-attr]
+        entry = ranges.get(name)
         if isinstance(entry, dict) and entry.get("searched"):
             return float(entry["min"]), float(entry["max"])
         return None
@@ -839,8 +839,9 @@ def reported_intervals(
         for c, per in uncertainty["by_condition"].items()
     }
     out["interval_rule"] = INTERVAL_RULE
-    out["intervals_include"] = ["bootstrap"] + ["processing_bias"] * ok_bias + [
-        "identifiability"] * ok_ident  # fmt: skip
+    out["intervals_include"] = (
+        ["bootstrap"] + ["processing_bias"] * bool(found) + ["identifiability"] * ok_ident
+    )
     return out
 
 
