@@ -709,8 +709,9 @@ PROCESSING_FLOOR_RULE = (
 )
 INTERVAL_RULE = (
     "low/high = the hull of the bootstrap percentile interval, that interval shifted by −δ "
-    "(the processing bias) and, with a profile, the identifiability range [min, max]; the "
-    "plain percentile interval is percentile_low/percentile_high"
+    "(the processing bias) and, with a profile, the identifiability range [min, max] (for "
+    "weights: over the profile's extreme mixes); the plain percentile interval is "
+    "percentile_low/percentile_high"
 )
 
 
@@ -827,12 +828,29 @@ def reported_intervals(
             return float(entry["min"]), float(entry["max"])
         return None
 
+    # the normalised weights of every extreme mix the profile verified
+    extremes = [
+        np.array([e[f"{k}_weights"][n] for n in COST_NAMES], dtype=float)
+        for e in ranges.values()
+        if isinstance(e, dict)
+        for k in ("min", "max")
+        if f"{k}_weights" in e
+    ]
+    extremes = [w / w.sum() for w in extremes if w.sum() > 0]
+
+    def weight_span(name: str) -> tuple[float, float] | None:
+        if not extremes:
+            return None
+        vals = [float(w[COST_NAMES.index(name)]) for w in extremes]
+        return min(vals), max(vals)
+
     out["contributions"] = {
         n: _widened(iv, shift("contributions", n), span(n))
         for n, iv in uncertainty["contributions"].items()
     }
     out["weights"] = {
-        n: _widened(iv, shift("weights", n)) for n, iv in uncertainty["weights"].items()
+        n: _widened(iv, shift("weights", n), weight_span(n))
+        for n, iv in uncertainty["weights"].items()
     }
     out["by_condition"] = {
         c: {n: _widened(iv, shift("by_condition", n, c)) for n, iv in per.items()}
