@@ -38,8 +38,8 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   refitting simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias
   at the truth; ``phi_gap`` = Φ(α*) − Φ(α̂) on them), the profile's floor is the noise floor
   plus ``phi_gap``, and the reported ``low``/``high`` are the hull of the percentile interval,
-  that interval shifted by −δ, and (with a profile) the identifiability range; the percentile
-  interval stays as ``percentile_low``/``percentile_high``.
+  that interval shifted by −δ, the estimate and (with a profile) the identifiability range;
+  the percentile interval stays as ``percentile_low``/``percentile_high``.
 
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
 processes (``bootstrap_resamples`` is the unit of work a job part runs).
@@ -710,8 +710,8 @@ PROCESSING_FLOOR_RULE = (
 INTERVAL_RULE = (
     "low/high = the hull of the bootstrap percentile interval, that interval shifted by −δ "
     "(the processing bias) and, with a profile, the identifiability range [min, max] (for "
-    "weights: over the profile's extreme mixes); the plain percentile interval is "
-    "percentile_low/percentile_high"
+    "weights: over the profile's extreme mixes) and the full-data estimate; the plain "
+    "percentile interval is percentile_low/percentile_high"
 )
 
 
@@ -788,15 +788,19 @@ def _named(v: np.ndarray) -> dict[str, float]:
 
 
 def _widened(
-    iv: dict[str, float], shift: float = 0.0, span: tuple[float, float] | None = None
+    iv: dict[str, float],
+    shift: float = 0.0,
+    span: tuple[float, float] | None = None,
+    point: float | None = None,
 ) -> dict[str, float]:
-    """One reported interval: the percentile one, its hull with itself shifted by −``shift``
-    and with ``span``, within [0, 1]."""
+    """One reported interval: the percentile one, its hull with itself shifted by −``shift``,
+    with ``span`` and with the full-data estimate ``point``, within [0, 1]."""
     lo, hi = iv.get("percentile_low", iv["low"]), iv.get("percentile_high", iv["high"])
     los, his = [lo, lo - shift], [hi, hi - shift]
-    if span is not None:
-        los.append(span[0])
-        his.append(span[1])
+    for extra in (span, None if point is None else (point, point)):
+        if extra is not None:
+            los.append(extra[0])
+            his.append(extra[1])
     return {
         **iv, "percentile_low": lo, "percentile_high": hi,
         "low": float(max(0.0, min(los))), "high": float(min(1.0, max(his))),
@@ -807,10 +811,13 @@ def reported_intervals(
     uncertainty: dict[str, Any],
     bias: dict[str, Any] | None = None,
     identifiability: dict[str, Any] | None = None,
+    estimate: IocResult | None = None,
 ) -> dict[str, Any]:
     """The ``"uncertainty"`` report with honest intervals (``INTERVAL_RULE``): a bootstrap over
     trials sees the sampling spread only, not the processing bias nor the mixes the data cannot
-    tell apart.  Idempotent: the percentile interval is kept and always the starting point."""
+    tell apart.  ``estimate``: the full-data fit, which every interval then holds (it is in the
+    set of mixes the data support by definition).  Idempotent: the percentile interval is kept
+    and always the starting point."""
     if "contributions" not in uncertainty:
         return uncertainty
     found = bias if bias is not None and bias.get("status") in ("complete", "partial") else {}
@@ -844,16 +851,25 @@ def reported_intervals(
         vals = [float(w[COST_NAMES.index(name)]) for w in extremes]
         return min(vals), max(vals)
 
+    points: dict[str, dict[str, float]] = {"contributions": {}, "weights": {}}
+    by_cond: dict[str, dict[str, float]] = {}
+    if estimate is not None:
+        points["contributions"] = _named(estimate.mean_contributions())
+        points["weights"] = _named(estimate.weights_normalised)
+        by_cond = {c: _named(np.asarray(v)) for c, v in estimate.contributions.items()}
     out["contributions"] = {
-        n: _widened(iv, shift("contributions", n), span(n))
+        n: _widened(iv, shift("contributions", n), span(n), points["contributions"].get(n))
         for n, iv in uncertainty["contributions"].items()
     }
     out["weights"] = {
-        n: _widened(iv, shift("weights", n), weight_span(n))
+        n: _widened(iv, shift("weights", n), weight_span(n), points["weights"].get(n))
         for n, iv in uncertainty["weights"].items()
     }
     out["by_condition"] = {
-        c: {n: _widened(iv, shift("by_condition", n, c)) for n, iv in per.items()}
+        c: {
+            n: _widened(iv, shift("by_condition", n, c), None, by_cond.get(c, {}).get(n))
+            for n, iv in per.items()
+        }
         for c, per in uncertainty["by_condition"].items()
     }
     out["interval_rule"] = INTERVAL_RULE
@@ -925,7 +941,7 @@ def assess(
             out["identifiability"]["phi_floor_rule"] = FLOOR_RULE + PROCESSING_FLOOR_RULE
     if "contributions" in out.get("uncertainty", {}):
         out["uncertainty"] = reported_intervals(
-            out["uncertainty"], found, out.get("identifiability")
+            out["uncertainty"], found, out.get("identifiability"), estimate=result
         )
     if cross_validate:
         cv = _cross_validate(

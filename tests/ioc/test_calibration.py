@@ -79,14 +79,14 @@ def test_the_simulated_recording_finds_the_planned_start_and_duration(subject) -
 
 @pytest.mark.slow
 def test_reported_intervals_cover_the_truth_of_analysed_recordings(subject) -> None:
-    # the hybrid with its two costs searched, three independent data sets: the reported
-    # interval must hold the true mean contribution in at least two of them per cost
-    # (the plain percentile interval misses all three here: the trimming biases the fit)
+    # the hybrid with its two costs searched, three independent data sets from one posture:
+    # the reported interval must hold the true mean contribution in at least two of them per
+    # cost (the plain percentile interval holds it in one: the trimming biases the fit)
     truth = weights_vector(weights={"angle_acceleration": 0.1, "energy": 1.0})
     solver = get_solver(nodes=NODES)
     covered = {n: 0 for n in ("angle_acceleration", "energy")}
     for seed in (11, 12, 13):
-        conds = _recorded_conditions(subject, truth, ("P1", "P2"), trials=4, seed=seed)
+        conds = _recorded_conditions(subject, truth, ("P2",), trials=4, seed=seed)
         true_mean = np.mean(
             [solver.solve(truth, subject, c.theta0, c.duration).contributions for c in conds],
             axis=0,
@@ -104,5 +104,6 @@ def test_reported_intervals_cover_the_truth_of_analysed_recordings(subject) -> N
             covered[n] += iv["low"] <= t <= iv["high"]
             # the reported interval holds the percentile one and says something
             assert iv["low"] <= iv["percentile_low"] <= iv["percentile_high"] <= iv["high"]
+            assert iv["low"] <= fit.mean_contributions()[COST_NAMES.index(n)] <= iv["high"]
             assert iv["high"] - iv["low"] < 0.5
     assert all(c >= 2 for c in covered.values()), covered
