@@ -1,27 +1,36 @@
 """Calibration of "how sure are we?" on synthetic studies with known generating mixes.
 
 For several mixes (the default study mix energy + angle acceleration with subject-to-subject
-variation, pure energy: no angle acceleration, pure angle jerk: neither), ``reachlab synth``
-writes a small study (marker files), ``reachlab study`` fits every subject (fast method) with a
-bootstrap and the identifiability profile, and the known truth is compared with them:
+variation; pure energy: no angle acceleration; pure angle jerk: neither; pure angle
+acceleration: no energy), ``reachlab synth`` writes a small study (marker files), ``reachlab
+study`` fits every subject (fast method) with a bootstrap, the processing bias and the
+identifiability profile, and the known truth is compared with them:
 
-- coverage: the share of subjects whose true mean contribution lies inside the bootstrap
-  interval at the given level, per cost with a true share ≥ 5 % (target ≥ 85 % at 0.9);
+- coverage: the share of subjects whose true mean contribution lies inside the reported
+  interval (``reachlab.ioc.uncertainty.reported_intervals``) at the given level, per cost with
+  a true share ≥ 5 % (target ≥ 85 % at 0.9), and for comparison inside the plain bootstrap
+  percentile interval (``percentile_covered``);
 - interval widths (percentage points);
 - the recovery outcomes: recovered (within 5 pp) / missed but not identifiable (the truth lies
   inside every identifiability range) / missed.
 
-Prints JSON.  Sizes are small by default (the machine is 2 shared cores):
+Prints JSON (``--out`` also writes it after every mix).  Sizes are small by default (the
+machine is 2 shared cores).  Development used seeds 101 and 2027; the figures below are from
+seeds the method was not developed on:
 
     .venv/bin/python bench/calibration.py [--subjects 3] [--trials 10] [--bootstrap 10]
-        [--postures P1,P2,P4] [--mixes default,energy,angle_jerk] [--processes 2]
+        [--postures P1,P2,P4] [--mixes default,energy,angle_jerk,angle_acceleration]
+        [--seed 3031] [--processes 2] [--out FILE]
 
-Measured with these defaults (9 subjects, 4 searched costs, B = 10; 527 s at load ≈ 3): coverage
-at 0.9 angle jerk 0/3, angle acceleration 0/3, energy 1/6 (median widths 35, 2.2, 2.0 pp): far
-below the 85 % target; outcomes 2 recovered, 4 missed but not identifiable, 3 missed.  The
-intervals are centred on a biased fit (pure-cost truths sit on the boundary of the simplex; the
-fast fit trades angle jerk for angle acceleration and energy for geodesic/acceleration), so they
-measure sampling spread, not that bias.
+Before (percentile intervals only, 9 subjects, seed 7): coverage angle jerk 0/3, angle
+acceleration 0/3, energy 1/6.  Why: every resample is searched from the full-data optimum α*,
+so the interval is the sampling spread around α*; but α* is biased.  (1) The motion analysis's
+onset/offset trimming: noise-free recordings of a mix are fitted best by another one, and Φ of
+the true mix sits 2–5 mm above the optimum's against a noise floor of 0.1–0.6 mm; (2) mixes the
+data cannot tell apart (angle jerk ↔ angle acceleration ↔ geodesic); (3) local optima of the
+fast search (pure energy: Φ fitted 47–54 mm where the truth has 23–25 mm).
+
+MEASURED_PLACEHOLDER
 """
 
 from __future__ import annotations
@@ -50,11 +59,13 @@ def main() -> None:
     ap.add_argument("--bootstrap", type=int, default=10)
     ap.add_argument("--level", type=float, default=0.9)
     ap.add_argument("--postures", default="P1,P2,P4")
-    ap.add_argument("--mixes", default="default,energy,angle_jerk")
+    ap.add_argument("--mixes", default="default,energy,angle_jerk,angle_acceleration")
     ap.add_argument("--costs", default=",".join(SEARCHED))
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--no-profile", action="store_true")
-    ap.add_argument("--seed", type=int, default=7, help="synth seed (develop and report on others)")
+    ap.add_argument(
+        "--seed", type=int, default=3031, help="synth seed (develop and report on others)"
+    )
     ap.add_argument("--out", help="also write the JSON here, updated after every mix")
     args = ap.parse_args()
     postures = tuple(args.postures.split(","))

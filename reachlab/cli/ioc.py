@@ -233,7 +233,8 @@ def _print_assessment(out: dict[str, Any]) -> None:
     if unc and "contributions" in unc:
         print(
             f"bootstrap ({unc['used']}/{unc['bootstrap']} resamples, {unc['status']}): "
-            f"{100 * unc['level']:.0f} % intervals of the mean contribution"
+            f"{100 * unc['level']:.0f} % intervals of the mean contribution "
+            f"({' + '.join(unc.get('intervals_include', ['bootstrap']))})"
         )
         for name, iv in unc["contributions"].items():
             if iv["high"] > 1e-4:
