@@ -30,7 +30,24 @@ the true mix sits 2–5 mm above the optimum's against a noise floor of 0.1–0.
 data cannot tell apart (angle jerk ↔ angle acceleration ↔ geodesic); (3) local optima of the
 fast search (pure energy: Φ fitted 47–54 mm where the truth has 23–25 mm).
 
-MEASURED_PLACEHOLDER
+After (``reported_intervals``: the hull of the percentile interval, that interval shifted by −δ
+the processing bias, the full-data estimate and the identifiability range whose floor adds the
+processing gap; seeds 3031 and 4049: 4 mixes × 3 subjects each, 3 postures × 10 trials, 4
+searched costs, B = 10; 1364 s and 1014 s at load 5–14), coverage at 0.9 over 24 subjects:
+
+    cost                 reported          median width   percentile alone   median width
+    angle acceleration   11/12 (92 %)      30.8 pp         4/12              8.6 pp
+    energy               12/12 (100 %)     37.9 pp         4/12              1.3 pp
+    angle jerk            4/6  (67 %)     100.0 pp         0/6              20.4 pp
+
+The target is met for angle acceleration and energy, missed for angle jerk.  Outcomes: 7
+recovered, 14 missed but not identifiable, 3 missed.  In all three misses (two pure angle-jerk
+subjects fitted as ≥ 92 % angle acceleration, one pure angle-acceleration subject whose range
+stops at 97.8 %) Φ of the truth lies above the profile's threshold, by 0.1–3.3 mm: the
+processing gap measured at α* (0.4–0.7 mm there) underestimates the one at the truth, because
+the trimming's bias differs across the simplex (it turns angle jerk into angle acceleration,
+not the reverse), where a first-order correction assumes it does not.  Angle jerk's 100 pp
+widths say what the data say: from these recordings it cannot be told from angle acceleration.
 """
 
 from __future__ import annotations

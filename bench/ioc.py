@@ -9,12 +9,19 @@ over fast time, and the fast method's time to reach the bi-level's final Φ ("at
     .venv/bin/python bench/ioc.py --bootstrap B [--profile] [--processes 2] [--quick]
 
 --quick: three postures and three costs (a smoke run of a few seconds).
---bootstrap B: instead of the method comparison, the fast fit followed by B bootstrap resamples
-(and with --profile the identifiability profile) on ``--processes`` processes: their wall
-times against issue 12's targets (B = 50 on 5 postures × 20 trials ≤ 10 min, profile ≤ 2 min).
-Measured (2 processes, the shared 2-core machine at load ≈ 3): 5 postures × 20 trials, all 8
-costs, B = 50 in 116 s (15.5 OCP solves per resample; fit 17 s), profile 80 s.  --quick: B = 10
-in 14 s, profile 7 s (at load ≈ 14 the same took 206 s and 150 s).
+--bootstrap B: instead of the method comparison, the fast fit followed by what ``reachlab ioc
+--bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess``: B bootstrap resamples,
+the processing bias, with --profile the identifiability profile) on ``--processes`` processes:
+their wall and CPU times against issue 12's targets (B = 50 on 5 postures × 20 trials ≤ 10 min,
+profile ≤ 2 min).  These synthetic conditions skip the motion analysis (no trimming), so of the
+processing bias only its time means something here.
+Measured (2 processes, nice 10 on the shared 2-core machine at load ≈ 9): 5 postures × 20
+trials, all 8 costs, B = 50: fit 42.5 s, bootstrap 280 s (15.5 OCP solves per resample),
+processing bias 28 s: 350 s in all (target ≤ 600 s); CPU 7.6 s + 62.8 s.  The profile (its
+floor now includes the processing gap, 4.7 mm here, so it spans more mixes: 57 verification
+rounds): 37 s at load ≈ 5 (target ≤ 120 s; 184 s at load ≈ 13).  At load ≈ 5 the same
+B = 10 run: fit 6.9 s, bootstrap 13.6 s (1.4 s per resample), bias 16.5 s.  Previous
+session (load ≈ 3, no processing bias): B = 50 in 116 s, profile 80 s.
 """
 
 from __future__ import annotations
