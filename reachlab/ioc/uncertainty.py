@@ -887,6 +887,55 @@ DEFAULT_PROFILE_BOOTSTRAP = 20  # resamples run for the Φ floor when a profile 
 _bootstrap, _profile, _cross_validate = bootstrap, profile, cross_validate
 
 
+def after_bootstrap(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    uncertainty: dict[str, Any],
+    *,
+    profile: bool = False,
+    bias: bool = True,
+    processes: int = 1,
+    nodes: int | None = None,
+    energy: str = "smooth",
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """What follows an aggregated bootstrap (``assess`` and a service's aggregate part run the
+    same): the processing bias, with ``profile`` the identifiability profile (its floor the
+    noise floor plus the processing gap), and the reported intervals:
+    ``{"uncertainty": ..., "identifiability": ...}``."""
+    out: dict[str, Any] = {"uncertainty": dict(uncertainty)}
+    unc = out["uncertainty"]
+    found: dict[str, Any] = {"status": "not_assessed"}
+    if "contributions" in unc and bias:
+        # the simulated recordings are reaches to the bar, compared by Φ1
+        if result.metric == "phi1" and result.extra.get("target", "bar") == "bar":
+            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
+        unc["processing_bias"] = found
+    if profile:
+        floor = unc.get("phi_floor")
+        if floor is None:
+            out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
+        else:
+            # the processing alone makes the fitted mix's own noise-free recordings fit it
+            # worse than the best mix by phi_gap: a difference the data cannot resolve either
+            gap = float(found.get("phi_gap", 0.0)) if found.get("status") != "failed" else 0.0
+            ident = _profile(
+                subject, conditions, result, floor + gap, processes=processes, nodes=nodes,
+                energy=energy, progress=progress, should_stop=should_stop,
+            )  # fmt: skip
+            ident["phi_floor_noise"] = float(floor)
+            ident["phi_floor_processing"] = gap
+            ident["phi_floor_rule"] = FLOOR_RULE + PROCESSING_FLOOR_RULE
+            out["identifiability"] = ident
+    if "contributions" in unc:
+        out["uncertainty"] = reported_intervals(
+            unc, found, out.get("identifiability"), estimate=result
+        )
+    return out
+
+
 def assess(
     subject: Subject,
     conditions: Sequence[Condition],
@@ -918,31 +967,13 @@ def assess(
             processes=processes, nodes=nodes, energy=energy, progress=progress,
             should_stop=should_stop,
         )  # fmt: skip
-    found: dict[str, Any] = {"status": "not_assessed"}
-    if bootstrap and "contributions" in out["uncertainty"] and bias:
-        # the simulated recordings are reaches to the bar, compared by Φ1
-        if result.metric == "phi1" and result.extra.get("target", "bar") == "bar":
-            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
-        out["uncertainty"]["processing_bias"] = found
-    if profile:
-        floor = out["uncertainty"].get("phi_floor")
-        if floor is None:
-            out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
-        else:
-            # the processing alone makes the fitted mix's own noise-free recordings fit it
-            # worse than the best mix by phi_gap: a difference the data cannot resolve either
-            gap = float(found.get("phi_gap", 0.0)) if found.get("status") != "failed" else 0.0
-            out["identifiability"] = _profile(
-                subject, conditions, result, floor + gap, processes=processes, nodes=nodes,
-                energy=energy, progress=progress, should_stop=should_stop,
-            )  # fmt: skip
-            out["identifiability"]["phi_floor_noise"] = float(floor)
-            out["identifiability"]["phi_floor_processing"] = gap
-            out["identifiability"]["phi_floor_rule"] = FLOOR_RULE + PROCESSING_FLOOR_RULE
-    if "contributions" in out.get("uncertainty", {}):
-        out["uncertainty"] = reported_intervals(
-            out["uncertainty"], found, out.get("identifiability"), estimate=result
-        )
+        out.update(
+            after_bootstrap(
+                subject, conditions, result, out["uncertainty"], profile=profile, bias=bias,
+                processes=processes, nodes=nodes, energy=energy, progress=progress,
+                should_stop=should_stop,
+            )
+        )  # fmt: skip
     if cross_validate:
         cv = _cross_validate(
             subject, conditions, costs=list(result.searched), metric=result.metric,
