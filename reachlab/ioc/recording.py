@@ -27,8 +27,8 @@ import numpy as np
 
 from reachlab.arm import Subject, elbow, fingertip
 
-RATE_HZ = 100.0
-REST_S = 0.4
+RATE_HZ = 100.0  # a typical motion-capture rate (the synthetic studies' own)
+REST_S = 0.4  # still frames before and after, so that onset and offset are found
 SHOULDER_LAB_M = np.array([0.25, 0.0, 1.25])  # any lab placement: the analysis is planar
 S5 = 0.0593  # minimum jerk's time fraction below 5 % of peak speed at each end (first guess)
 
@@ -83,15 +83,25 @@ def recorded_path(
     planned duration matches the measured start and duration (to ``tol_deg`` / ``tol_s``;
     the analysis sees whole 10 ms frames)."""
     theta0 = np.asarray(theta0, dtype=float)
+
+    def mismatch(r: RecordedPath) -> float:
+        return float(
+            np.degrees(np.max(np.abs(theta0 - r.theta0))) / tol_deg
+            + abs(r.duration - duration) / tol_s
+        )
+
     rest, planned = theta0.copy(), float(duration) / (1.0 - 2.0 * S5)
     best: RecordedPath | None = None
     warm = None
-    for k in range(iterations):
+    solves = 0
+    for _ in range(iterations):
         sol = solve(rest, planned, warm)
+        solves += 1
         if not sol.converged and warm is not None:
             sol = solve(rest, planned, None)
+            solves += 1
         if not sol.converged:
-            return best
+            break
         warm = sol
         a = _analysed(sol, subject)
         d_theta = theta0 - np.asarray(a.theta0, dtype=float)
@@ -102,20 +112,15 @@ def recorded_path(
         cand = RecordedPath(
             path=np.asarray(a.hand, dtype=float), theta0=np.asarray(a.theta0, dtype=float),
             duration=md, rest_theta=rest.copy(), planned_duration=planned, matched=matched,
-            solves=k + 1,
+            solves=solves,
         )  # fmt: skip
-        if best is None or _mismatch(cand, theta0, duration) < _mismatch(best, theta0, duration):
+
+        if best is None or mismatch(cand) < mismatch(best):
             best = cand
         if matched:
             break
         rest = rest + d_theta
         planned *= float(duration) / max(md, 1e-3)
     if best is not None:
-        best.solves = k + 1
+        best.solves = solves
     return best
-
-
-def _mismatch(r: RecordedPath, theta0: np.ndarray, duration: float) -> float:
-    return float(
-        np.degrees(np.max(np.abs(theta0 - r.theta0))) / 0.1 + abs(r.duration - duration) / 0.006
-    )
