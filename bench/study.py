@@ -10,11 +10,10 @@ running ``reachlab.study.run_subject`` (what a Celery worker runs per subject).
 With --bootstrap every subject's fit is followed by B bootstrap resamples and the processing
 bias (and with --profile the identifiability profile), as ``reachlab study --bootstrap``
 runs them; issue 12's target: 20 subjects, B = 20, 2 workers ≤ 30 min.
-Measured (nice 10, the shared 2-core machine at load 9–14): 2 subjects × 5 postures × 20
-trials, B = 20 with the processing bias, 2 workers: 553 s wall, 60 s CPU per subject (fit,
-bootstrap, bias and model comparison).  The 20-subject study was not run: 20 × 60 s of CPU on
-2 cores is ≈ 10 min if the cores are free (target ≤ 30 min); at the load of this measurement,
-linear extrapolation gives 10 × 553 s ≈ 92 min.
+Measured: 20 subjects × 5 postures × 20 trials, B = 20 with the processing bias, 2 workers
+(not niced, the shared machine at load 1–4): 795 s wall (target ≤ 30 min), 1127 s CPU (56 s
+per subject; median per subject: fit 6.5 s, bootstrap 49 s), synthesis 21 s before it.  At
+load 9–14 (nice 10) 2 subjects took 553 s (60 s CPU per subject).
 """
 
 from __future__ import annotations
