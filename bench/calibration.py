@@ -1,27 +1,53 @@
 """Calibration of "how sure are we?" on synthetic studies with known generating mixes.
 
 For several mixes (the default study mix energy + angle acceleration with subject-to-subject
-variation, pure energy: no angle acceleration, pure angle jerk: neither), ``reachlab synth``
-writes a small study (marker files), ``reachlab study`` fits every subject (fast method) with a
-bootstrap and the identifiability profile, and the known truth is compared with them:
+variation; pure energy: no angle acceleration; pure angle jerk: neither; pure angle
+acceleration: no energy), ``reachlab synth`` writes a small study (marker files), ``reachlab
+study`` fits every subject (fast method) with a bootstrap, the processing bias and the
+identifiability profile, and the known truth is compared with them:
 
-- coverage: the share of subjects whose true mean contribution lies inside the bootstrap
-  interval at the given level, per cost with a true share ≥ 5 % (target ≥ 85 % at 0.9);
+- coverage: the share of subjects whose true mean contribution lies inside the reported
+  interval (``reachlab.ioc.uncertainty.reported_intervals``) at the given level, per cost with
+  a true share ≥ 5 % (target ≥ 85 % at 0.9), and for comparison inside the plain bootstrap
+  percentile interval (``percentile_covered``);
 - interval widths (percentage points);
 - the recovery outcomes: recovered (within 5 pp) / missed but not identifiable (the truth lies
   inside every identifiability range) / missed.
 
-Prints JSON.  Sizes are small by default (the machine is 2 shared cores):
+Prints JSON (``--out`` also writes it after every mix).  Sizes are small by default (the
+machine is 2 shared cores).  Development used seeds 101 and 2027; the figures below are from
+seeds the method was not developed on:
 
     .venv/bin/python bench/calibration.py [--subjects 3] [--trials 10] [--bootstrap 10]
-        [--postures P1,P2,P4] [--mixes default,energy,angle_jerk] [--processes 2]
+        [--postures P1,P2,P4] [--mixes default,energy,angle_jerk,angle_acceleration]
+        [--seed 3031] [--processes 2] [--out FILE]
 
-Measured with these defaults (9 subjects, 4 searched costs, B = 10; 527 s at load ≈ 3): coverage
-at 0.9 angle jerk 0/3, angle acceleration 0/3, energy 1/6 (median widths 35, 2.2, 2.0 pp): far
-below the 85 % target; outcomes 2 recovered, 4 missed but not identifiable, 3 missed.  The
-intervals are centred on a biased fit (pure-cost truths sit on the boundary of the simplex; the
-fast fit trades angle jerk for angle acceleration and energy for geodesic/acceleration), so they
-measure sampling spread, not that bias.
+Before (percentile intervals only, 9 subjects, seed 7): coverage angle jerk 0/3, angle
+acceleration 0/3, energy 1/6.  Why: every resample is searched from the full-data optimum α*,
+so the interval is the sampling spread around α*; but α* is biased.  (1) The motion analysis's
+onset/offset trimming: noise-free recordings of a mix are fitted best by another one, and Φ of
+the true mix sits 2–5 mm above the optimum's against a noise floor of 0.1–0.6 mm; (2) mixes the
+data cannot tell apart (angle jerk ↔ angle acceleration ↔ geodesic); (3) local optima of the
+fast search (pure energy: Φ fitted 47–54 mm where the truth has 23–25 mm).
+
+After (``reported_intervals``: the hull of the percentile interval, that interval shifted by −δ
+the processing bias, the full-data estimate and the identifiability range whose floor adds the
+processing gap; seeds 3031 and 4049: 4 mixes × 3 subjects each, 3 postures × 10 trials, 4
+searched costs, B = 10; 1364 s and 1014 s at load 5–14), coverage at 0.9 over 24 subjects:
+
+    cost                 reported          median width   percentile alone   median width
+    angle acceleration   11/12 (92 %)      30.8 pp         4/12              8.6 pp
+    energy               12/12 (100 %)     37.9 pp         4/12              1.3 pp
+    angle jerk            4/6  (67 %)     100.0 pp         0/6              20.4 pp
+
+The target is met for angle acceleration and energy, missed for angle jerk.  Outcomes: 7
+recovered, 14 missed but not identifiable, 3 missed.  In all three misses (two pure angle-jerk
+subjects fitted as ≥ 92 % angle acceleration, one pure angle-acceleration subject whose range
+stops at 97.8 %) Φ of the truth lies above the profile's threshold, by 0.1–3.3 mm: the
+processing gap measured at α* (0.4–0.7 mm there) underestimates the one at the truth, because
+the trimming's bias differs across the simplex (it turns angle jerk into angle acceleration,
+not the reverse), where a first-order correction assumes it does not.  Angle jerk's 100 pp
+widths say what the data say: from these recordings it cannot be told from angle acceleration.
 """
 
 from __future__ import annotations
@@ -50,10 +76,14 @@ def main() -> None:
     ap.add_argument("--bootstrap", type=int, default=10)
     ap.add_argument("--level", type=float, default=0.9)
     ap.add_argument("--postures", default="P1,P2,P4")
-    ap.add_argument("--mixes", default="default,energy,angle_jerk")
+    ap.add_argument("--mixes", default="default,energy,angle_jerk,angle_acceleration")
     ap.add_argument("--costs", default=",".join(SEARCHED))
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument(
+        "--seed", type=int, default=3031, help="synth seed (develop and report on others)"
+    )
+    ap.add_argument("--out", help="also write the JSON here, updated after every mix")
     args = ap.parse_args()
     postures = tuple(args.postures.split(","))
     costs = args.costs.split(",")
@@ -66,7 +96,7 @@ def main() -> None:
             t0 = time.perf_counter()
             write_study(
                 folder, n_subjects=args.subjects, trials=args.trials, postures=postures,
-                model=None if mix == "default" else mix, seed=7,
+                model=None if mix == "default" else mix, seed=args.seed,
             )  # fmt: skip
             synth_s = time.perf_counter() - t0
             study = run_study_dir(
@@ -94,15 +124,47 @@ def main() -> None:
                         for n, iv in unc.get("contributions", {}).items()
                         if iv["high"] > 1e-3 or r["true_contributions"][n] > 1e-3
                     },
+                    "percentile_intervals": {
+                        n: [
+                            round(iv.get("percentile_low", iv["low"]), 4),
+                            round(iv.get("percentile_high", iv["high"]), 4),
+                        ]
+                        for n, iv in unc.get("contributions", {}).items()
+                        if iv["high"] > 1e-3 or r["true_contributions"][n] > 1e-3
+                    },
+                    "processing_bias": {
+                        n: round(v, 4)
+                        for n, v in unc.get("processing_bias", {}).get("contributions", {}).items()
+                        if abs(v) > 1e-3
+                    },
+                    "processing_phi_gap": unc.get("processing_bias", {}).get("phi_gap"),
                     "ranges": {
                         n: [round(ident[n]["min"], 4), round(ident[n]["max"], 4)]
                         for n in COST_NAMES
                         if isinstance(ident.get(n), dict) and ident[n].get("searched")
                     },
                     "phi_floor": unc.get("phi_floor"),
+                    "phi_true": r.get("phi_true"),
+                    "phi_fitted": r.get("phi_fitted"),
+                    "phi_threshold": ident.get("phi_threshold"),
+                    "true_within_phi_floor": r.get("true_within_phi_floor"),
+                    "resample_contributions": [
+                        [round(v, 4) for v in x["mean_contributions"]]
+                        for x in unc.get("resamples", [])
+                        if "mean_contributions" in x
+                    ],
                     "bootstrap_wall_s": unc.get("wall_time_s"),
                     "profile_wall_s": ident.get("wall_time_s"),
                     "ioc_wall_s": ioc.get("wall_time_s"),
+                }
+                # the plain bootstrap percentile interval, for comparison with the reported one
+                r["percentile_covers"] = {
+                    n: bool(
+                        iv.get("percentile_low", iv["low"])
+                        <= r["true_contributions"][n]
+                        <= iv.get("percentile_high", iv["high"])
+                    )
+                    for n, iv in unc.get("contributions", {}).items()
                 }
                 pooled.append(r)
             per_mix[mix] = {
@@ -113,6 +175,16 @@ def main() -> None:
                 "subjects": subjects,
             }
             print(f"{mix}: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+            if args.out:  # a long run keeps what it has measured
+                partial = summary(args, pooled, per_mix, costs, postures, t_start)
+                Path(args.out).write_text(json.dumps(partial, indent=1) + "\n")
+    out = summary(args, pooled, per_mix, costs, postures, t_start)
+    json.dump(out, sys.stdout, indent=1)
+    sys.stdout.write("\n")
+
+
+def summary(args, pooled, per_mix, costs, postures, t_start) -> dict:
+    """Coverage, widths and outcomes over every subject so far."""
     coverage = {}
     for n in COST_NAMES:
         rel = [r for r in pooled if r["true_contributions"][n] >= 0.05 and "interval_covers" in r]
@@ -120,6 +192,7 @@ def main() -> None:
             hits = sum(r["interval_covers"][n] for r in rel)
             widths = sorted(r["interval_width_pp"][n] for r in rel)
             coverage[n] = {
+                "percentile_covered": sum(r["percentile_covers"][n] for r in rel),
                 "covered": hits,
                 "subjects": len(rel),
                 "share": hits / len(rel),
@@ -127,7 +200,7 @@ def main() -> None:
                 "meets_85pct": hits / len(rel) >= 0.85,
             }
     outcomes = [r["outcome"] for r in pooled]
-    out = {
+    return {
         "benchmark": "calibration",
         "load_average_1min": os.getloadavg()[0],
         "cpu_count": os.cpu_count(),
@@ -140,6 +213,7 @@ def main() -> None:
             "level": args.level,
             "searched_costs": costs,
             "profile": not args.no_profile,
+            "seed": args.seed,
         },
         "coverage_true_share_ge_5pct": coverage,
         "outcomes": {k: outcomes.count(k) for k in OUTCOMES},
@@ -147,8 +221,6 @@ def main() -> None:
         "wall_s": time.perf_counter() - t_start,
         "target": "coverage >= 0.85 at level 0.9 for every cost with true share >= 5 %",
     }
-    json.dump(out, sys.stdout, indent=1)
-    sys.stdout.write("\n")
 
 
 if __name__ == "__main__":

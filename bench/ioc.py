@@ -9,12 +9,19 @@ over fast time, and the fast method's time to reach the bi-level's final Φ ("at
     .venv/bin/python bench/ioc.py --bootstrap B [--profile] [--processes 2] [--quick]
 
 --quick: three postures and three costs (a smoke run of a few seconds).
---bootstrap B: instead of the method comparison, the fast fit followed by B bootstrap resamples
-(and with --profile the identifiability profile) on ``--processes`` processes: their wall
-times against issue 12's targets (B = 50 on 5 postures × 20 trials ≤ 10 min, profile ≤ 2 min).
-Measured (2 processes, the shared 2-core machine at load ≈ 3): 5 postures × 20 trials, all 8
-costs, B = 50 in 116 s (15.5 OCP solves per resample; fit 17 s), profile 80 s.  --quick: B = 10
-in 14 s, profile 7 s (at load ≈ 14 the same took 206 s and 150 s).
+--bootstrap B: instead of the method comparison, the fast fit followed by what ``reachlab ioc
+--bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess``: B bootstrap resamples,
+the processing bias, with --profile the identifiability profile) on ``--processes`` processes:
+their wall and CPU times against issue 12's targets (B = 50 on 5 postures × 20 trials ≤ 10 min,
+profile ≤ 2 min).  These synthetic conditions skip the motion analysis (no trimming), so of the
+processing bias only its time means something here.
+Measured (2 processes, nice 10 on the shared 2-core machine at load ≈ 9): 5 postures × 20
+trials, all 8 costs, B = 50: fit 42.5 s, bootstrap 280 s (15.5 OCP solves per resample),
+processing bias 28 s: 350 s in all (target ≤ 600 s); CPU 7.6 s + 62.8 s.  The profile (its
+floor now includes the processing gap, 4.7 mm here, so it spans more mixes: 57 verification
+rounds): 37 s at load ≈ 5 (target ≤ 120 s; 184 s at load ≈ 13).  At load ≈ 5 the same
+B = 10 run: fit 6.9 s, bootstrap 13.6 s (1.4 s per resample), bias 16.5 s.  Previous
+session (load ≈ 3, no processing bias): B = 50 in 116 s, profile 80 s.
 """
 
 from __future__ import annotations
@@ -170,12 +177,23 @@ def main() -> None:
 
 
 def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
-    from reachlab.ioc.uncertainty import bootstrap, profile
+    from reachlab.ioc.uncertainty import assess
 
-    fit = run_ioc(subject, conds, method="fast", costs=costs)
+    cpu0 = _cpu()
+    fit = run_ioc(subject, conds, method="fast", costs=costs, processes=args.processes)
+    cpu1 = _cpu()
     t0 = time.perf_counter()
-    unc = bootstrap(subject, conds, fit, args.bootstrap, processes=args.processes)
-    boot_wall = time.perf_counter() - t0
+    # what `reachlab ioc --bootstrap B [--profile]` runs: the bootstrap, the processing bias,
+    # (the profile, its floor including the processing gap) and the reported intervals
+    res = assess(
+        subject, conds, fit, bootstrap=args.bootstrap, profile=args.profile,
+        processes=args.processes,
+    )  # fmt: skip
+    total = time.perf_counter() - t0
+    cpu2 = _cpu()
+    unc = res["uncertainty"]
+    bias = unc.get("processing_bias", {})
+    boot_wall = unc["wall_time_s"]
     out: dict = {
         "benchmark": "ioc_uncertainty",
         "load_average_1min": os.getloadavg()[0],
@@ -198,12 +216,22 @@ def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
                 n: iv for n, iv in unc.get("contributions", {}).items() if iv["high"] > 1e-4
             },
         },
+        "processing_bias": {
+            k: bias.get(k) for k in ("status", "wall_time_s", "n_solves", "phi_gap")
+        },
+        "assess_wall_s": total,
+        "fit_plus_assess_wall_s": fit.wall_time_s + total,
+        # CPU seconds of this process and its reaped workers: the work, whatever else runs on
+        # the shared machine; on an idle machine the wall is about CPU / processes
+        "fit_cpu_s": cpu1 - cpu0,
+        "assess_cpu_s": cpu2 - cpu1,
         "targets": {"bootstrap_50_wall_s_max": 600.0, "profile_wall_s_max": 120.0},
     }
-    if args.profile and "phi_floor" in unc:
-        ident = profile(subject, conds, fit, unc["phi_floor"], processes=args.processes)
+    ident = res.get("identifiability")
+    if ident is not None and "wall_time_s" in ident:
         out["profile"] = {
             "wall_s": ident["wall_time_s"],
+            "phi_floor": ident["phi_floor"],
             "verification_rounds": ident["verification_rounds"],
             "ranges": {n: [ident[n]["min"], ident[n]["max"]] for n in costs},
         }

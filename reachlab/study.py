@@ -363,7 +363,8 @@ RANGE_TOLERANCE = 0.01  # profile ranges are spanned by verified mixes: inner bo
 def _uncertainty_check(
     ioc: Mapping[str, Any], truth: Mapping[str, float], phi_true: float | None, recovered: bool
 ) -> dict[str, Any]:
-    """Against the known truth: whether each bootstrap interval covers the true contribution,
+    """Against the known truth: whether each reported interval (``reachlab.ioc.uncertainty.
+    reported_intervals``) covers the true contribution,
     and the outcome "recovered" / "missed_not_identifiable" (the true mix lies inside every
     identifiability range: the recordings cannot tell it from the fit) / "missed"."""
     out: dict[str, Any] = {}

@@ -27,6 +27,20 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   the left-out condition, and compare its Φ1 (E_Cart + E_Curv) with each single-cost model's
   and the hybrid's.
 
+- **Processing bias and the reported intervals** (``processing_bias``, ``reported_intervals``).
+  Measured on synthetic studies (bench/calibration.py), the percentile interval alone covered
+  the true contributions in 1 of 12 cases at level 0.9 (0 of 8 in a development study): the
+  resamples, all searched from α*, measure the sampling spread around α* but not how far α*
+  itself is from the truth.  Two causes were found: the motion analysis's onset/offset
+  trimming biases every fit (noise-free recordings of a mix are fitted best by another mix:
+  ``reachlab.ioc.recording``; Φ of the true mix is then several mm above the optimum's, far
+  beyond the noise floor), and mixes the data cannot tell apart.  So the bias is estimated by
+  refitting simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias
+  at the truth; ``phi_gap`` = Φ(α*) − Φ(α̂) on them), the profile's floor is the noise floor
+  plus ``phi_gap``, and the reported ``low``/``high`` are the hull of the percentile interval,
+  that interval shifted by −δ, the estimate and (with a profile) the identifiability range;
+  the percentile interval stays as ``percentile_low``/``percentile_high``.
+
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
 processes (``bootstrap_resample`` is the unit of work a job part runs).
 """
@@ -50,8 +64,9 @@ from reachlab.errors import ParameterError
 from reachlab.ioc.bilevel import X_MAX, Evaluation, Search, Tracker
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.fast import _linear_terms, fast_search_from, lp_rows
-from reachlab.ioc.inner import InnerConfig, InnerEvaluator, SolveRecord
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool, SolveRecord
 from reachlab.ioc.metrics import Phi1, make_metric, time_normalised
+from reachlab.ioc.recording import recorded_path
 from reachlab.ioc.result import IocResult
 
 FLOOR_RULE = (
@@ -113,34 +128,6 @@ class Setup:
         )  # fmt: skip
 
 
-class _Pool:
-    """The part of ``InnerPool`` that ``Tracker`` uses, over one in-process evaluator; the first
-    evaluation at the seeded α returns the seeded records instead of solving again."""
-
-    def __init__(self, evaluator: InnerEvaluator, seed: tuple[np.ndarray, list] | None) -> None:
-        self.evaluator = evaluator
-        self.seed = seed
-        self.n_solves = 0
-        self.note = ""
-
-    def evaluate(
-        self,
-        alpha: np.ndarray,
-        should_stop: Callable[[], bool] | None = None,
-        sensitivity: bool = False,
-    ) -> list[SolveRecord] | None:
-        alpha = np.asarray(alpha, dtype=float)
-        if self.seed is not None and np.allclose(alpha, self.seed[0], rtol=1e-12, atol=0):
-            return list(self.seed[1])
-        records = self.evaluator.solve_all(alpha, should_stop, sensitivity)
-        if records is not None:
-            self.n_solves += sum(r.n_solves for r in records)
-        return records
-
-    def reset(self) -> None:
-        self.evaluator.reset()
-
-
 def _rescored(records: Sequence[SolveRecord], metrics: Sequence[Phi1]) -> list[SolveRecord]:
     out = []
     for rec, metric in zip(records, metrics, strict=True):
@@ -171,7 +158,7 @@ def _seeded(token: str, setup: Setup) -> tuple[InnerEvaluator, list[SolveRecord]
         ev = InnerEvaluator(setup.subject, setup.conditions, metrics, setup.config())
         records = ev.solve_all(setup.alpha, None, sensitivity=True)
         assert records is not None
-        _SEEDED[token] = (ev, records, {k: list(v) for k, v in ev.warm.items()})
+        _SEEDED[token] = (ev, records, ev.archive())
     return _SEEDED[token]
 
 
@@ -230,17 +217,25 @@ def _resample(
     token: str, setup: Setup, index: int, seed: int, max_iterations: int, radius: float
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
-    ev, seed_records, warm = _seeded(token, setup)
     conds = resample_conditions(setup.conditions, seed, index)
+    out = {"index": int(index), **_refit(token, setup, conds, max_iterations, radius)}
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def _refit(
+    token: str, setup: Setup, conds: Sequence[Condition], max_iterations: int, radius: float
+) -> dict[str, Any]:
+    """The fast search from α* against other recordings ``conds`` of the same OCPs."""
+    ev, seed_records, warm = _seeded(token, setup)
     metrics = [make_metric(setup.metric, c.paths) for c in conds]
-    ev.conditions, ev.metrics = list(conds), list(metrics)
-    seeded = _rescored(seed_records, metrics)
-    # the same warm-start archive for every resample: a result does not depend on which
+    # the same warm-start archive for every refit: a result does not depend on which
     # process ran which resamples before it
-    phis = {rec.name: rec.phi for rec in seeded}
-    ev.warm = {name: [(u, sol, phis[name]) for (u, sol, _) in e] for name, e in warm.items()}
-    pool = _Pool(ev, (setup.alpha, seeded))
-    tracker = Tracker(pool, setup.metric)  # type: ignore[arg-type]
+    ev.use_recordings(conds, metrics, warm)
+    seeded = _rescored(seed_records, metrics)
+    pool = InnerPool(setup.subject, conds, metrics, setup.config(), local=ev,
+                     seed=(setup.alpha, seeded))  # fmt: skip
+    tracker = Tracker(pool, setup.metric)
     search = setup.search()
     _, _, status, notes = fast_search_from(
         tracker, search, metrics, search.x_of(setup.alpha), max_iterations=max_iterations,
@@ -251,7 +246,6 @@ def _resample(
     phi_at_full = _phi(seeded)
     w = best.alpha / max(float(best.alpha.sum()), 1e-300)
     return {
-        "index": int(index),
         "status": "failed" if best.failed else status,
         "phi": best.phi,
         "phi_at_full_optimum": phi_at_full,
@@ -264,7 +258,6 @@ def _resample(
         "iterations": tracker.evaluations,
         "n_solves": pool.n_solves,
         "notes": notes,
-        "wall_time_s": time.perf_counter() - t0,
     }
 
 
@@ -451,7 +444,8 @@ def _profile_lp(
 def _profile_task(job: tuple) -> dict[str, Any]:
     token, setup, cost, sign, threshold, rounds, radius = job
     ev0, records0, warm = _seeded(token, setup)
-    ev0.warm = {k: list(v) for k, v in warm.items()}
+    metrics = [Phi1(c.paths) for c in setup.conditions]
+    ev0.use_recordings(setup.conditions, metrics, warm)  # every direction from the same state
     # parametrise so that the extreme sits on a bound of x: to maximise a share, fix that cost
     # (the others can go to 0); to minimise it, fix the largest other share (it can go to 0)
     # (the fixed cost needs a positive weight at α*: otherwise the fit's fixed cost stays)
@@ -462,7 +456,6 @@ def _profile_task(job: tuple) -> dict[str, Any]:
     else:
         fixed = max(others, key=lambda j: shares[j]) if others else setup.fixed
     search = Search(list(setup.searched), fixed, setup.rescaling)
-    metrics = [Phi1(c.paths) for c in setup.conditions]
     x_star = search.x_of(setup.alpha)
     current = Evaluation(setup.alpha, _phi(records0), records0, 0)
     x_cur = x_star
@@ -697,11 +690,245 @@ def cross_validation_summary(cv: dict[str, Any]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------
+# 4. the processing bias, and the reported intervals
+
+BIAS_RULE = (
+    "processing bias δ = contributions of the refit of noise-free recordings of α* (the OCP "
+    "from a rest posture, analysed by the motion analysis: reachlab.ioc.recording) − those of "
+    "α*: what the onset/offset trimming alone moves the fit by"
+)
+PROCESSING_FLOOR_RULE = (
+    "; with the processing bias assessed, the profile's floor adds its phi_gap: Φ(α*) − Φ(refit) "
+    "on noise-free recordings of α*, how much worse than the best fit the generating mix looks "
+    "from the onset/offset trimming alone"
+)
+INTERVAL_RULE = (
+    "low/high = the hull of the bootstrap percentile interval, that interval shifted by −δ "
+    "(the processing bias) and, with a profile, the identifiability range [min, max] (for "
+    "weights: over the profile's extreme mixes) and the full-data estimate; the plain "
+    "percentile interval is percentile_low/percentile_high"
+)
+
+
+def _bias_task(job: tuple) -> dict[str, Any]:
+    token, setup, max_iterations, radius = job
+    t0 = time.perf_counter()
+    ev, _, _ = _seeded(token, setup)
+    recorded = []
+    for c in setup.conditions:
+        rec = recorded_path(
+            lambda th, dur, warm: ev.solve_ocp(setup.alpha, th, dur, warm),
+            setup.subject, c.theta0, c.duration,
+        )  # fmt: skip
+        if rec is None:
+            return {"status": "failed", "reason": f"{c.name}: the OCP of α* did not converge"}
+        recorded.append(rec)
+    conds = [
+        dataclasses.replace(c, paths=[r.path])
+        for c, r in zip(setup.conditions, recorded, strict=True)
+    ]
+    out = _refit(token, setup, conds, max_iterations, radius)
+    _, at_full, _ = _seeded(token, setup)
+    out["at_full_optimum"] = {r.name: r.contributions for r in at_full}
+    out["matched"] = {c.name: r.matched for c, r in zip(setup.conditions, recorded, strict=True)}
+    out["recording_solves"] = int(sum(r.solves for r in recorded))
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def processing_bias(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    *,
+    nodes: int | None = None,
+    energy: str = "smooth",
+    max_iterations: int = 20,
+    radius: float = 0.5,
+) -> dict[str, Any]:
+    """How far the motion analysis alone moves the fit from α* (see ``reachlab.ioc.recording``):
+    ``{"contributions": {cost: δ}, "weights": {cost: δ}, "by_condition": {c: {cost: δ}},
+    "phi_gap": Φ(α*) − Φ(refit) on those recordings, ...}``, or ``{"status": "failed"}``."""
+    setup = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
+    token = f"{id(setup)}-{time.time_ns()}"
+    try:
+        res = _bias_task((token, setup, max_iterations, radius))
+    finally:
+        _SEEDED.pop(token, None)
+    if res["status"] == "failed":
+        return {"status": "failed", "reason": res.get("reason", "the refit failed")}
+    # against α* as solved here (the same solver and nodes as the refit)
+    by_cond0 = res["at_full_optimum"]
+    base = np.mean(list(by_cond0.values()), axis=0)
+    w0 = setup.alpha / max(float(setup.alpha.sum()), 1e-300)
+    return {
+        "status": "complete" if all(res["matched"].values()) else "partial",
+        "contributions": _named(np.asarray(res["mean_contributions"]) - base),
+        "weights": _named(np.asarray(res["weights_normalised"]) - w0),
+        "by_condition": {
+            c: _named(np.asarray(v) - by_cond0[c]) for c, v in res["contributions"].items()
+        },
+        "phi_at_full_optimum": res["phi_at_full_optimum"],
+        "phi_gap": res["phi_gain"],
+        "refit_status": res["status"],
+        "conditions_matched": res["matched"],
+        "n_solves": res["n_solves"] + res["recording_solves"],
+        "rule": BIAS_RULE,
+        "wall_time_s": res["wall_time_s"],
+    }
+
+
+def _named(v: np.ndarray) -> dict[str, float]:
+    return {n: float(x) for n, x in zip(COST_NAMES, v, strict=True)}
+
+
+def _widened(
+    iv: dict[str, float],
+    shift: float = 0.0,
+    span: tuple[float, float] | None = None,
+    point: float | None = None,
+) -> dict[str, float]:
+    """One reported interval: the percentile one, its hull with itself shifted by −``shift``,
+    with ``span`` and with the full-data estimate ``point``, within [0, 1]."""
+    lo, hi = iv.get("percentile_low", iv["low"]), iv.get("percentile_high", iv["high"])
+    los, his = [lo, lo - shift], [hi, hi - shift]
+    for extra in (span, None if point is None else (point, point)):
+        if extra is not None:
+            los.append(extra[0])
+            his.append(extra[1])
+    return {
+        **iv, "percentile_low": lo, "percentile_high": hi,
+        "low": float(max(0.0, min(los))), "high": float(min(1.0, max(his))),
+    }  # fmt: skip
+
+
+def reported_intervals(
+    uncertainty: dict[str, Any],
+    bias: dict[str, Any] | None = None,
+    identifiability: dict[str, Any] | None = None,
+    estimate: IocResult | None = None,
+) -> dict[str, Any]:
+    """The ``"uncertainty"`` report with honest intervals (``INTERVAL_RULE``): a bootstrap over
+    trials sees the sampling spread only, not the processing bias nor the mixes the data cannot
+    tell apart.  ``estimate``: the full-data fit, which every interval then holds (it is in the
+    set of mixes the data support by definition).  Idempotent: the percentile interval is kept
+    and always the starting point."""
+    if "contributions" not in uncertainty:
+        return uncertainty
+    found = bias if bias is not None and bias.get("status") in ("complete", "partial") else {}
+    ok_ident = identifiability is not None and identifiability.get("status") == "complete"
+    ranges = identifiability if identifiability is not None and ok_ident else {}
+    out = dict(uncertainty)
+
+    def shift(kind: str, name: str, cond: str | None = None) -> float:
+        src = found.get(kind, {}) if cond is None else found.get(kind, {}).get(cond, {})
+        return float(src.get(name, 0.0))
+
+    def span(name: str) -> tuple[float, float] | None:
+        entry = ranges.get(name)
+        if isinstance(entry, dict) and entry.get("searched"):
+            return float(entry["min"]), float(entry["max"])
+        return None
+
+    # the normalised weights of every extreme mix the profile verified
+    extremes = [
+        np.array([e[f"{k}_weights"][n] for n in COST_NAMES], dtype=float)
+        for e in ranges.values()
+        if isinstance(e, dict)
+        for k in ("min", "max")
+        if f"{k}_weights" in e
+    ]
+    extremes = [w / w.sum() for w in extremes if w.sum() > 0]
+
+    def weight_span(name: str) -> tuple[float, float] | None:
+        if not extremes:
+            return None
+        vals = [float(w[COST_NAMES.index(name)]) for w in extremes]
+        return min(vals), max(vals)
+
+    points: dict[str, dict[str, float]] = {"contributions": {}, "weights": {}}
+    by_cond: dict[str, dict[str, float]] = {}
+    if estimate is not None:
+        points["contributions"] = _named(estimate.mean_contributions())
+        points["weights"] = _named(estimate.weights_normalised)
+        by_cond = {c: _named(np.asarray(v)) for c, v in estimate.contributions.items()}
+    out["contributions"] = {
+        n: _widened(iv, shift("contributions", n), span(n), points["contributions"].get(n))
+        for n, iv in uncertainty["contributions"].items()
+    }
+    out["weights"] = {
+        n: _widened(iv, shift("weights", n), weight_span(n), points["weights"].get(n))
+        for n, iv in uncertainty["weights"].items()
+    }
+    out["by_condition"] = {
+        c: {
+            n: _widened(iv, shift("by_condition", n, c), None, by_cond.get(c, {}).get(n))
+            for n, iv in per.items()
+        }
+        for c, per in uncertainty["by_condition"].items()
+    }
+    out["interval_rule"] = INTERVAL_RULE
+    out["intervals_include"] = (
+        ["bootstrap"] + ["processing_bias"] * bool(found) + ["identifiability"] * ok_ident
+    )
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
 # all three, as the CLI and the study run them
 
 DEFAULT_PROFILE_BOOTSTRAP = 20  # resamples run for the Φ floor when a profile is asked alone
 # the parameters of ``assess`` are named as the job parameters and shadow these
 _bootstrap, _profile, _cross_validate = bootstrap, profile, cross_validate
+
+
+def after_bootstrap(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    uncertainty: dict[str, Any],
+    *,
+    profile: bool = False,
+    bias: bool = True,
+    processes: int = 1,
+    nodes: int | None = None,
+    energy: str = "smooth",
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """What follows an aggregated bootstrap (``assess`` and a service's aggregate part run the
+    same): the processing bias, with ``profile`` the identifiability profile (its floor the
+    noise floor plus the processing gap), and the reported intervals:
+    ``{"uncertainty": ..., "identifiability": ...}``."""
+    out: dict[str, Any] = {"uncertainty": dict(uncertainty)}
+    unc = out["uncertainty"]
+    found: dict[str, Any] = {"status": "not_assessed"}
+    if "contributions" in unc and bias:
+        # the simulated recordings are reaches to the bar, compared by Φ1
+        if result.metric == "phi1" and result.extra.get("target", "bar") == "bar":
+            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
+        unc["processing_bias"] = found
+    if profile:
+        floor = unc.get("phi_floor")
+        if floor is None:
+            out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
+        else:
+            # the processing alone makes the fitted mix's own noise-free recordings fit it
+            # worse than the best mix by phi_gap: a difference the data cannot resolve either
+            gap = float(found.get("phi_gap", 0.0)) if found.get("status") != "failed" else 0.0
+            ident = _profile(
+                subject, conditions, result, floor + gap, processes=processes, nodes=nodes,
+                energy=energy, progress=progress, should_stop=should_stop,
+            )  # fmt: skip
+            ident["phi_floor_noise"] = float(floor)
+            ident["phi_floor_processing"] = gap
+            ident["phi_floor_rule"] = FLOOR_RULE + PROCESSING_FLOOR_RULE
+            out["identifiability"] = ident
+    if "contributions" in unc:
+        out["uncertainty"] = reported_intervals(
+            unc, found, out.get("identifiability"), estimate=result
+        )
+    return out
 
 
 def assess(
@@ -718,9 +945,12 @@ def assess(
     ioc_options: dict[str, Any] | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    bias: bool = True,
 ) -> dict[str, Any]:
     """``{"uncertainty", "identifiability", "cross_validation"}`` as asked (a profile without a
-    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor)."""
+    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor).  With a bootstrap
+    (and ``bias``) the processing bias is estimated too and the intervals reported are the
+    honest ones of ``reported_intervals``."""
     opts = dict(ioc_options or {})
     nodes, energy = opts.get("nodes"), opts.get("energy", "smooth")
     out: dict[str, Any] = {}
@@ -732,15 +962,13 @@ def assess(
             processes=processes, nodes=nodes, energy=energy, progress=progress,
             should_stop=should_stop,
         )  # fmt: skip
-    if profile:
-        floor = out["uncertainty"].get("phi_floor")
-        if floor is None:
-            out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
-        else:
-            out["identifiability"] = _profile(
-                subject, conditions, result, floor, processes=processes, nodes=nodes,
-                energy=energy, progress=progress, should_stop=should_stop,
-            )  # fmt: skip
+        out.update(
+            after_bootstrap(
+                subject, conditions, result, out["uncertainty"], profile=profile, bias=bias,
+                processes=processes, nodes=nodes, energy=energy, progress=progress,
+                should_stop=should_stop,
+            )
+        )  # fmt: skip
     if cross_validate:
         cv = _cross_validate(
             subject, conditions, costs=list(result.searched), metric=result.metric,
@@ -806,6 +1034,7 @@ def aggregate_bootstrap(
     out["seed"] = seed
     out["resamples"] = [
         {k: r[k] for k in ("index", "status", "phi", "phi_gain", "iterations", "n_solves")}
+        | {"mean_contributions": r["mean_contributions"]}
         for r in sorted(resamples, key=lambda r: r["index"])
     ]
     return out

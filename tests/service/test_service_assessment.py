@@ -29,7 +29,7 @@ def _library_bootstrap(tiny: dict, fit_payload: dict, b: int, seed: int) -> dict
     from reachlab.arm import Subject
     from reachlab.ioc import conditions_from_trials
     from reachlab.ioc.result import IocResult
-    from reachlab.ioc.uncertainty import bootstrap
+    from reachlab.ioc.uncertainty import after_bootstrap, bootstrap
 
     rec = tiny["record"]
     subject = Subject.from_anthropometry(rec["mass"], rec["height"])
@@ -38,7 +38,9 @@ def _library_bootstrap(tiny: dict, fit_payload: dict, b: int, seed: int) -> dict
     ]
     conds = conditions_from_trials(trials, [c for _, c in tiny["files"]])
     fit = IocResult.from_dict(fit_payload)
-    return bootstrap(subject, conds, fit, b, seed=seed, nodes=NODES)
+    # what the CLI reports: the resamples, then the processing bias and the reported intervals
+    resampled = bootstrap(subject, conds, fit, b, seed=seed, nodes=NODES)
+    return after_bootstrap(subject, conds, fit, resampled, nodes=NODES)["uncertainty"]
 
 
 def _flat(tree: dict, prefix: str = "") -> dict[str, float]:

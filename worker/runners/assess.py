@@ -41,12 +41,12 @@ def run_assessment_part(
     from reachlab.costs import COST_NAMES
     from reachlab.ioc.result import IocResult
     from reachlab.ioc.uncertainty import (
+        after_bootstrap,
         aggregate_bootstrap,
         bootstrap_resample,
         bootstrap_setup,
         cross_validate,
         cross_validation_summary,
-        profile,
     )
 
     p = job.params
@@ -82,21 +82,19 @@ def run_assessment_part(
         )
     )
     out: dict[str, Any] = {}
-    if p.get("bootstrap"):
-        out["uncertainty"] = aggregate_bootstrap(
+    if p.get("bootstrap"):  # a profile always comes with resamples (its noise floor)
+        uncertainty = aggregate_bootstrap(
             list(rows), level=p["level"], requested=p["bootstrap"], seed=p["seed"]
         )
-    if p.get("profile"):
-        floor = out["uncertainty"].get("phi_floor")
-        if floor is None:
-            out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
-        else:
-            subject, conditions = inputs()
-            release(session)
-            out["identifiability"] = profile(
-                subject, conditions, fit, floor, nodes=nodes, progress=progress,
-                should_stop=should_stop,
-            )  # fmt: skip
+        subject, conditions = inputs()
+        release(session)
+        # the CLI's assess runs the same: processing bias, profile, the reported intervals
+        out.update(
+            after_bootstrap(
+                subject, conditions, fit, uncertainty, profile=bool(p.get("profile")),
+                nodes=nodes, progress=progress, should_stop=should_stop,
+            )
+        )  # fmt: skip
     if cv is not None:
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)
