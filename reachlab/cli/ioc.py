@@ -168,6 +168,13 @@ def run(args: argparse.Namespace) -> int:
             f"({np.degrees(c.theta0[0]):.0f}°, {np.degrees(c.theta0[1]):.0f}°), "
             f"T = {c.duration:.2f} s\n"
         )
+    if assessing.get("cross_validate") and len(conditions) < 2:
+        # refused before the fit, not after it
+        raise ParameterError(
+            f"--cross-validate leaves one posture out at a time: the trials form "
+            f"{len(conditions)} condition ({conditions[0].name}); give trials from at least two "
+            "start postures, or leave --cross-validate out"
+        )
     result = run_ioc(
         subject,
         conditions,

@@ -76,3 +76,16 @@ def test_cli_says_when_the_search_did_not_converge(study, capsys) -> None:
     text = capsys.readouterr().out
     assert code == 0  # a result, flagged
     assert ": not_converged," in text and "not converged: stopped at the evaluation cap" in text
+
+
+def test_cli_refuses_cross_validation_of_one_posture_before_fitting(study, capsys) -> None:
+    out, manifest = study
+    files = [str(out / t["file"]) for t in manifest["trials"] if t["condition"] == "P1"]
+    code = main(
+        ["ioc", "--trials", *files, "--height", "1.76", "--mass", "70", "--method", "fast",
+         "--cross-validate"]
+    )  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--cross-validate" in err and "1 condition (P1)" in err
+    assert "evaluation" not in err  # refused before the fit, not after it
