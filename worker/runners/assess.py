@@ -25,6 +25,23 @@ def _payload(session: Session, job_id: int, part: str) -> dict[str, Any]:
     return row.payload
 
 
+# The inputs of the last fit this worker process assessed: its resamples share them (re-reading
+# 100 trial files costs seconds, a resample about as much).  Keyed by job and fit part (an ioc
+# job's one fit, or a study's subject), so that every part a process runs of one fit sees the
+# trials as its first part read them.
+_INPUTS: dict[tuple[int, str], tuple[Any, list[Any]]] = {}
+
+
+def _shared_inputs(
+    job_id: int, fit_part: str, load: Callable[[], tuple[Any, list[Any]]]
+) -> tuple[Any, list[Any]]:
+    key = (job_id, fit_part)
+    if key not in _INPUTS:
+        _INPUTS.clear()
+        _INPUTS[key] = load()
+    return _INPUTS[key]
+
+
 def run_assessment_part(
     session: Session,
     job: Job,
@@ -52,7 +69,7 @@ def run_assessment_part(
     p = job.params
     nodes = p.get("nodes")
     if what == "cross_validation":  # independent of the fit: every fold fits from the r-start
-        subject, conditions = inputs()
+        subject, conditions = _shared_inputs(job.id, fit_part, inputs)
         release(session)
         return cross_validate(
             subject, conditions, costs=p.get("costs") or COST_NAMES, metric=p["metric"],
@@ -62,7 +79,7 @@ def run_assessment_part(
     fit_payload = fit_of(_payload(session, job.id, fit_part))
     fit = IocResult.from_dict(fit_payload)
     if what.startswith("bootstrap/"):
-        subject, conditions = inputs()
+        subject, conditions = _shared_inputs(job.id, fit_part, inputs)
         release(session)
         setup = bootstrap_setup(subject, conditions, fit, nodes=nodes)
         index = int(what.removeprefix("bootstrap/"))
@@ -86,7 +103,7 @@ def run_assessment_part(
         uncertainty = aggregate_bootstrap(
             list(rows), level=p["level"], requested=p["bootstrap"], seed=p["seed"]
         )
-        subject, conditions = inputs()
+        subject, conditions = _shared_inputs(job.id, fit_part, inputs)
         release(session)
         # the CLI's assess runs the same: processing bias, profile, the reported intervals
         out.update(

@@ -35,19 +35,6 @@ def inputs(session: Session, job: Job) -> tuple[Any, list[Any], list[Trial]]:
     return subject_model(row), conditions, trials
 
 
-# The inputs of the last job this worker process assessed: its resamples share them (re-reading
-# 100 trial files costs seconds, a resample about as much).  Keyed by job, so that every part a
-# process runs of one job sees the trials as its first part read them.
-_ASSESSED: dict[int, tuple[Any, list[Any]]] = {}
-
-
-def assessment_inputs(session: Session, job: Job) -> tuple[Any, list[Any]]:
-    if job.id not in _ASSESSED:
-        _ASSESSED.clear()
-        _ASSESSED[job.id] = inputs(session, job)[:2]
-    return _ASSESSED[job.id]
-
-
 def run(
     session: Session,
     job: Job,
@@ -61,7 +48,7 @@ def run(
     if part.part != "ioc":  # ioc/bootstrap/<k>, ioc/cross_validation, ioc/assessment
         out = run_assessment_part(
             session, job, "ioc", part.part.removeprefix("ioc/"),
-            lambda: assessment_inputs(session, job), progress=progress, should_stop=should_stop,
+            lambda: inputs(session, job)[:2], progress=progress, should_stop=should_stop,
         )  # fmt: skip
         if part.part == "ioc/assessment":  # the job's result: the fit with its assessment
             out = {**session.scalar(select(Result.payload).where(
