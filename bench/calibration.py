@@ -144,6 +144,16 @@ def main() -> None:
                         if isinstance(ident.get(n), dict) and ident[n].get("searched")
                     },
                     "phi_floor": unc.get("phi_floor"),
+                    # the profile's floor: noise + processing (the largest gap at α* and at
+                    # the pure searched costs)
+                    "phi_floor_processing": ident.get("phi_floor_processing"),
+                    "phi_floor_processing_vertices": {
+                        n: round(v, 6)
+                        for n, v in ident.get("phi_floor_processing_vertices", {}).items()
+                    },
+                    "vertex_gaps_wall_s": unc.get("processing_bias", {})
+                    .get("vertices", {})
+                    .get("wall_time_s"),
                     "phi_true": r.get("phi_true"),
                     "phi_fitted": r.get("phi_fitted"),
                     "phi_threshold": ident.get("phi_threshold"),

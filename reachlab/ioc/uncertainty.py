@@ -778,6 +778,85 @@ def processing_bias(
     }
 
 
+VERTEX_FLOOR_RULE = (
+    "; the processing part is the largest phi_gap measured at α* and at every vertex of the "
+    "searched simplex (each pure searched cost refitted from its own noise-free recordings): "
+    "the trimming's bias differs across the simplex, and a true mix elsewhere than α* can look "
+    "worse than the best fit by its own gap, which the one at α* does not bound"
+)
+
+
+def _vertex_task(job: tuple) -> dict[str, Any]:
+    token, setup, cost, max_iterations, radius = job
+    try:
+        res = _bias_task((token, setup, max_iterations, radius))
+    finally:
+        _SEEDED.pop(token, None)
+    out = {"cost": COST_NAMES[cost], "status": res["status"]}
+    if res["status"] != "failed":
+        out.update(
+            phi_gap=float(res["phi_gain"]),
+            phi_at_vertex=float(res["phi_at_full_optimum"]),
+            refit_contributions=_named(np.asarray(res["mean_contributions"])),
+            conditions_matched=bool(all(res["matched"].values())),
+            n_solves=int(res["n_solves"] + res["recording_solves"]),
+        )
+    else:
+        out["reason"] = res.get("reason", "the refit failed")
+    out["wall_time_s"] = res.get("wall_time_s")
+    return out
+
+
+def vertex_gaps(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    *,
+    processes: int = 1,
+    nodes: int | None = None,
+    energy: str = "smooth",
+    max_iterations: int = 20,
+    radius: float = 0.5,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """The processing gap at every vertex of the searched simplex: for each searched cost v,
+    the pure-v OCP of every condition recorded as the motion analysis would
+    (``reachlab.ioc.recording``), refitted from v (fast search), Φ(v) − Φ(refit) on those
+    recordings: ``{"vertices": {cost: {"phi_gap", "refit_contributions", ...}}, "max_gap",
+    "worst", "n_solves", "wall_time_s"}``.
+
+    Why the vertices: on real data a true mix α_t looks worse than the best fit by about its
+    own processing gap g(α_t) plus noise, so the set of mixes the data cannot reject is
+    {α : Φ(α) ≤ Φ* + noise floor + g(α)}.  g is only measured at α* by ``processing_bias``,
+    and it is far from constant (calibration: the trimming turns angle jerk into angle
+    acceleration, 0.4–0.7 mm at fits near angle acceleration against several mm at pure angle
+    jerk).  A pure cost is where one cost's kinematic signature is strongest and nothing
+    offsets its distortion, so the vertices are where g is expected largest; their maximum
+    (with g(α*)) bounds g over the simplex, and a floor using it gives a superset of that set.
+    Each vertex costs one processing-bias run (a few OCP solves per condition and a short
+    refit); the vertices are independent and run in ``processes``."""
+    t0 = time.perf_counter()
+    base = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
+    jobs = []
+    for v in base.searched:
+        alpha = np.zeros(len(COST_NAMES))
+        alpha[v] = base.rescaling[v]
+        setup = dataclasses.replace(base, alpha=alpha, fixed=v)
+        jobs.append((f"vertex{v}-{id(base)}-{time.time_ns()}", setup, v, max_iterations, radius))
+    tasks = _map(_vertex_task, jobs, processes, None, should_stop)
+    vertices = {t["cost"]: t for t in tasks if t is not None}
+    gaps = {n: t["phi_gap"] for n, t in vertices.items() if "phi_gap" in t}
+    worst = max(gaps, key=gaps.__getitem__, default=None)
+    return {
+        "vertices": vertices,
+        "max_gap": float(gaps[worst]) if worst is not None else 0.0,
+        "worst": worst,
+        "status": "complete" if len(gaps) == len(jobs) else "partial",
+        "n_solves": int(sum(t.get("n_solves", 0) for t in vertices.values())),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
 def _named(v: np.ndarray) -> dict[str, float]:
     return {n: float(x) for n, x in zip(COST_NAMES, v, strict=True)}
 
@@ -890,6 +969,7 @@ def after_bootstrap(
     *,
     profile: bool = False,
     bias: bool = True,
+    vertices: bool = True,
     processes: int = 1,
     nodes: int | None = None,
     energy: str = "smooth",
@@ -898,7 +978,8 @@ def after_bootstrap(
 ) -> dict[str, Any]:
     """What follows an aggregated bootstrap (``assess`` and a service's aggregate part run the
     same): the processing bias, with ``profile`` the identifiability profile (its floor the
-    noise floor plus the processing gap), and the reported intervals:
+    noise floor plus the processing gap: the largest of the one at α* and, with ``vertices``,
+    those at the pure searched costs, ``vertex_gaps``), and the reported intervals:
     ``{"uncertainty": ..., "identifiability": ...}``."""
     out: dict[str, Any] = {"uncertainty": dict(uncertainty)}
     unc = out["uncertainty"]
@@ -914,15 +995,33 @@ def after_bootstrap(
             out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
         else:
             # the processing alone makes the fitted mix's own noise-free recordings fit it
-            # worse than the best mix by phi_gap: a difference the data cannot resolve either
-            gap = float(found.get("phi_gap", 0.0)) if found.get("status") != "failed" else 0.0
+            # worse than the best mix by phi_gap: a difference the data cannot resolve either;
+            # and a true mix elsewhere on the simplex by its own gap (``vertex_gaps``)
+            assessed = found.get("status") in ("complete", "partial")
+            gap = float(found.get("phi_gap", 0.0)) if assessed else 0.0
+            corners: dict[str, Any] = {}
+            if assessed and vertices:
+                if progress is not None:
+                    progress({"fraction": 0.0, "message": "processing gap at the pure costs"})
+                corners = vertex_gaps(
+                    subject, conditions, result, processes=processes, nodes=nodes,
+                    energy=energy, should_stop=should_stop,
+                )  # fmt: skip
+                found["vertices"] = corners
+            processing = max(gap, float(corners.get("max_gap", 0.0)))
             ident = _profile(
-                subject, conditions, result, floor + gap, processes=processes, nodes=nodes,
-                energy=energy, progress=progress, should_stop=should_stop,
+                subject, conditions, result, floor + processing, processes=processes,
+                nodes=nodes, energy=energy, progress=progress, should_stop=should_stop,
             )  # fmt: skip
             ident["phi_floor_noise"] = float(floor)
-            ident["phi_floor_processing"] = gap
-            ident["phi_floor_rule"] = FLOOR_RULE + PROCESSING_FLOOR_RULE
+            ident["phi_floor_processing"] = processing
+            ident["phi_floor_processing_at_optimum"] = gap
+            ident["phi_floor_processing_vertices"] = {
+                n: t["phi_gap"] for n, t in corners.get("vertices", {}).items() if "phi_gap" in t
+            }
+            ident["phi_floor_rule"] = (
+                FLOOR_RULE + PROCESSING_FLOOR_RULE + (VERTEX_FLOOR_RULE if corners else "")
+            )
             out["identifiability"] = ident
     if "contributions" in unc:
         out["uncertainty"] = reported_intervals(
