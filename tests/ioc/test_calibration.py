@@ -8,6 +8,8 @@ bench/calibration.py measures coverage at study scale.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -16,8 +18,9 @@ from reachlab.arm import POSTURES, Subject
 from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ioc import run_ioc
 from reachlab.ioc.conditions import conditions_from_trials
+from reachlab.ioc.metrics import Phi1, time_normalised
 from reachlab.ioc.recording import recorded_path
-from reachlab.ioc.uncertainty import assess
+from reachlab.ioc.uncertainty import after_bootstrap, assess, bootstrap, processing_bias
 from reachlab.ocp import get_solver
 from reachlab.synth import RATE_HZ, markers_from_angles, trial_angles
 
@@ -107,3 +110,50 @@ def test_reported_intervals_cover_the_truth_of_analysed_recordings(subject) -> N
             assert iv["low"] <= fit.mean_contributions()[COST_NAMES.index(n)] <= iv["high"]
             assert iv["high"] - iv["low"] < 0.5
     assert all(c >= 2 for c in covered.values()), covered
+
+
+@pytest.mark.slow
+def test_the_profile_floor_holds_the_processing_gap_of_the_true_pure_cost(subject) -> None:
+    # pure angle jerk, recorded through the motion analysis: the trimming makes it fit as
+    # ≈ 40 % angle jerk, and Φ of the truth is further above the optimum than the noise floor
+    # plus the processing gap at α*; the gaps at the pure costs (vertex_gaps) must enter the
+    # profile's floor, and then the truth is a mix the data cannot reject
+    truth = weights_vector("angle_jerk")
+    costs = ["angle_jerk", "angle_acceleration"]
+    conds = _recorded_conditions(subject, truth, ("P2",), trials=4, seed=21)
+    solver = get_solver(nodes=NODES)
+    sols = [solver.solve(truth, subject, c.theta0, c.duration) for c in conds]
+    phi_true = float(
+        np.mean([Phi1(c.paths).errors(time_normalised(s.t, s.hand)).phi
+                 for c, s in zip(conds, sols, strict=True)])
+    )  # fmt: skip
+    true_aj = float(
+        np.mean([s.contributions for s in sols], axis=0)[COST_NAMES.index("angle_jerk")]
+    )
+    fit = run_ioc(subject, conds, method="fast", costs=costs, nodes=NODES)
+    unc = bootstrap(subject, conds, fit, 4, seed=21, processes=2, nodes=NODES)
+    out = after_bootstrap(subject, conds, fit, unc, profile=True, processes=2, nodes=NODES)
+    ident, rep = out["identifiability"], out["uncertainty"]
+    assert ident["status"] == "complete"
+    # the premise: with the gap at α* only, the truth lay outside the profile's set
+    at_optimum = fit.phi + ident["phi_floor_noise"] + ident["phi_floor_processing_at_optimum"]
+    assert phi_true > at_optimum
+    # the angle-jerk vertex's gap, measured independently: processing_bias of a fit that
+    # sits at pure angle jerk (its own setup, recordings and refit)
+    at_vertex = dataclasses.replace(fit, weights=truth.astype(float), fixed="angle_jerk")
+    gap_aj = processing_bias(subject, conds, at_vertex, nodes=NODES)["phi_gap"]
+    assert gap_aj > 0
+    assert ident["phi_floor_processing_vertices"]["angle_jerk"] == pytest.approx(gap_aj, rel=0.05)
+    assert ident["phi_floor_processing"] >= max(
+        gap_aj,
+        ident["phi_floor_processing_at_optimum"],
+        *ident["phi_floor_processing_vertices"].values(),
+    )
+    assert ident["phi_threshold"] == pytest.approx(
+        fit.phi + ident["phi_floor_noise"] + ident["phi_floor_processing"]
+    )
+    # and now the truth is inside: its Φ under the threshold, its share in the range
+    assert phi_true <= ident["phi_threshold"]
+    iv = rep["contributions"]["angle_jerk"]
+    assert iv["low"] <= true_aj <= iv["high"]
+    assert ident["angle_jerk"]["max"] >= true_aj - 0.02
