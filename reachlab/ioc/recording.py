@@ -14,7 +14,9 @@ the same code every recording goes through) starts at the condition's measured p
 lasts its measured duration; the analysed, time-normalised fingertip path is what a noise-free
 recording of α in that condition would look like.  Refitting those paths from α (the bootstrap
 machinery, ``reachlab.ioc.uncertainty``) gives α̂(α) − α at the fitted optimum: the processing
-bias, to first order the same at the true mix.
+bias, to first order the same at the true mix.  Not beyond first order: the bias and the Φ gap
+it leaves differ across the simplex, so the profile's floor also takes the gap at the pure
+searched costs (``reachlab.ioc.uncertainty.vertex_gaps``).
 """
 
 from __future__ import annotations

@@ -37,9 +37,16 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   beyond the noise floor), and mixes the data cannot tell apart.  So the bias is estimated by
   refitting simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias
   at the truth; ``phi_gap`` = Φ(α*) − Φ(α̂) on them), the profile's floor is the noise floor
-  plus ``phi_gap``, and the reported ``low``/``high`` are the hull of the percentile interval,
-  that interval shifted by −δ, the estimate and (with a profile) the identifiability range;
+  plus the processing gap, and the reported ``low``/``high`` are the hull of the percentile
+  interval, that interval shifted by −δ, the estimate and (with a profile) the identifiability
+  range;
   the percentile interval stays as ``percentile_low``/``percentile_high``.
+  The gap is not the same across the simplex (calibration: 0.4–0.7 mm at fits near angle
+  acceleration, while pure angle-jerk truths fitted there sat 0.1–3.3 mm above that threshold:
+  the trimming turns angle jerk into angle acceleration), so a first-order correction at α*
+  cannot bound it at the truth.  With a profile the gap is also measured at every vertex of the
+  searched simplex (``vertex_gaps``: each pure searched cost refitted from its own noise-free
+  recordings), and the floor's processing part is the largest of those and the one at α*.
 
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
 processes (``bootstrap_resample`` is the unit of work a job part runs).
