@@ -251,6 +251,17 @@ def _print_assessment(out: dict[str, Any]) -> None:
         print(f"bootstrap: {unc['status']} ({unc['used']} usable resamples)")
     if ident and "phi_floor" in ident:
         print(f"indistinguishable mixes (Φ ≤ Φ* + {ident['phi_floor']:.3g}): contribution ranges")
+        if "phi_floor_noise" in ident:
+            # the floor's parts: what the processing alone can hide, and where it is largest
+            corners = ident.get("phi_floor_processing_vertices") or {}
+            worst = max(corners, key=corners.__getitem__, default=None)
+            where = (
+                f", largest at pure {worst}"
+                if worst is not None and corners[worst] >= ident["phi_floor_processing"]
+                else ""
+            )
+            print(f"  (noise floor {ident['phi_floor_noise']:.3g} + processing "
+                  f"{ident['phi_floor_processing']:.3g}{where})")  # fmt: skip
         for name in COST_NAMES:
             r = ident[name]
             if r.get("searched"):
