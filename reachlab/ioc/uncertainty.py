@@ -164,7 +164,8 @@ def _seeded(token: str, setup: Setup) -> tuple[InnerEvaluator, list[SolveRecord]
         metrics = [make_metric(setup.metric, c.paths) for c in setup.conditions]
         ev = InnerEvaluator(setup.subject, setup.conditions, metrics, setup.config())
         records = ev.solve_all(setup.alpha, None, sensitivity=True)
-        assert records is not None
+        if records is None:  # only a should_stop returns None; none is passed here
+            raise ParameterError("the OCPs of the mix could not be solved")
         _SEEDED[token] = (ev, records, ev.archive())
     return _SEEDED[token]
 
@@ -231,9 +232,15 @@ def _resample(
 
 
 def _refit(
-    token: str, setup: Setup, conds: Sequence[Condition], max_iterations: int, radius: float
+    token: str,
+    setup: Setup,
+    conds: Sequence[Condition],
+    max_iterations: int,
+    radius: float,
+    start: np.ndarray | None = None,
 ) -> dict[str, Any]:
-    """The fast search from α* against other recordings ``conds`` of the same OCPs."""
+    """The fast search from α* (or from ``start``, in the same parametrisation; α* still
+    counts as a point seen) against other recordings ``conds`` of the same OCPs."""
     ev, seed_records, warm = _seeded(token, setup)
     metrics = [make_metric(setup.metric, c.paths) for c in conds]
     # the same warm-start archive for every refit: a result does not depend on which
@@ -245,8 +252,8 @@ def _refit(
     tracker = Tracker(pool, setup.metric)
     search = setup.search()
     _, _, status, notes = fast_search_from(
-        tracker, search, metrics, search.x_of(setup.alpha), max_iterations=max_iterations,
-        radius=radius, min_radius=2e-3, auto_fixed=True,
+        tracker, search, metrics, search.x_of(setup.alpha if start is None else start),
+        max_iterations=max_iterations, radius=radius, min_radius=2e-3, auto_fixed=True,
     )  # fmt: skip
     best = tracker.best
     assert best is not None  # the seeded evaluation always counts
@@ -520,11 +527,15 @@ def profile(
     radius: float = 1.0,
     nodes: int | None = None,
     energy: str = "smooth",
+    anchors: Sequence[dict[str, Any]] = (),
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """The ``"identifiability"`` report: the range of each cost's mean contribution over the
-    mixes with Φ1 ≤ Φ1* + ``phi_floor`` (see the module docstring).  Φ1 only."""
+    mixes with Φ1 ≤ Φ1* + ``phi_floor`` (see the module docstring).  Φ1 only.  ``anchors``:
+    mixes already solved elsewhere (``{"weights", "phi", "mean_contributions"}``, Φ1 against
+    these conditions' trials: ``vertex_gaps``' points); those under the threshold are verified
+    members of the set too, reached without the local steps travelling there."""
     if result.metric != "phi1":
         raise ParameterError("the profile is defined on Φ1 (E_Cart + E_Curv): fit with phi1")
     if not (math.isfinite(phi_floor) and phi_floor >= 0):
@@ -553,6 +564,8 @@ def profile(
         _SEEDED.pop(token, None)
     base = result.mean_contributions()
     points = [v for t in tasks if t is not None for v in t["visited"]]
+    within = [a for a in anchors if math.isfinite(a["phi"]) and a["phi"] <= threshold]
+    points += within
     out: dict[str, Any] = {}
     for i, name in enumerate(COST_NAMES):
         if i not in setup.searched:
@@ -586,6 +599,8 @@ def profile(
         "verified by real OCP solves"
     )
     out["status"] = "complete" if all(t is not None for t in tasks) else "stopped"
+    out["anchors"] = len(anchors)
+    out["anchors_within"] = len(within)
     out["verification_rounds"] = int(sum(t["rounds"] for t in tasks if t is not None))
     out["wall_time_s"] = time.perf_counter() - t0
     return out
@@ -717,10 +732,9 @@ INTERVAL_RULE = (
 )
 
 
-def _bias_task(job: tuple) -> dict[str, Any]:
-    token, setup, max_iterations, radius = job
-    t0 = time.perf_counter()
-    ev, _, _ = _seeded(token, setup)
+def _recorded(ev: InnerEvaluator, setup: Setup) -> tuple[list[Condition], list[Any]] | str:
+    """The conditions with one noise-free recording of ``setup.alpha`` each (as the motion
+    analysis sees it), and the simulated recordings; or why not."""
     recorded = []
     for c in setup.conditions:
         rec = recorded_path(
@@ -728,12 +742,23 @@ def _bias_task(job: tuple) -> dict[str, Any]:
             setup.subject, c.theta0, c.duration,
         )  # fmt: skip
         if rec is None:
-            return {"status": "failed", "reason": f"{c.name}: the OCP of α* did not converge"}
+            return f"{c.name}: the OCP of the generating mix did not converge"
         recorded.append(rec)
     conds = [
         dataclasses.replace(c, paths=[r.path])
         for c, r in zip(setup.conditions, recorded, strict=True)
     ]
+    return conds, recorded
+
+
+def _bias_task(job: tuple) -> dict[str, Any]:
+    token, setup, max_iterations, radius = job
+    t0 = time.perf_counter()
+    ev, _, _ = _seeded(token, setup)
+    got = _recorded(ev, setup)
+    if isinstance(got, str):
+        return {"status": "failed", "reason": got}
+    conds, recorded = got
     out = _refit(token, setup, conds, max_iterations, radius)
     _, at_full, _ = _seeded(token, setup)
     out["at_full_optimum"] = {r.name: r.contributions for r in at_full}
@@ -793,24 +818,85 @@ VERTEX_FLOOR_RULE = (
 )
 
 
+# rescaled weights of one other searched cost along each edge scanned from a vertex (x = 1 gives
+# it about the contribution of the vertex's cost: shares ≈ 20, 45, 70, 90 %)
+VERTEX_SCAN_X = (0.3, 1.0, 3.0, 10.0)
+
+
 def _vertex_task(job: tuple) -> dict[str, Any]:
     token, setup, cost, max_iterations, radius = job
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"cost": COST_NAMES[cost]}
     try:
-        res = _bias_task((token, setup, max_iterations, radius))
+        try:
+            ev, seed_records, warm = _seeded(token, setup)
+        except ParameterError as exc:
+            return {**out, "status": "failed", "reason": str(exc)}
+        got = _recorded(ev, setup)
+        if isinstance(got, str):
+            return {**out, "status": "failed", "reason": got}
+        conds, recorded = got
+        # every mix solved here is also judged against the subject's own trials: a mix whose Φ
+        # there is under the profile's threshold is one the data cannot reject (``profile``'s
+        # anchors), found without the profile's local steps having to travel to it
+        on_data = [make_metric(setup.metric, c.paths) for c in setup.conditions]
+        points: list[dict[str, Any]] = []
+
+        def judged(alpha: np.ndarray, recs: Sequence[SolveRecord]) -> None:
+            points.append(
+                {"weights": alpha.tolist(), "phi": _phi(_rescored(recs, on_data)),
+                 "mean_contributions": _mean_contributions(recs).tolist()}
+            )  # fmt: skip
+
+        judged(setup.alpha, seed_records)
+        metrics = [make_metric(setup.metric, c.paths) for c in conds]
+        ev.use_recordings(conds, metrics, warm)
+        at_vertex = _rescored(seed_records, metrics)
+        phi_v = _phi(at_vertex)
+        # at a vertex the fast search's local path model can see no descent where there is
+        # one (pure angle jerk: the LP step predicts none while Φ falls steadily towards angle
+        # acceleration), so each edge is scanned first by plain solves; any mix seen bounds
+        # the gap from below, and the search then refines from the best one
+        search = setup.search()
+        best_x, best_phi, best_recs = np.zeros(len(search.free)), phi_v, at_vertex
+        scans = 0
+        for j in range(len(search.free)):
+            previous = phi_v
+            for xu in VERTEX_SCAN_X:
+                x = np.zeros(len(search.free))
+                x[j] = xu
+                recs = ev.solve_all(search.alpha(x))
+                scans += 1
+                phi = math.inf if recs is None else _phi(recs)
+                if recs is not None and math.isfinite(phi):
+                    judged(search.alpha(x), recs)
+                if phi < best_phi:
+                    best_x, best_phi, best_recs = x, phi, recs
+                if not phi < previous:  # this edge stopped descending: the next one
+                    break
+                previous = phi
+        res = _refit(token, setup, conds, max_iterations, radius, search.alpha(best_x))
     finally:
         _SEEDED.pop(token, None)
-    out = {"cost": COST_NAMES[cost], "status": res["status"]}
-    if res["status"] != "failed":
-        out.update(
-            phi_gap=float(res["phi_gain"]),
-            phi_at_vertex=float(res["phi_at_full_optimum"]),
-            refit_contributions=_named(np.asarray(res["mean_contributions"])),
-            conditions_matched=bool(all(res["matched"].values())),
-            n_solves=int(res["n_solves"] + res["recording_solves"]),
-        )
+    if res["status"] != "failed" and res["phi"] < best_phi:
+        best_phi, contributions = res["phi"], np.asarray(res["mean_contributions"])
     else:
-        out["reason"] = res.get("reason", "the refit failed")
-    out["wall_time_s"] = res.get("wall_time_s")
+        contributions = _mean_contributions(best_recs)
+    out.update(
+        status="failed" if not math.isfinite(phi_v) else "complete",
+        phi_gap=float(max(0.0, phi_v - best_phi)) if math.isfinite(phi_v) else 0.0,
+        phi_at_vertex=float(phi_v),
+        refit_phi=float(best_phi),
+        refit_contributions=_named(contributions),
+        refit_status=res["status"],
+        conditions_matched=bool(all(r.matched for r in recorded)),
+        points=points,
+        n_solves=int(res["n_solves"] + sum(r.solves for r in recorded)
+                     + scans * len(setup.conditions)),
+        wall_time_s=time.perf_counter() - t0,
+    )  # fmt: skip
+    if out["status"] == "failed":
+        out["reason"] = "the OCP of the pure cost did not converge in every condition"
     return out
 
 
@@ -822,7 +908,7 @@ def vertex_gaps(
     processes: int = 1,
     nodes: int | None = None,
     energy: str = "smooth",
-    max_iterations: int = 20,
+    max_iterations: int = 10,
     radius: float = 0.5,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
@@ -1016,9 +1102,13 @@ def after_bootstrap(
                 )  # fmt: skip
                 found["vertices"] = corners
             processing = max(gap, float(corners.get("max_gap", 0.0)))
+            # the mixes vertex_gaps solved, judged on these trials (kept out of the report)
+            anchors = [p for t in corners.get("vertices", {}).values()
+                       for p in t.pop("points", [])]  # fmt: skip
             ident = _profile(
                 subject, conditions, result, floor + processing, processes=processes,
-                nodes=nodes, energy=energy, progress=progress, should_stop=should_stop,
+                nodes=nodes, energy=energy, anchors=anchors, progress=progress,
+                should_stop=should_stop,
             )  # fmt: skip
             ident["phi_floor_noise"] = float(floor)
             ident["phi_floor_processing"] = processing

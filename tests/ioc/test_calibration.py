@@ -15,7 +15,7 @@ import pytest
 
 from reachlab.analysis import analyse_landmarks
 from reachlab.arm import POSTURES, Subject
-from reachlab.costs import COST_NAMES, weights_vector
+from reachlab.costs import COST_NAMES, PAPER_RESCALING, weights_vector
 from reachlab.ioc import run_ioc
 from reachlab.ioc.conditions import conditions_from_trials
 from reachlab.ioc.metrics import Phi1, time_normalised
@@ -138,16 +138,33 @@ def test_the_profile_floor_holds_the_processing_gap_of_the_true_pure_cost(subjec
     # the premise: with the gap at α* only, the truth lay outside the profile's set
     at_optimum = fit.phi + ident["phi_floor_noise"] + ident["phi_floor_processing_at_optimum"]
     assert phi_true > at_optimum
-    # the angle-jerk vertex's gap, measured independently: processing_bias of a fit that
-    # sits at pure angle jerk (its own setup, recordings and refit)
+    # the angle-jerk vertex's gap against an independent measurement: noise-free recordings
+    # of pure angle jerk in these conditions made here, and Φ1 there of pure angle jerk and
+    # of one mix with angle acceleration (at the paper's rescaling, equal rescaled weights)
+    gaps = ident["phi_floor_processing_vertices"]
+    r = PAPER_RESCALING.astype(float)
+    mix = np.zeros(len(COST_NAMES))
+    aj, aa = COST_NAMES.index("angle_jerk"), COST_NAMES.index("angle_acceleration")
+    mix[aj], mix[aa] = r[aj], r[aa]
+    phi_vertex, phi_mix = [], []
+    for c, sol in zip(conds, sols, strict=True):
+        rec = recorded_path(
+            lambda th, dur, warm: solver.solve(truth, subject, th, dur, warm_start=warm),
+            subject, c.theta0, c.duration,
+        )  # fmt: skip
+        assert rec is not None
+        own = Phi1([rec.path])
+        phi_vertex.append(own.errors(time_normalised(sol.t, sol.hand)).phi)
+        other = solver.solve(mix, subject, c.theta0, c.duration)
+        phi_mix.append(own.errors(time_normalised(other.t, other.hand)).phi)
+    seen = float(np.mean(phi_vertex) - np.mean(phi_mix))
+    assert seen > 0  # the trimming alone makes pure angle jerk fit worse than that mix
+    assert gaps["angle_jerk"] >= 0.95 * seen
+    # and no less than the plain refit from the vertex finds (processing_bias of a fit there)
     at_vertex = dataclasses.replace(fit, weights=truth.astype(float), fixed="angle_jerk")
-    gap_aj = processing_bias(subject, conds, at_vertex, nodes=NODES)["phi_gap"]
-    assert gap_aj > 0
-    assert ident["phi_floor_processing_vertices"]["angle_jerk"] == pytest.approx(gap_aj, rel=0.05)
-    assert ident["phi_floor_processing"] >= max(
-        gap_aj,
-        ident["phi_floor_processing_at_optimum"],
-        *ident["phi_floor_processing_vertices"].values(),
+    assert gaps["angle_jerk"] >= processing_bias(subject, conds, at_vertex, nodes=NODES)["phi_gap"]
+    assert ident["phi_floor_processing"] == pytest.approx(
+        max(ident["phi_floor_processing_at_optimum"], *gaps.values())
     )
     assert ident["phi_threshold"] == pytest.approx(
         fit.phi + ident["phi_floor_noise"] + ident["phi_floor_processing"]
