@@ -45,8 +45,11 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   acceleration, while pure angle-jerk truths fitted there sat 0.1–3.3 mm above that threshold:
   the trimming turns angle jerk into angle acceleration), so a first-order correction at α*
   cannot bound it at the truth.  With a profile the gap is also measured at every vertex of the
-  searched simplex (``vertex_gaps``: each pure searched cost refitted from its own noise-free
-  recordings), and the floor's processing part is the largest of those and the one at α*.
+  searched simplex (``vertex_gaps``: each pure searched cost against its own noise-free
+  recordings, its edges scanned and refitted), and the floor's processing part is the largest
+  of those and the one at α*.  Every mix solved there is also judged on the subject's trials,
+  and those under the threshold join the profile's verified mixes: the profile's local steps
+  from α* need not travel across the simplex to reach a pure cost the data cannot reject.
 
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
 processes (``bootstrap_resample`` is the unit of work a job part runs).
@@ -812,9 +815,11 @@ def processing_bias(
 
 VERTEX_FLOOR_RULE = (
     "; the processing part is the largest phi_gap measured at α* and at every vertex of the "
-    "searched simplex (each pure searched cost refitted from its own noise-free recordings): "
-    "the trimming's bias differs across the simplex, and a true mix elsewhere than α* can look "
-    "worse than the best fit by its own gap, which the one at α* does not bound"
+    "searched simplex (each pure searched cost against its own noise-free recordings, edges "
+    "scanned and refitted): the trimming's bias differs across the simplex, and a true mix "
+    "elsewhere than α* can look worse than the best fit by its own gap, which the one at α* "
+    "does not bound; the mixes solved there whose Φ on these trials is under the threshold "
+    "count as verified members of the set (anchors)"
 )
 
 
@@ -914,20 +919,27 @@ def vertex_gaps(
 ) -> dict[str, Any]:
     """The processing gap at every vertex of the searched simplex: for each searched cost v,
     the pure-v OCP of every condition recorded as the motion analysis would
-    (``reachlab.ioc.recording``), refitted from v (fast search), Φ(v) − Φ(refit) on those
-    recordings: ``{"vertices": {cost: {"phi_gap", "refit_contributions", ...}}, "max_gap",
-    "worst", "n_solves", "wall_time_s"}``.
+    (``reachlab.ioc.recording``); each edge from v scanned by plain solves (``VERTEX_SCAN_X``)
+    and the fast search run from the best mix seen; g(v) = Φ(v) − the lowest Φ seen, on those
+    recordings: ``{"vertices": {cost: {"phi_gap", "refit_contributions", "points", ...}},
+    "max_gap", "worst", "n_solves", "wall_time_s"}``.  ``points``: every mix solved, with its
+    Φ against the subject's own trials (``after_bootstrap`` hands them to ``profile``).
 
-    Why the vertices: on real data a true mix α_t looks worse than the best fit by about its
-    own processing gap g(α_t) plus noise, so the set of mixes the data cannot reject is
-    {α : Φ(α) ≤ Φ* + noise floor + g(α)}.  g is only measured at α* by ``processing_bias``,
-    and it is far from constant (calibration: the trimming turns angle jerk into angle
-    acceleration, 0.4–0.7 mm at fits near angle acceleration against several mm at pure angle
-    jerk).  A pure cost is where one cost's kinematic signature is strongest and nothing
-    offsets its distortion, so the vertices are where g is expected largest; their maximum
-    (with g(α*)) bounds g over the simplex, and a floor using it gives a superset of that set.
-    Each vertex costs one processing-bias run (a few OCP solves per condition and a short
-    refit); the vertices are independent and run in ``processes``."""
+    Why: on real data a true mix α_t looks worse than the best fit by about its own
+    processing gap g(α_t) plus noise, so the set of mixes the data cannot reject is
+    {α : Φ(α) ≤ Φ* + noise floor + g(α)}.  ``processing_bias`` measures g at α* only, and g
+    is far from constant (calibration: the trimming turns angle jerk into angle acceleration;
+    0.4–0.7 mm at fits near angle acceleration, while pure angle-jerk truths fitted there sat
+    up to 3.3 mm above that threshold).  The pure costs are the mixes no other one offsets, the
+    natural anchors of the simplex: using max(g(α*), max_v g(v)) for every mix covers truths
+    at α* and at the vertices, and it is only a floor, never a proof that g is no larger
+    elsewhere (an interior mix can have the larger gap: a development subject, pure angle jerk
+    fitted as 60 % of it, had 2.6 mm at α* against 0.95 mm at the vertex).  Each g(v) is a
+    lower bound (any mix seen counts), which is why the edges are scanned: at a vertex the
+    fast search's local path model may see no descent where Φ falls steadily (pure angle
+    jerk, towards angle acceleration: the refit from the vertex found 0).  Cost per vertex: a
+    few solves per condition for the recordings, ≤ 4 per edge for the scan (an edge stops
+    when Φ stops falling), a short refit; the vertices run in ``processes``."""
     t0 = time.perf_counter()
     base = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
     jobs = []
