@@ -28,11 +28,13 @@ from typing import Any
 import numpy as np
 
 from reachlab.arm import Subject, elbow, fingertip
+from reachlab.errors import ParameterError
 
 RATE_HZ = 100.0  # a typical motion-capture rate (the synthetic studies' own)
 REST_S = 0.4  # still frames before and after, so that onset and offset are found
 SHOULDER_LAB_M = np.array([0.25, 0.0, 1.25])  # any lab placement: the analysis is planar
 S5 = 0.0593  # minimum jerk's time fraction below 5 % of peak speed at each end (first guess)
+MAX_STRETCH = 2.0  # planned over measured duration at most (minimum jerk: 1.13)
 
 
 @dataclass
@@ -97,11 +99,14 @@ def recorded_path(
     warm = None
     solves = 0
     for _ in range(iterations):
-        sol = solve(rest, planned, warm)
-        solves += 1
-        if not sol.converged and warm is not None:
-            sol = solve(rest, planned, None)
+        try:
+            sol = solve(rest, planned, warm)
             solves += 1
+            if not sol.converged and warm is not None:
+                sol = solve(rest, planned, None)
+                solves += 1
+        except ParameterError:  # a planned duration the solver refuses: keep the best so far
+            break
         if not sol.converged:
             break
         warm = sol
@@ -122,7 +127,10 @@ def recorded_path(
         if matched:
             break
         rest = rest + d_theta
-        planned *= float(duration) / max(md, 1e-3)
+        # a mix whose slow ends the 5 % rule trims by most of the movement (a pure cost far
+        # from the data, e.g. in vertex_gaps) would drive the planned duration off the solver's
+        # range: no planned duration beyond MAX_STRETCH × the measured one (then unmatched)
+        planned = min(planned * float(duration) / max(md, 1e-3), MAX_STRETCH * float(duration))
     if best is not None:
         best.solves = solves
     return best
