@@ -80,6 +80,18 @@ def test_the_simulated_recording_finds_the_planned_start_and_duration(subject) -
     assert np.abs(rec.path - measured.hand).max() < 2e-3
 
 
+def test_a_planned_duration_the_solver_refuses_ends_the_simulated_recording(subject) -> None:
+    # a measured duration near the solver's 5 s limit needs a longer planned one: that
+    # condition has no simulated recording (None), where it used to raise out of a whole study
+    solver = get_solver(nodes=NODES)
+    post = POSTURES["P4"]
+
+    def solve(theta0, duration, warm):
+        return solver.solve(weights_vector("hybrid"), subject, theta0, duration, warm_start=warm)
+
+    assert recorded_path(solve, subject, post.theta, 4.8) is None
+
+
 @pytest.mark.slow
 def test_reported_intervals_cover_the_truth_of_analysed_recordings(subject) -> None:
     # the hybrid with its two costs searched, three independent data sets from one posture:
