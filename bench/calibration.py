@@ -30,24 +30,50 @@ the true mix sits 2–5 mm above the optimum's against a noise floor of 0.1–0.
 data cannot tell apart (angle jerk ↔ angle acceleration ↔ geodesic); (3) local optima of the
 fast search (pure energy: Φ fitted 47–54 mm where the truth has 23–25 mm).
 
-After (``reported_intervals``: the hull of the percentile interval, that interval shifted by −δ
+Then (``reported_intervals``: the hull of the percentile interval, that interval shifted by −δ
 the processing bias, the full-data estimate and the identifiability range whose floor adds the
-processing gap; seeds 3031 and 4049: 4 mixes × 3 subjects each, 3 postures × 10 trials, 4
+processing gap at α*; seeds 3031 and 4049: 4 mixes × 3 subjects each, 3 postures × 10 trials, 4
 searched costs, B = 10; 1364 s and 1014 s at load 5–14), coverage at 0.9 over 24 subjects:
+angle acceleration 11/12 (92 %, median width 30.8 pp), energy 12/12 (100 %, 37.9 pp), angle
+jerk 4/6 (67 %, 100.0 pp); outcomes 7 recovered, 14 missed but not identifiable, 3 missed.  In
+the three misses (two pure angle-jerk subjects fitted as ≥ 92 % angle acceleration, one pure
+angle-acceleration subject whose range stopped at 97.8 %) Φ of the truth lay above the
+profile's threshold by 0.1–3.3 mm, or the profile did not reach it: the trimming's bias
+differs across the simplex (it turns angle jerk into angle acceleration), so the gap at α*
+does not bound the one at the truth.
+
+Now (``vertex_gaps``, in ``after_bootstrap``): the processing gap is also measured at every
+pure searched cost (its noise-free recordings, each edge scanned by plain solves and then
+refitted), the floor's processing part is the largest of those and the one at α*, and every
+mix solved there whose Φ on the subject's trials is under the threshold joins the profile's
+verified mixes.  Same seeds and sizes (both seeds at once, ``--processes 1`` each, nice 10,
+load 1.6–2.6: 520 s and 531 s), coverage at 0.9 over 24 subjects:
 
     cost                 reported          median width   percentile alone   median width
-    angle acceleration   11/12 (92 %)      30.8 pp         4/12              8.6 pp
-    energy               12/12 (100 %)     37.9 pp         4/12              1.3 pp
-    angle jerk            4/6  (67 %)     100.0 pp         0/6              20.4 pp
+    angle acceleration   11/12 (92 %)      36.6 pp         4/12              9.8 pp
+    energy               12/12 (100 %)     54.1 pp         4/12              1.6 pp
+    angle jerk            5/6  (83 %)     100.0 pp         0/6              23.0 pp
 
-The target is met for angle acceleration and energy, missed for angle jerk.  Outcomes: 7
-recovered, 14 missed but not identifiable, 3 missed.  In all three misses (two pure angle-jerk
-subjects fitted as ≥ 92 % angle acceleration, one pure angle-acceleration subject whose range
-stops at 97.8 %) Φ of the truth lies above the profile's threshold, by 0.1–3.3 mm: the
-processing gap measured at α* (0.4–0.7 mm there) underestimates the one at the truth, because
-the trimming's bias differs across the simplex (it turns angle jerk into angle acceleration,
-not the reverse), where a first-order correction assumes it does not.  Angle jerk's 100 pp
-widths say what the data say: from these recordings it cannot be told from angle acceleration.
+Outcomes: 7 recovered, 16 missed but not identifiable, 1 missed.  The target is met for angle
+acceleration and energy and missed for angle jerk by one subject (5/6, 83 % against 85 %).
+Both misses left are the same synthetic subject (seed 3031, S03: same body and trial draws in
+the angle-jerk and the angle-acceleration study): pure angle jerk fitted as 97.7 % angle
+acceleration with Φ of the truth 4.6 mm above the optimum against a floor of 1.6 mm (noise
+0.56 + the largest gap, 1.0 mm at the angle-jerk vertex); pure angle acceleration whose
+interval stops at 99.6 %, Φ of the truth 0.12 mm above the threshold.  The two angle-jerk
+subjects the gap at α* missed before are now inside (4049 S03 through the vertex anchor: its
+Φ was under the threshold, the profile's steps from α* did not reach it).  What is left of
+3031 S03's excess is not in a noise-free recording at the condition's mean start and duration
+(pure angle jerk: 0.8–1.0 mm on every subject), so neither the bootstrap (resamples around α*)
+nor the vertex gaps see it; a guess to test: the trials' own start postures and durations
+trimmed one by one.  Per subject the vertex gaps took 11–26 s and the profile 2–19 s (one
+process).  The gap at the angle-jerk and angle-acceleration vertices is 0.75–1.2 mm on every
+subject, at the geodesic vertex 0, at the energy vertex 0–1.5 mm (its recordings often do not
+match the measured start and duration); an interior mix can have the larger gap (α* of the
+default mix: 2–12.5 mm).  Angle jerk's 100 pp widths say what the data say: from these
+recordings it cannot be told from angle acceleration.  (An intermediate run, before the
+planned duration of a simulated recording was bounded, measured 14.6 mm at one energy vertex
+and so covered 3031 S03: an artefact, not counted.)
 """
 
 from __future__ import annotations

@@ -219,6 +219,11 @@ def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
         "processing_bias": {
             k: bias.get(k) for k in ("status", "wall_time_s", "n_solves", "phi_gap")
         },
+        # with --profile: the processing gap at every pure searched cost (the floor's part)
+        "vertex_gaps": {
+            k: bias.get("vertices", {}).get(k)
+            for k in ("status", "wall_time_s", "n_solves", "max_gap", "worst")
+        },
         "assess_wall_s": total,
         "fit_plus_assess_wall_s": fit.wall_time_s + total,
         # CPU seconds of this process and its reaped workers: the work, whatever else runs on
