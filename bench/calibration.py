@@ -55,18 +55,18 @@ load 1.6–2.6: 520 s and 531 s), coverage at 0.9 over 24 subjects:
     angle jerk            5/6  (83 %)     100.0 pp         0/6              23.0 pp
 
 Outcomes: 7 recovered, 16 missed but not identifiable, 1 missed.  The target is met for angle
-acceleration and energy and missed for angle jerk by one subject (5/6, 83 % against 85 %).  Of
-the three misses before, one is now covered (4049 S03, pure angle jerk fitted as 92 % angle
-acceleration: its Φ was under the threshold, but the profile's steps from α* did not reach pure
-angle jerk; the vertex anchor does).  The two left are one synthetic subject (seed 3031, S03:
-the same body and trial draws in the angle-jerk and the angle-acceleration study): pure angle
-jerk fitted as 97.7 % angle acceleration, Φ of the truth 4.6 mm above the optimum against a
-floor of 1.6 mm (noise 0.56 + the largest gap, 1.0 mm at the angle-jerk vertex); pure angle
-acceleration whose interval now stops at 99.6 % (97.8 % before), Φ of the truth 0.12 mm above
-the threshold.  What is left of 3031 S03's excess is not in a noise-free recording at the
-condition's mean start and duration (the angle-jerk vertex gap is 0.75–1.2 mm on every subject),
-so neither the bootstrap (resamples around α*) nor the vertex gaps see it; a guess to test: the
-trials' own start postures and durations, trimmed one by one.
+acceleration and energy and missed for angle jerk by one subject (5/6, 83 % against 85 %).
+Newly covered: 4049 S03, pure angle jerk fitted as 92 % angle acceleration (by its fit, one of
+the misses before): its Φ was under the threshold, but the profile's steps from α* did not reach
+pure angle jerk; the vertex anchor does.  The two misses left are one synthetic subject (seed
+3031, S03: the same body and trial draws in the angle-jerk and the angle-acceleration study):
+pure angle jerk fitted as 97.7 % angle acceleration, Φ of the truth 4.6 mm above the optimum
+against a floor of 1.6 mm (noise 0.56 + the largest gap, 1.0 mm at the angle-jerk vertex); pure
+angle acceleration whose interval stops at 99.6 %, Φ of the truth 0.12 mm above the threshold.
+What is left of 3031 S03's excess is not in a noise-free recording at the condition's mean start
+and duration (the angle-jerk vertex gap is 0.75–1.2 mm on every subject), so neither the
+bootstrap (resamples around α*) nor the vertex gaps see it; a guess to test: the trials' own
+start postures and durations, trimmed one by one.
 
 Per subject the vertex gaps took 11–26 s and the profile 2–19 s (one process).  The gap at the
 angle-jerk and angle-acceleration vertices is 0.75–1.2 mm on every subject, at the geodesic
