@@ -890,8 +890,9 @@ def _vertex_task(job: tuple) -> dict[str, Any]:
     out.update(
         status="failed" if not math.isfinite(phi_v) else "complete",
         phi_gap=float(max(0.0, phi_v - best_phi)) if math.isfinite(phi_v) else 0.0,
-        phi_at_vertex=float(phi_v),
-        refit_phi=float(best_phi),
+        # None, not inf: the report is stored as JSON (a service's JSONB refuses Infinity)
+        phi_at_vertex=float(phi_v) if math.isfinite(phi_v) else None,
+        refit_phi=float(best_phi) if math.isfinite(best_phi) else None,
         refit_contributions=_named(contributions),
         refit_status=res["status"],
         conditions_matched=bool(all(r.matched for r in recorded)),
