@@ -25,8 +25,7 @@ session (load ≈ 3, no processing bias): B = 50 in 116 s, profile 80 s.
 With the processing gap also measured at the 8 pure costs (``vertex_gaps``, only with
 --profile; 2 processes, nice 10, load 0.6–3.7): fit 5.7 s, bootstrap 52.7 s, bias 4.1 s,
 vertex gaps ≈ 61 s (the rest of the assessment's 139 s), profile 20.7 s (floor 6.5 mm, 56
-verification rounds): 145 s in all (target ≤ 600 s; at load ≈ 9 the vertex gaps should cost
-about as much again as the bias and profile together).
+verification rounds): 145 s in all (target ≤ 600 s); not measured under the load ≈ 9 above.
 """
 
 from __future__ import annotations
