@@ -63,10 +63,13 @@ pure angle jerk; the vertex anchor does.  The two misses left are one synthetic 
 pure angle jerk fitted as 97.7 % angle acceleration, Φ of the truth 4.6 mm above the optimum
 against a floor of 1.6 mm (noise 0.56 + the largest gap, 1.0 mm at the angle-jerk vertex); pure
 angle acceleration whose interval stops at 99.6 %, Φ of the truth 0.12 mm above the threshold.
-What is left of 3031 S03's excess is not in a noise-free recording at the condition's mean start
-and duration (the angle-jerk vertex gap is 0.75–1.2 mm on every subject), so neither the
-bootstrap (resamples around α*) nor the vertex gaps see it; a guess to test: the trials' own
-start postures and durations, trimmed one by one.
+That excess is not the trimming: on noise-free recordings of pure angle jerk for that subject
+the truth fits 1.0 mm better than α*, whether one recording at each condition's mean start and
+duration or one per trial at its own; it sits in P1 and P4 (Φ of the truth 7.8 mm above α*'s in
+each, spread over most trials, while in P2 it is 1.8 mm below), and fresh trials of the same
+body drawn with synth's noise give 0.2–0.9 mm.  So something in that subject's recorded trials,
+which neither the bootstrap (resamples around α*) nor a noise-free simulation reproduces; not
+found.
 
 Per subject the vertex gaps took 11–26 s and the profile 2–19 s (one process).  The gap at the
 angle-jerk and angle-acceleration vertices is 0.75–1.2 mm on every subject, at the geodesic
