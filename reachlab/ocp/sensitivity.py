@@ -6,7 +6,9 @@ implicit function theorem gives dw/dp from
     [H   Jᵀ] [dw]     [∂(∇w f)/∂p · dp]
     [J   0 ] [dλ] = − [      0        ]      (g does not depend on the weights)
 
-with H the Hessian of the Lagrangian f + λᵀg and the variables at an active bound held fixed.
+with H the Hessian of the Lagrangian f + λᵀg plus the bounds' primal-dual diagonal
+Σ = |λx| / distance of IPOPT's barrier solution (see ``weight_derivative``) and the fixed
+variables removed.
 The weights enter p directly and through the objective normalisation 1/Σ αi typical(Ci).
 The states are interpolated linearly from w, so dθ(t)/dα follows from the same interpolation and
 the fingertip path's Jacobian from the arm's kinematic Jacobian.  One sparse factorisation per
@@ -71,17 +73,15 @@ def _angles(tr: Transcription, w: np.ndarray, duration: float, t: np.ndarray) ->
     return np.einsum("tr,tr...->t...", basis, pts)
 
 
-def path_jacobian(
+def weight_derivative(
     solver: OcpSolver,
     sol: OcpSolution,
     subject: Subject,
     theta0: np.ndarray,
     duration: float,
     end_point: tuple[float, float] | None,
-    n: int = 200,
 ) -> np.ndarray:
-    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T], of the
-    solution ``sol`` that ``solver`` found for this subject, start, duration and end point."""
+    """dw/dα (n_w, 8) of ``sol``, the solution ``solver`` found for this OCP."""
     tr = solver.tr
     weights = np.asarray(sol.weights, dtype=float)
     p = pb.parameter_vector(weights, subject, duration, end_point)
@@ -93,27 +93,36 @@ def path_jacobian(
     jac_g = _scipy(jac_fn(w, p)[1])
 
     # ∇f = s Σ αi ∇Ti + ∇(regulariser), linear in α at fixed s = p[inv_scale]: its derivatives
-    # are exact differences of ∇f at unit weight vectors.
+    # are exact differences of ∇f at unit weight vectors (one batched call).
     lay = pb.LAYOUT
     s = p[lay.inv_scale]
-
-    def grad(alpha: np.ndarray) -> np.ndarray:
-        q = p.copy()
-        q[lay.weights] = alpha
-        return np.asarray(grad_fn(w, q)[1]).ravel()
-
-    g_zero = grad(np.zeros(N_COSTS))
-    d_alpha = np.column_stack([grad(np.eye(N_COSTS)[i]) - g_zero for i in range(N_COSTS)])
-    d_scale = (grad(weights) - g_zero) / s
+    cols = np.column_stack([np.zeros(N_COSTS), np.eye(N_COSTS), weights])  # (8, 10)
+    ps = np.repeat(p[:, None], cols.shape[1], axis=1)
+    ps[lay.weights] = cols
+    grads = np.asarray(_grad_map(solver, grad_fn, cols.shape[1])(w, ps)[1])  # (n_w, 10)
+    g_zero = grads[:, 0]
+    d_alpha = grads[:, 1 : 1 + N_COSTS] - g_zero[:, None]
+    d_scale = (grads[:, -1] - g_zero) / s
     # total derivative along α, with s = 1/Σ αi typ_i moving too
     rhs_w = -(d_alpha + np.outer(d_scale, -(s**2) * TYPICAL_COST))  # (n_w, 8)
 
-    tol = 1e-7
-    with np.errstate(invalid="ignore"):
-        lo = np.isfinite(lbx) & (w - lbx <= tol * (1 + np.abs(lbx)))
-        hi = np.isfinite(ubx) & (ubx - w <= tol * (1 + np.abs(ubx)))
-    at_bound = lo | hi
-    free = np.flatnonzero(~at_bound)
+    # Bounds: IPOPT's solution is that of its barrier problem at the final μ (~1e-9): no
+    # variable sits exactly on a bound, distance × multiplier ≈ μ.  μ's bang arcs at the ends
+    # sit 1e-6 to 4e-5 from |μ| = 5000 with multipliers 1e-3 to 3e-5, some weakly active
+    # (distance ≈ multiplier).  An active set (a distance test ≤ 1e-7) called them all free
+    # and made dw/dα wrong by an order of magnitude (hand jerk); the derivative of the barrier
+    # solution itself is smooth and exact: the bounds enter as the primal-dual diagonal
+    # Σ = |λx| / distance (IPOPT's own, as in sIPOPT), which pins strongly active variables
+    # (Σ ~ 1e3) and leaves inactive ones free (Σ ~ 1e-4).  Only fixed variables are removed.
+    lam_x = np.asarray(sol._lam_x, dtype=float)
+    fixed = lbx == ubx
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dist = np.where(lam_x < 0, w - lbx, ubx - w)
+        sigma = np.where(
+            np.isfinite(dist) & (lam_x != 0), np.abs(lam_x) / np.maximum(dist, 1e-14), 0.0
+        )
+    free = np.flatnonzero(~fixed)
+    hess = hess + sp.diags(np.where(fixed, 0.0, sigma))
     eq = tr.lbg == tr.ubg
     active = eq | (np.abs(lam_g) > 1e-8)
     rows = np.flatnonzero(active)
@@ -127,7 +136,31 @@ def path_jacobian(
         sol_kkt = np.linalg.lstsq(kkt.toarray(), rhs, rcond=None)[0]
     dw = np.zeros((tr.n_w, N_COSTS))
     dw[free] = sol_kkt[: len(free)]
+    return dw
 
+
+def _grad_map(solver: OcpSolver, grad_fn: ca.Function, count: int) -> ca.Function:
+    """``grad_fn`` evaluated at ``count`` parameter vectors in one call (cached per solver)."""
+    cache = solver.__dict__.setdefault("_grad_maps", {})
+    if count not in cache:
+        cache[count] = grad_fn.map(count)
+    return cache[count]
+
+
+def path_jacobian(
+    solver: OcpSolver,
+    sol: OcpSolution,
+    subject: Subject,
+    theta0: np.ndarray,
+    duration: float,
+    end_point: tuple[float, float] | None,
+    n: int = 200,
+) -> np.ndarray:
+    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T], of the
+    solution ``sol`` that ``solver`` found for this subject, start, duration and end point."""
+    tr = solver.tr
+    w = np.asarray(sol._w, dtype=float)
+    dw = weight_derivative(solver, sol, subject, theta0, duration, end_point)
     t = np.linspace(0.0, duration, n)
     theta = _angles(tr, w, duration, t)
     jk = fingertip_jacobian(subject, theta[:, 0], theta[:, 1])  # (n, 2, 2)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from reachlab.arm import Subject, get_posture
-from reachlab.costs import COST_NAMES, weights_vector
+from reachlab.costs import COST_NAMES, MODELS, TYPICAL_COST, weights_vector
 from reachlab.errors import ParameterError
 from reachlab.ioc import Condition, run_ioc
 from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
@@ -149,6 +149,32 @@ def test_path_sensitivity_matches_finite_differences(subject) -> None:
         assert np.abs(jac[:, :, i] - fd).max() <= 1e-4 * np.abs(fd).max()
 
 
+def test_path_sensitivity_with_bang_arcs_matches_finite_differences(subject) -> None:
+    """Jerk costs: μ rides its bound |μ| = 5000 on short arcs at both ends, some of its values
+    weakly active.  The derivative of IPOPT's (barrier) solution must still match central
+    differences of cold solves (an active set by a distance test alone was off by 50-160 %)."""
+    solver = get_solver()
+    for posture, model in (("P1", "hand_jerk"), ("P3", "angle_jerk")):
+        post = get_posture(posture)
+        alpha = MODELS[model].copy()
+        alpha[alpha == 0] = 1e-6
+        i = COST_NAMES.index("torque")
+        step = np.zeros_like(alpha)
+        step[i] = 0.03 * float(alpha @ TYPICAL_COST) / TYPICAL_COST[i]
+        alpha[i] = 2 * step[i]  # a small torque share, so that α ± step stays non-negative
+        sol = solver.solve(alpha, subject, post.theta, post.duration)
+        assert sol.converged
+        jac = path_jacobian(solver, sol, subject, post.theta, post.duration, None)
+        paths = []
+        for sign in (1, -1):
+            s = solver.solve(alpha + sign * step, subject, post.theta, post.duration)
+            assert s.converged
+            paths.append(time_normalised(s.t, s.hand))
+        fd = (paths[0] - paths[1]) / 2
+        assert np.abs(fd).max() > 1e-5  # a step the path feels (m)
+        assert np.abs(jac @ step - fd).max() <= 0.02 * np.abs(fd).max()
+
+
 def test_sensitivity_rescaling_is_the_gradient_of_the_optimal_cost(subject) -> None:
     """Text S2 Eq. 7: finite differences of C*(α) against the envelope theorem ∂C*/∂αi = Ci."""
     post = get_posture("P1")
@@ -250,6 +276,35 @@ def test_a_failed_lp_step_is_not_a_converged_search(subject, hybrid) -> None:
     step, predicted, error = _lp_step(ev, search, [Phi1(c.paths) for c in conds], x, x - 0.5,
                                       x + 0.5)  # fmt: skip
     assert error is not None and "LP step failed" in error and np.array_equal(step, x)
+
+
+def test_lp_rows_left_out_never_change_the_lp_optimum(subject, hybrid) -> None:
+    """Samples that cannot be the maximum anywhere in the box are dropped: the LP's optimum
+    is that of the full LP, for a small and for a large box."""
+    from scipy.optimize import linprog
+
+    from reachlab.ioc.bilevel import Search
+    from reachlab.ioc.fast import _linear_terms, lp_rows
+
+    conds = hybrid[0]
+    metrics = [Phi1(c.paths) for c in conds]
+    alpha = weights_vector(weights=THREE)
+    with InnerPool(subject, conds, metrics, InnerConfig()) as pool:
+        ev = Tracker(pool, "phi1")(alpha, sensitivity=True)
+    search = Search([0, 2, 6], 2, alpha.copy())
+    terms = _linear_terms(ev, search, metrics)
+    n, nc = 2, len(terms)
+    cost = np.concatenate([np.zeros(n), np.full(2 * nc, 1.0 / nc)])
+    for radius in (0.02, 0.5):
+        bounds = [(-radius, radius)] * n + [(0, None)] * (2 * nc)
+        full = linprog(cost, *lp_rows(terms, n), bounds=bounds, method="highs")
+        rows, rhs = lp_rows(terms, n, np.full(n, radius))
+        pruned = linprog(cost, rows, rhs, bounds=bounds, method="highs")
+        assert full.status == 0 and pruned.status == 0
+        assert pruned.fun == pytest.approx(full.fun, rel=1e-9, abs=1e-12)
+        assert len(rows) < len(lp_rows(terms, n)[0])
+        if radius < 0.1:
+            assert len(rows) * 5 < len(lp_rows(terms, n)[0])
 
 
 def test_two_processes_match_one_and_should_stop_ends_the_search(subject, hybrid) -> None:
