@@ -120,13 +120,9 @@ def joint_coupling_r2(theta: np.ndarray) -> float:
 def point_to_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     """Euclidean distance of each point to the nearest point of a polyline."""
     points, polyline = _as_path(points), _as_path(polyline)
-    a, b = polyline[:-1], polyline[1:]
-    ab = b - a
-    ab2 = np.maximum((ab**2).sum(axis=1), 1e-300)
-    ap = points[:, None, :] - a[None, :, :]
-    s = np.clip((ap * ab[None]).sum(axis=2) / ab2[None], 0.0, 1.0)
-    nearest = a[None] + s[..., None] * ab[None]
-    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
+    import shapely  # GEOS: ~6x faster than a dense points x segments array (200 x 199)
+
+    return shapely.distance(shapely.points(points), shapely.LineString(polyline))
 
 
 def cartesian_error(simulated: np.ndarray, measured: np.ndarray) -> float:

@@ -49,3 +49,20 @@ def test_errors_between_a_path_and_a_shifted_copy() -> None:
     sim = meas + np.array([0.0, 0.02])
     assert cartesian_error(sim, meas) == pytest.approx(0.02, rel=0.05)
     assert curvature_error(sim, meas) == pytest.approx(0.0, abs=1e-12)  # same shape
+
+
+def test_distance_and_direction_to_a_polyline_match_the_geometry() -> None:
+    """Against hand-computed distances to an L-shaped polyline (both sides, beyond its end,
+    before its start and on it), and the unit directions the fast IOC linearises along."""
+    from reachlab.features import point_to_polyline_distance
+    from reachlab.ioc.fast import _nearest_direction
+
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    pts = np.array([[0.5, 0.2], [1.3, 0.5], [2.0, 2.0], [-1.0, 0.0], [0.5, 0.0], [0.8, 0.5]])
+    expected = np.array([0.2, 0.3, np.sqrt(2.0), 1.0, 0.0, 0.2])
+    assert np.allclose(point_to_polyline_distance(pts, line), expected, atol=1e-15)
+    u, d = _nearest_direction(pts, line)
+    assert np.allclose(d, expected, atol=1e-15)
+    root = np.sqrt(0.5)
+    # on the first segment: its normal (0, 1); the last point is nearest to the second segment
+    assert np.allclose(u, [[0, 1], [1, 0], [root, root], [-1, 0], [0, 1], [-1, 0]], atol=1e-12)

@@ -418,12 +418,12 @@ def _profile_lp(
     linear-fractional share; returns (x, whether the box limited it)."""
     terms = _linear_terms(ev, search, list(metrics))
     n, nc = len(x0), len(terms)
-    rows, rhs = lp_rows(terms, n)
+    lo = np.maximum(0.0, x0 - radius)
+    hi = np.minimum(X_MAX, x0 + radius)
+    rows, rhs = lp_rows(terms, n, np.maximum(x0 - lo, hi - x0))
     phi_row = np.concatenate([np.zeros(n), np.full(2 * nc, 1.0 / nc)])
     a_ub = np.vstack([rows, phi_row[None]])
     b_ub = np.concatenate([rhs, [threshold]])
-    lo = np.maximum(0.0, x0 - radius)
-    hi = np.minimum(X_MAX, x0 + radius)
     bounds = [(lo[i] - x0[i], hi[i] - x0[i]) for i in range(n)] + [(0, None)] * (2 * nc)
     x, best = x0.copy(), _share_model(ev.records, search, cost, x0)[0]
     for _ in range(8):
