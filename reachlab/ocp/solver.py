@@ -10,7 +10,11 @@ Solve strategy (deterministic):
    (tanh(10 z) z) is non-convex and IPOPT needs 200-1000 iterations on it from any start.  The
    exact problem with power slacks (s ≥ ±θ̇i τi, integrand Σ s) is much better conditioned, so:
    (a) seed: the minimum angle-acceleration solution of the same condition (joint-space
-   straight, well inside the bounds); (b) the exact problem from the seed; (c) the smoothed
+   straight, well inside the bounds) where the absolute work carries more than half of
+   α · typical cost, otherwise the default guess (measured on the 5 postures: hybrid and 11
+   mixes with energy shares 0.17-0.5, with and without hand jerk or torque, the same optima
+   within 0.001 % and 25-35 % fewer iterations; pure energy from the default guess lands in
+   other local optima, P3 and P5); (b) the exact problem from that start; (c) the smoothed
    problem warm-started (primal and dual) from the exact optimum, typically 10-40 iterations.
    The result is (c) for ``energy="smooth"`` (the default, comparable with the paper) and (b)
    for ``energy="exact"``; both are reported in ``certificate["energy_smoothing"]`` (costs, end
@@ -87,6 +91,9 @@ from reachlab.ocp.solution import OcpSolution
 from reachlab.ocp.terms import CostTerm
 
 DEFAULT_NODES = 20
+# Absolute work: the angle-acceleration seed only where the absolute work carries more than this
+# share of α · typical cost (module doc, strategy 2)
+SEEDLESS_SHARE = 0.5
 N_SAMPLES = 201
 # s; the default wall-clock cap of one IPOPT run (native code cannot be interrupted, so this is
 # the only bound on a solve); ``get_solver(max_wall_time=...)`` sets another (the service's
@@ -293,10 +300,20 @@ class OcpSolver:
         # Absolute work: seed -> exact (power slacks) -> smoothed tanh(10 z) z, see module doc.
         # Starts, in the smooth structure's layout: None is the angle-acceleration seed.
         smooth = self._sibling("smooth")
-        seeds: list[np.ndarray | None] = [None]
+        end = pb.default_end_angles(args[0], args[1], self.target, args[3])
+        default = smooth._guess(*args[:3], end)
+        # the seed is for the non-convex absolute work; where smooth costs carry at least half
+        # of the typical cost, the default guess is as good a start (see the module doc)
+        share = (
+            weights[costs.ENERGY]
+            * costs.TYPICAL_COST[costs.ENERGY]
+            / float(weights @ costs.TYPICAL_COST)
+        )
+        seeds: list[np.ndarray | None] = (
+            [None, default] if share > SEEDLESS_SHARE else [default, None]
+        )
+        seeds = seeds[: 1 + (multistart > 0)]
         if multistart > 0:
-            end = pb.default_end_angles(args[0], args[1], self.target, args[3])
-            seeds.append(smooth._guess(*args[:3], end))
             seeds += smooth._extra_guesses(*args, multistart - 1)
         best, iters = None, 0
         for x0 in seeds:
