@@ -9,6 +9,18 @@ over fast time, and the fast method's time to reach the bi-level's final Φ ("at
     .venv/bin/python bench/ioc.py --bootstrap B [--profile] [--processes 2] [--quick]
 
 --quick: three postures and three costs (a smoke run of a few seconds).
+
+Method comparison, one run each at 46927a6 and after the sensitivity fix (5 postures × 20 trials,
+all 8 costs): fast 4.98 → 3.41 s on one process, 4.06 → 2.52 s on two (issue 16's target
+≤ 4 s), 63 → 48 inner solves, Φ1 1.325 → 1.298 mm, contributions within 1.8 pp of the truth.
+Where it came from: dw/dα now treats μ's bang-arc bounds as IPOPT's barrier solution does
+(reachlab.ocp.sensitivity: the path Jacobian of jerk costs was 25-160 % off, so the trust region
+modelled the paths badly and took more rounds), Φ1's polyline distances by GEOS, and LP rows
+that cannot be the maximum left out (reachlab.ioc.fast.lp_rows).  The bi-level method stops at
+its evaluation cap (not converged) where Φ still depends on rounding: the same search with
+distances differing by 1e-17 ended at Φ1 2.88 or 6.65 mm (840-848 solves).  The bootstrap
+(--bootstrap 10 --processes 1, interleaved at load ≈ 3): fit CPU 6.1 → 4.1 s, bootstrap +
+processing bias CPU 16.1 → 11.1 s, the same intervals to within their resampling spread.
 --bootstrap B: instead of the method comparison, the fast fit followed by what ``reachlab ioc
 --bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess``: B bootstrap resamples,
 the processing bias, with --profile the identifiability profile) on ``--processes`` processes:

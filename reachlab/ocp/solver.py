@@ -53,6 +53,13 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   recursion pays (nx + nu)³ per stage with the collocation states as controls.
 - SQP (sqpmethod) warm re-solves: with qrqp 69 s for one (a sparse QR per active-set change);
   osqp does not reach 1e-8.  Not usable.
+- Cold μ: the adaptive strategy ignores ``mu_init``; monotone from μ0 = 1e-2 to 1e-4 takes
+  5-30 % more iterations on the 9 models (5 postures, one run).  SPRAL, the other linear
+  solver in CasADi's IPOPT: hand jerk cold 189 ms against MUMPS' 39 ms.
+- A first-order predictor for warm starts (w + dw/dα Δα from reachlab.ocp.sensitivity, free in
+  the fast IOC, which computes dw/dα anyway): more IPOPT iterations, not fewer (the IOC's
+  warm re-solves 601 → 739 in all; primal and dual predicted 714): an interior-point warm
+  start re-centres from a shifted point as from the old optimum.  Not used.
 - A looser seed for absolute work (tol 1e-4: -5 iterations per seed) keeps hybrid's optimum but
   moves energy to other local optima (P3: 5.673 vs 5.702): not taken.  A looser exact stage
   (tol 1e-4: -20 % of the pipeline's iterations, same smoothed optima) would blur the
@@ -66,7 +73,9 @@ interleaved run each at load ≈ 2.8): virtual machine only 5.09 -> 4.49 s CPU (
 within 1e-4 mm, costs within 3e-8 %, every solve converged cold and warm.  The remaining
 time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewer iterations
 (better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
-overhead would be the next step, not a smaller KKT system.
+overhead would be the next step, not a smaller KKT system.  Then (issue 16, one interleaved run
+at load ≈ 3, virtual machine only) the seedless start of mixed absolute work: 4.78 -> 4.10 s
+against 8f1e37d (1.16x), hybrid cold 113 -> 72 ms (28 instead of 40 iterations).
 """
 
 from __future__ import annotations
