@@ -91,3 +91,20 @@ def test_a_failed_solve_is_a_status_not_an_exception() -> None:
     assert not sol.converged
     assert sol.status == "Maximum_Iterations_Exceeded"
     assert sol.to_dict()["converged"] is False
+
+
+@pytest.mark.parametrize("posture", ["P2", "P3"])
+def test_mixed_absolute_work_reaches_the_seeded_optimum_without_the_seed(posture: str) -> None:
+    """Where smooth costs carry most of α·typical cost (the hybrid), the energy pipeline starts
+    from the default guess instead of the angle-acceleration seed: it must end at the optimum
+    the seeded pipeline finds (the same end point and cost), in fewer iterations."""
+    solver = get_solver()
+    subject = arm.Subject.from_anthropometry(70.0, 1.76)
+    post = arm.get_posture(posture)
+    args = (subject, post.theta, post.duration, None)
+    seeded = solver._energy_pipeline(MODELS["hybrid"], args, None)  # None: the seed
+    sol = solver.solve(MODELS["hybrid"], subject, post.theta, post.duration)
+    assert seeded.converged and sol.converged
+    assert sol.cost == pytest.approx(seeded.cost, rel=1e-6)
+    assert np.hypot(*np.subtract(sol.endpoint, seeded.endpoint)) < 1e-5  # m
+    assert sol.iterations < seeded.iterations
