@@ -10,7 +10,11 @@ Solve strategy (deterministic):
    (tanh(10 z) z) is non-convex and IPOPT needs 200-1000 iterations on it from any start.  The
    exact problem with power slacks (s ≥ ±θ̇i τi, integrand Σ s) is much better conditioned, so:
    (a) seed: the minimum angle-acceleration solution of the same condition (joint-space
-   straight, well inside the bounds); (b) the exact problem from the seed; (c) the smoothed
+   straight, well inside the bounds) where the absolute work carries more than half of
+   α · typical cost, otherwise the default guess (measured on the 5 postures: hybrid and 11
+   mixes with energy shares 0.17-0.5, with and without hand jerk or torque, the same optima
+   within 0.001 % and 25-35 % fewer iterations; pure energy from the default guess lands in
+   other local optima, P3 and P5); (b) the exact problem from that start; (c) the smoothed
    problem warm-started (primal and dual) from the exact optimum, typically 10-40 iterations.
    The result is (c) for ``energy="smooth"`` (the default, comparable with the paper) and (b)
    for ``energy="exact"``; both are reported in ``certificate["energy_smoothing"]`` (costs, end
@@ -49,6 +53,13 @@ Backend and options, chosen from measurements (CPU time, interleaved in one run 
   recursion pays (nx + nu)³ per stage with the collocation states as controls.
 - SQP (sqpmethod) warm re-solves: with qrqp 69 s for one (a sparse QR per active-set change);
   osqp does not reach 1e-8.  Not usable.
+- Cold μ: the adaptive strategy ignores ``mu_init``; monotone from μ0 = 1e-2 to 1e-4 takes
+  5-30 % more iterations on the 9 models (5 postures, one run).  SPRAL, the other linear
+  solver in CasADi's IPOPT: hand jerk cold 189 ms against MUMPS' 39 ms.
+- A first-order predictor for warm starts (w + dw/dα Δα from reachlab.ocp.sensitivity, free in
+  the fast IOC, which computes dw/dα anyway): more IPOPT iterations, not fewer (the IOC's
+  warm re-solves 601 → 739 in all; primal and dual predicted 714): an interior-point warm
+  start re-centres from a shifted point as from the old optimum.  Not used.
 - A looser seed for absolute work (tol 1e-4: -5 iterations per seed) keeps hybrid's optimum but
   moves energy to other local optima (P3: 5.673 vs 5.702): not taken.  A looser exact stage
   (tol 1e-4: -20 % of the pipeline's iterations, same smoothed optima) would blur the
@@ -62,7 +73,9 @@ interleaved run each at load ≈ 2.8): virtual machine only 5.09 -> 4.49 s CPU (
 within 1e-4 mm, costs within 3e-8 %, every solve converged cold and warm.  The remaining
 time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewer iterations
 (better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
-overhead would be the next step, not a smaller KKT system.
+overhead would be the next step, not a smaller KKT system.  Then (issue 16, one interleaved run
+at load ≈ 3, virtual machine only) the seedless start of mixed absolute work: 4.78 -> 4.10 s
+against 8f1e37d (1.16x), hybrid cold 113 -> 72 ms (28 instead of 40 iterations).
 """
 
 from __future__ import annotations
@@ -87,6 +100,9 @@ from reachlab.ocp.solution import OcpSolution
 from reachlab.ocp.terms import CostTerm
 
 DEFAULT_NODES = 20
+# Absolute work: the angle-acceleration seed only where the absolute work carries more than this
+# share of α · typical cost (module doc, strategy 2)
+SEEDLESS_SHARE = 0.5
 N_SAMPLES = 201
 # s; the default wall-clock cap of one IPOPT run (native code cannot be interrupted, so this is
 # the only bound on a solve); ``get_solver(max_wall_time=...)`` sets another (the service's
@@ -293,10 +309,20 @@ class OcpSolver:
         # Absolute work: seed -> exact (power slacks) -> smoothed tanh(10 z) z, see module doc.
         # Starts, in the smooth structure's layout: None is the angle-acceleration seed.
         smooth = self._sibling("smooth")
-        seeds: list[np.ndarray | None] = [None]
+        end = pb.default_end_angles(args[0], args[1], self.target, args[3])
+        default = smooth._guess(*args[:3], end)
+        # the seed is for the non-convex absolute work; where smooth costs carry at least half
+        # of the typical cost, the default guess is as good a start (see the module doc)
+        share = (
+            weights[costs.ENERGY]
+            * costs.TYPICAL_COST[costs.ENERGY]
+            / float(weights @ costs.TYPICAL_COST)
+        )
+        seeds: list[np.ndarray | None] = (
+            [None, default] if share > SEEDLESS_SHARE else [default, None]
+        )
+        seeds = seeds[: 1 + (multistart > 0)]
         if multistart > 0:
-            end = pb.default_end_angles(args[0], args[1], self.target, args[3])
-            seeds.append(smooth._guess(*args[:3], end))
             seeds += smooth._extra_guesses(*args, multistart - 1)
         best, iters = None, 0
         for x0 in seeds:
