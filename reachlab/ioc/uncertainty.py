@@ -858,10 +858,11 @@ def _vertex_task(job: tuple) -> dict[str, Any]:
         ev.use_recordings(conds, metrics, warm)
         at_vertex = _rescored(seed_records, metrics)
         phi_v = _phi(at_vertex)
-        # at a vertex the fast search's local path model can see no descent where there is
-        # one (pure angle jerk: the LP step predicts none while Φ falls steadily towards angle
-        # acceleration), so each edge is scanned first by plain solves; any mix seen bounds
-        # the gap from below, and the search then refines from the best one
+        # each edge is scanned first by plain solves: any mix seen bounds the gap from below
+        # whatever the local search does (with the path Jacobian before the sensitivity fix
+        # of 4779d6a the fast search saw no descent at pure angle jerk while Φ fell steadily
+        # towards angle acceleration), the scanned mixes are anchors for the profile, and the
+        # search then refines from the best one
         search = setup.search()
         best_x, best_phi, best_recs = np.zeros(len(search.free)), phi_v, at_vertex
         scans = 0
@@ -936,9 +937,10 @@ def vertex_gaps(
     at α* and at the vertices, and it is only a floor, never a proof that g is no larger
     elsewhere (an interior mix can have the larger gap: a development subject, pure angle jerk
     fitted as 60 % of it, had 2.6 mm at α* against 0.95 mm at the vertex).  Each g(v) is a
-    lower bound (any mix seen counts), which is why the edges are scanned: at a vertex the
-    fast search's local path model may see no descent where Φ falls steadily (pure angle
-    jerk, towards angle acceleration: the refit from the vertex found 0).  Cost per vertex: a
+    lower bound (any mix seen counts), which is why the edges are scanned by plain solves as
+    well as searched: a local search can stop short (before the sensitivity fix of 4779d6a
+    the refit from pure angle jerk found 0: its path Jacobian saw no descent), and the
+    scanned mixes are the profile's anchors across the simplex.  Cost per vertex: a
     few solves per condition for the recordings, ≤ 4 per edge for the scan (an edge stops
     when Φ stops falling), a short refit; the vertices run in ``processes``."""
     t0 = time.perf_counter()
