@@ -127,7 +127,7 @@ def test_reported_intervals_cover_the_truth_of_analysed_recordings(subject) -> N
 @pytest.mark.slow
 def test_the_profile_floor_holds_the_processing_gap_of_the_true_pure_cost(subject) -> None:
     # pure angle jerk, recorded through the motion analysis: the trimming makes it fit as
-    # ≈ 40 % angle jerk, and Φ of the truth is further above the optimum than the noise floor
+    # 25–40 % angle jerk, and Φ of the truth is further above the optimum than the noise floor
     # plus the processing gap at α*; the gaps at the pure costs (vertex_gaps) must enter the
     # profile's floor, and then the truth is a mix the data cannot reject
     truth = weights_vector("angle_jerk")
