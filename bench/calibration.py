@@ -42,27 +42,29 @@ profile's threshold by 0.1–3.3 mm, or the profile did not reach it: the trimmi
 differs across the simplex (it turns angle jerk into angle acceleration), so the gap at α*
 does not bound the one at the truth.
 
-Now (``vertex_gaps``, in ``after_bootstrap``): the processing gap is also measured at every
-pure searched cost (its noise-free recordings, each edge scanned by plain solves and then
-refitted), the floor's processing part is the largest of those and the one at α*, and every
-mix solved there whose Φ on the subject's trials is under the threshold joins the profile's
-verified mixes.  Same seeds and sizes (both seeds at once, ``--processes 1`` each, nice 10,
-load 1.6–2.6: 520 s and 531 s), coverage at 0.9 over 24 subjects:
+Now (``vertex_gaps``, in ``after_bootstrap``): the processing gap is also measured at every pure
+searched cost (its noise-free recordings, each edge scanned by plain solves and then refitted),
+the floor's processing part is the largest of those and the one at α*, and every mix solved
+there whose Φ on the subject's trials is under the threshold joins the profile's verified mixes.
+Same seeds and sizes, on main with the sensitivity fix (4779d6a) merged; both seeds at once,
+``--processes 1`` each, nice 10, load 0.5–2.0: 380 s and 380 s.  Coverage at 0.9 over 24
+subjects:
 
     cost                 reported          median width   percentile alone   median width
-    angle acceleration   11/12 (92 %)      36.6 pp         4/12              9.8 pp
-    energy               12/12 (100 %)     54.1 pp         4/12              1.6 pp
-    angle jerk            5/6  (83 %)     100.0 pp         0/6              23.0 pp
+    angle acceleration   12/12 (100 %)     42.9 pp         2/12              9.5 pp
+    energy               12/12 (100 %)     70.0 pp         5/12             10.0 pp
+    angle jerk            5/6  (83 %)     100.0 pp         0/6              10.6 pp
 
 Outcomes: 7 recovered, 16 missed but not identifiable, 1 missed.  The target is met for angle
 acceleration and energy and missed for angle jerk by one subject (5/6, 83 % against 85 %).
-Newly covered: 4049 S03, pure angle jerk fitted as 92 % angle acceleration (by its fit, one of
-the misses before): its Φ was under the threshold, but the profile's steps from α* did not reach
-pure angle jerk; the vertex anchor does.  The two misses left are one synthetic subject (seed
-3031, S03: the same body and trial draws in the angle-jerk and the angle-acceleration study):
-pure angle jerk fitted as 97.7 % angle acceleration, Φ of the truth 4.6 mm above the optimum
-against a floor of 1.6 mm (noise 0.56 + the largest gap, 1.0 mm at the angle-jerk vertex); pure
-angle acceleration whose interval stops at 99.6 %, Φ of the truth 0.12 mm above the threshold.
+Before the merge (the old path Jacobian; load 1.6–2.6, 520 s and 531 s): angle acceleration
+11/12 (36.6 pp), energy 12/12 (54.1 pp), angle jerk 5/6 (100 pp), the same angle-jerk miss and
+one pure angle-acceleration subject of the same body (3031 S03) whose interval stopped at 99.6
+%.  Newly covered: 4049 S03, pure angle jerk fitted as 92 % angle acceleration (by its fit, one
+of the misses before): its Φ was under the threshold, but the profile's steps from α* did not
+reach pure angle jerk; the vertex anchor does.  The miss left, 3031 S03 (pure angle jerk fitted
+as 97.7 % angle acceleration): Φ of the truth 4.6 mm above the optimum against a floor of 2.3 mm
+(noise 0.83 + the largest gap, 1.5 mm at the energy vertex; 0.74 mm at the angle-jerk one).
 That excess is not the trimming: on noise-free recordings of pure angle jerk for that subject
 the truth fits 1.0 mm better than α*, whether one recording at each condition's mean start and
 duration or one per trial at its own; it sits in P1 and P4 (Φ of the truth 7.8 mm above α*'s in
@@ -71,15 +73,16 @@ body drawn with synth's noise give 0.2–0.9 mm.  So something in that subject's
 which neither the bootstrap (resamples around α*) nor a noise-free simulation reproduces; not
 found.
 
-Per subject the vertex gaps took 11–26 s and the profile 2–19 s (one process).  The gap at the
-angle-jerk and angle-acceleration vertices is 0.75–1.2 mm on every subject, at the geodesic
-vertex 0, at the energy vertex 0–1.5 mm (its recordings often do not match the measured start
-and duration); an interior mix can have the larger gap (α* of the default mix: 2–12.5 mm).  The
-wider energy and angle-acceleration intervals are the price of the larger floor.  Angle jerk's
-100 pp widths say what the data say: from these recordings it cannot be told from angle
-acceleration.  (An intermediate run, before the planned duration of a simulated recording was
-bounded, measured 14.6 mm at one energy vertex and so covered 3031 S03: an artefact, not
-counted.)
+Per subject the vertex gaps took 9–15 s and the profile 2–12 s (one process; 11–26 s and 2–19 s
+before the merge).  The gap at the angle-jerk and angle-acceleration vertices is 0.5–2.5 mm, at
+the geodesic vertex 0, at the energy vertex 0.1–7.3 mm (its recordings often do not match the
+measured start and duration); an interior mix can have the larger gap (α* of the default mix:
+2.8–12.6 mm).  The wider energy and angle-acceleration intervals are the price of the larger
+floor.  Angle jerk's 100 pp widths say what the data say: from these recordings it cannot be
+told from angle acceleration.  (An intermediate run, before the planned duration of a simulated
+recording was bounded, measured 14.6 mm at one energy vertex and so covered 3031 S03: an
+artefact, not counted.)  JSON: /work/notes/calib2-<seed>.json (merged),
+calib2-<seed>-premerge.json.
 """
 
 from __future__ import annotations
