@@ -55,33 +55,33 @@ subjects:
     energy               12/12 (100 %)     70.0 pp         5/12             10.0 pp
     angle jerk            5/6  (83 %)     100.0 pp         0/6              10.6 pp
 
-Outcomes: 7 recovered, 16 missed but not identifiable, 1 missed. The target is met for angle
+Outcomes: 7 recovered, 16 missed but not identifiable, 1 missed.  The target is met for angle
 acceleration and energy and missed for angle jerk by one subject (5/6, 83 % against 85 %).
 Before the merge (the old path Jacobian; load 1.6–2.6, 520 s and 531 s): angle acceleration
 11/12 (36.6 pp), energy 12/12 (54.1 pp), angle jerk 5/6 (100 pp), the same angle-jerk miss and
-one pure angle-acceleration subject of the same body (3031 S03) whose interval stopped at 99.6
-%. Newly covered: 4049 S03, pure angle jerk fitted as 92 % angle acceleration (by its fit, one
-of the misses before): its Φ was under the threshold, but the profile's steps from α* did not
-reach pure angle jerk; the vertex anchor does. The miss left, 3031 S03 (pure angle jerk fitted
-as 97.7 % angle acceleration): Φ of the truth 4.6 mm above the optimum against a floor of 2.3 mm
-(noise 0.83 + the largest gap, 1.5 mm at the energy vertex; 1.0 mm at the angle-jerk one). That
-excess is not the trimming: on noise-free recordings of pure angle jerk for that subject the
-truth fits 1.0 mm better than α*, whether one recording at each condition's mean start and
-duration or one per trial at its own; it sits in P1 and P4 (Φ of the truth 7.8 mm above α*'s in
-each, spread over most trials, while in P2 it is 1.8 mm below), and fresh trials of the same
-body drawn with synth's noise give 0.2–0.9 mm. So something in that subject's recorded trials,
-which neither the bootstrap (resamples around α*) nor a noise-free simulation reproduces; not
-found.
+one pure angle-acceleration subject of the same body (3031 S03) whose interval stopped at
+99.6 %.  Newly covered: 4049 S03, pure angle jerk fitted as 92 % angle acceleration (by its fit,
+one of the misses before): its Φ was under the threshold, but the profile's steps from α* did
+not reach pure angle jerk; the vertex anchor does.  The miss left, 3031 S03 (pure angle jerk
+fitted as 97.7 % angle acceleration): Φ of the truth 4.6 mm above the optimum against a floor of
+2.3 mm (noise 0.83 + the largest gap, 1.5 mm at the energy vertex; 1.0 mm at the angle-jerk
+one).  That excess is not the trimming: on noise-free recordings of pure angle jerk for that
+subject the truth fits 1.0 mm better than α*, whether one recording at each condition's mean
+start and duration or one per trial at its own; it sits in P1 and P4 (Φ of the truth 7.8 mm
+above α*'s in each, spread over most trials, while in P2 it is 1.8 mm below), and fresh trials
+of the same body drawn with synth's noise give 0.2–0.9 mm.  So something in that subject's
+recorded trials, which neither the bootstrap (resamples around α*) nor a noise-free simulation
+reproduces; not found.
 
 Per subject the vertex gaps took 9–15 s and the profile 2–12 s (one process; 11–26 s and 2–19 s
-before the merge). The gap at the angle-jerk vertex is 0.8–1.2 mm, at the angle-acceleration
+before the merge).  The gap at the angle-jerk vertex is 0.8–1.2 mm, at the angle-acceleration
 vertex 0.5–2.5 mm, at the geodesic vertex 0, at the energy vertex 0.05–7.3 mm (its recordings
 often do not match the measured start and duration); an interior mix can have the larger gap (α*
-of the default mix: 2.8–12.6 mm). The wider energy and angle-acceleration intervals are the
-price of the larger floor. Angle jerk's 100 pp widths say what the data say: from these
-recordings it cannot be told from angle acceleration. (An intermediate run, before the planned
+of the default mix: 2.8–12.6 mm).  The wider energy and angle-acceleration intervals are the
+price of the larger floor.  Angle jerk's 100 pp widths say what the data say: from these
+recordings it cannot be told from angle acceleration.  (An intermediate run, before the planned
 duration of a simulated recording was bounded, measured 14.6 mm at one energy vertex and so
-covered 3031 S03: an artefact, not counted.) JSON: /work/notes/calib2-<seed>.json (merged),
+covered 3031 S03: an artefact, not counted.)  JSON: /work/notes/calib2-<seed>.json (merged),
 calib2-<seed>-premerge.json.
 """
 
