@@ -35,9 +35,12 @@ rounds): 37 s at load ≈ 5 (target ≤ 120 s; 184 s at load ≈ 13).  At load �
 B = 10 run: fit 6.9 s, bootstrap 13.6 s (1.4 s per resample), bias 16.5 s.  Previous
 session (load ≈ 3, no processing bias): B = 50 in 116 s, profile 80 s.
 With the processing gap also measured at the 8 pure costs (``vertex_gaps``, only with
---profile; 2 processes, nice 10, load 0.6–3.7): fit 5.7 s, bootstrap 52.7 s, bias 4.1 s,
-vertex gaps ≈ 61 s (the rest of the assessment's 139 s), profile 20.7 s (floor 6.5 mm, 56
-verification rounds): 145 s in all (target ≤ 600 s); not measured under the load ≈ 9 above.
+--profile; 2 processes, nice 10), B = 50 --profile: before the sensitivity fix (load 0.6–3.7)
+fit 5.7 s, bootstrap 52.7 s, bias 4.1 s, vertex gaps ≈ 61 s, profile 20.7 s (floor 6.5 mm,
+56 verification rounds): 145 s in all; after it (load 0.2–1.4) fit 2.9 s, bootstrap 18.8 s,
+bias 3.6 s, vertex gaps 30.5 s (512 solves; largest gap 6.2 mm, at pure torque change),
+profile 7.8 s (floor 6.3 mm, 50 rounds): 64 s in all (target ≤ 600 s).  Not measured under
+the load ≈ 9 above.
 """
 
 from __future__ import annotations
