@@ -33,6 +33,15 @@ function intervalTrace(name, xs, mid, low, high, { color = "#111", symbol = "dia
 
 // The fit's mean contribution per cost (bars), its bootstrap interval (median marker, error
 // bars low–high) and its identifiability range (min–max over the mixes within the Φ floor).
+// the floor's parts, as after_bootstrap reports them: trial-to-trial noise and the motion
+// analysis's processing gap (its largest, at the optimum or at a pure cost)
+function floorParts(ident) {
+  if (ident.phi_floor_noise == null || ident.phi_floor_processing == null) return "";
+  return `: noise ${mm(ident.phi_floor_noise)} + processing ${mm(ident.phi_floor_processing)}`;
+}
+
+const mm = (metres) => `${fmt(1000 * metres, 2)} mm`; // Φ1 is in metres
+
 export function drawContributionIntervals(parent, r, prefix = "") {
   const unc = r.uncertainty?.contributions;
   const ident = r.identifiability?.status === "failed" ? null : r.identifiability;
@@ -55,7 +64,7 @@ export function drawContributionIntervals(parent, r, prefix = "") {
   const u = r.uncertainty || {};
   const captionBits = [
     unc ? `Black: median and ${Math.round(100 * (u.level ?? 0.9))} % percentile interval over ${u.used ?? "?"} of ${u.bootstrap ?? "?"} bootstrap resamples of the trials (${u.status ?? "?"}).` : null,
-    ident?.phi_floor != null ? `Red: the range over the mixes whose Φ is within the noise floor ${fmt(ident.phi_floor, 3)} of the optimum (the data cannot tell them apart).` : null,
+    ident?.phi_floor != null ? `Red: the range over the mixes whose Φ is within the floor ${mm(ident.phi_floor)} of the optimum (the data cannot tell them apart)${floorParts(ident)}.` : null,
   ];
   figure(parent, {
     id: `${prefix}fig-contribution-intervals`,

@@ -80,6 +80,15 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
         assert ranges["y"][i] + ranges["plus"][i] == pytest.approx(100 * ident[cost]["max"])
         assert ranges["y"][i] - ranges["minus"][i] == pytest.approx(100 * ident[cost]["min"])
     assert pg.locator("#identifiability table tr:has(td)").count() == len(COSTS)
+    # the caption says what the floor is made of, as the API reports it
+    caption = pg.evaluate(
+        "document.getElementById('fig-contribution-intervals').closest('figure, section, div')"
+        ".parentElement.querySelector('.caption').textContent"
+    )
+    assert "noise" in caption and "processing" in caption
+    noise, processing = (float(caption.split(w)[1].split()[0]) for w in ("noise ", "processing "))
+    assert noise == pytest.approx(1000 * ident["phi_floor_noise"], abs=5e-3)  # mm, 2 decimals
+    assert processing == pytest.approx(1000 * ident["phi_floor_processing"], abs=5e-3)
 
     # --- the cross-validation table: one row per left-out posture, the API's Φ1
     cv = out["cross_validation"]
