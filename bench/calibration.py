@@ -69,9 +69,21 @@ one).  That excess is not the trimming: on noise-free recordings of pure angle j
 subject the truth fits 1.0 mm better than α*, whether one recording at each condition's mean
 start and duration or one per trial at its own; it sits in P1 and P4 (Φ of the truth 7.8 mm
 above α*'s in each, spread over most trials, while in P2 it is 1.8 mm below), and fresh trials
-of the same body drawn with synth's noise give 0.2–0.9 mm.  So something in that subject's
-recorded trials, which neither the bootstrap (resamples around α*) nor a noise-free simulation
-reproduces; not found.
+of the same body drawn with synth's noise give 0.2–0.9 mm (a few draws; 24 give 0.1–3.6 mm,
+below).  So something in that subject's recorded trials, which neither the bootstrap (resamples
+around α*) nor a noise-free simulation reproduces: its end heights on the bar
+(``bench/redraw.py``).  The files, the readers and the onset detection are exact (TRC round trip
+under 1e-6 mm; the same trials drawn without marker noise give the same excess, 4.6 mm; onsets
+and durations as on the noise-free trials, which the 5 % rule trims to 0.88 of the planned
+duration).  The synth's end shifts along the bar (N(0, 15 mm) per trial) average +5.2, −1.6 and
+−8.6 mm in P1, P2, P4 (se 4.7 mm), where angle acceleration's optimum ends +5.5, −4.5 and −4.8 mm
+from angle jerk's: 1.9 se along angle acceleration's end heights.  The same draws with each
+condition's end shifts de-meaned: excess 1.5 mm under a floor of 1.8 mm, the angle-jerk interval
+0–100 % (covered).  Not a bug, but not only luck either: over 24 fresh draws of that body's
+trials the truth lies above the threshold in 9 and its angle-jerk interval covers in 15 (62 %),
+fitted angle acceleration median 88 %; the floor adds the angle-jerk vertex's processing gap
+(≈ 1.0 mm) to a noise floor (median 0.4 mm) that the draws' excess (median 1.8 mm) exceeds,
+since noise along the trimming's own direction adds to it (see ``bench/redraw.py``).
 
 Per subject the vertex gaps took 9–15 s and the profile 2–12 s (one process; 11–26 s and 2–19 s
 before the merge).  The gap at the angle-jerk vertex is 0.8–1.2 mm, at the angle-acceleration
