@@ -75,7 +75,10 @@ time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewe
 (better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
 overhead would be the next step, not a smaller KKT system.  Then (issue 16, one interleaved run
 at load ≈ 3, virtual machine only) the seedless start of mixed absolute work: 4.78 -> 4.10 s
-against 8f1e37d (1.16x), hybrid cold 113 -> 72 ms (28 instead of 40 iterations).
+against 8f1e37d (1.16x), hybrid cold 113 -> 72 ms (28 instead of 40 iterations); with the 17
+compiled libraries cached (load ≈ 1): 5.02 -> 3.66 s (1.37x), 2.68 -> 2.02 ms per iteration,
+cold hand jerk 28 ms, smooth models 21-34 ms, hybrid 66 ms, energy 200 ms, warm 12-68 ms
+(bench/results/ocp_compare_8f1e37d_*_s5.json).
 """
 
 from __future__ import annotations
