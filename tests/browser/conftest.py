@@ -19,6 +19,10 @@ import pytest
 
 from tests.processes import free_port, redis_ping, stop_group, wait_for
 
+# pytest imports this file as "conftest", the test modules as "tests.browser.conftest": one
+# module, so that its session state (the migrated template database) exists once and is dropped
+sys.modules.setdefault("tests.browser.conftest", sys.modules[__name__])
+
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [

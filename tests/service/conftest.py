@@ -29,6 +29,10 @@ import yaml
 
 from tests.processes import free_port, redis_ping, stop_group, wait_for
 
+# pytest imports this file as "conftest", the test modules as "tests.service.conftest": one
+# module, so that its session state (the migrated template database) exists once and is dropped
+sys.modules.setdefault("tests.service.conftest", sys.modules[__name__])
+
 __all__ = ["free_port", "redis_ping", "wait_for"]  # imported from here by the test modules
 
 ROOT = Path(__file__).resolve().parents[2]
