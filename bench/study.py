@@ -16,8 +16,9 @@ per subject; median per subject: fit 6.5 s, bootstrap 49 s), synthesis 21 s befo
 load 9–14 (nice 10) 2 subjects took 553 s (60 s CPU per subject).
 Without the bootstrap (issue 16's target: 20 subjects ≤ 2 min on 2 workers, 2 workers ≥ 1.8×
 one), after the sensitivity fix (bench/results/study_20x20_1and2workers_s5.json; a helper's
-small runs beside it, load 1.9–2.2): 1 worker 168 s, **2 workers 113 s**, 1.48× (the quiet
-machine last session: 106 s and 1.80×); 8.3 s CPU per subject against 10.0 s.  Recovery of the
+small runs beside it, load 1.9–2.2): 1 worker 168 s, 2 workers 113 s, 1.48×; 8.3 s CPU per
+subject against 10.0 s.  Again on the quiet machine (…_s5_quiet.json, load ≤ 1.7): 1 worker
+170 s, **2 workers 94 s, 1.82×** (last session 106 s and 1.80×).  Recovery of the
 typical mixes 8/18 within 5 pp (10/18 before): of the 12 misses, 10 fit the recordings as well
 as the truth or better (7 of 10 before).  The fits are better by Φ and further from the truth:
 the search now finds the optimum of an objective the motion analysis's trimming biases
