@@ -20,7 +20,8 @@ from backend.auth import (
 from backend.db import run_in_session
 from backend.deps import AdminAccess
 from backend.models import AuditEntry
-from backend.schemas import MAX_ID, Timestamp, json_response
+from backend.responses import json_response
+from backend.schemas import MAX_ID, Timestamp
 
 router = APIRouter(tags=["access"])
 

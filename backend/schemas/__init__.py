@@ -2,10 +2,6 @@
 
 ``from backend.schemas import X`` keeps working for every public name."""
 
-from backend.responses import (  # moved out; kept importable for in-flight branches
-    json_bytes,
-    json_response,
-)
 from backend.schemas.common import (
     MAX_ID,
     CostName,
@@ -140,6 +136,4 @@ __all__ = [
     "TrialOut",
     "TrialUpdate",
     "UpAxis",
-    "json_bytes",
-    "json_response",
 ]

@@ -99,7 +99,7 @@ def weight_derivative(
     cols = np.column_stack([np.zeros(N_COSTS), np.eye(N_COSTS), weights])  # (8, 10)
     ps = np.repeat(p[:, None], cols.shape[1], axis=1)
     ps[lay.weights] = cols
-    grads = np.asarray(_grad_map(solver, grad_fn, cols.shape[1])(w, ps)[1])  # (n_w, 10)
+    grads = np.asarray(_grad_map(solver, grad_fn)(w, ps)[1])  # (n_w, 10)
     g_zero = grads[:, 0]
     d_alpha = grads[:, 1 : 1 + N_COSTS] - g_zero[:, None]
     d_scale = (grads[:, -1] - g_zero) / s
@@ -122,7 +122,7 @@ def weight_derivative(
             np.isfinite(dist) & (lam_x != 0), np.abs(lam_x) / np.maximum(dist, 1e-14), 0.0
         )
     free = np.flatnonzero(~fixed)
-    hess = hess + sp.diags(np.where(fixed, 0.0, sigma))
+    hess = hess + sp.diags(sigma)  # the fixed rows and columns are dropped below
     eq = tr.lbg == tr.ubg
     active = eq | (np.abs(lam_g) > 1e-8)
     rows = np.flatnonzero(active)
@@ -139,12 +139,12 @@ def weight_derivative(
     return dw
 
 
-def _grad_map(solver: OcpSolver, grad_fn: ca.Function, count: int) -> ca.Function:
-    """``grad_fn`` evaluated at ``count`` parameter vectors in one call (cached per solver)."""
-    cache = solver.__dict__.setdefault("_grad_maps", {})
-    if count not in cache:
-        cache[count] = grad_fn.map(count)
-    return cache[count]
+def _grad_map(solver: OcpSolver, grad_fn: ca.Function) -> ca.Function:
+    """``grad_fn`` at the 10 parameter vectors of ``weight_derivative`` in one call (built once
+    per solver)."""
+    if "_grad_map" not in solver.__dict__:
+        solver.__dict__["_grad_map"] = grad_fn.map(N_COSTS + 2)
+    return solver.__dict__["_grad_map"]
 
 
 def path_jacobian(

@@ -312,8 +312,6 @@ class OcpSolver:
         # Absolute work: seed -> exact (power slacks) -> smoothed tanh(10 z) z, see module doc.
         # Starts, in the smooth structure's layout: None is the angle-acceleration seed.
         smooth = self._sibling("smooth")
-        end = pb.default_end_angles(args[0], args[1], self.target, args[3])
-        default = smooth._guess(*args[:3], end)
         # the seed is for the non-convex absolute work; where smooth costs carry at least half
         # of the typical cost, the default guess is as good a start (see the module doc)
         share = (
@@ -321,11 +319,14 @@ class OcpSolver:
             * costs.TYPICAL_COST[costs.ENERGY]
             / float(weights @ costs.TYPICAL_COST)
         )
-        seeds: list[np.ndarray | None] = (
-            [None, default] if share > SEEDLESS_SHARE else [default, None]
-        )
-        seeds = seeds[: 1 + (multistart > 0)]
+        seeded = share > SEEDLESS_SHARE
+        seeds: list[np.ndarray | None] = [None] if seeded else []
+        if multistart > 0 or not seeded:
+            end = pb.default_end_angles(args[0], args[1], self.target, args[3])
+            seeds.append(smooth._guess(*args[:3], end))
         if multistart > 0:
+            if not seeded:
+                seeds.append(None)
             seeds += smooth._extra_guesses(*args, multistart - 1)
         best, iters = None, 0
         for x0 in seeds:
