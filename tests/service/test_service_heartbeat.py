@@ -33,9 +33,11 @@ pytestmark = [pytest.mark.service, pytest.mark.slow]
 BEAT = Settings.model_fields["heartbeat_interval"].default
 HB_REDIS_DB = 14  # the service tests use 5-10, the browser tests 13
 STALE = Settings.model_fields["part_stale_after"].default
-# Parts long enough to be killed in the middle of (a fresh process builds this NLP in the part).
-# (energy at 100 intervals: ~16 s a part on a quiet machine, three beats at least)
-SLOW = {"models": ["energy"], "conditions": ["P3", "P4"], "nodes": 100}
+# Parts long enough to be killed in the middle of (a fresh process builds this NLP in the part):
+# energy at 300 intervals, 21 s (P3) and 29 s (P4) in a fresh process on a quiet machine, so the
+# first beat (5 s after the claim) comes well before the part ends.  At 100 intervals a part
+# had become ~6 s as the engine got faster, and a beat at 5 s sometimes found it done already.
+SLOW = {"models": ["energy"], "conditions": ["P3", "P4"], "nodes": 300}
 
 
 @pytest.fixture
@@ -112,7 +114,7 @@ def test_killed_worker_part_resent_by_heartbeat(own_service, logs) -> None:
             row = _part_row(url, job["id"], part)
             assert row is not None and row[0] == part and row[1] == 1, row
 
-            done = poll_job(client, job["id"], timeout=STALE + 90)
+            done = poll_job(client, job["id"], timeout=STALE + 150)
             recovered_in = time.time() - killed_at
         assert done["status"] == "succeeded", done
         parts = dict(
@@ -132,7 +134,7 @@ def test_killed_worker_part_resent_by_heartbeat(own_service, logs) -> None:
         assert STALE - 1 <= silent <= STALE + 30, silent
         assert started[1].startswith(rescuer.name + "@"), started
         assert f"re-sent job {job['id']} part {part}" in rescuer.log_text()
-        assert recovered_in < STALE + 60, recovered_in
+        assert recovered_in < STALE + 90, recovered_in  # the silence, then the part again
     finally:
         rescuer.stop()
 
