@@ -60,7 +60,12 @@ from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ioc import run_ioc
 from reachlab.ioc.uncertainty import assess
 from reachlab.ocp import OcpSolution, get_solver
-from reachlab.study import _true_contributions, _uncertainty_check, ioc_conditions
+from reachlab.study import (
+    _true_contributions,
+    _uncertainty_check,
+    generating_threshold,
+    ioc_conditions,
+)
 from reachlab.synth import RATE_HZ, draw_subjects, markers_from_angles, trial_angles
 
 SEARCHED = ["angle_jerk", "angle_acceleration", "geodesic", "energy"]
@@ -116,15 +121,21 @@ def fitted(subject: Subject, trials: dict[str, list[dict]], weights: dict, boot:
     truth = {n: float(np.mean([c[n] for c in gen["contributions"].values()])) for n in COST_NAMES}
     per = ioc["contributions"]
     share = {n: float(np.mean([per[c].get(n, 0.0) for c in per])) for n in COST_NAMES}
-    check = _uncertainty_check(ioc, truth, gen["phi"], max(abs(share[n] - truth[n])
-                                                         for n in COST_NAMES) <= 0.05)  # fmt: skip
     ident = ioc["identifiability"]
+    # the truth's own threshold (its noise term: reachlab.ioc.excess), as the study judges it
+    own = generating_threshold(ioc, conds, gen)
+    threshold = ident["phi_threshold"] if own is None else own
+    if own is not None:
+        ident["generating_phi_threshold"] = own
+    gap = max(abs(share[n] - truth[n]) for n in COST_NAMES)
+    check = _uncertainty_check(ioc, truth, gen["phi"], gap <= 0.05)
     return {
         "phi_fit_mm": 1e3 * fit.phi,
         "phi_true_mm": 1e3 * gen["phi"],
         "excess_mm": 1e3 * (gen["phi"] - fit.phi),
-        "floor_mm": 1e3 * (ident["phi_threshold"] - fit.phi),
+        "floor_mm": 1e3 * (threshold - fit.phi),
         "floor_noise_mm": 1e3 * ident["phi_floor_noise"],
+        "floor_noise_truth_mm": 1e3 * (threshold - fit.phi - ident["phi_floor_processing"]),
         "floor_processing_mm": 1e3 * ident["phi_floor_processing"],
         "fitted": {n: round(v, 4) for n, v in share.items() if v > 1e-3},
         "covers": {n: c for n, c in check.get("interval_covers", {}).items() if truth[n] >= 0.05},

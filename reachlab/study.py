@@ -109,6 +109,9 @@ def run_subject(
                 subject, measured, generating["weights"], target, metric, max_wall_time
             ),
         }
+        threshold = generating_threshold(ioc, conditions, out["generating"])
+        if threshold is not None:
+            ioc["identifiability"]["generating_phi_threshold"] = threshold
     return out
 
 
@@ -143,6 +146,7 @@ def _true_contributions(
     solver = get_solver(target=target, max_wall_time=max_wall_time)
     contributions = {}
     phis = {}
+    hands = {}
     not_converged = []
     for m in measured:
         sol = solver.solve(
@@ -154,9 +158,8 @@ def _true_contributions(
         )
         contributions[m.name] = dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True))
         if sol.converged:
-            phis[m.name] = (
-                make_metric(metric, list(m.paths)).errors(time_normalised(sol.t, sol.hand)).phi
-            )
+            hands[m.name] = time_normalised(sol.t, sol.hand)
+            phis[m.name] = make_metric(metric, list(m.paths)).errors(hands[m.name]).phi
         else:
             not_converged.append(m.name)
     phi = float(np.mean(list(phis.values()))) if len(phis) == len(measured) else None
@@ -166,7 +169,31 @@ def _true_contributions(
         "phi": phi,
         "converged": not not_converged,
         "not_converged": not_converged,
+        # its time-normalised fingertip paths: the profile's threshold for it is its own
+        # (``generating_threshold``)
+        "hands": {name: h.tolist() for name, h in hands.items()},
     }
+
+
+def generating_threshold(
+    ioc: Mapping[str, Any], conditions: Sequence[Any], generating: Mapping[str, Any]
+) -> float | None:
+    """The identifiability profile's threshold for the generating mix itself: Φ* + the shared
+    floor + its own noise term (``reachlab.ioc.excess``), or None when the profile did not use
+    per-mix noise terms or a condition's solve of the mix did not converge."""
+    from reachlab.ioc.excess import ExcessNoise
+
+    ident = ioc.get("identifiability") or {}
+    hands = generating.get("hands") or {}
+    if not ident.get("noise_per_mix"):
+        return None
+    noise = ExcessNoise.from_uncertainty(ioc.get("uncertainty") or {}, float(ioc["phi"]))
+    if noise is None:
+        return None
+    if any(c.name not in hands for c in conditions):
+        return None
+    own = noise.scorer(conditions)([np.asarray(hands[c.name]) for c in conditions])
+    return float(ioc["phi"]) + float(ident["phi_floor_processing"]) + own
 
 
 def _anova(by_condition: Mapping[str, Sequence[float]], parameter: str) -> dict | None:
@@ -384,7 +411,11 @@ def _uncertainty_check(
             ranges[n]["min"] - RANGE_TOLERANCE <= truth[n] <= ranges[n]["max"] + RANGE_TOLERANCE
             for n in COST_NAMES
         )
-        threshold = ident.get("phi_threshold")
+        # the truth's own threshold where the floor has a per-mix noise term (none: not judged)
+        threshold = ident.get(
+            "generating_phi_threshold",
+            None if ident.get("noise_per_mix") else ident.get("phi_threshold"),
+        )
         out["true_within_phi_floor"] = (
             None if phi_true is None or threshold is None else bool(phi_true <= threshold)
         )

@@ -34,10 +34,14 @@ function intervalTrace(name, xs, mid, low, high, { color = "#111", symbol = "dia
 // The fit's mean contribution per cost (bars), its bootstrap interval (median marker, error
 // bars low–high) and its identifiability range (min–max over the mixes within the Φ floor).
 // the floor's parts, as after_bootstrap reports them: trial-to-trial noise and the motion
-// analysis's processing gap (its largest, at the optimum or at a pure cost)
+// analysis's processing gap (its largest, at the optimum or at a pure cost); with a noise
+// term per mix (noise_per_mix) the noise is the optimum's, and mixes farther away carry more
 function floorParts(ident) {
   if (ident.phi_floor_noise == null || ident.phi_floor_processing == null) return "";
-  return `: noise ${mm(ident.phi_floor_noise)} + processing ${mm(ident.phi_floor_processing)}`;
+  const own = ident.noise_per_mix && ident.phi_threshold_max > ident.phi_threshold
+    ? `; each mix is judged with its own noise term, the largest floor of an accepted mix ${mm(ident.phi_threshold_max - ident.phi_optimum)}`
+    : "";
+  return `: noise ${mm(ident.phi_floor_noise)} + processing ${mm(ident.phi_floor_processing)} at the optimum${own}`;
 }
 
 const mm = (metres) => `${fmt(1000 * metres, 2)} mm`; // Φ1 is in metres

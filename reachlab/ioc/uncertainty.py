@@ -15,8 +15,13 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   the data cannot resolve, calibrated by the same bootstrap: on resample b the full-data
   optimum α* plays the truth, and Δ_b = Φ_b(α*) − min_α Φ_b(α) is how much worse than the best
   fit a true mix looks from sampling noise alone; the floor is the ``level``-quantile of Δ_b
-  (a bootstrap-calibrated likelihood-ratio-type region).  Every mix with Φ ≤ Φ* + floor is
-  indistinguishable from the optimum.  The profile minimises and maximises each cost's mean
+  (a bootstrap-calibrated likelihood-ratio-type region), the ⌈(B + 1)·level⌉-th smallest
+  (``excess.rank_quantile``: the interpolated quantile covers ≈ 0.83 at B = 10).  Every mix
+  with Φ ≤ Φ* + floor is indistinguishable from the optimum.  That is the floor at α*; far
+  from α* the Φ difference between a mix and α* moves with the noise to first order, so each
+  mix's threshold carries its own noise term (``reachlab.ioc.excess``: the same bootstrap's
+  quantile of how much the resampling raises that mix's excess, at α* the floor above).
+  The profile minimises and maximises each cost's mean
   contribution over that set on the fast method's local model (paths linear in α through the
   path Jacobian, Φ1 exact on the modelled paths: linear constraints; contributions
   linear-fractional in α with the costs Ci held at their values), then *verifies* every
@@ -73,6 +78,7 @@ from reachlab.costs import COST_NAMES, MODELS, PAPER_RESCALING
 from reachlab.errors import ParameterError
 from reachlab.ioc.bilevel import X_MAX, Evaluation, Search, Tracker
 from reachlab.ioc.conditions import Condition
+from reachlab.ioc.excess import EXCESS_RULE, ExcessNoise, rank_quantile
 from reachlab.ioc.fast import _linear_terms, fast_search_from, lp_rows
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool, SolveRecord
 from reachlab.ioc.metrics import Phi1, make_metric, time_normalised
@@ -80,7 +86,8 @@ from reachlab.ioc.recording import recorded_path
 from reachlab.ioc.result import IocResult
 
 FLOOR_RULE = (
-    "phi_floor = level-quantile over bootstrap resamples b of Φ_b(α*) − min_α Φ_b(α): how much "
+    "phi_floor = level-quantile (the ⌈(B+1)·level⌉-th of the B values) over bootstrap "
+    "resamples b of Φ_b(α*) − min_α Φ_b(α): how much "
     "worse than its best fit the full-data optimum looks on resampled trials"
 )
 
@@ -352,7 +359,8 @@ def summarise_bootstrap(
     at_full = np.array([r["phi_at_full_optimum"] for r in ok])
     out["phi"] = _interval(np.array([r["phi"] for r in ok]), level)
     out["phi_at_full_optimum_sd"] = float(at_full.std(ddof=1)) if len(ok) > 1 else 0.0
-    out["phi_floor"] = float(np.quantile(gains, level))
+    # the rank quantile: an interpolated one under-covers at the small B of a quick run
+    out["phi_floor"] = rank_quantile(gains, level)
     out["phi_floor_rule"] = FLOOR_RULE
     out["notes"] = []
     phi_star = float(np.median(at_full))
@@ -459,9 +467,15 @@ def _profile_lp(
 
 
 def _profile_task(job: tuple) -> dict[str, Any]:
-    token, setup, cost, sign, threshold, rounds, radius = job
+    token, setup, cost, sign, shared, noise, rounds, radius = job
     ev0, records0, warm = _seeded(token, setup)
     metrics = [Phi1(c.paths) for c in setup.conditions]
+    scorer = None if noise is None else noise.scorer(setup.conditions)
+
+    def threshold_at(records: Sequence[SolveRecord]) -> float:
+        """Φ* + the shared floor + this mix's own noise term (``reachlab.ioc.excess``)."""
+        return shared + (0.0 if scorer is None else scorer([r.hand for r in records]))
+
     ev0.use_recordings(setup.conditions, metrics, warm)  # every direction from the same state
     # parametrise so that the extreme sits on a bound of x: to maximise a share, fix that cost
     # (the others can go to 0); to minimise it, fix the largest other share (it can go to 0)
@@ -477,9 +491,13 @@ def _profile_task(job: tuple) -> dict[str, Any]:
     current = Evaluation(setup.alpha, _phi(records0), records0, 0)
     x_cur = x_star
     solves = 0
-    visited = [(x_cur, current)]
+    visited = [(x_cur, current, threshold_at(records0))]
     for _ in range(rounds):
-        x_new, at_box = _profile_lp(current, search, metrics, x_cur, cost, sign, threshold, radius)
+        # the local model's constraint uses the threshold of the last verified mix (the noise
+        # term grows away from α*); each proposal is then judged by its own
+        x_new, at_box = _profile_lp(
+            current, search, metrics, x_cur, cost, sign, visited[-1][2], radius
+        )
         if np.max(np.abs(x_new - x_cur)) < 1e-6:
             break
         accepted = None
@@ -487,7 +505,7 @@ def _profile_task(job: tuple) -> dict[str, Any]:
             recs = ev0.solve_all(search.alpha(x_new), None, sensitivity=True)
             solves += 1
             phi = math.inf if recs is None else _phi(recs)
-            if recs is not None and phi <= threshold:
+            if recs is not None and phi <= (limit := threshold_at(recs)):
                 accepted = Evaluation(search.alpha(x_new), phi, recs, 0)
                 break
             x_new = x_cur + 0.5 * (x_new - x_cur)
@@ -495,10 +513,10 @@ def _profile_task(job: tuple) -> dict[str, Any]:
             radius *= 0.5
             continue
         x_cur, current = x_new, accepted
-        visited.append((x_cur, current))
+        visited.append((x_cur, current, limit))
         if at_box:
             radius *= 2.0
-    shares = [_mean_contributions(e.records) for _, e in visited]
+    shares = [_mean_contributions(e.records) for _, e, _ in visited]
     k = int(np.argmax([sign * s[cost] for s in shares]))
     ext = visited[k][1]
     w = ext.alpha / max(float(ext.alpha.sum()), 1e-300)
@@ -513,8 +531,13 @@ def _profile_task(job: tuple) -> dict[str, Any]:
         "rounds": solves,
         # every verified mix is in the set: the ranges are taken over all of them
         "visited": [
-            {"mean_contributions": sh.tolist(), "weights": e.alpha.tolist(), "phi": e.phi}
-            for sh, (_, e) in zip(shares, visited, strict=True)
+            {
+                "mean_contributions": sh.tolist(),
+                "weights": e.alpha.tolist(),
+                "phi": e.phi,
+                "threshold": limit,
+            }
+            for sh, (_, e, limit) in zip(shares, visited, strict=True)
         ],
     }
 
@@ -531,14 +554,17 @@ def profile(
     nodes: int | None = None,
     energy: str = "smooth",
     anchors: Sequence[dict[str, Any]] = (),
+    noise: ExcessNoise | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """The ``"identifiability"`` report: the range of each cost's mean contribution over the
-    mixes with Φ1 ≤ Φ1* + ``phi_floor`` (see the module docstring).  Φ1 only.  ``anchors``:
-    mixes already solved elsewhere (``{"weights", "phi", "mean_contributions"}``, Φ1 against
-    these conditions' trials: ``vertex_gaps``' points); those under the threshold are verified
-    members of the set too, reached without the local steps travelling there."""
+    mixes with Φ1 ≤ Φ1* + ``phi_floor`` + noise(α) (see the module docstring).  Φ1 only.
+    ``noise``: each mix's own noise term (``reachlab.ioc.excess``); without it noise(α) = 0
+    and ``phi_floor`` is the whole floor.  ``anchors``: mixes already solved elsewhere
+    (``{"weights", "phi", "mean_contributions"[, "noise"]}``, Φ1 against these conditions'
+    trials: ``vertex_gaps``' points); those under their threshold are verified members of the
+    set too, reached without the local steps travelling there."""
     if result.metric != "phi1":
         raise ParameterError("the profile is defined on Φ1 (E_Cart + E_Curv): fit with phi1")
     if not (math.isfinite(phi_floor) and phi_floor >= 0):
@@ -546,9 +572,11 @@ def profile(
     t0 = time.perf_counter()
     setup = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
     token = f"{id(setup)}-{time.time_ns()}"
-    threshold = float(result.phi) + phi_floor
+    shared = float(result.phi) + phi_floor
+    at_optimum = 0.0 if noise is None else noise.at_optimum
+    threshold = shared + at_optimum  # at α*
     jobs = [
-        (token, setup, i, sign, threshold, rounds, radius)
+        (token, setup, i, sign, shared, noise, rounds, radius)
         for i in setup.searched
         for sign in (-1.0, 1.0)
     ]
@@ -567,7 +595,12 @@ def profile(
         _SEEDED.pop(token, None)
     base = result.mean_contributions()
     points = [v for t in tasks if t is not None for v in t["visited"]]
-    within = [a for a in anchors if math.isfinite(a["phi"]) and a["phi"] <= threshold]
+    within = [
+        {**a, "threshold": shared + (float(a["noise"]) if noise is not None else 0.0)}
+        for a in anchors
+        if math.isfinite(a["phi"]) and (noise is None or "noise" in a)
+    ]
+    within = [a for a in within if a["phi"] <= a["threshold"]]
     points += within
     out: dict[str, Any] = {}
     for i, name in enumerate(COST_NAMES):
@@ -589,14 +622,18 @@ def profile(
                 entry[f"{key}_mix"] = dict(zip(COST_NAMES, t["mean_contributions"], strict=True))
                 entry[f"{key}_weights"] = dict(zip(COST_NAMES, t["weights"], strict=True))
                 entry[f"{key}_phi"] = t["phi"]
+                entry[f"{key}_threshold"] = t.get("threshold", threshold)
                 entry[f"{key}_trades_with"] = (
                     COST_NAMES[trade] if abs(delta[i]) > 1e-3 and others else None
                 )
         out[name] = entry
-    out["phi_floor"] = float(phi_floor)
+    out["phi_floor"] = float(phi_floor) + at_optimum  # at α*
     out["phi_optimum"] = float(result.phi)
     out["phi_threshold"] = threshold
-    out["phi_floor_rule"] = FLOOR_RULE
+    out["phi_floor_rule"] = FLOOR_RULE if noise is None else EXCESS_RULE
+    if noise is not None:
+        # the largest threshold of a mix in the set: the noise term grows away from α*
+        out["phi_threshold_max"] = max([threshold, *(float(v["threshold"]) for v in points)])
     out["method"] = (
         "local path model (path Jacobian) with the linearised Φ1 ≤ threshold, every extreme "
         "verified by real OCP solves"
@@ -829,9 +866,11 @@ VERTEX_SCAN_X = (0.3, 1.0, 3.0, 10.0)
 
 
 def _vertex_task(job: tuple) -> dict[str, Any]:
-    token, setup, cost, max_iterations, radius = job
+    token, setup, cost, max_iterations, radius, noise, subject_conditions = job
     t0 = time.perf_counter()
     out: dict[str, Any] = {"cost": COST_NAMES[cost]}
+    # each mix's own noise term on the subject's trials (the profile's threshold for it)
+    scorer = None if noise is None else noise.scorer(subject_conditions)
     try:
         try:
             ev, seed_records, warm = _seeded(token, setup)
@@ -848,10 +887,11 @@ def _vertex_task(job: tuple) -> dict[str, Any]:
         points: list[dict[str, Any]] = []
 
         def judged(alpha: np.ndarray, recs: Sequence[SolveRecord]) -> None:
-            points.append(
-                {"weights": alpha.tolist(), "phi": _phi(_rescored(recs, on_data)),
-                 "mean_contributions": _mean_contributions(recs).tolist()}
-            )  # fmt: skip
+            point = {"weights": alpha.tolist(), "phi": _phi(_rescored(recs, on_data)),
+                     "mean_contributions": _mean_contributions(recs).tolist()}  # fmt: skip
+            if scorer is not None:
+                point["noise"] = scorer([r.hand for r in recs])
+            points.append(point)
 
         judged(setup.alpha, seed_records)
         metrics = [make_metric(setup.metric, c.paths) for c in conds]
@@ -917,6 +957,7 @@ def vertex_gaps(
     energy: str = "smooth",
     max_iterations: int = 10,
     radius: float = 0.5,
+    noise: ExcessNoise | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """The processing gap at every vertex of the searched simplex: for each searched cost v,
@@ -950,7 +991,8 @@ def vertex_gaps(
         alpha = np.zeros(len(COST_NAMES))
         alpha[v] = base.rescaling[v]
         setup = dataclasses.replace(base, alpha=alpha, fixed=v)
-        jobs.append((f"vertex{v}-{id(base)}-{time.time_ns()}", setup, v, max_iterations, radius))
+        jobs.append((f"vertex{v}-{id(base)}-{time.time_ns()}", setup, v, max_iterations, radius,
+                     noise, base.conditions))  # fmt: skip
     tasks = _map(_vertex_task, jobs, processes, None, should_stop)
     vertices = {t["cost"]: t for t in tasks if t is not None}
     gaps = {n: t["phi_gap"] for n, t in vertices.items() if "phi_gap" in t}
@@ -1107,13 +1149,15 @@ def after_bootstrap(
             # and a true mix elsewhere on the simplex by its own gap (``vertex_gaps``)
             assessed = found.get("status") in ("complete", "partial")
             gap = float(found.get("phi_gap", 0.0)) if assessed else 0.0
+            # each mix's own noise term (reachlab.ioc.excess); at α* it is ``floor``
+            noise = ExcessNoise.from_uncertainty(unc, result.phi)
             corners: dict[str, Any] = {}
             if assessed and vertices:
                 if progress is not None:
                     progress({"fraction": 0.0, "message": "processing gap at the pure costs"})
                 corners = vertex_gaps(
                     subject, conditions, result, processes=processes, nodes=nodes,
-                    energy=energy, should_stop=should_stop,
+                    energy=energy, noise=noise, should_stop=should_stop,
                 )  # fmt: skip
                 found["vertices"] = corners
             processing = max(gap, float(corners.get("max_gap", 0.0)))
@@ -1121,19 +1165,21 @@ def after_bootstrap(
             anchors = [p for t in corners.get("vertices", {}).values()
                        for p in t.pop("points", [])]  # fmt: skip
             ident = _profile(
-                subject, conditions, result, floor + processing, processes=processes,
-                nodes=nodes, energy=energy, anchors=anchors, progress=progress,
-                should_stop=should_stop,
+                subject, conditions, result, processing if noise else floor + processing,
+                processes=processes, nodes=nodes, energy=energy, anchors=anchors, noise=noise,
+                progress=progress, should_stop=should_stop,
             )  # fmt: skip
-            ident["phi_floor_noise"] = float(floor)
+            ident["phi_floor_noise"] = float(floor)  # at α*
+            ident["noise_per_mix"] = noise is not None
             ident["phi_floor_processing"] = processing
             ident["phi_floor_processing_at_optimum"] = gap
             ident["phi_floor_processing_vertices"] = {
                 n: t["phi_gap"] for n, t in corners.get("vertices", {}).items() if "phi_gap" in t
             }
             ident["phi_floor_rule"] = (
-                FLOOR_RULE + PROCESSING_FLOOR_RULE + (VERTEX_FLOOR_RULE if corners else "")
-            )
+                (EXCESS_RULE if noise else FLOOR_RULE) + PROCESSING_FLOOR_RULE
+                + (VERTEX_FLOOR_RULE if corners else "")
+            )  # fmt: skip
             out["identifiability"] = ident
     if "contributions" in unc:
         out["uncertainty"] = reported_intervals(

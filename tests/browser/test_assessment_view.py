@@ -89,6 +89,11 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     noise, processing = (float(caption.split(w)[1].split()[0]) for w in ("noise ", "processing "))
     assert noise == pytest.approx(1000 * ident["phi_floor_noise"], abs=5e-3)  # mm, 2 decimals
     assert processing == pytest.approx(1000 * ident["phi_floor_processing"], abs=5e-3)
+    if ident.get("noise_per_mix") and ident["phi_threshold_max"] > ident["phi_threshold"]:
+        # mixes far from the optimum carry their own, larger noise term: the caption says so
+        largest = float(caption.split("accepted mix ")[1].split()[0])
+        expected = 1000 * (ident["phi_threshold_max"] - ident["phi_optimum"])
+        assert largest == pytest.approx(expected, abs=5e-3)
 
     # --- the cross-validation table: one row per left-out posture, the API's Φ1
     cv = out["cross_validation"]

@@ -18,6 +18,7 @@ from reachlab.arm import POSTURES, Subject
 from reachlab.costs import COST_NAMES, PAPER_RESCALING, weights_vector
 from reachlab.ioc import run_ioc
 from reachlab.ioc.conditions import conditions_from_trials
+from reachlab.ioc.excess import ExcessNoise
 from reachlab.ioc.metrics import Phi1, time_normalised
 from reachlab.ioc.recording import recorded_path
 from reachlab.ioc.uncertainty import after_bootstrap, assess, bootstrap, processing_bias
@@ -181,8 +182,25 @@ def test_the_profile_floor_holds_the_processing_gap_of_the_true_pure_cost(subjec
     assert ident["phi_threshold"] == pytest.approx(
         fit.phi + ident["phi_floor_noise"] + ident["phi_floor_processing"]
     )
-    # and now the truth is inside: its Φ under the threshold, its share in the range
-    assert phi_true <= ident["phi_threshold"]
+    # the noise term at α* is the bootstrap's floor, recomputed from α*'s own paths
+    noise = ExcessNoise.from_uncertainty(unc, fit.phi)
+    assert ident["noise_per_mix"] and noise is not None
+    score = noise.scorer(conds)
+    at_fit = [solver.solve(fit.weights, subject, c.theta0, c.duration) for c in conds]
+    hands_fit = [time_normalised(s.t, s.hand) for s in at_fit]
+    # (up to how well this solve reproduces the fit's Φ*: every term moves with it)
+    phi_here = float(
+        np.mean([Phi1(c.paths).errors(h).phi for c, h in zip(conds, hands_fit, strict=True)])
+    )
+    slack = 3 * abs(phi_here - fit.phi) + 1e-9
+    assert score(hands_fit) == pytest.approx(ident["phi_floor_noise"], abs=slack)
+    # and now the truth is inside: its Φ under its own threshold, its share in the range
+    own = (
+        fit.phi
+        + ident["phi_floor_processing"]
+        + score([time_normalised(s.t, s.hand) for s in sols])
+    )
+    assert phi_true <= own
     iv = rep["contributions"]["angle_jerk"]
     assert iv["low"] <= true_aj <= iv["high"]
     assert ident["angle_jerk"]["max"] >= true_aj - 0.02

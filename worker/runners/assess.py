@@ -65,6 +65,7 @@ def run_assessment_part(
         cross_validate,
         cross_validation_summary,
     )
+    from reachlab.study import generating_threshold
 
     p = job.params
     nodes = p.get("nodes")
@@ -76,7 +77,8 @@ def run_assessment_part(
             target=p["target"], nodes=nodes, max_evaluations=p.get("max_evaluations"),
             progress=progress, should_stop=should_stop,
         )  # fmt: skip
-    fit_payload = fit_of(_payload(session, job.id, fit_part))
+    full_payload = _payload(session, job.id, fit_part)
+    fit_payload = fit_of(full_payload)
     fit = IocResult.from_dict(fit_payload)
     if what.startswith("bootstrap/"):
         subject, conditions = _shared_inputs(job.id, fit_part, inputs)
@@ -112,6 +114,13 @@ def run_assessment_part(
                 nodes=nodes, progress=progress, should_stop=should_stop,
             )
         )  # fmt: skip
+        # a synthetic study subject: the profile's threshold for its generating mix itself
+        generating = full_payload.get("generating") if isinstance(full_payload, dict) else None
+        if generating and "identifiability" in out:
+            judged = {**fit_payload, **out}
+            threshold = generating_threshold(judged, conditions, generating)
+            if threshold is not None:
+                out["identifiability"]["generating_phi_threshold"] = threshold
     if cv is not None:
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)
