@@ -262,6 +262,13 @@ def _print_assessment(out: dict[str, Any]) -> None:
             )
             print(f"  (noise floor {ident['phi_floor_noise']:.3g} + processing "
                   f"{ident['phi_floor_processing']:.3g}{where})")  # fmt: skip
+            if ident.get("noise_per_mix"):
+                # away from the optimum each mix carries its own, larger noise term
+                largest = (
+                    ident.get("phi_threshold_max", ident["phi_threshold"]) - ident["phi_optimum"]
+                )
+                print(f"  (at the optimum; each mix is judged with its own noise term: the "
+                      f"largest floor of an accepted mix {largest:.3g})")  # fmt: skip
         for name in COST_NAMES:
             r = ident[name]
             if r.get("searched"):

@@ -61,3 +61,25 @@ def test_misses_inside_the_identifiability_ranges_are_told_apart_from_real_misse
     assert (rec["coverage"]["energy"]["covered"], rec["coverage"]["energy"]["subjects"]) == (2, 3)
     html = html_report({**aggregate({"a": _subject(0.15, wide)}), "recovery": rec})
     assert "1 missed but not identifiable" in html
+
+
+def test_the_truth_is_judged_by_its_own_threshold_where_each_mix_has_one() -> None:
+    # Φ of the truth 2.2 mm: above the threshold at the optimum (2.0 mm) but under its own
+    # (2.4 mm, its noise term larger away from the optimum); without its own threshold, a
+    # per-mix floor cannot be judged from the optimum's and the answer is "not judged" (None)
+    subject = _subject(0.15, {})
+    ident = subject["ioc"]["identifiability"]
+    ident |= {"phi_threshold": 0.0020, "noise_per_mix": True}
+
+    def within() -> bool | None:
+        return aggregate({"s": subject})["recovery"]["per_subject"]["s"]["true_within_phi_floor"]
+
+    assert within() is None
+    ident["generating_phi_threshold"] = 0.0024
+    assert within() is True
+    ident["generating_phi_threshold"] = 0.0021
+    assert within() is False
+    # a constant floor (no per-mix term): the optimum's threshold is everyone's
+    del ident["generating_phi_threshold"], ident["noise_per_mix"]
+    ident["phi_threshold"] = 0.0025
+    assert within() is True
