@@ -204,6 +204,9 @@ def main() -> None:
                     "phi_true": r.get("phi_true"),
                     "phi_fitted": r.get("phi_fitted"),
                     "phi_threshold": ident.get("phi_threshold"),
+                    # the truth's own (its noise term: reachlab.ioc.excess), what
+                    # true_within_phi_floor compares with
+                    "generating_phi_threshold": ident.get("generating_phi_threshold"),
                     "true_within_phi_floor": r.get("true_within_phi_floor"),
                     "resample_contributions": [
                         [round(v, 4) for v in x["mean_contributions"]]
