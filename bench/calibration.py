@@ -95,6 +95,33 @@ recordings it cannot be told from angle acceleration.  (An intermediate run, bef
 duration of a simulated recording was bounded, measured 14.6 mm at one energy vertex and so
 covered 3031 S03: an artefact, not counted.)  JSON: /work/notes/calib2-<seed>.json (merged),
 calib2-<seed>-premerge.json.
+
+Now (``reachlab.ioc.excess``, sixth session): two changes, both from first principles rather
+than fitted to the misses.  (1) Each mix is judged with its own noise term: the excess of a
+true α splits into its processing gap, a first-order part (the Φ difference between α and the
+noise-free optimum moves with the noise: the end heights a draw of trials happens to share)
+and the fit's local gain from the noise (the old floor); the bootstrap measures the last two
+together for each α as the quantile of S_b(α) = [Φ_b(α) − min Φ_b] − [Φ(α) − Φ*], by
+re-scoring paths already solved (no OCP solve).  At α* it is the old floor.  (2) Every
+quantile of the floor is the ⌈(B + 1)·level⌉-th of the B values (``rank_quantile``: at B = 10
+and level 0.9 the largest), which a fresh draw stays under with probability ≥ 0.9; the
+interpolated quantile used before gives ≈ 0.83 at B = 10 (tests/ioc/test_excess.py measures
+both).  Same sizes as above (4 mixes × 3 subjects, 3 postures × 10 trials, 4 searched costs,
+B = 10), two seeds at once, one process each, nice 10, 413–444 s a seed.  On seeds the method
+was never developed or looked at, **5051 and 6067**:
+
+    cost                 reported          median width   percentile alone   median width
+    angle acceleration   11/12 (92 %)      42.1 pp         0/12              9.4 pp
+    energy               12/12 (100 %)     66.1 pp         6/12             11.2 pp
+    angle jerk            6/6  (100 %)     97.4 pp         0/6              14.9 pp
+
+outcomes 4 recovered, 19 missed but not identifiable, 1 missed.  The one interval that misses
+(5051 S03 of the default mix: angle acceleration 39.5 % against [0, 38.75 %]) misses by 0.7 pp.
+On 3031 and 4049 again (the seeds reported last time, and the subject whose miss led to this
+change; so not an independent test): angle acceleration 12/12 (44.7 pp), energy 12/12
+(56.3 pp), angle jerk 5/6 (100 pp): 3031 S03 is still missed (its draw is the most unlucky of
+25 of that body, ``bench/redraw.py``), and no interval lost its coverage.  JSON:
+bench/results/calibration_<seed>_s6.json.
 """
 
 from __future__ import annotations
