@@ -286,6 +286,14 @@ class _StudyFit(BaseModel):
     max_evaluations: Evaluations | None = Field(
         default=None, description="cap on each subject's IOC evaluations"
     )
+    costs: list[CostName] | None = Field(
+        default=None,
+        min_length=2,
+        max_length=8,
+        description="the costs whose weights every subject's fit searches (default: all eight)",
+    )
+
+    _costs = field_validator("costs")(classmethod(lambda cls, v: _check_costs(v)))
 
 
 class StudyParams(AssessmentParams, _StudyFit):

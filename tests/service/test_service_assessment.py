@@ -176,3 +176,43 @@ def test_a_study_subject_fans_out_and_its_assessment_reaches_the_aggregate(
     assert tidy.status_code == 200, tidy.text
     parts = {line.split(",")[2] for line in tidy.text.splitlines()[1:]}
     assert parts == {s}
+
+
+def test_a_study_profile_judges_the_generating_mix_by_its_own_threshold(
+    server, running_worker, tiny
+) -> None:
+    # two searched costs (the study's ``costs``) keep the profile small; the assessment part
+    # then finds the fit's generating mix in the subject's payload and gives it its threshold
+    with server.client() as client:
+        subject_id = upload_tiny(client, tiny, "tiny-study-profile", generating=True)
+        params = {"subject_ids": [subject_id], "models": ["hybrid"], "max_evaluations": 2,
+                  "costs": ["angle_acceleration", "energy"], "bootstrap": 2, "seed": 4,
+                  "profile": True}  # fmt: skip
+        job = client.post("/jobs", json={"kind": "study", "params": params}).json()
+        done = poll_job(client, job["id"], timeout=300)
+        assert done["status"] == "succeeded", done
+        result = client.get(f"/jobs/{job['id']}/result").json()
+    items = {i["part"]: i["payload"] for i in result["items"]}
+    s = f"subject/{subject_id}"
+    assert items[s]["ioc"]["searched"] == ["angle_acceleration", "energy"]
+    ident = items[f"{s}/assessment"]["identifiability"]
+    assert ident["noise_per_mix"] and ident["status"] == "complete"
+    # the library's rule on the stored payloads, the trials read as the CLI reads them
+    from reachlab.analysis import load_trial
+    from reachlab.arm import Subject
+    from reachlab.ioc import conditions_from_trials
+    from reachlab.study import generating_threshold
+
+    rec = tiny["record"]
+    body = Subject.from_anthropometry(rec["mass"], rec["height"])
+    trials = [load_trial(p.read_bytes(), filename=p.name, subject=body) for p, _ in tiny["files"]]
+    conds = conditions_from_trials(trials, [c for _, c in tiny["files"]])
+    judged = {**items[s]["ioc"], **items[f"{s}/assessment"]}
+    own = ident["generating_phi_threshold"]
+    assert own == pytest.approx(
+        generating_threshold(judged, conds, items[s]["generating"]), rel=1e-6
+    )
+    assert own >= items[s]["ioc"]["phi"] + ident["phi_floor_processing"]
+    (name,) = items["aggregate"]["subjects"]
+    per = items["aggregate"]["recovery"]["per_subject"][name]
+    assert per["true_within_phi_floor"] is (items[s]["generating"]["phi"] <= own)

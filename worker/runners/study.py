@@ -51,7 +51,7 @@ def run(
     trials = subject_trials(session, subject_id, Trial.analysis)
     grouped_trials = by_condition(trials)
     grouped = condition_trials(trials)
-    options = {"max_evaluations": p["max_evaluations"]} if p.get("max_evaluations") else None
+    options = {k: p[k] for k in ("max_evaluations", "costs") if p.get(k)} or None
     subject = subject_model(subject_row)
     # Any subject with a known generating mix (validated on write: schemas.GeneratingMix, the
     # form run_subject takes) gets the recovery evaluation.
