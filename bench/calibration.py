@@ -117,6 +117,11 @@ was never developed or looked at, **5051 and 6067**:
 
 outcomes 4 recovered, 19 missed but not identifiable, 1 missed.  The one interval that misses
 (5051 S03 of the default mix: angle acceleration 39.5 % against [0, 38.75 %]) misses by 0.7 pp.
+Angle jerk has the fewest subjects, so two more fresh seeds with only the pure angle-jerk and
+angle-acceleration mixes (``--mixes angle_jerk,angle_acceleration``, **7079 and 8089**; one
+after the other beside a ``bench/redraw.py`` run, 348 s and 225 s): angle jerk 6/6 (median width
+100 pp), angle acceleration 6/6 (75.8 pp).  Over the four fresh seeds: **angle jerk 12/12, angle
+acceleration 17/18 (94 %), energy 12/12**.
 On 3031 and 4049 again (the seeds reported last time, and the subject whose miss led to this
 change; so not an independent test): angle acceleration 12/12 (44.7 pp), energy 12/12
 (56.3 pp), angle jerk 5/6 (100 pp): 3031 S03 is still missed (its draw is the most unlucky of
