@@ -38,6 +38,15 @@ post-hoc count on Φ alone, not a coverage run).  The study row reproduces
 energy vertex's gap, 1.50 mm from the TRC files (twice the same), 1.07 mm from these in-memory
 markers, moves with the files' sub-micrometre rounding.  JSON: /work/notes/s03/ (fresh-*.json,
 redraw-check.json).
+
+Then (sixth session) each mix is judged with its own noise term and the floors are rank
+quantiles (``reachlab.ioc.excess``; the same sizes, the same 24 fresh draws, seeds 11–34; nice
+10, beside other runs, 24–80 s a draw): the reported angle-jerk interval covers the truth in
+**22 of 24 (92 %; 62 % before)**, the truth above its own threshold in 2 (9 before).  Median
+floor for the truth 3.37 mm (noise term 2.03 mm, against 1.10 mm at α*; processing 1.0–6.0 mm),
+median excess 1.92 mm.  The study's own draw is still missed: excess 4.59 mm against 2.39 mm
+(its truth's noise term, 1.32 mm, is no larger than α*'s: the resamples do not reach a shift of
+1.9 standard errors).  JSON: bench/results/redraw_3031_S03_s6.json.
 """
 
 from __future__ import annotations
