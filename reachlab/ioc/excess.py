@@ -64,14 +64,23 @@ class _Reference:
     def __init__(self, paths: Sequence[np.ndarray]) -> None:
         import shapely
 
-        ref = np.mean([np.asarray(p, dtype=float) for p in paths], axis=0)
-        self.line = shapely.LineString(ref)
+        self.path = np.mean([np.asarray(p, dtype=float) for p in paths], axis=0)
+        self.line = shapely.LineString(self.path)
         shapely.prepare(self.line)
-        self.chord = signed_chord_distance(ref)
+        self.chord = signed_chord_distance(self.path)
 
-    def phi(self, points: Any, chord: np.ndarray) -> float:
+    def phi(
+        self, points: Any, chord: np.ndarray, near: tuple[np.ndarray, float] | None = None
+    ) -> float:
+        """Φ1 of the simulated path (its shapely points and signed chord distances).  ``near``:
+        the points' distances to another reference and the largest vertex displacement M
+        between the two paths (same samples): each distance then moves by at most M, so only
+        the points within 2M of that largest distance can hold E_Cart's maximum."""
         import shapely
 
+        if near is not None:
+            d_other, shift = near
+            points = points[d_other >= d_other.max() - 2.0 * shift - 1e-12]
         e_cart = float(shapely.distance(points, self.line).max())
         return e_cart + float(np.abs(chord - self.chord).max())
 
@@ -115,10 +124,14 @@ class ExcessNoise:
         from reachlab.ioc.uncertainty import resample_conditions
 
         full = [_Reference(c.paths) for c in conditions]
-        per_resample = [
-            (phi_min, [_Reference(c.paths) for c in resample_conditions(conditions, self.seed, k)])
-            for k, phi_min in self.resamples
-        ]
+        per_resample = []
+        for k, phi_min in self.resamples:
+            refs = [_Reference(c.paths) for c in resample_conditions(conditions, self.seed, k)]
+            # how far each resample's mean path is from the full data's, vertex by vertex
+            shifts = [
+                float(np.hypot(*(r.path - f.path).T).max()) for r, f in zip(refs, full, strict=True)
+            ]
+            per_resample.append((phi_min, refs, shifts))
 
         def noise(hands: Sequence[np.ndarray]) -> float:
             import shapely
@@ -128,14 +141,16 @@ class ExcessNoise:
             pts = [shapely.points(np.asarray(h, dtype=float)) for h in hands]
             chords = [signed_chord_distance(h) for h in hands]
 
-            def phi(refs: list[_Reference]) -> float:
-                each = zip(refs, pts, chords, strict=True)
-                return float(np.mean([r.phi(p, c) for r, p, c in each]))
-
-            excess = phi(full) - self.phi_star
+            # distances to the full data's references, which bound those to every resample's
+            d_full = [shapely.distance(p, f.line) for p, f in zip(pts, full, strict=True)]
+            excess = float(
+                np.mean([f.phi(p, c) for f, p, c in zip(full, pts, chords, strict=True)])
+            )
+            excess -= self.phi_star
             s = []
-            for phi_min, refs in per_resample:
-                pb = phi(refs)
+            for phi_min, refs, shifts in per_resample:
+                each = zip(refs, pts, chords, d_full, shifts, strict=True)
+                pb = float(np.mean([r.phi(p, c, (d, m)) for r, p, c, d, m in each]))
                 s.append(pb - min(phi_min, pb) - excess)
             return max(0.0, rank_quantile(s, self.level))
 

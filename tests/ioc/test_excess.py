@@ -85,3 +85,23 @@ def test_the_rank_quantile_covers_a_fresh_draw_at_the_level(b: int) -> None:
     if b == 10:
         interpolated = np.mean(draws[:, -1] <= np.quantile(draws[:, :-1], 0.9, axis=1))
         assert interpolated < 0.85
+
+
+def test_the_pruned_cartesian_error_is_the_exact_one() -> None:
+    # the points whose distance to the full data's path is more than 2M below the largest
+    # cannot hold the maximum against a path whose vertices moved by at most M: the same
+    # E_Cart with them left out, on resample-like mean paths and simulated ones crossing them
+    rng = np.random.default_rng(11)
+    s = np.linspace(0, 1, N)[:, None]
+    for case in range(30):
+        base = np.hstack([0.3 * s, 0.08 * np.sin(np.pi * s)])
+        trials = [base + rng.normal(0, 0.01, 2) * s + rng.normal(0, 0.004) * s**3
+                  for _ in range(8)]  # fmt: skip
+        full = _Reference(trials)
+        resampled = _Reference([trials[i] for i in rng.integers(0, 8, 8)])
+        shift = float(np.hypot(*(resampled.path - full.path).T).max())
+        sim = base + rng.normal(0, 0.01) * np.sin(rng.integers(1, 4) * np.pi * s)
+        pts, chord = shapely.points(sim), signed_chord_distance(sim)
+        near = (shapely.distance(pts, full.line), shift)
+        assert resampled.phi(pts, chord, near) == resampled.phi(pts, chord), case
+        assert resampled.phi(pts, chord) == pytest.approx(Phi1([resampled.path]).errors(sim).phi)
