@@ -41,6 +41,12 @@ fit 5.7 s, bootstrap 52.7 s, bias 4.1 s, vertex gaps ≈ 61 s, profile 20.7 s (f
 bias 3.6 s, vertex gaps 30.5 s (512 solves; largest gap 6.2 mm, at pure torque change),
 profile 7.8 s (floor 6.3 mm, 50 rounds): 64 s in all (target ≤ 600 s).  Not measured under
 the load ≈ 9 above.
+With each mix's own noise term (``reachlab.ioc.excess``: every mix the vertex scan and the
+profile solve is re-scored against the 50 resamples' mean paths, ~0.15 s a mix on 5 postures),
+against c6191e8 one after the other on this machine without the compiled-OCP cache (load
+1.5–1.7; bench/results/ioc_b50_profile_{c6191e8,s6}.json): fit 3.9 / 4.0 s, bootstrap 21.1 /
+22.6 s, bias 3.7 / 4.1 s, vertex gaps 36.1 / 37.9 s, **profile 9.2 / 14.9 s** (50 / 56
+verification rounds; target ≤ 120 s): **74 / 84 s in all** (target ≤ 600 s).
 """
 
 from __future__ import annotations

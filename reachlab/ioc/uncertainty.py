@@ -180,6 +180,20 @@ def _seeded(token: str, setup: Setup) -> tuple[InnerEvaluator, list[SolveRecord]
     return _SEEDED[token]
 
 
+# per worker process: the noise scorer of one profile (its B × conditions references built
+# once, not once per direction), with its value at α* (every direction starts there)
+_SCORERS: dict[str, tuple[Callable[[Sequence[np.ndarray]], float], list[float]]] = {}
+
+
+def _noise_at(
+    token: str, noise: ExcessNoise, conditions: Sequence[Condition]
+) -> tuple[Callable[[Sequence[np.ndarray]], float], list[float]]:
+    if token not in _SCORERS:
+        _SCORERS.clear()
+        _SCORERS[token] = (noise.scorer(conditions), [])
+    return _SCORERS[token]
+
+
 def _map(fn: Callable[[Any], Any], jobs: Sequence[Any], processes: int,
          on_result: Callable[[int, Any], None] | None = None,
          should_stop: Callable[[], bool] | None = None) -> list[Any]:  # fmt: skip
@@ -470,7 +484,7 @@ def _profile_task(job: tuple) -> dict[str, Any]:
     token, setup, cost, sign, shared, noise, rounds, radius = job
     ev0, records0, warm = _seeded(token, setup)
     metrics = [Phi1(c.paths) for c in setup.conditions]
-    scorer = None if noise is None else noise.scorer(setup.conditions)
+    scorer, at_star = (None, []) if noise is None else _noise_at(token, noise, setup.conditions)
 
     def threshold_at(records: Sequence[SolveRecord]) -> float:
         """Φ* + the shared floor + this mix's own noise term (``reachlab.ioc.excess``)."""
@@ -491,7 +505,9 @@ def _profile_task(job: tuple) -> dict[str, Any]:
     current = Evaluation(setup.alpha, _phi(records0), records0, 0)
     x_cur = x_star
     solves = 0
-    visited = [(x_cur, current, threshold_at(records0))]
+    if scorer is not None and not at_star:
+        at_star.append(threshold_at(records0))  # the same α* for every direction
+    visited = [(x_cur, current, at_star[0] if at_star else threshold_at(records0))]
     for _ in range(rounds):
         # the local model's constraint uses the threshold of the last verified mix (the noise
         # term grows away from α*); each proposal is then judged by its own
@@ -593,6 +609,7 @@ def profile(
         tasks = _map(_profile_task, jobs, processes, report, should_stop)
     finally:
         _SEEDED.pop(token, None)
+        _SCORERS.pop(token, None)
     base = result.mean_contributions()
     points = [v for t in tasks if t is not None for v in t["visited"]]
     within = [
