@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -158,4 +158,15 @@ def conditions_from_trials(
                 end_point=None if end is None else (float(end[0]), float(end[1])),
             )
         )
+    return out
+
+
+def resample_conditions(conditions: Sequence[Condition], seed: int, index: int) -> list[Condition]:
+    """Resample ``index`` of the trials of every condition (with replacement, same counts): the
+    bootstrap's resample k of ``seed`` (``reachlab.ioc.uncertainty``), the same in any process."""
+    rng = np.random.default_rng([int(seed), int(index)])
+    out = []
+    for c in conditions:
+        pick = rng.integers(0, len(c.paths), len(c.paths))
+        out.append(replace(c, paths=[c.paths[i] for i in pick]))
     return out

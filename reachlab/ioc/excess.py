@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from reachlab.features import signed_chord_distance
-from reachlab.ioc.conditions import Condition
+from reachlab.ioc.conditions import Condition, resample_conditions
 
 EXCESS_RULE = (
     "noise(α) = level-quantile (the ⌈(B+1)·level⌉-th of the B values) over bootstrap "
@@ -121,8 +121,6 @@ class ExcessNoise:
     def scorer(self, conditions: Sequence[Condition]) -> Callable[[Sequence[np.ndarray]], float]:
         """noise(α) from α's simulated hand paths (time-normalised, one per condition in the
         order of ``conditions``, the fit's own).  Builds every resample's references once."""
-        from reachlab.ioc.uncertainty import resample_conditions
-
         full = [_Reference(c.paths) for c in conditions]
         per_resample = []
         for k, phi_min in self.resamples:

@@ -77,7 +77,7 @@ from reachlab.arm import Subject
 from reachlab.costs import COST_NAMES, MODELS, PAPER_RESCALING
 from reachlab.errors import ParameterError
 from reachlab.ioc.bilevel import X_MAX, Evaluation, Search, Tracker
-from reachlab.ioc.conditions import Condition
+from reachlab.ioc.conditions import Condition, resample_conditions
 from reachlab.ioc.excess import EXCESS_RULE, ExcessNoise, rank_quantile
 from reachlab.ioc.fast import _linear_terms, fast_search_from, lp_rows
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool, SolveRecord
@@ -226,16 +226,6 @@ def _map(fn: Callable[[Any], Any], jobs: Sequence[Any], processes: int,
 
 # ---------------------------------------------------------------------------------------------
 # 1. bootstrap over trials
-
-
-def resample_conditions(conditions: Sequence[Condition], seed: int, index: int) -> list[Condition]:
-    """Resample ``index`` of the trials of every condition (with replacement, same counts)."""
-    rng = np.random.default_rng([int(seed), int(index)])
-    out = []
-    for c in conditions:
-        pick = rng.integers(0, len(c.paths), len(c.paths))
-        out.append(dataclasses.replace(c, paths=[c.paths[i] for i in pick]))
-    return out
 
 
 def _resample_task(job: tuple) -> dict[str, Any]:

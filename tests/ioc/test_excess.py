@@ -10,7 +10,7 @@ from reachlab.features import signed_chord_distance
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.excess import ExcessNoise, _Reference, rank_quantile
 from reachlab.ioc.metrics import Phi1
-from reachlab.ioc.uncertainty import resample_conditions
+from reachlab.ioc.conditions import resample_conditions
 
 N = 200
 

@@ -371,7 +371,7 @@ def test_openapi_documents_every_job_kind(client) -> None:
         "CompareParams": ["models", "trial_ids", "target", "nodes", "bar_cost_models", "bar_step"],
         "StudyParams": [
             "subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations",
-            *ASSESSMENT,
+            "costs", *ASSESSMENT,
         ],
     }  # fmt: skip
     for name, names in fields.items():
@@ -472,7 +472,7 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
         },
         "study": {
             "ioc_method": "fast", "metric": "phi1", "target": "bar", "models": None,
-            "max_evaluations": None, **NO_ASSESSMENT,
+            "max_evaluations": None, "costs": None, **NO_ASSESSMENT,
         },
     }  # fmt: skip
     jobs = []
