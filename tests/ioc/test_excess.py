@@ -7,10 +7,9 @@ import pytest
 import shapely
 
 from reachlab.features import signed_chord_distance
-from reachlab.ioc.conditions import Condition
+from reachlab.ioc.conditions import Condition, resample_conditions
 from reachlab.ioc.excess import ExcessNoise, _Reference, rank_quantile
 from reachlab.ioc.metrics import Phi1
-from reachlab.ioc.conditions import resample_conditions
 
 N = 200
 

@@ -11,8 +11,8 @@ import pytest
 from reachlab.analysis import load_trial
 from reachlab.arm import Subject
 from reachlab.compare import measured_condition
-from reachlab.ioc.metrics import Phi1
 from reachlab.ioc.conditions import resample_conditions
+from reachlab.ioc.metrics import Phi1
 from reachlab.study import aggregate, ioc_conditions, run_subject
 from tests.tiny_subject import tiny_study
 
