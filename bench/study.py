@@ -13,7 +13,10 @@ runs them; issue 12's target: 20 subjects, B = 20, 2 workers ≤ 30 min.
 Measured: 20 subjects × 5 postures × 20 trials, B = 20 with the processing bias, 2 workers
 (not niced, the shared machine at load 1–4): 795 s wall (target ≤ 30 min), 1127 s CPU (56 s
 per subject; median per subject: fit 6.5 s, bootstrap 49 s), synthesis 21 s before it.  At
-load 9–14 (nice 10) 2 subjects took 553 s (60 s CPU per subject).
+load 9–14 (nice 10) 2 subjects took 553 s (60 s CPU per subject).  Again in the sixth session
+(the engine of issue 16, the rank-quantile floor; load ≈ 1.7, not niced; bench/results/
+study_20x20_b20_2workers_s6.json): **460 s wall**, 891 s CPU (44.5 s per subject; median per
+subject: fit 4.7 s, bootstrap + bias 31.0 s), 2277 OCP solves, none failed.
 Without the bootstrap (issue 16's target: 20 subjects ≤ 2 min on 2 workers, 2 workers ≥ 1.8×
 one), after the sensitivity fix (bench/results/study_20x20_1and2workers_s5.json; a helper's
 small runs beside it, load 1.9–2.2): 1 worker 168 s, 2 workers 113 s, 1.48×; 8.3 s CPU per
