@@ -41,7 +41,14 @@ function floorParts(ident) {
   const own = ident.noise_per_mix && ident.phi_threshold_max > ident.phi_threshold
     ? `; each mix is judged with its own noise term, the largest floor of an accepted mix ${mm(ident.phi_threshold_max - ident.phi_optimum)}`
     : "";
-  return `: noise ${mm(ident.phi_floor_noise)} + processing ${mm(ident.phi_floor_processing)} at the optimum${own}`;
+  // the largest gap from a pure cost whose simulated recordings did not match the measured ones
+  const corners = ident.phi_floor_processing_vertices || {};
+  const worst = Object.keys(corners).reduce((a, b) => (a == null || corners[b] > corners[a] ? b : a), null);
+  const unsure = worst != null && corners[worst] >= ident.phi_floor_processing
+    && (ident.phi_floor_processing_unmatched || []).includes(worst)
+    ? `; the processing gap is pure ${worst}'s, whose simulated recordings did not reproduce the measured start and duration: uncertain`
+    : "";
+  return `: noise ${mm(ident.phi_floor_noise)} + processing ${mm(ident.phi_floor_processing)} at the optimum${own}${unsure}`;
 }
 
 const mm = (metres) => `${fmt(1000 * metres, 2)} mm`; // Φ1 is in metres

@@ -262,6 +262,9 @@ def _print_assessment(out: dict[str, Any]) -> None:
             )
             print(f"  (noise floor {ident['phi_floor_noise']:.3g} + processing "
                   f"{ident['phi_floor_processing']:.3g}{where})")  # fmt: skip
+            if where and worst in (ident.get("phi_floor_processing_unmatched") or []):
+                print(f"  (pure {worst}'s simulated recordings did not reproduce the measured "
+                      "start and duration in every condition: that gap is uncertain)")  # fmt: skip
             if ident.get("noise_per_mix"):
                 # away from the optimum each mix carries its own, larger noise term
                 largest = (

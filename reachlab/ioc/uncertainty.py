@@ -1183,6 +1183,13 @@ def after_bootstrap(
             ident["phi_floor_processing_vertices"] = {
                 n: t["phi_gap"] for n, t in corners.get("vertices", {}).items() if "phi_gap" in t
             }
+            # pure costs whose simulated recordings did not reproduce the measured start and
+            # duration in every condition: their gaps still count (leaving them out loses the
+            # truths at those vertices), but the floor leaning on one is said to be uncertain
+            ident["phi_floor_processing_unmatched"] = sorted(
+                n for n, t in corners.get("vertices", {}).items()
+                if "phi_gap" in t and not t.get("conditions_matched", True)
+            )  # fmt: skip
             ident["phi_floor_rule"] = (
                 (EXCESS_RULE if noise else FLOOR_RULE) + PROCESSING_FLOOR_RULE
                 + (VERTEX_FLOOR_RULE if corners else "")

@@ -179,6 +179,11 @@ def test_the_profile_floor_holds_the_processing_gap_of_the_true_pure_cost(subjec
     assert ident["phi_floor_processing"] == pytest.approx(
         max(ident["phi_floor_processing_at_optimum"], *gaps.values())
     )
+    # the pure costs whose simulated recordings did not match are named, and only those
+    vertices = rep["processing_bias"]["vertices"]["vertices"]
+    assert ident["phi_floor_processing_unmatched"] == sorted(
+        n for n, v in vertices.items() if not v["conditions_matched"]
+    )
     assert ident["phi_threshold"] == pytest.approx(
         fit.phi + ident["phi_floor_noise"] + ident["phi_floor_processing"]
     )
