@@ -148,20 +148,25 @@ def test_the_schema_states_the_cap(server) -> None:
     assert IocParams(profile=True).bootstrap == 20
 
 
+def _study(server, tiny: dict, name: str, **params) -> tuple[dict, str, dict]:
+    """A study of the tiny subject (its generating mix known) with two resamples, run to its
+    end: (the job as created, the subject's part key, the result's payloads by part)."""
+    with server.client() as client:
+        subject_id = upload_tiny(client, tiny, name, generating=True)
+        params = {"subject_ids": [subject_id], "models": ["hybrid"], "max_evaluations": 2,
+                  "bootstrap": 2, **params}  # fmt: skip
+        job = client.post("/jobs", json={"kind": "study", "params": params}).json()
+        done = poll_job(client, job["id"], timeout=300)
+        assert done["status"] == "succeeded", done
+        result = client.get(f"/jobs/{job['id']}/result").json()
+    return job, f"subject/{subject_id}", {i["part"]: i["payload"] for i in result["items"]}
+
+
 def test_a_study_subject_fans_out_and_its_assessment_reaches_the_aggregate(
     server, running_worker, tiny
 ) -> None:
-    with server.client() as client:
-        subject_id = upload_tiny(client, tiny, "tiny-study", generating=True)
-        params = {"subject_ids": [subject_id], "models": ["hybrid"], "max_evaluations": 2,
-                  "bootstrap": 2, "seed": 1}  # fmt: skip
-        job = client.post("/jobs", json={"kind": "study", "params": params}).json()
-        s = f"subject/{subject_id}"
-        assert job["parts_total"] == 1 + 2 + 1 + 1  # subject, resamples, assessment, aggregate
-        done = poll_job(client, job["id"], timeout=240)
-        assert done["status"] == "succeeded", done
-        result = client.get(f"/jobs/{job['id']}/result").json()
-    items = {i["part"]: i["payload"] for i in result["items"]}
+    job, s, items = _study(server, tiny, "tiny-study", seed=1)
+    assert job["parts_total"] == 1 + 2 + 1 + 1  # subject, resamples, assessment, aggregate
     assert set(items) == {s, f"{s}/bootstrap/0", f"{s}/bootstrap/1", f"{s}/assessment", "aggregate"}
     unc = items[f"{s}/assessment"]["uncertainty"]
     assert unc["bootstrap"] == 2 and unc["completed"] == 2
@@ -183,17 +188,8 @@ def test_a_study_profile_judges_the_generating_mix_by_its_own_threshold(
 ) -> None:
     # two searched costs (the study's ``costs``) keep the profile small; the assessment part
     # then finds the fit's generating mix in the subject's payload and gives it its threshold
-    with server.client() as client:
-        subject_id = upload_tiny(client, tiny, "tiny-study-profile", generating=True)
-        params = {"subject_ids": [subject_id], "models": ["hybrid"], "max_evaluations": 2,
-                  "costs": ["angle_acceleration", "energy"], "bootstrap": 2, "seed": 4,
-                  "profile": True}  # fmt: skip
-        job = client.post("/jobs", json={"kind": "study", "params": params}).json()
-        done = poll_job(client, job["id"], timeout=300)
-        assert done["status"] == "succeeded", done
-        result = client.get(f"/jobs/{job['id']}/result").json()
-    items = {i["part"]: i["payload"] for i in result["items"]}
-    s = f"subject/{subject_id}"
+    _, s, items = _study(server, tiny, "tiny-study-profile", seed=4, profile=True,
+                         costs=["angle_acceleration", "energy"])  # fmt: skip
     assert items[s]["ioc"]["searched"] == ["angle_acceleration", "energy"]
     ident = items[f"{s}/assessment"]["identifiability"]
     assert ident["noise_per_mix"] and ident["status"] == "complete"
