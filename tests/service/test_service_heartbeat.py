@@ -89,21 +89,30 @@ def _part_row(url: str, job_id: int, part: str | None = None) -> tuple | None:
     return rows[0] if rows else None
 
 
+def _beaten_row(url: str, job_id: int) -> tuple | None:
+    """The first running part (by name) whose heartbeat has advanced since its claim."""
+    rows = db_rows(
+        url,
+        "SELECT part, attempts, started_at, heartbeat_at, worker FROM job_parts "
+        "WHERE job_id = :j AND status = 'running' AND heartbeat_at > started_at ORDER BY part",
+        j=job_id,
+    )
+    return rows[0] if rows else None
+
+
 def test_killed_worker_part_resent_by_heartbeat(own_service, logs) -> None:
     server, victim, env, url = own_service
     rescuer = Worker(env, logs / "hb-rescuer.log", f"hbrescuer-{os.getpid()}")
     try:
         with server.client() as client:
             job = client.post("/jobs", json={"kind": "simulate", "params": SLOW}).json()
-            first = wait_for(lambda: _part_row(url, job["id"]), 120, "a running part")
-            part = first[0]
-            # The heartbeat advances while the part computes.
-            beating = wait_for(
-                lambda: (row := _part_row(url, job["id"], part)) and row[3] > first[3] and row,
-                BEAT * 4,
-                "a heartbeat after the claim",
-            )
-            assert beating[0] == part and beating[1] == 1
+            wait_for(lambda: _part_row(url, job["id"]), 120, "a running part")
+            # The heartbeat advances while a part computes (the claim writes heartbeat_at =
+            # started_at): whichever running part beats first is the one killed mid-way.
+            beating = wait_for(lambda: _beaten_row(url, job["id"]), BEAT * 4,
+                               "a heartbeat after the claim")  # fmt: skip
+            part = beating[0]
+            assert beating[1] == 1
             victim.kill9()  # main process and pool: nothing acks, nothing rejects, no restart
             killed_at = time.time()
             last_beat: datetime = beating[3]
