@@ -81,8 +81,11 @@ class _Reference:
         if near is not None:
             d_other, shift = near
             points = points[d_other >= d_other.max() - 2.0 * shift - 1e-12]
-        e_cart = float(shapely.distance(points, self.line).max())
-        return e_cart + float(np.abs(chord - self.chord).max())
+        return self.phi_at(shapely.distance(points, self.line), chord)
+
+    def phi_at(self, distances: np.ndarray, chord: np.ndarray) -> float:
+        """Φ1 from the points' distances to this path (E_Cart their largest) and their chords."""
+        return float(distances.max()) + float(np.abs(chord - self.chord).max())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,10 +144,8 @@ class ExcessNoise:
 
             # distances to the full data's references, which bound those to every resample's
             d_full = [shapely.distance(p, f.line) for p, f in zip(pts, full, strict=True)]
-            excess = float(
-                np.mean([f.phi(p, c) for f, p, c in zip(full, pts, chords, strict=True)])
-            )
-            excess -= self.phi_star
+            each_full = zip(full, d_full, chords, strict=True)
+            excess = float(np.mean([f.phi_at(d, c) for f, d, c in each_full])) - self.phi_star
             s = []
             for phi_min, refs, shifts in per_resample:
                 each = zip(refs, pts, chords, d_full, shifts, strict=True)
