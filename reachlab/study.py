@@ -178,8 +178,8 @@ def _true_contributions(
 def generating_threshold(
     ioc: Mapping[str, Any], conditions: Sequence[Any], generating: Mapping[str, Any]
 ) -> float | None:
-    """The identifiability profile's threshold for the generating mix itself: Φ* + the shared
-    floor + its own noise term (``reachlab.ioc.excess``), or None when the profile did not use
+    """The identifiability profile's threshold for the generating mix itself: Φ* + its own
+    noise term (``reachlab.ioc.excess``), or None when the profile did not use
     per-mix noise terms or a condition's solve of the mix did not converge."""
     from reachlab.ioc.excess import ExcessNoise
 
@@ -193,7 +193,7 @@ def generating_threshold(
     if any(c.name not in hands for c in conditions):
         return None
     own = noise.scorer(conditions)([np.asarray(hands[c.name]) for c in conditions])
-    return float(ioc["phi"]) + float(ident["phi_floor_processing"]) + own
+    return float(ioc["phi"]) + own
 
 
 def _anova(by_condition: Mapping[str, Sequence[float]], parameter: str) -> dict | None:

@@ -33,22 +33,14 @@ function intervalTrace(name, xs, mid, low, high, { color = "#111", symbol = "dia
 
 // The fit's mean contribution per cost (bars), its bootstrap interval (median marker, error
 // bars low–high) and its identifiability range (min–max over the mixes within the Φ floor).
-// the floor's parts, as after_bootstrap reports them: trial-to-trial noise and the motion
-// analysis's processing gap (its largest, at the optimum or at a pure cost); with a noise
-// term per mix (noise_per_mix) the noise is the optimum's, and mixes farther away carry more
+// the floor, as after_bootstrap reports it: trial-to-trial noise at the optimum; with a noise
+// term per mix (noise_per_mix) mixes farther away carry more
 function floorParts(ident) {
-  if (ident.phi_floor_noise == null || ident.phi_floor_processing == null) return "";
+  if (ident.phi_floor_noise == null) return "";
   const own = ident.noise_per_mix && ident.phi_threshold_max > ident.phi_threshold
     ? `; each mix is judged with its own noise term, the largest floor of an accepted mix ${mm(ident.phi_threshold_max - ident.phi_optimum)}`
     : "";
-  // the largest gap from a pure cost whose simulated recordings did not match the measured ones
-  const corners = ident.phi_floor_processing_vertices || {};
-  const worst = Object.keys(corners).reduce((a, b) => (a == null || corners[b] > corners[a] ? b : a), null);
-  const unsure = worst != null && corners[worst] >= ident.phi_floor_processing
-    && (ident.phi_floor_processing_unmatched || []).includes(worst)
-    ? `; the processing gap is pure ${worst}'s, whose simulated recordings did not reproduce the measured start and duration: uncertain`
-    : "";
-  return `: noise ${mm(ident.phi_floor_noise)} + processing ${mm(ident.phi_floor_processing)} at the optimum${own}${unsure}`;
+  return `: noise ${mm(ident.phi_floor_noise)} at the optimum${own}`;
 }
 
 const mm = (metres) => `${fmt(1000 * metres, 2)} mm`; // Φ1 is in metres
@@ -74,8 +66,8 @@ export function drawContributionIntervals(parent, r, prefix = "") {
   }
   const u = r.uncertainty || {};
   const captionBits = [
-    unc ? `Black: median and ${Math.round(100 * (u.level ?? 0.9))} % percentile interval over ${u.used ?? "?"} of ${u.bootstrap ?? "?"} bootstrap resamples of the trials (${u.status ?? "?"}).` : null,
-    ident?.phi_floor != null ? `Red: the range over the mixes whose Φ is within the floor ${mm(ident.phi_floor)} of the optimum (the data cannot tell them apart)${floorParts(ident)}.` : null,
+    unc ? `Black: median and ${Math.round(100 * (u.level ?? 0.9))} % confidence interval (bootstrap percentile) over ${u.used ?? "?"} of ${u.bootstrap ?? "?"} bootstrap resamples of the trials (${u.status ?? "?"}).` : null,
+    ident?.phi_floor != null ? `Red: the identifiability range, not a confidence interval: the range over the mixes whose Φ is within the floor ${mm(ident.phi_floor)} of the optimum (the data cannot tell them apart)${floorParts(ident)}.` : null,
   ];
   figure(parent, {
     id: `${prefix}fig-contribution-intervals`,
@@ -86,6 +78,13 @@ export function drawContributionIntervals(parent, r, prefix = "") {
     csv: () => [["cost", "fit", "boot_median", "boot_low", "boot_high", "ident_min", "ident_max", "trades_with"], COSTS.map((c) => [c, r.mean_contributions?.[c], unc?.[c]?.median, unc?.[c]?.low, unc?.[c]?.high, ident?.[c]?.min, ident?.[c]?.max, ident?.[c]?.max_trades_with ?? ident?.[c]?.min_trades_with ?? ""])],
     height: 380,
   });
+  const vague = ident ? COSTS.filter((c) => ident[c]?.searched && ident[c].max - ident[c].min >= 0.5) : [];
+  if (vague.length) {
+    parent.append(h("div", { class: "notice warn", id: `${prefix}not-identifiable` }, vague.map((c) => {
+      const t = ident[c].min_trades_with || ident[c].max_trades_with;
+      return `${COST_SHORT[c] || c} is not identifiable from these conditions (anywhere in ${fmt(100 * ident[c].min, 0)}–${fmt(100 * ident[c].max, 0)} %)${t ? `: it trades with ${COST_SHORT[t] || t}` : ""}.`;
+    }).join(" ")));
+  }
   if (ident) {
     const rows = COSTS.filter((c) => ident[c]?.searched).map((c) => ({ c, ...ident[c] }));
     parent.append(

@@ -235,13 +235,32 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
+NOT_IDENTIFIABLE_SPAN = 0.5  # a contribution range this wide says the data cannot tell
+
+
+def identifiability_words(ident: dict[str, Any]) -> list[str]:
+    """What the identifiability ranges say, in words: the costs whose contribution these
+    recordings cannot pin down, and the costs each one trades with."""
+    out = []
+    for name in COST_NAMES:
+        r = ident.get(name) or {}
+        if r.get("searched") and r["max"] - r["min"] >= NOT_IDENTIFIABLE_SPAN:
+            trade = r.get("min_trades_with") or r.get("max_trades_with")
+            with_ = f": it trades with {trade}" if trade else ""
+            out.append(
+                f"{name} is not identifiable from these conditions (anywhere in "
+                f"{100 * r['min']:.0f}–{100 * r['max']:.0f} %){with_}"
+            )
+    return out
+
+
 def _print_assessment(out: dict[str, Any]) -> None:
     unc, ident, cv = out.get("uncertainty"), out.get("identifiability"), out.get("cross_validation")
     if unc and "contributions" in unc:
         print(
-            f"bootstrap ({unc['used']}/{unc['bootstrap']} resamples, {unc['status']}): "
-            f"{100 * unc['level']:.0f} % intervals of the mean contribution "
-            f"({' + '.join(unc.get('intervals_include', ['bootstrap']))})"
+            f"confidence intervals, level {100 * unc['level']:.0f} % (bootstrap of the trials, "
+            f"{unc['used']}/{unc['bootstrap']} resamples, {unc['status']}) of the mean "
+            "contribution:"
         )
         for name, iv in unc["contributions"].items():
             if iv["high"] > 1e-4:
@@ -250,34 +269,22 @@ def _print_assessment(out: dict[str, Any]) -> None:
     elif unc:
         print(f"bootstrap: {unc['status']} ({unc['used']} usable resamples)")
     if ident and "phi_floor" in ident:
-        print(f"indistinguishable mixes (Φ ≤ Φ* + {ident['phi_floor']:.3g}): contribution ranges")
-        if "phi_floor_noise" in ident:
-            # the floor's parts: what the processing alone can hide, and where it is largest
-            corners = ident.get("phi_floor_processing_vertices") or {}
-            worst = max(corners, key=corners.__getitem__, default=None)
-            where = (
-                f", largest at pure {worst}"
-                if worst is not None and corners[worst] >= ident["phi_floor_processing"]
-                else ""
-            )
-            print(f"  (noise floor {ident['phi_floor_noise']:.3g} + processing "
-                  f"{ident['phi_floor_processing']:.3g}{where})")  # fmt: skip
-            if where and worst in (ident.get("phi_floor_processing_unmatched") or []):
-                print(f"  (pure {worst}'s simulated recordings did not reproduce the measured "
-                      "start and duration in every condition: that gap is uncertain)")  # fmt: skip
-            if ident.get("noise_per_mix"):
-                # away from the optimum each mix carries its own, larger noise term
-                largest = (
-                    ident.get("phi_threshold_max", ident["phi_threshold"]) - ident["phi_optimum"]
-                )
-                print(f"  (at the optimum; each mix is judged with its own noise term: the "
-                      f"largest floor of an accepted mix {largest:.3g})")  # fmt: skip
+        print("identifiability ranges (not confidence intervals): the contributions over the "
+              f"mixes these recordings cannot reject (Φ ≤ Φ* + {ident['phi_floor']:.3g} at the "
+              "optimum)")  # fmt: skip
+        if ident.get("noise_per_mix"):
+            # away from the optimum each mix carries its own, larger noise term
+            largest = ident.get("phi_threshold_max", ident["phi_threshold"]) - ident["phi_optimum"]
+            print(f"  (each mix is judged with its own noise term: the largest floor of an "
+                  f"accepted mix {largest:.3g})")  # fmt: skip
         for name in COST_NAMES:
             r = ident[name]
             if r.get("searched"):
                 trade = r.get("min_trades_with")
                 extra = f"   (traded with {trade})" if trade else ""
                 print(f"  {name:20s} {100 * r['min']:5.1f} – {100 * r['max']:5.1f} %{extra}")
+        for line in identifiability_words(ident):
+            print(f"  {line}")
     if cv:
         print("cross-validation (left-out posture: Φ1 of the fit vs the best single cost, cm)")
         for name, f in cv.items():

@@ -10,6 +10,7 @@ import numpy as np
 
 from reachlab.arm import POSTURES
 from reachlab.errors import ParameterError
+from reachlab.ioc.measured import Measurement
 from reachlab.ioc.metrics import N_SAMPLES
 
 
@@ -33,6 +34,7 @@ class Condition:
     end_point: tuple[float, float] | None = None
     theta: np.ndarray | None = field(default=None, kw_only=True)
     speed: np.ndarray | None = field(default=None, kw_only=True)
+    measurement: Measurement | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
         self.theta0 = np.asarray(self.theta0, dtype=float).reshape(2)
@@ -134,7 +136,8 @@ def conditions_from_trials(
     """Group analysed trials (``reachlab.analysis.TrialAnalysis``) by condition label.
 
     The condition's start posture and duration are the trials' means; with ``point_to_point``
-    its end point is the mean measured end point.  Conditions keep the order of first appearance.
+    its end point is the mean measured end point; its ``measurement`` is the trials' processing.
+    Conditions keep the order of first appearance.
     """
     if len(trials) != len(labels):
         raise ParameterError(f"{len(trials)} trials but {len(labels)} condition labels")
@@ -156,6 +159,7 @@ def conditions_from_trials(
                 duration=duration,
                 paths=paths,
                 end_point=None if end is None else (float(end[0]), float(end[1])),
+                measurement=Measurement.of_trials(group),
             )
         )
     return out

@@ -16,6 +16,7 @@ the solver's standard start and the solution with the lower OCP cost C(α) is ke
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
@@ -26,7 +27,8 @@ import numpy as np
 
 from reachlab.arm import Subject
 from reachlab.ioc.conditions import Condition
-from reachlab.ioc.metrics import PathErrors, Phi1, time_normalised
+from reachlab.ioc.measured import Matched, Nuisance, solve_measured
+from reachlab.ioc.metrics import Phi1, time_normalised
 
 
 @dataclass(frozen=True)
@@ -70,9 +72,11 @@ class SolveRecord:
     jacobian: np.ndarray | None = None  # d hand / d α, (200, 2, 8), when asked for
 
 
-def _fitted(sol: Any) -> dict[str, Any]:
-    f = sol.features
-    return {
+def _fitted(sol: Any, matched: Matched | None = None) -> dict[str, Any]:
+    """The planned movement, and with a measured condition, what its measurement gives: the
+    features (RP, MV, sIPC, r²) of the measured path, as the recordings' are."""
+    f = sol.features if matched is None else matched.measured.features
+    out = {
         "t": np.asarray(sol.t).tolist(),
         "hand": np.asarray(sol.hand).tolist(),
         "theta": np.asarray(sol.theta).tolist(),
@@ -82,6 +86,32 @@ def _fitted(sol: Any) -> dict[str, Any]:
         "joint_coupling_r2": f.joint_coupling_r2,
         "endpoint": {"x": f.end_x, "y": f.end_y},
     }
+    if matched is not None:
+        m = matched.measured
+        out["measured"] = {
+            "hand": m.path.tolist(),
+            "theta": m.theta.tolist(),
+            "duration": m.duration,
+            "theta0": m.theta0.tolist(),
+            "onset_s": m.onset_s,
+            "offset_s": m.offset_s,
+            "matched": matched.matched,
+            "mismatch": matched.mismatch,
+            **matched.nuisance.to_dict(),
+        }
+    return out
+
+
+@dataclass
+class Archived:
+    """A converged inner solve kept for warm starts: its weight direction, solution, Φc, the
+    path Φc was scored on, and the nuisance of a measured condition."""
+
+    direction: np.ndarray
+    solution: Any
+    phi: float
+    hand: np.ndarray
+    nuisance: Nuisance | None = None
 
 
 class InnerEvaluator:
@@ -103,13 +133,13 @@ class InnerEvaluator:
         self.solver = get_solver(
             config.target, config.nodes, config.energy, max_wall_time=config.max_wall_time
         )
-        # per condition: (normalised α, solution, Φc) of recent converged solves
-        self.warm: dict[str, list[tuple[np.ndarray, Any, float]]] = {}
+        # per condition: the recent converged solves
+        self.warm: dict[str, list[Archived]] = {}
 
     def reset(self) -> None:
         self.warm.clear()
 
-    def archive(self) -> dict[str, list[tuple[np.ndarray, Any, float]]]:
+    def archive(self) -> dict[str, list[Archived]]:
         """A copy of the warm-start archive, to start other searches from the same state."""
         return {name: list(entries) for name, entries in self.warm.items()}
 
@@ -117,7 +147,7 @@ class InnerEvaluator:
         self,
         conditions: Sequence[Condition],
         metrics: Sequence[Phi1],
-        archive: dict[str, list[tuple[np.ndarray, Any, float]]] | None = None,
+        archive: dict[str, list[Archived]] | None = None,
     ) -> None:
         """Compare with other recordings of the same OCPs (e.g. a bootstrap resample of the
         trials): the OCPs (start posture, duration, end point) must be those of the current
@@ -130,7 +160,7 @@ class InnerEvaluator:
         source = self.warm if archive is None else archive
         by_name = {c.name: m for c, m in zip(self.conditions, self.metrics, strict=True)}
         self.warm = {
-            name: [(u, sol, self._record(by_name[name], sol)[0].phi) for (u, sol, _) in entries]
+            name: [dataclasses.replace(e, phi=by_name[name].errors(e.hand).phi) for e in entries]
             for name, entries in source.items()
         }
 
@@ -141,25 +171,60 @@ class InnerEvaluator:
         u = alpha / self._scale(alpha)
         return u / max(float(u.sum()), 1e-300)
 
-    def _nearest(self, name: str, alpha: np.ndarray) -> tuple[Any, float | None]:
-        """The archived solution whose weight direction is closest to α (warm start)."""
+    def _nearest(self, name: str, alpha: np.ndarray) -> Archived | None:
+        """The archived solve whose weight direction is closest to α (warm start)."""
         entries = self.warm.get(name)
         if not entries:
-            return None, None
+            return None
         u = self._direction(alpha)
-        _, sol, phi = min(entries, key=lambda e: float(np.abs(e[0] - u).sum()))
-        return sol, phi
+        return min(entries, key=lambda e: float(np.abs(e.direction - u).sum()))
 
-    def _solve(self, alpha: np.ndarray, cond: Condition, warm: Any) -> Any:
-        end = cond.end_point if self.config.target == "point" else None
+    def _ocp(
+        self, alpha: np.ndarray, theta0: np.ndarray, duration: float, end: Any, warm: Any
+    ) -> Any:
         sol = self.solver.solve(
-            self._floored(alpha), self.subject, cond.theta0, cond.duration, end_point=end,
-            warm_start=warm,
-        )  # fmt: skip
+            self._floored(alpha), self.subject, theta0, duration, end_point=end, warm_start=warm
+        )
         # contributions as of the searched α itself (the floor's share is ~1e-9)
         total = float(np.dot(alpha, sol.costs))
         sol.contributions = alpha * sol.costs / total if total > 0 else sol.contributions
         return sol
+
+    def _solve(
+        self, alpha: np.ndarray, cond: Condition, warm: Archived | None
+    ) -> tuple[Any, np.ndarray, Matched | None]:
+        """The condition's prediction at α: (solution, path to score, match).  A measured
+        condition's path is the prediction's measurement, its nuisance matched (``measured``)."""
+        point = self.config.target == "point"
+        warm_sol = None if warm is None else warm.solution
+        if cond.measurement is None:
+            sol = self._ocp(alpha, cond.theta0, cond.duration, cond.end_point if point else None,
+                            warm_sol)  # fmt: skip
+            return sol, time_normalised(sol.t, sol.hand), None
+        from reachlab.ocp import angles_at
+
+        m = solve_measured(
+            lambda rest, planned, end, w: self._ocp(alpha, rest, planned, end, w),
+            lambda sol, planned, t: angles_at(self.solver, sol, planned, t),
+            self.subject, cond, cond.measurement, point_target=point,
+            start=None if warm is None else warm.nuisance, warm=warm_sol,
+        )  # fmt: skip
+        if m is None:  # no converged OCP: the unmeasured cold solve says why
+            sol = self._ocp(alpha, cond.theta0, cond.duration, cond.end_point if point else None,
+                            None)  # fmt: skip
+            return sol, time_normalised(sol.t, sol.hand), None
+        sol = m.solution
+        sol.n_solves = m.solves
+        if not m.matched:  # the measured start or duration cannot be met: not this mix's movement
+            sol.converged, sol.status = False, f"measurement not matched: {m.mismatch}"
+        return sol, m.measured.path, m
+
+    def solve_condition(
+        self, alpha: np.ndarray, cond: Condition
+    ) -> tuple[Any, np.ndarray, Matched | None]:
+        """A condition's prediction at α outside the search (cold: no archive), as the search
+        scores it: (solution, scored path, match)."""
+        return self._solve(np.asarray(alpha, dtype=float), cond, None)
 
     def solve_ocp(
         self, alpha: np.ndarray, theta0: np.ndarray, duration: float, warm: Any = None
@@ -180,41 +245,35 @@ class InnerEvaluator:
         out[idx] = 1e-9 * scale[idx] * float(np.max(alpha / scale))
         return out
 
-    @staticmethod
-    def _record(metric: Phi1, sol: Any) -> tuple[PathErrors, np.ndarray]:
-        hand = time_normalised(sol.t, sol.hand)
-        return metric.errors(hand), hand
-
     def solve_one(self, alpha: np.ndarray, index: int, sensitivity: bool = False) -> SolveRecord:
         cond, metric = self.conditions[index], self.metrics[index]
         start = time.perf_counter()
-        warm, prev = self._nearest(cond.name, alpha)
-        sol = self._solve(alpha, cond, warm)
-        n_solves, iterations = 1, int(sol.iterations)
-        err, hand = self._record(metric, sol)
+        warm = self._nearest(cond.name, alpha)
+        sol, hand, matched = self._solve(alpha, cond, warm)
+        n_solves = int(getattr(sol, "n_solves", 1))
+        iterations = int(sol.iterations)
+        err = metric.errors(hand)
         checked = jumped = False
-        suspicious = prev is not None and abs(err.phi - prev) > max(
-            self.config.jump_abs, self.config.jump_rel * abs(prev)
+        suspicious = warm is not None and abs(err.phi - warm.phi) > max(
+            self.config.jump_abs, self.config.jump_rel * abs(warm.phi)
         )
         if warm is not None and self.config.basin_check and (not sol.converged or suspicious):
             checked = True
-            cold = self._solve(alpha, cond, None)
-            n_solves += 1
+            cold, cold_hand, cold_match = self._solve(alpha, cond, None)
+            n_solves += int(getattr(cold, "n_solves", 1))
             iterations += int(cold.iterations)
             if cold.converged and (not sol.converged or cold.cost < sol.cost * (1 - 1e-6)):
                 jumped = sol.converged  # the warm start sat in a worse basin
-                sol = cold
-                err, hand = self._record(metric, sol)
+                sol, hand, matched = cold, cold_hand, cold_match
+                err = metric.errors(hand)
         jac = None
         if sol.converged:
             entries = self.warm.setdefault(cond.name, [])
-            entries.append((self._direction(alpha), sol, err.phi))
+            nuisance = None if matched is None else matched.nuisance
+            entries.append(Archived(self._direction(alpha), sol, err.phi, hand, nuisance))
             del entries[: max(0, len(entries) - self.config.archive)]
             if sensitivity:
-                from reachlab.ocp import path_jacobian
-
-                end = cond.end_point if self.config.target == "point" else None
-                jac = path_jacobian(self.solver, sol, self.subject, cond.theta0, cond.duration, end)
+                jac = self._jacobian(sol, cond, matched)
         return SolveRecord(
             name=cond.name,
             converged=bool(sol.converged),
@@ -231,9 +290,26 @@ class InnerEvaluator:
             hand=hand,
             basin_checked=checked,
             basin_jump=jumped,
-            fitted=_fitted(sol),
+            fitted=_fitted(sol, matched),
             jacobian=jac,
         )
+
+    def _jacobian(self, sol: Any, cond: Condition, matched: Matched | None) -> np.ndarray:
+        """d(scored path)/dα.  A measured path is the planned one between its onset and offset:
+        its Jacobian is the planned path's at those times, the onset, offset and nuisance held
+        (first order in the path; the trust region's ratio test is on the real, measured Φ)."""
+        from reachlab.ocp import path_jacobian
+
+        point = self.config.target == "point"
+        if matched is None:
+            end = cond.end_point if point else None
+            return path_jacobian(self.solver, sol, self.subject, cond.theta0, cond.duration, end)
+        nu, m = matched.nuisance, matched.measured
+        times = np.clip(np.linspace(m.onset_s, m.offset_s, len(m.path)), 0.0, nu.planned)
+        return path_jacobian(
+            self.solver, sol, self.subject, nu.rest, nu.planned,
+            nu.end_point if point else None, times=times,
+        )  # fmt: skip
 
     def solve_all(
         self,

@@ -32,29 +32,14 @@ Three questions about one subject's IOC result (``run_ioc``), each answered from
   the left-out condition, and compare its Φ1 (E_Cart + E_Curv) with each single-cost model's
   and the hybrid's.
 
-- **Processing bias and the reported intervals** (``processing_bias``, ``reported_intervals``).
-  Measured on synthetic studies (bench/calibration.py), the percentile interval alone covered
-  the true contributions in 1 of 12 cases at level 0.9 (0 of 8 in a development study): the
-  resamples, all searched from α*, measure the sampling spread around α* but not how far α*
-  itself is from the truth.  Two causes were found: the motion analysis's onset/offset
-  trimming biases every fit (noise-free recordings of a mix are fitted best by another mix:
-  ``reachlab.ioc.recording``; Φ of the true mix is then several mm above the optimum's, far
-  beyond the noise floor), and mixes the data cannot tell apart.  So the bias is estimated by
-  refitting simulated noise-free recordings of α* (δ = α̂(α*) − α*, to first order the bias
-  at the truth; ``phi_gap`` = Φ(α*) − Φ(α̂) on them), the profile's floor is the noise floor
-  plus the processing gap, and the reported ``low``/``high`` are the hull of the percentile
-  interval, that interval shifted by −δ, the estimate and (with a profile) the identifiability
-  range;
-  the percentile interval stays as ``percentile_low``/``percentile_high``.
-  The gap is not the same across the simplex (calibration: 0.4–0.7 mm at fits near angle
-  acceleration, while pure angle-jerk truths fitted there sat 0.1–3.3 mm above that threshold:
-  the trimming turns angle jerk into angle acceleration), so a first-order correction at α*
-  cannot bound it at the truth.  With a profile the gap is also measured at every vertex of the
-  searched simplex (``vertex_gaps``: each pure searched cost against its own noise-free
-  recordings, its edges scanned and refitted), and the floor's processing part is the largest
-  of those and the one at α*.  Every mix solved there is also judged on the subject's trials,
-  and those under the threshold join the profile's verified mixes: the profile's local steps
-  from α* need not travel across the simplex to reach a pure cost the data cannot reject.
+- **Confidence intervals and identifiability ranges are kept apart** (``reported_intervals``).
+  The forward model measures every prediction as the recordings are measured
+  (``reachlab.ioc.measured``), so the trimming's bias is not corrected afterwards: the
+  intervals are the bootstrap's percentile intervals at ``level`` (a confidence interval whose
+  coverage ``bench/calibration.py`` measures), and the set of mixes the data cannot reject is
+  the profile's identifiability range, reported beside them under its own name.  The profile's
+  anchors are the pure searched costs and the mixes along their edges judged on the trials
+  (``vertex_anchors``).
 
 Resamples, profile directions and folds are independent tasks run in ``processes`` worker
 processes (``bootstrap_resample`` is the unit of work a job part runs).
@@ -82,7 +67,6 @@ from reachlab.ioc.excess import EXCESS_RULE, ExcessNoise, rank_quantile
 from reachlab.ioc.fast import _linear_terms, fast_search_from, lp_rows
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool, SolveRecord
 from reachlab.ioc.metrics import Phi1, make_metric, time_normalised
-from reachlab.ioc.recording import recorded_path
 from reachlab.ioc.result import IocResult
 
 FLOOR_RULE = (
@@ -569,7 +553,7 @@ def profile(
     ``noise``: each mix's own noise term (``reachlab.ioc.excess``); without it noise(α) = 0
     and ``phi_floor`` is the whole floor.  ``anchors``: mixes already solved elsewhere
     (``{"weights", "phi", "mean_contributions"[, "noise"]}``, Φ1 against these conditions'
-    trials: ``vertex_gaps``' points); those under their threshold are verified members of the
+    trials: ``vertex_anchors``' points); those under their threshold are verified members of the
     set too, reached without the local steps travelling there."""
     if result.metric != "phi1":
         raise ParameterError("the profile is defined on Φ1 (E_Cart + E_Curv): fit with phi1")
@@ -759,202 +743,64 @@ def cross_validation_summary(cv: dict[str, Any]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------
-# 4. the processing bias, and the reported intervals
+# 4. anchors across the simplex, and the reported intervals
 
-BIAS_RULE = (
-    "processing bias δ = contributions of the refit of noise-free recordings of α* (the OCP "
-    "from a rest posture, analysed by the motion analysis: reachlab.ioc.recording) − those of "
-    "α*: what the onset/offset trimming alone moves the fit by"
-)
-PROCESSING_FLOOR_RULE = (
-    "; with the processing bias assessed, the profile's floor adds its phi_gap: Φ(α*) − Φ(refit) "
-    "on noise-free recordings of α*, how much worse than the best fit the generating mix looks "
-    "from the onset/offset trimming alone"
-)
 INTERVAL_RULE = (
-    "low/high = the hull of the bootstrap percentile interval, that interval shifted by −δ "
-    "(the processing bias) and, with a profile, the identifiability range [min, max] (for "
-    "weights: over the profile's extreme mixes) and the full-data estimate; the plain "
-    "percentile interval is percentile_low/percentile_high"
+    "low/high = the bootstrap percentile interval at the stated level (a confidence interval of "
+    "the sampling spread of the trials; the forward model measures predictions as the "
+    "recordings are, so no processing bias is added); the mixes the data cannot reject are "
+    "the identifiability ranges, reported apart and never merged into it"
 )
-
-
-def _recorded(ev: InnerEvaluator, setup: Setup) -> tuple[list[Condition], list[Any]] | str:
-    """The conditions with one noise-free recording of ``setup.alpha`` each (as the motion
-    analysis sees it), and the simulated recordings; or why not."""
-    recorded = []
-    for c in setup.conditions:
-        rec = recorded_path(
-            lambda th, dur, warm: ev.solve_ocp(setup.alpha, th, dur, warm),
-            setup.subject, c.theta0, c.duration,
-        )  # fmt: skip
-        if rec is None:
-            return f"{c.name}: the OCP of the generating mix did not converge"
-        recorded.append(rec)
-    conds = [
-        dataclasses.replace(c, paths=[r.path])
-        for c, r in zip(setup.conditions, recorded, strict=True)
-    ]
-    return conds, recorded
-
-
-def _bias_task(job: tuple) -> dict[str, Any]:
-    token, setup, max_iterations, radius = job
-    t0 = time.perf_counter()
-    ev, _, _ = _seeded(token, setup)
-    got = _recorded(ev, setup)
-    if isinstance(got, str):
-        return {"status": "failed", "reason": got}
-    conds, recorded = got
-    out = _refit(token, setup, conds, max_iterations, radius)
-    _, at_full, _ = _seeded(token, setup)
-    out["at_full_optimum"] = {r.name: r.contributions for r in at_full}
-    out["matched"] = {c.name: r.matched for c, r in zip(setup.conditions, recorded, strict=True)}
-    out["recording_solves"] = int(sum(r.solves for r in recorded))
-    out["wall_time_s"] = time.perf_counter() - t0
-    return out
-
-
-def processing_bias(
-    subject: Subject,
-    conditions: Sequence[Condition],
-    result: IocResult,
-    *,
-    nodes: int | None = None,
-    energy: str = "smooth",
-    max_iterations: int = 20,
-    radius: float = 0.5,
-) -> dict[str, Any]:
-    """How far the motion analysis alone moves the fit from α* (see ``reachlab.ioc.recording``):
-    ``{"contributions": {cost: δ}, "weights": {cost: δ}, "by_condition": {c: {cost: δ}},
-    "phi_gap": Φ(α*) − Φ(refit) on those recordings, ...}``, or ``{"status": "failed"}``."""
-    setup = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
-    token = f"{id(setup)}-{time.time_ns()}"
-    try:
-        res = _bias_task((token, setup, max_iterations, radius))
-    finally:
-        _SEEDED.pop(token, None)
-    if res["status"] == "failed":
-        return {"status": "failed", "reason": res.get("reason", "the refit failed")}
-    # against α* as solved here (the same solver and nodes as the refit)
-    by_cond0 = res["at_full_optimum"]
-    base = np.mean(list(by_cond0.values()), axis=0)
-    w0 = setup.alpha / max(float(setup.alpha.sum()), 1e-300)
-    return {
-        "status": "complete" if all(res["matched"].values()) else "partial",
-        "contributions": _named(np.asarray(res["mean_contributions"]) - base),
-        "weights": _named(np.asarray(res["weights_normalised"]) - w0),
-        "by_condition": {
-            c: _named(np.asarray(v) - by_cond0[c]) for c, v in res["contributions"].items()
-        },
-        "phi_at_full_optimum": res["phi_at_full_optimum"],
-        "phi_gap": res["phi_gain"],
-        "refit_status": res["status"],
-        "conditions_matched": res["matched"],
-        "n_solves": res["n_solves"] + res["recording_solves"],
-        "rule": BIAS_RULE,
-        "wall_time_s": res["wall_time_s"],
-    }
-
-
-VERTEX_FLOOR_RULE = (
-    "; the processing part is the largest phi_gap measured at α* and at every vertex of the "
-    "searched simplex (each pure searched cost against its own noise-free recordings, edges "
-    "scanned and refitted): the trimming's bias differs across the simplex, and a true mix "
-    "elsewhere than α* can look worse than the best fit by its own gap, which the one at α* "
-    "does not bound; the mixes solved there whose Φ on these trials is under the threshold "
-    "count as verified members of the set (anchors)"
+ANCHOR_RULE = (
+    "; every pure searched cost and the mixes along its edges (scanned by plain solves) are "
+    "judged on these trials: those under their threshold count as verified members of the set "
+    "(anchors), found without the profile's local steps travelling across the simplex"
 )
-
 
 # rescaled weights of one other searched cost along each edge scanned from a vertex (x = 1 gives
 # it about the contribution of the vertex's cost: shares ≈ 20, 45, 70, 90 %)
 VERTEX_SCAN_X = (0.3, 1.0, 3.0, 10.0)
 
 
-def _vertex_task(job: tuple) -> dict[str, Any]:
-    token, setup, cost, max_iterations, radius, noise, subject_conditions = job
-    t0 = time.perf_counter()
-    out: dict[str, Any] = {"cost": COST_NAMES[cost]}
-    # each mix's own noise term on the subject's trials (the profile's threshold for it)
-    scorer = None if noise is None else noise.scorer(subject_conditions)
+def _anchor_task(job: tuple) -> dict[str, Any]:
+    token, setup, cost, noise = job
+    scorer = None if noise is None else noise.scorer(setup.conditions)
+    points: list[dict[str, Any]] = []
+    solves = 0
     try:
-        try:
-            ev, seed_records, warm = _seeded(token, setup)
-        except ParameterError as exc:
-            return {**out, "status": "failed", "reason": str(exc)}
-        got = _recorded(ev, setup)
-        if isinstance(got, str):
-            return {**out, "status": "failed", "reason": got}
-        conds, recorded = got
-        # every mix solved here is also judged against the subject's own trials: a mix whose Φ
-        # there is under the profile's threshold is one the data cannot reject (``profile``'s
-        # anchors), found without the profile's local steps having to travel to it
-        on_data = [make_metric(setup.metric, c.paths) for c in setup.conditions]
-        points: list[dict[str, Any]] = []
+        ev, _, _ = _seeded(token, setup)
+        search = setup.search()
 
-        def judged(alpha: np.ndarray, recs: Sequence[SolveRecord]) -> None:
-            point = {"weights": alpha.tolist(), "phi": _phi(_rescored(recs, on_data)),
+        def judged(x: np.ndarray) -> float:
+            nonlocal solves
+            alpha = search.alpha(x)
+            recs = ev.solve_all(alpha)
+            solves += len(setup.conditions)
+            if recs is None or not all(r.converged for r in recs):
+                return math.inf
+            point = {"weights": alpha.tolist(), "phi": _phi(recs),
                      "mean_contributions": _mean_contributions(recs).tolist()}  # fmt: skip
             if scorer is not None:
                 point["noise"] = scorer([r.hand for r in recs])
             points.append(point)
+            return point["phi"]
 
-        judged(setup.alpha, seed_records)
-        metrics = [make_metric(setup.metric, c.paths) for c in conds]
-        ev.use_recordings(conds, metrics, warm)
-        at_vertex = _rescored(seed_records, metrics)
-        phi_v = _phi(at_vertex)
-        # each edge is scanned first by plain solves: any mix seen bounds the gap from below
-        # whatever the local search does (with the path Jacobian before the sensitivity fix
-        # of 4779d6a the fast search saw no descent at pure angle jerk while Φ fell steadily
-        # towards angle acceleration), the scanned mixes are anchors for the profile, and the
-        # search then refines from the best one
-        search = setup.search()
-        best_x, best_phi, best_recs = np.zeros(len(search.free)), phi_v, at_vertex
-        scans = 0
+        phi_v = judged(np.zeros(len(search.free)))
         for j in range(len(search.free)):
             previous = phi_v
             for xu in VERTEX_SCAN_X:
                 x = np.zeros(len(search.free))
                 x[j] = xu
-                recs = ev.solve_all(search.alpha(x))
-                scans += 1
-                phi = math.inf if recs is None else _phi(recs)
-                if recs is not None and math.isfinite(phi):
-                    judged(search.alpha(x), recs)
-                if phi < best_phi:
-                    best_x, best_phi, best_recs = x, phi, recs
+                phi = judged(x)
                 if not phi < previous:  # this edge stopped descending: the next one
                     break
                 previous = phi
-        res = _refit(token, setup, conds, max_iterations, radius, search.alpha(best_x))
     finally:
         _SEEDED.pop(token, None)
-    if res["status"] != "failed" and res["phi"] < best_phi:
-        best_phi, contributions = res["phi"], np.asarray(res["mean_contributions"])
-    else:
-        contributions = _mean_contributions(best_recs)
-    out.update(
-        status="failed" if not math.isfinite(phi_v) else "complete",
-        phi_gap=float(max(0.0, phi_v - best_phi)) if math.isfinite(phi_v) else 0.0,
-        # None, not inf: the report is stored as JSON (a service's JSONB refuses Infinity)
-        phi_at_vertex=float(phi_v) if math.isfinite(phi_v) else None,
-        refit_phi=float(best_phi) if math.isfinite(best_phi) else None,
-        refit_contributions=_named(contributions),
-        refit_status=res["status"],
-        conditions_matched=bool(all(r.matched for r in recorded)),
-        points=points,
-        n_solves=int(res["n_solves"] + sum(r.solves for r in recorded)
-                     + scans * len(setup.conditions)),
-        wall_time_s=time.perf_counter() - t0,
-    )  # fmt: skip
-    if out["status"] == "failed":
-        out["reason"] = "the OCP of the pure cost did not converge in every condition"
-    return out
+    return {"cost": COST_NAMES[cost], "points": points, "n_solves": solves}
 
 
-def vertex_gaps(
+def vertex_anchors(
     subject: Subject,
     conditions: Sequence[Condition],
     result: IocResult,
@@ -962,35 +808,14 @@ def vertex_gaps(
     processes: int = 1,
     nodes: int | None = None,
     energy: str = "smooth",
-    max_iterations: int = 10,
-    radius: float = 0.5,
     noise: ExcessNoise | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
-    """The processing gap at every vertex of the searched simplex: for each searched cost v,
-    the pure-v OCP of every condition recorded as the motion analysis would
-    (``reachlab.ioc.recording``); each edge from v scanned by plain solves (``VERTEX_SCAN_X``)
-    and the fast search run from the best mix seen; g(v) = Φ(v) − the lowest Φ seen, on those
-    recordings: ``{"vertices": {cost: {"phi_gap", "refit_contributions", "points", ...}},
-    "max_gap", "worst", "n_solves", "wall_time_s"}``.  ``points``: every mix solved, with its
-    Φ against the subject's own trials (``after_bootstrap`` hands them to ``profile``).
-
-    Why: on real data a true mix α_t looks worse than the best fit by about its own
-    processing gap g(α_t) plus noise, so the set of mixes the data cannot reject is
-    {α : Φ(α) ≤ Φ* + noise floor + g(α)}.  ``processing_bias`` measures g at α* only, and g
-    is far from constant (calibration: the trimming turns angle jerk into angle acceleration;
-    0.4–0.7 mm at fits near angle acceleration, while pure angle-jerk truths fitted there sat
-    up to 3.3 mm above that threshold).  The pure costs are the mixes no other one offsets, the
-    natural anchors of the simplex: using max(g(α*), max_v g(v)) for every mix covers truths
-    at α* and at the vertices, and it is only a floor, never a proof that g is no larger
-    elsewhere (an interior mix can have the larger gap: a development subject, pure angle jerk
-    fitted as 60 % of it, had 2.6 mm at α* against 0.95 mm at the vertex).  Each g(v) is a
-    lower bound (any mix seen counts), which is why the edges are scanned by plain solves as
-    well as searched: a local search can stop short (before the sensitivity fix of 4779d6a
-    the refit from pure angle jerk found 0: its path Jacobian saw no descent), and the
-    scanned mixes are the profile's anchors across the simplex.  Cost per vertex: a
-    few solves per condition for the recordings, ≤ 4 per edge for the scan (an edge stops
-    when Φ stops falling), a short refit; the vertices run in ``processes``."""
+    """Every pure searched cost and the mixes along its edges, judged on the subject's trials
+    (``profile``'s anchors): ``{"points": [{"weights", "phi", "mean_contributions", "noise"}],
+    "n_solves", "wall_time_s"}``.  The pure costs are the mixes no other one offsets; a local
+    profile step from α* need not reach one the data cannot reject.  The vertices run in
+    ``processes``."""
     t0 = time.perf_counter()
     base = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
     jobs = []
@@ -998,18 +823,11 @@ def vertex_gaps(
         alpha = np.zeros(len(COST_NAMES))
         alpha[v] = base.rescaling[v]
         setup = dataclasses.replace(base, alpha=alpha, fixed=v)
-        jobs.append((f"vertex{v}-{id(base)}-{time.time_ns()}", setup, v, max_iterations, radius,
-                     noise, base.conditions))  # fmt: skip
-    tasks = _map(_vertex_task, jobs, processes, None, should_stop)
-    vertices = {t["cost"]: t for t in tasks if t is not None}
-    gaps = {n: t["phi_gap"] for n, t in vertices.items() if "phi_gap" in t}
-    worst = max(gaps, key=gaps.__getitem__, default=None)
+        jobs.append((f"vertex{v}-{id(base)}-{time.time_ns()}", setup, v, noise))
+    tasks = [t for t in _map(_anchor_task, jobs, processes, None, should_stop) if t is not None]
     return {
-        "vertices": vertices,
-        "max_gap": float(gaps[worst]) if worst is not None else 0.0,
-        "worst": worst,
-        "status": "complete" if len(gaps) == len(jobs) else "partial",
-        "n_solves": int(sum(t.get("n_solves", 0) for t in vertices.values())),
+        "points": [p for t in tasks for p in t["points"]],
+        "n_solves": int(sum(t["n_solves"] for t in tasks)),
         "wall_time_s": time.perf_counter() - t0,
     }
 
@@ -1018,95 +836,14 @@ def _named(v: np.ndarray) -> dict[str, float]:
     return {n: float(x) for n, x in zip(COST_NAMES, v, strict=True)}
 
 
-def _widened(
-    iv: dict[str, float],
-    shift: float = 0.0,
-    span: tuple[float, float] | None = None,
-    point: float | None = None,
-) -> dict[str, float]:
-    """One reported interval: the percentile one, its hull with itself shifted by −``shift``,
-    with ``span`` and with the full-data estimate ``point``, within [0, 1]."""
-    lo, hi = iv.get("percentile_low", iv["low"]), iv.get("percentile_high", iv["high"])
-    los, his = [lo, lo - shift], [hi, hi - shift]
-    for extra in (span, None if point is None else (point, point)):
-        if extra is not None:
-            los.append(extra[0])
-            his.append(extra[1])
-    return {
-        **iv, "percentile_low": lo, "percentile_high": hi,
-        "low": float(max(0.0, min(los))), "high": float(min(1.0, max(his))),
-    }  # fmt: skip
-
-
-def reported_intervals(
-    uncertainty: dict[str, Any],
-    bias: dict[str, Any] | None = None,
-    identifiability: dict[str, Any] | None = None,
-    estimate: IocResult | None = None,
-) -> dict[str, Any]:
-    """The ``"uncertainty"`` report with honest intervals (``INTERVAL_RULE``): a bootstrap over
-    trials sees the sampling spread only, not the processing bias nor the mixes the data cannot
-    tell apart.  ``estimate``: the full-data fit, which every interval then holds (it is in the
-    set of mixes the data support by definition).  Idempotent: the percentile interval is kept
-    and always the starting point."""
+def reported_intervals(uncertainty: dict[str, Any]) -> dict[str, Any]:
+    """The ``"uncertainty"`` report with its rule stated: the intervals are the bootstrap's
+    percentile intervals at ``level`` (``INTERVAL_RULE``), nothing merged into them."""
     if "contributions" not in uncertainty:
         return uncertainty
-    found = bias if bias is not None and bias.get("status") in ("complete", "partial") else {}
-    ok_ident = identifiability is not None and identifiability.get("status") == "complete"
-    ranges = identifiability if identifiability is not None and ok_ident else {}
     out = dict(uncertainty)
-
-    def shift(kind: str, name: str, cond: str | None = None) -> float:
-        src = found.get(kind, {}) if cond is None else found.get(kind, {}).get(cond, {})
-        return float(src.get(name, 0.0))
-
-    def span(name: str) -> tuple[float, float] | None:
-        entry = ranges.get(name)
-        if isinstance(entry, dict) and entry.get("searched"):
-            return float(entry["min"]), float(entry["max"])
-        return None
-
-    # the normalised weights of every extreme mix the profile verified
-    extremes = [
-        np.array([e[f"{k}_weights"][n] for n in COST_NAMES], dtype=float)
-        for e in ranges.values()
-        if isinstance(e, dict)
-        for k in ("min", "max")
-        if f"{k}_weights" in e
-    ]
-    extremes = [w / w.sum() for w in extremes if w.sum() > 0]
-
-    def weight_span(name: str) -> tuple[float, float] | None:
-        if not extremes:
-            return None
-        vals = [float(w[COST_NAMES.index(name)]) for w in extremes]
-        return min(vals), max(vals)
-
-    points: dict[str, dict[str, float]] = {"contributions": {}, "weights": {}}
-    by_cond: dict[str, dict[str, float]] = {}
-    if estimate is not None:
-        points["contributions"] = _named(estimate.mean_contributions())
-        points["weights"] = _named(estimate.weights_normalised)
-        by_cond = {c: _named(np.asarray(v)) for c, v in estimate.contributions.items()}
-    out["contributions"] = {
-        n: _widened(iv, shift("contributions", n), span(n), points["contributions"].get(n))
-        for n, iv in uncertainty["contributions"].items()
-    }
-    out["weights"] = {
-        n: _widened(iv, shift("weights", n), weight_span(n), points["weights"].get(n))
-        for n, iv in uncertainty["weights"].items()
-    }
-    out["by_condition"] = {
-        c: {
-            n: _widened(iv, shift("by_condition", n, c), None, by_cond.get(c, {}).get(n))
-            for n, iv in per.items()
-        }
-        for c, per in uncertainty["by_condition"].items()
-    }
     out["interval_rule"] = INTERVAL_RULE
-    out["intervals_include"] = (
-        ["bootstrap"] + ["processing_bias"] * bool(found) + ["identifiability"] * ok_ident
-    )
+    out["interval_kind"] = "confidence"
     return out
 
 
@@ -1125,7 +862,6 @@ def after_bootstrap(
     uncertainty: dict[str, Any],
     *,
     profile: bool = False,
-    bias: bool = True,
     vertices: bool = True,
     processes: int = 1,
     nodes: int | None = None,
@@ -1134,71 +870,40 @@ def after_bootstrap(
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """What follows an aggregated bootstrap (``assess`` and a service's aggregate part run the
-    same): the processing bias, with ``profile`` the identifiability profile (its floor the
-    noise floor plus the processing gap: the largest of the one at α* and, with ``vertices``,
-    those at the pure searched costs, ``vertex_gaps``), and the reported intervals:
-    ``{"uncertainty": ..., "identifiability": ...}``."""
+    same): with ``profile`` the identifiability profile (each mix judged with its own noise
+    term; with ``vertices`` the pure searched costs and their edges as anchors,
+    ``vertex_anchors``), and the reported intervals: ``{"uncertainty": ...,
+    "identifiability": ...}``."""
     out: dict[str, Any] = {"uncertainty": dict(uncertainty)}
     unc = out["uncertainty"]
-    found: dict[str, Any] = {"status": "not_assessed"}
-    if "contributions" in unc and bias:
-        # the simulated recordings are reaches to the bar, compared by Φ1
-        if result.metric == "phi1" and result.extra.get("target", "bar") == "bar":
-            found = processing_bias(subject, conditions, result, nodes=nodes, energy=energy)
-        unc["processing_bias"] = found
     if profile:
         floor = unc.get("phi_floor")
         if floor is None:
             out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
         else:
-            # the processing alone makes the fitted mix's own noise-free recordings fit it
-            # worse than the best mix by phi_gap: a difference the data cannot resolve either;
-            # and a true mix elsewhere on the simplex by its own gap (``vertex_gaps``)
-            assessed = found.get("status") in ("complete", "partial")
-            gap = float(found.get("phi_gap", 0.0)) if assessed else 0.0
             # each mix's own noise term (reachlab.ioc.excess); at α* it is ``floor``
             noise = ExcessNoise.from_uncertainty(unc, result.phi)
-            corners: dict[str, Any] = {}
-            if assessed and vertices:
+            anchors: list[dict[str, Any]] = []
+            if vertices:
                 if progress is not None:
-                    progress({"fraction": 0.0, "message": "processing gap at the pure costs"})
-                corners = vertex_gaps(
+                    progress({"fraction": 0.0, "message": "the pure costs and their edges"})
+                anchors = vertex_anchors(
                     subject, conditions, result, processes=processes, nodes=nodes,
                     energy=energy, noise=noise, should_stop=should_stop,
-                )  # fmt: skip
-                found["vertices"] = corners
-            processing = max(gap, float(corners.get("max_gap", 0.0)))
-            # the mixes vertex_gaps solved, judged on these trials (kept out of the report)
-            anchors = [p for t in corners.get("vertices", {}).values()
-                       for p in t.pop("points", [])]  # fmt: skip
+                )["points"]  # fmt: skip
             ident = _profile(
-                subject, conditions, result, processing if noise else floor + processing,
+                subject, conditions, result, 0.0 if noise else floor,
                 processes=processes, nodes=nodes, energy=energy, anchors=anchors, noise=noise,
                 progress=progress, should_stop=should_stop,
             )  # fmt: skip
             ident["phi_floor_noise"] = float(floor)  # at α*
             ident["noise_per_mix"] = noise is not None
-            ident["phi_floor_processing"] = processing
-            ident["phi_floor_processing_at_optimum"] = gap
-            ident["phi_floor_processing_vertices"] = {
-                n: t["phi_gap"] for n, t in corners.get("vertices", {}).items() if "phi_gap" in t
-            }
-            # pure costs whose simulated recordings did not reproduce the measured start and
-            # duration in every condition: their gaps still count (leaving them out loses the
-            # truths at those vertices), but the floor leaning on one is said to be uncertain
-            ident["phi_floor_processing_unmatched"] = sorted(
-                n for n, t in corners.get("vertices", {}).items()
-                if "phi_gap" in t and not t.get("conditions_matched", True)
-            )  # fmt: skip
-            ident["phi_floor_rule"] = (
-                (EXCESS_RULE if noise else FLOOR_RULE) + PROCESSING_FLOOR_RULE
-                + (VERTEX_FLOOR_RULE if corners else "")
-            )  # fmt: skip
+            ident["phi_floor_rule"] = (EXCESS_RULE if noise else FLOOR_RULE) + (
+                ANCHOR_RULE if vertices else ""
+            )
             out["identifiability"] = ident
     if "contributions" in unc:
-        out["uncertainty"] = reported_intervals(
-            unc, found, out.get("identifiability"), estimate=result
-        )
+        out["uncertainty"] = reported_intervals(unc)
     return out
 
 
@@ -1216,12 +921,10 @@ def assess(
     ioc_options: dict[str, Any] | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
-    bias: bool = True,
 ) -> dict[str, Any]:
     """``{"uncertainty", "identifiability", "cross_validation"}`` as asked (a profile without a
-    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor).  With a bootstrap
-    (and ``bias``) the processing bias is estimated too and the intervals reported are the
-    honest ones of ``reported_intervals``."""
+    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor): confidence intervals
+    and identifiability ranges, each under its own name (``reported_intervals``)."""
     opts = dict(ioc_options or {})
     nodes, energy = opts.get("nodes"), opts.get("energy", "smooth")
     out: dict[str, Any] = {}
@@ -1235,7 +938,7 @@ def assess(
         )  # fmt: skip
         out.update(
             after_bootstrap(
-                subject, conditions, result, out["uncertainty"], profile=profile, bias=bias,
+                subject, conditions, result, out["uncertainty"], profile=profile,
                 processes=processes, nodes=nodes, energy=energy, progress=progress,
                 should_stop=should_stop,
             )

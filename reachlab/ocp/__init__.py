@@ -6,7 +6,15 @@
 conditions, ``sensitivity`` differentiates a solution with respect to the weights (for the IOC).
 """
 
-from reachlab.ocp.sensitivity import path_jacobian
+from reachlab.ocp.sensitivity import angles_at, path_jacobian
 from reachlab.ocp.solver import DEFAULT_NODES, OcpSolution, OcpSolver, get_solver, simulate
 
-__all__ = ["DEFAULT_NODES", "OcpSolution", "OcpSolver", "get_solver", "path_jacobian", "simulate"]
+__all__ = [
+    "DEFAULT_NODES",
+    "OcpSolution",
+    "OcpSolver",
+    "angles_at",
+    "get_solver",
+    "path_jacobian",
+    "simulate",
+]

@@ -73,6 +73,11 @@ def _angles(tr: Transcription, w: np.ndarray, duration: float, t: np.ndarray) ->
     return np.einsum("tr,tr...->t...", basis, pts)
 
 
+def angles_at(solver: OcpSolver, sol: OcpSolution, duration: float, t: np.ndarray) -> np.ndarray:
+    """θ(t) of a solution at any times (s), (len(t), 2): its collocation polynomials."""
+    return _angles(solver.tr, np.asarray(sol._w, dtype=float), duration, t)
+
+
 def weight_derivative(
     solver: OcpSolver,
     sol: OcpSolution,
@@ -155,13 +160,15 @@ def path_jacobian(
     duration: float,
     end_point: tuple[float, float] | None,
     n: int = 200,
+    times: np.ndarray | None = None,
 ) -> np.ndarray:
-    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T], of the
-    solution ``sol`` that ``solver`` found for this subject, start, duration and end point."""
+    """d hand(t_k) / d α, shape (n, 2, 8), on n equally spaced times over [0, T] (or at
+    ``times``, s), of the solution ``sol`` that ``solver`` found for this subject, start,
+    duration and end point."""
     tr = solver.tr
     w = np.asarray(sol._w, dtype=float)
     dw = weight_derivative(solver, sol, subject, theta0, duration, end_point)
-    t = np.linspace(0.0, duration, n)
+    t = np.linspace(0.0, duration, n) if times is None else np.asarray(times, dtype=float)
     theta = _angles(tr, w, duration, t)
     jk = fingertip_jacobian(subject, theta[:, 0], theta[:, 1])  # (n, 2, 2)
     dtheta = _angles(tr, dw, duration, t)  # (n, 2, 8)

@@ -1,0 +1,240 @@
+"""Predictions measured like recordings: the IOC's forward model goes through the motion analysis.
+
+A recording is trimmed at 5 % of its peak speed (``reachlab.analysis``): its start posture is
+already moving and its duration is shorter than the movement's.  A prediction planned from rest
+at the measured posture over the measured duration is therefore another movement.  Here each
+predicted movement is padded with rest, sampled at the recordings' rate and sent through the same
+``analyse_landmarks`` as every recording; its planned rest posture, duration (and, for a point
+target, end point) are per-condition nuisance parameters found so that the *measured* prediction
+starts where, lasts as long as (and ends where) the condition's recordings do.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from reachlab.arm import Subject, elbow, fingertip
+from reachlab.errors import InputError, ParameterError
+
+REST_S = 0.4  # still frames before and after, so that onset and offset are found
+SHOULDER_LAB_M = np.array([0.25, 0.0, 1.25])  # any lab placement: the analysis is planar
+S5 = 0.0593  # minimum jerk's time fraction below 5 % of peak speed at each end (first guess)
+MAX_STRETCH = 2.0  # planned over measured duration at most (minimum jerk: 1.13)
+TOL_DEG = 0.02  # matching tolerances: crossings are interpolated, so the match is continuous
+TOL_S = 0.001
+TOL_M = 0.0002
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """How a condition's recordings were processed (``reachlab.analysis.analyse_landmarks``)."""
+
+    rate: float = 100.0
+    cutoff_hz: float = 10.0
+    threshold: float = 0.05
+    onset_rule: str = "paper"
+
+    @classmethod
+    def of_trials(cls, trials: Any) -> Measurement:
+        """The processing of analysed trials (``TrialAnalysis``): their median rate (the
+        interpolated crossings make the analysis nearly rate-free) and their shared settings."""
+        trials = list(trials)
+        settings = {(t.cutoff_hz, t.threshold, t.onset_rule) for t in trials}
+        if len(settings) != 1:
+            raise ParameterError("the trials of a condition were analysed with different settings")
+        cutoff, threshold, rule = settings.pop()
+        rate = float(np.median([t.rate for t in trials]))
+        return cls(rate=rate, cutoff_hz=float(cutoff), threshold=float(threshold), onset_rule=rule)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "rate": self.rate,
+            "cutoff_hz": self.cutoff_hz,
+            "threshold": self.threshold,
+            "onset_rule": self.onset_rule,
+        }
+
+
+@dataclass
+class Measured:
+    """A planned movement as the motion analysis records it."""
+
+    path: np.ndarray  # (200, 2) fingertip path, time-normalised over [onset, offset]
+    theta: np.ndarray  # (200, 2) joint angles on the same times
+    theta0: np.ndarray  # measured start posture
+    duration: float  # measured duration MD, s
+    end: np.ndarray  # measured end point
+    onset_s: float  # from the planned movement's start (negative: in the rest before)
+    offset_s: float
+    features: Any  # reachlab.features.PathFeatures of the measured path
+
+
+@dataclass
+class Nuisance:
+    """What the planned movement of a condition needs for its measurement to match the data."""
+
+    rest: np.ndarray  # rest posture the OCP starts from (rad)
+    planned: float  # the OCP's duration (s)
+    end_point: tuple[float, float] | None = None  # planned end point (point target)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "rest_theta": [float(v) for v in self.rest],
+            "planned_duration": float(self.planned),
+            "planned_end_point": None if self.end_point is None else list(self.end_point),
+        }
+
+
+@dataclass
+class Matched:
+    solution: Any
+    measured: Measured
+    nuisance: Nuisance
+    matched: bool
+    solves: int
+    mismatch: dict[str, float] = field(default_factory=dict)
+
+
+def measure(
+    t: np.ndarray,
+    theta: Callable[[np.ndarray], np.ndarray],
+    subject: Subject,
+    measurement: Measurement,
+    bar_distance: float | None = None,
+) -> Measured:
+    """The motion analysis of a planned movement lasting ``t`` seconds, whose joint angles at
+    any times are ``theta(times)`` ((n, 2), rad): rest, sampling, filter, onset/offset, spline."""
+    from reachlab.analysis import analyse_landmarks
+
+    rate = measurement.rate
+    n = int(np.floor(t * rate)) + 1
+    s = np.arange(n) / rate
+    th = np.asarray(theta(s), dtype=float)
+    end_th = np.asarray(theta(np.array([t])), dtype=float)
+    rest = round(REST_S * rate)
+    th = np.vstack([np.repeat(th[:1], rest, 0), th, np.repeat(end_th, rest, 0)])
+    zeros = np.zeros(len(th))
+    planar = {
+        "shoulder": (zeros, zeros),
+        "elbow": elbow(subject, th[:, 0]),
+        "finger": fingertip(subject, th[:, 0], th[:, 1]),
+    }
+    # in-plane x (forward) is lab Y, in-plane y (up) is lab Z
+    landmarks = {
+        role: SHOULDER_LAB_M + np.column_stack([zeros, px, py]) for role, (px, py) in planar.items()
+    }
+    a, _ = analyse_landmarks(
+        landmarks, rate, subject=subject, up="z", cutoff_hz=measurement.cutoff_hz,
+        threshold=measurement.threshold, onset_rule=measurement.onset_rule,
+        bar_distance=bar_distance,
+    )  # fmt: skip
+    hand = np.asarray(a.hand, dtype=float)
+    return Measured(
+        path=hand, theta=np.asarray(a.theta, dtype=float),
+        theta0=np.asarray(a.theta0, dtype=float), duration=float(a.features.md), end=hand[-1],
+        onset_s=float(a.onset_s) - rest / rate, offset_s=float(a.offset_s) - rest / rate,
+        features=a.features,
+    )  # fmt: skip
+
+
+def first_guess(theta0: np.ndarray, duration: float, end: tuple[float, float] | None) -> Nuisance:
+    return Nuisance(np.asarray(theta0, dtype=float).copy(), float(duration) / (1 - 2 * S5), end)
+
+
+def match(
+    solve: Callable[[Nuisance, Any], Any],
+    measure_solution: Callable[[Any, Nuisance], Measured],
+    theta0: np.ndarray,
+    duration: float,
+    end_point: tuple[float, float] | None = None,
+    *,
+    start: Nuisance | None = None,
+    warm: Any = None,
+    iterations: int = 6,
+) -> Matched | None:
+    """The planned movement whose measurement starts at ``theta0``, lasts ``duration`` (and ends
+    at ``end_point``): a fixed-point iteration on the nuisance from ``start`` (a neighbour's, or
+    the first guess).  ``solve(nuisance, warm)`` solves the OCP; ``measure_solution`` measures
+    it.  None when no OCP converged; ``matched`` False when the tolerances were not met (the
+    closest attempt is returned)."""
+    theta0 = np.asarray(theta0, dtype=float)
+    nu = start if start is not None else first_guess(theta0, duration, end_point)
+    nu = Nuisance(nu.rest.copy(), nu.planned, end_point if nu.end_point is None else nu.end_point)
+    best: Matched | None = None
+    best_score = np.inf
+    solves = 0
+    for _ in range(iterations):
+        try:
+            sol = solve(nu, warm)
+            solves += 1
+            if not sol.converged and warm is not None:
+                sol = solve(nu, None)
+                solves += 1
+        except ParameterError:  # a rest posture or duration the solver refuses
+            break
+        if not sol.converged:
+            break
+        warm = sol
+        try:
+            m = measure_solution(sol, nu)
+        except (InputError, ParameterError):  # unmeasurable (e.g. no movement found)
+            break
+        d_theta = theta0 - m.theta0
+        d_end = None if end_point is None else np.asarray(end_point) - m.end
+        mismatch = {
+            "start_deg": float(np.degrees(np.max(np.abs(d_theta)))),
+            "duration_s": float(abs(m.duration - duration)),
+            "end_m": 0.0 if d_end is None else float(np.linalg.norm(d_end)),
+        }
+        score = (
+            mismatch["start_deg"] / TOL_DEG
+            + mismatch["duration_s"] / TOL_S
+            + mismatch["end_m"] / TOL_M
+        )
+        ok = (
+            mismatch["start_deg"] <= TOL_DEG
+            and mismatch["duration_s"] <= TOL_S
+            and mismatch["end_m"] <= TOL_M
+        )
+        if score < best_score:
+            best_score = score
+            best = Matched(sol, m, nu, ok, solves, mismatch)
+        if ok:
+            break
+        planned = min(nu.planned * duration / max(m.duration, 1e-3), MAX_STRETCH * duration)
+        new_end = None
+        if d_end is not None and nu.end_point is not None:
+            new_end = (nu.end_point[0] + float(d_end[0]), nu.end_point[1] + float(d_end[1]))
+        nu = Nuisance(nu.rest + d_theta, planned, new_end)
+    if best is not None:
+        best.solves = solves
+    return best
+
+
+def solve_measured(
+    solve: Callable[..., Any],
+    angles: Callable[[Any, float, np.ndarray], np.ndarray],
+    subject: Subject,
+    condition: Any,
+    measurement: Measurement,
+    *,
+    point_target: bool = False,
+    start: Nuisance | None = None,
+    warm: Any = None,
+) -> Matched | None:
+    """A mix's prediction for a condition, measured like its recordings: ``solve(rest,
+    planned duration, end point, warm)`` is the mix's OCP and ``angles(solution, planned
+    duration, times)`` its joint angles at any times (``reachlab.ocp.angles_at``)."""
+    end = condition.end_point if point_target else None
+
+    def run(nu: Nuisance, warm_start: Any) -> Any:
+        return solve(nu.rest, nu.planned, nu.end_point if point_target else None, warm_start)
+
+    def meas(sol: Any, nu: Nuisance) -> Measured:
+        return measure(nu.planned, lambda t: angles(sol, nu.planned, t), subject, measurement)
+
+    return match(run, meas, condition.theta0, condition.duration, end, start=start, warm=warm)
