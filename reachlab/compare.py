@@ -28,6 +28,7 @@ from reachlab.features import (
     tangential_speed,
 )
 from reachlab.ioc.conditions import Condition
+from reachlab.ioc.measured import Measurement, predict
 from reachlab.ioc.metrics import N_SAMPLES
 from reachlab.ocp import OcpSolution, get_solver
 
@@ -67,6 +68,18 @@ def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> Condit
         theta=np.array(thetas),
         speed=np.array(speeds),
         end_point=(float(paths_arr[:, -1, 0].mean()), float(paths_arr[:, -1, 1].mean())),
+        measurement=_measurement(trials),
+    )
+
+
+def _measurement(trials: Sequence[Mapping[str, Any]]) -> Measurement | None:
+    """How stored analyses were processed (their rate, filter, onset rule), or None for
+    trajectories that say nothing of it (compared as planned movements)."""
+    keys = ("rate", "cutoff_hz", "threshold")
+    if not all(all(t.get(k) is not None for k in keys) for t in trials):
+        return None
+    return Measurement.of_settings(
+        (t["rate"], t["cutoff_hz"], t["threshold"], t.get("onset_rule", "paper")) for t in trials
     )
 
 
@@ -242,16 +255,18 @@ def compare_models(
                 cancelled = True
                 break
             report(f"{model} from {cond.name}")
-            sol = solver.solve(
-                MODELS[model],
-                subject,
-                cond.theta0,
-                cond.duration,
-                end_point=cond.end_point if target == "point" else None,
+            # measured as the recordings are (reachlab.ioc.measured), when they say how
+            sol, matched = predict(
+                solver, MODELS[model], subject, cond, point_target=target == "point"
             )
             done += 1
             normalised = _time_normalised(sol)
-            params = _parameters(sol.hand, arm_length, sol.theta)
+            hand = sol.hand
+            if matched is not None:
+                m = matched.measured
+                hand = m.path
+                normalised = {"hand": m.path, "theta": m.theta, "speed": m.speed}
+            params = _parameters(hand, arm_length, normalised["theta"])
             predicted[model][cond.name] = {
                 "converged": bool(sol.converged),
                 "status": sol.status,
@@ -263,7 +278,7 @@ def compare_models(
                 "contributions": dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True)),
             }
             delta_paths[model][cond.name] = (
-                area_between_paths(sol.hand, cond.mean_path) if sol.converged else None
+                area_between_paths(hand, cond.mean_path) if sol.converged else None
             )
         if cancelled:
             break

@@ -133,12 +133,15 @@ def _true_contributions(
     metric: str,
     max_wall_time: float | None = None,
 ) -> dict[str, Any]:
-    """The generating mix solved in the measured conditions: its contributions, and the IOC's
+    """The generating mix predicted in the measured conditions, measured as the recordings are
+    (``reachlab.ioc.measured``: its planned durations are then the generating ones, not the
+    trimmed measured ones): its contributions, and the IOC's
     metric Φ of its movements against the recordings (if the fitted mix reaches a Φ as low,
     the recordings cannot tell the two mixes apart: a recovery gap is then the data's, not the
     search's).  A condition whose solve did not converge is listed in ``not_converged``: its
     contributions are those of a non-optimal movement, not the truth."""
     from reachlab.costs import weights_vector
+    from reachlab.ioc.measured import predict
     from reachlab.ioc.metrics import make_metric, time_normalised
     from reachlab.ocp import get_solver
 
@@ -148,17 +151,16 @@ def _true_contributions(
     phis = {}
     hands = {}
     not_converged = []
+    planned = {}
     for m in measured:
-        sol = solver.solve(
-            alpha,
-            subject,
-            m.theta0,
-            m.duration,
-            end_point=m.end_point if target == "point" else None,
-        )
+        sol, matched = predict(solver, alpha, subject, m, point_target=target == "point")
         contributions[m.name] = dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True))
+        if matched is not None:
+            planned[m.name] = matched.nuisance.to_dict()
         if sol.converged:
-            hands[m.name] = time_normalised(sol.t, sol.hand)
+            hands[m.name] = (
+                time_normalised(sol.t, sol.hand) if matched is None else matched.measured.path
+            )
             phis[m.name] = make_metric(metric, list(m.paths)).errors(hands[m.name]).phi
         else:
             not_converged.append(m.name)
@@ -169,6 +171,7 @@ def _true_contributions(
         "phi": phi,
         "converged": not not_converged,
         "not_converged": not_converged,
+        "planned": planned,
         # its time-normalised fingertip paths: the profile's threshold for it is its own
         # (``generating_threshold``)
         "hands": {name: h.tolist() for name, h in hands.items()},

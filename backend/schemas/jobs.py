@@ -186,7 +186,7 @@ class _IocFit(BaseModel):
         description="trials to fit (default: all the subject's trials; each in condition_used)",
     )
     metric: Metric = "phi1"
-    method: IocMethod = "bilevel"
+    method: IocMethod = "fast"
     costs: list[CostName] | None = Field(
         default=None,
         min_length=2,

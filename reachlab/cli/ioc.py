@@ -31,7 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=float, required=True, help="subject height, m")
     p.add_argument("--mass", type=float, required=True, help="subject mass, kg")
     p.add_argument("--metric", choices=["phi1", "phi2"], default="phi1")
-    p.add_argument("--method", choices=["bilevel", "fast"], default="bilevel")
+    p.add_argument(
+        "--method", choices=["bilevel", "fast"], default="fast",
+        help="fast (default: the exact path sensitivities, a trust region) or bilevel (the "
+        "paper's derivative-free search, capped at its evaluation budget)",
+    )  # fmt: skip
     p.add_argument(
         "--costs", default=",".join(COST_NAMES), help="costs to search, comma-separated (all 8)"
     )

@@ -40,15 +40,20 @@ class Measurement:
 
     @classmethod
     def of_trials(cls, trials: Any) -> Measurement:
-        """The processing of analysed trials (``TrialAnalysis``): their median rate (the
+        """The processing of analysed trials (``TrialAnalysis``)."""
+        return cls.of_settings((t.rate, t.cutoff_hz, t.threshold, t.onset_rule) for t in trials)
+
+    @classmethod
+    def of_settings(cls, rows: Any) -> Measurement:
+        """From (rate, cutoff, threshold, onset rule) per trial: their median rate (the
         interpolated crossings make the analysis nearly rate-free) and their shared settings."""
-        trials = list(trials)
-        settings = {(t.cutoff_hz, t.threshold, t.onset_rule) for t in trials}
+        rows = list(rows)
+        settings = {(float(c), float(th), str(rule)) for _, c, th, rule in rows}
         if len(settings) != 1:
             raise ParameterError("the trials of a condition were analysed with different settings")
         cutoff, threshold, rule = settings.pop()
-        rate = float(np.median([t.rate for t in trials]))
-        return cls(rate=rate, cutoff_hz=float(cutoff), threshold=float(threshold), onset_rule=rule)
+        rate = float(np.median([r[0] for r in rows]))
+        return cls(rate=rate, cutoff_hz=cutoff, threshold=threshold, onset_rule=rule)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -65,6 +70,7 @@ class Measured:
 
     path: np.ndarray  # (200, 2) fingertip path, time-normalised over [onset, offset]
     theta: np.ndarray  # (200, 2) joint angles on the same times
+    speed: np.ndarray  # (200,) fingertip speed on the same times, m/s
     theta0: np.ndarray  # measured start posture
     duration: float  # measured duration MD, s
     end: np.ndarray  # measured end point
@@ -134,7 +140,7 @@ def measure(
     )  # fmt: skip
     hand = np.asarray(a.hand, dtype=float)
     return Measured(
-        path=hand, theta=np.asarray(a.theta, dtype=float),
+        path=hand, theta=np.asarray(a.theta, dtype=float), speed=np.asarray(a.speed, dtype=float),
         theta0=np.asarray(a.theta0, dtype=float), duration=float(a.features.md), end=hand[-1],
         onset_s=float(a.onset_s) - rest / rate, offset_s=float(a.offset_s) - rest / rate,
         features=a.features,
@@ -238,3 +244,31 @@ def solve_measured(
         return measure(nu.planned, lambda t: angles(sol, nu.planned, t), subject, measurement)
 
     return match(run, meas, condition.theta0, condition.duration, end, start=start, warm=warm)
+
+
+def predict(
+    solver: Any, weights: np.ndarray, subject: Subject, condition: Any,
+    *,
+    point_target: bool = False,
+) -> tuple[Any, Matched | None]:
+    """A mix's prediction for a condition as its recordings are measured (``solve_measured``
+    with an ``OcpSolver``), or planned from rest to rest when the condition has no
+    ``measurement``: (solution, match).  A prediction whose measurement cannot match the
+    condition's start and duration is marked not converged (it is not this mix's movement)."""
+    from reachlab.ocp import angles_at
+
+    end = condition.end_point if point_target else None
+    if condition.measurement is not None:
+        m = solve_measured(
+            lambda rest, planned, e, warm: solver.solve(
+                weights, subject, rest, planned, end_point=e, warm_start=warm
+            ),
+            lambda sol, planned, t: angles_at(solver, sol, planned, t),
+            subject, condition, condition.measurement, point_target=point_target,
+        )  # fmt: skip
+        if m is not None:
+            if not m.matched:
+                m.solution.converged = False
+                m.solution.status = f"measurement not matched: {m.mismatch}"
+            return m.solution, m
+    return solver.solve(weights, subject, condition.theta0, condition.duration, end_point=end), None

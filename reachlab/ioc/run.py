@@ -26,7 +26,7 @@ def run_ioc(
     conditions: list[Condition],
     *,
     metric: str = "phi1",
-    method: str = "bilevel",
+    method: str = "fast",
     costs: Sequence[str] = COST_NAMES,
     fixed: str = "auto",
     starts: int = 1,

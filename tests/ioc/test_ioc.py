@@ -357,7 +357,7 @@ def test_a_suspicious_jump_of_phi_triggers_a_basin_check_that_keeps_the_better_o
     assert rec.basin_checked and rec.n_solves == 2
     solver = get_solver()
     post = cond.theta0, cond.duration
-    warm_only = solver.solve(near, subject, *post, warm_start=ev.warm[cond.name][0][1])
+    warm_only = solver.solve(near, subject, *post, warm_start=ev.warm[cond.name][0].solution)
     cold = solver.solve(near, subject, *post)
     assert rec.cost <= min(warm_only.cost, cold.cost) * (1 + 1e-6)
     assert rec.basin_jump == (warm_only.cost > cold.cost * (1 + 1e-6))

@@ -398,7 +398,7 @@ def test_openapi_documents_every_job_kind(client) -> None:
     duration = next(s for s in sim["duration"]["anyOf"] if s["type"] == "number")
     assert (duration["minimum"], duration["maximum"]) == (0.1, 5.0)  # the solver's range
     ioc = components["IocParams"]["properties"]
-    assert ioc["method"]["default"] == "bilevel" and ioc["starts"]["default"] == 1
+    assert ioc["method"]["default"] == "fast" and ioc["starts"]["default"] == 1
     assert (ioc["starts"]["minimum"], ioc["starts"]["maximum"]) == (1, 20)
     costs = next(s for s in ioc["costs"]["anyOf"] if s["type"] == "array")
     assert costs["items"]["enum"] == models[:-1] and costs["minItems"] == 2
@@ -462,7 +462,7 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
             "nodes": None, "energy": "smooth", "duration": None,
         },
         "ioc": {
-            "trial_ids": None, "metric": "phi1", "method": "bilevel", "costs": None,
+            "trial_ids": None, "metric": "phi1", "method": "fast", "costs": None,
             "fixed": "auto", "starts": 1, "target": "bar", "max_evaluations": None,
             "nodes": None, **NO_ASSESSMENT,
         },

@@ -1,5 +1,5 @@
-"""A synthetic subject's generating mix is judged by its own threshold: Φ* + the processing floor
-+ its own noise term, recomputed here directly from the bootstrap's resamples with Φ1."""
+"""A synthetic subject's generating mix is judged by its own threshold: Φ* + its own noise term,
+recomputed here directly from the bootstrap's resamples with Φ1."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def test_the_generating_mix_gets_its_own_threshold(tmp_path) -> None:
         s.append(pb - min(r["phi"], pb) - (gen["phi"] - ioc["phi"]))
     k = math.ceil((len(s) + 1) * unc["level"])  # 4 of 3: the largest
     noise = max(0.0, sorted(s)[min(k, len(s)) - 1])
-    expected = ioc["phi"] + ident["phi_floor_processing"] + noise
+    expected = ioc["phi"] + noise
     assert ident["generating_phi_threshold"] == pytest.approx(expected, rel=1e-9)
     # and the recovery check compares the truth's Φ with it
     per = aggregate({"tiny": out})["recovery"]["per_subject"]["tiny"]
