@@ -236,6 +236,8 @@ def compare_models(
             "parameters": meas_params,
             "parameters_sd": meas_sd,
             "t": np.linspace(0.0, 1.0, len(cond.mean_path)).tolist(),
+            # how the recordings were processed: the predictions are measured the same way
+            "measurement": None if cond.measurement is None else cond.measurement.to_dict(),
         }
         if cond.theta is not None:
             entry["theta_mean"] = cond.theta.mean(axis=0).tolist()

@@ -12,6 +12,7 @@ from reachlab.arm import Subject
 from reachlab.costs import weights_vector
 from reachlab.ioc import Condition
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
+from reachlab.ioc.measured import Measurement
 from reachlab.ioc.metrics import Phi1
 from reachlab.study import aggregate, run_study_dir
 from reachlab.synth import write_study
@@ -36,7 +37,8 @@ def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> N
     record = manifest["subjects"][0]
     subject = Subject.from_anthropometry(record["mass"], record["height"])
     conditions = [
-        Condition(c, np.radians(m["theta0_deg"]), m["duration"], list(np.asarray(m["paths"])))
+        Condition(c, np.radians(m["theta0_deg"]), m["duration"], list(np.asarray(m["paths"])),
+                  measurement=Measurement(**m["measurement"]))
         for c, m in measured.items()
     ]
     evaluator = InnerEvaluator(
