@@ -10,43 +10,9 @@ over fast time, and the fast method's time to reach the bi-level's final Φ ("at
 
 --quick: three postures and three costs (a smoke run of a few seconds).
 
-Method comparison, one run each at 46927a6 and after the sensitivity fix (5 postures × 20 trials,
-all 8 costs): fast 4.98 → 3.41 s on one process, 4.06 → 2.52 s on two (issue 16's target
-≤ 4 s), 63 → 48 inner solves, Φ1 1.325 → 1.298 mm, contributions within 1.8 pp of the truth.
-Where it came from: dw/dα now treats μ's bang-arc bounds as IPOPT's barrier solution does
-(reachlab.ocp.sensitivity: the path Jacobian of jerk costs was 25-160 % off, so the trust region
-modelled the paths badly and took more rounds), Φ1's polyline distances by GEOS, and LP rows
-that cannot be the maximum left out (reachlab.ioc.fast.lp_rows).  The bi-level method stops at
-its evaluation cap (not converged) where Φ still depends on rounding: the same search with
-distances differing by 1e-17 ended at Φ1 2.88 or 6.65 mm (840-848 solves).  The bootstrap
-(--bootstrap 10 --processes 1, interleaved at load ≈ 3): fit CPU 6.1 → 4.1 s, bootstrap +
-processing bias CPU 16.1 → 11.1 s, the same intervals to within their resampling spread.
 --bootstrap B: instead of the method comparison, the fast fit followed by what ``reachlab ioc
---bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess``: B bootstrap resamples,
-the processing bias, with --profile the identifiability profile) on ``--processes`` processes:
-their wall and CPU times against issue 12's targets (B = 50 on 5 postures × 20 trials ≤ 10 min,
-profile ≤ 2 min).  These synthetic conditions skip the motion analysis (no trimming), so of the
-processing bias only its time means something here.
-Measured (2 processes, nice 10 on the shared 2-core machine at load ≈ 9): 5 postures × 20
-trials, all 8 costs, B = 50: fit 42.5 s, bootstrap 280 s (15.5 OCP solves per resample),
-processing bias 28 s: 350 s in all (target ≤ 600 s); CPU 7.6 s + 62.8 s.  The profile (its
-floor now includes the processing gap, 4.7 mm here, so it spans more mixes: 57 verification
-rounds): 37 s at load ≈ 5 (target ≤ 120 s; 184 s at load ≈ 13).  At load ≈ 5 the same
-B = 10 run: fit 6.9 s, bootstrap 13.6 s (1.4 s per resample), bias 16.5 s.  Previous
-session (load ≈ 3, no processing bias): B = 50 in 116 s, profile 80 s.
-With the processing gap also measured at the 8 pure costs (``vertex_gaps``, only with
---profile; 2 processes, nice 10), B = 50 --profile: before the sensitivity fix (load 0.6–3.7)
-fit 5.7 s, bootstrap 52.7 s, bias 4.1 s, vertex gaps ≈ 61 s, profile 20.7 s (floor 6.5 mm,
-56 verification rounds): 145 s in all; after it (load 0.2–1.4) fit 2.9 s, bootstrap 18.8 s,
-bias 3.6 s, vertex gaps 30.5 s (512 solves; largest gap 6.2 mm, at pure torque change),
-profile 7.8 s (floor 6.3 mm, 50 rounds): 64 s in all (target ≤ 600 s).  Not measured under
-the load ≈ 9 above.
-With each mix's own noise term (``reachlab.ioc.excess``: every mix the vertex scan and the
-profile solve is re-scored against the 50 resamples' mean paths, ~0.15 s a mix on 5 postures),
-against c6191e8 one after the other on this machine without the compiled-OCP cache (load
-1.5–1.7; bench/results/ioc_b50_profile_{c6191e8,s6}.json): fit 3.9 / 4.0 s, bootstrap 21.1 /
-22.6 s, bias 3.7 / 4.1 s, vertex gaps 36.1 / 37.9 s, **profile 9.2 / 14.9 s** (50 / 56
-verification rounds; target ≤ 120 s): **74 / 84 s in all** (target ≤ 600 s).
+--bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess``) on ``--processes``
+processes, with wall and CPU times.  Earlier sessions' figures: bench/results/ioc_notes.md.
 """
 
 from __future__ import annotations
@@ -208,8 +174,8 @@ def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
     fit = run_ioc(subject, conds, method="fast", costs=costs, processes=args.processes)
     cpu1 = _cpu()
     t0 = time.perf_counter()
-    # what `reachlab ioc --bootstrap B [--profile]` runs: the bootstrap, the processing bias,
-    # (the profile, its floor including the processing gap) and the reported intervals
+    # what `reachlab ioc --bootstrap B [--profile]` runs: the bootstrap, (the profile with its
+    # anchors at the pure costs) and the reported intervals
     res = assess(
         subject, conds, fit, bootstrap=args.bootstrap, profile=args.profile,
         processes=args.processes,
@@ -217,7 +183,6 @@ def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
     total = time.perf_counter() - t0
     cpu2 = _cpu()
     unc = res["uncertainty"]
-    bias = unc.get("processing_bias", {})
     boot_wall = unc["wall_time_s"]
     out: dict = {
         "benchmark": "ioc_uncertainty",
@@ -240,14 +205,6 @@ def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
             "contributions": {
                 n: iv for n, iv in unc.get("contributions", {}).items() if iv["high"] > 1e-4
             },
-        },
-        "processing_bias": {
-            k: bias.get(k) for k in ("status", "wall_time_s", "n_solves", "phi_gap")
-        },
-        # with --profile: the processing gap at every pure searched cost (the floor's part)
-        "vertex_gaps": {
-            k: bias.get("vertices", {}).get(k)
-            for k in ("status", "wall_time_s", "n_solves", "max_gap", "worst")
         },
         "assess_wall_s": total,
         "fit_plus_assess_wall_s": fit.wall_time_s + total,
