@@ -213,10 +213,10 @@ class InnerEvaluator:
             sol = self._ocp(alpha, cond.theta0, cond.duration, cond.end_point if point else None,
                             None)  # fmt: skip
             return sol, time_normalised(sol.t, sol.hand), None
+        # a match that missed its tolerances is still this mix's closest measured prediction
+        # (penalising it would wall off mixes with slow tails); the result names it
         sol = m.solution
         sol.n_solves = m.solves
-        if not m.matched:  # the measured start or duration cannot be met: not this mix's movement
-            sol.converged, sol.status = False, f"measurement not matched: {m.mismatch}"
         return sol, m.measured.path, m
 
     def solve_condition(

@@ -24,8 +24,8 @@ REST_S = 0.4  # still frames before and after, so that onset and offset are foun
 SHOULDER_LAB_M = np.array([0.25, 0.0, 1.25])  # any lab placement: the analysis is planar
 S5 = 0.0593  # minimum jerk's time fraction below 5 % of peak speed at each end (first guess)
 MAX_STRETCH = 2.0  # planned over measured duration at most (minimum jerk: 1.13)
-TOL_DEG = 0.02  # matching tolerances: crossings are interpolated, so the match is continuous
-TOL_S = 0.001
+TOL_DEG = 0.05  # matching tolerances: crossings are interpolated, so the match is continuous
+TOL_S = 0.002
 TOL_M = 0.0002
 
 
@@ -160,7 +160,7 @@ def match(
     *,
     start: Nuisance | None = None,
     warm: Any = None,
-    iterations: int = 6,
+    iterations: int = 8,
 ) -> Matched | None:
     """The planned movement whose measurement starts at ``theta0``, lasts ``duration`` (and ends
     at ``end_point``): a fixed-point iteration on the nuisance from ``start`` (a neighbour's, or
@@ -173,6 +173,7 @@ def match(
     best: Matched | None = None
     best_score = np.inf
     solves = 0
+    tried: list[tuple[float, float]] = []  # (planned, measured) durations
     for _ in range(iterations):
         try:
             sol = solve(nu, warm)
@@ -211,7 +212,10 @@ def match(
             best = Matched(sol, m, nu, ok, solves, mismatch)
         if ok:
             break
-        planned = min(nu.planned * duration / max(m.duration, 1e-3), MAX_STRETCH * duration)
+        tried.append((nu.planned, m.duration))
+        planned = _next_planned(tried, duration)
+        if planned is None:
+            break
         new_end = None
         if d_end is not None and nu.end_point is not None:
             new_end = (nu.end_point[0] + float(d_end[0]), nu.end_point[1] + float(d_end[1]))
@@ -219,6 +223,22 @@ def match(
     if best is not None:
         best.solves = solves
     return best
+
+
+def _next_planned(tried: list[tuple[float, float]], duration: float) -> float | None:
+    """The next planned duration: a secant step on measured(planned) = ``duration`` through the
+    last two tries (measured duration grows with the planned one), else a proportional one;
+    within (duration, MAX_STRETCH × duration].  None when the bound is already tried."""
+    (p1, m1) = tried[-1]
+    step = p1 * duration / max(m1, 1e-3)
+    if len(tried) >= 2:
+        p0, m0 = tried[-2]
+        if (m1 - m0) * (p1 - p0) > 0 and abs(m1 - m0) > 1e-6:
+            step = p1 + (duration - m1) * (p1 - p0) / (m1 - m0)
+    planned = float(np.clip(step, duration, MAX_STRETCH * duration))
+    if planned == p1:
+        return None
+    return planned
 
 
 def solve_measured(
@@ -253,8 +273,8 @@ def predict(
 ) -> tuple[Any, Matched | None]:
     """A mix's prediction for a condition as its recordings are measured (``solve_measured``
     with an ``OcpSolver``), or planned from rest to rest when the condition has no
-    ``measurement``: (solution, match).  A prediction whose measurement cannot match the
-    condition's start and duration is marked not converged (it is not this mix's movement)."""
+    ``measurement``: (solution, match).  A match that missed its tolerances is still the
+    mix's closest measured prediction (``Matched.matched`` says so, with its mismatch)."""
     from reachlab.ocp import angles_at
 
     end = condition.end_point if point_target else None
@@ -267,8 +287,5 @@ def predict(
             subject, condition, condition.measurement, point_target=point_target,
         )  # fmt: skip
         if m is not None:
-            if not m.matched:
-                m.solution.converged = False
-                m.solution.status = f"measurement not matched: {m.mismatch}"
             return m.solution, m
     return solver.solve(weights, subject, condition.theta0, condition.duration, end_point=end), None

@@ -182,6 +182,16 @@ def run_ioc(
             },
         )
         if best is not None:
+            unmatched = [
+                f"{r.name} ({_mismatch(r.fitted['measured']['mismatch'])})"
+                for r in best.records
+                if "measured" in r.fitted and not r.fitted["measured"]["matched"]
+            ]
+            if unmatched:
+                result.notes.append(
+                    "the measured prediction did not match the recordings' start and duration "
+                    f"within tolerance at the best weights: {'; '.join(unmatched)}"
+                )
             for rec in best.records:
                 result.contributions[rec.name] = rec.contributions
                 result.e_cart[rec.name] = rec.e_cart
@@ -225,6 +235,11 @@ def _outcome(raw: str, best: Any, n_conditions: int, cap: int) -> tuple[str, str
     if why:
         return "not_converged", "; ".join(why)
     return "converged", "the outer search met its tolerance"
+
+
+def _mismatch(m: dict[str, float]) -> str:
+    units = {"start_deg": "°", "duration_s": " s", "end_m": " m"}
+    return ", ".join(f"{k.split('_')[0]} off by {v:.3g}{units[k]}" for k, v in m.items() if v)
 
 
 def _paper() -> np.ndarray:

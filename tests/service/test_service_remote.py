@@ -243,3 +243,49 @@ def test_simulate_contributions_table(server, running_worker, tmp_path) -> None:
             assert num(r["contribution"]) == pytest.approx(w * c / total, rel=1e-9, abs=1e-12)
         assert math.fsum(num(r["contribution"]) for r in mine) == pytest.approx(1.0)
         assert math.fsum(num(r["weight_normalised"]) for r in mine) == pytest.approx(1.0)
+
+
+def test_the_default_ioc_gives_one_answer_through_the_cli_the_service_and_remote(
+    server, running_worker, tmp_path
+) -> None:
+    # the same files, no method given: `reachlab ioc` and an ioc job sent by `reachlab remote`
+    # run the same default (fast) on the same measured conditions, to the same contributions
+    from tests.tiny_subject import tiny_study
+
+    tiny = tiny_study(tmp_path / "made")
+    rec = tiny["record"]
+    folder = tmp_path / "files"
+    folder.mkdir()
+    for path, _ in tiny["files"]:
+        shutil.copy(path, folder / path.name)
+    files = sorted(str(p) for p in folder.iterdir())
+    costs = ["angle_acceleration", "energy"]
+    cli = subprocess.run(
+        [sys.executable, "-m", "reachlab", "ioc", "--trials", *files, "--mass", str(rec["mass"]),
+         "--height", str(rec["height"]), "--anthropometric", "--costs", ",".join(costs),
+         "--json"],
+        cwd=ROOT, capture_output=True, text=True, timeout=400,
+    )  # fmt: skip
+    assert cli.returncode == 0, cli.stderr
+    by_cli = json.loads(cli.stdout)
+    name = f"same-{tmp_path.name}"
+    up = remote(
+        server.url, "upload", str(folder), "--subject", name, "--mass", str(rec["mass"]),
+        "--height", str(rec["height"]),
+    )  # fmt: skip
+    assert up.returncode == 0, up.stderr
+    run = remote(
+        server.url, "run", "ioc", "--subject", name, "--wait", "--params",
+        json.dumps({"costs": costs}),
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    job = json.loads(run.stdout)
+    assert job["params"]["method"] == by_cli["method"] == "fast"
+    out = tmp_path / "ioc"
+    assert remote(server.url, "fetch", str(job["id"]), "--out", str(out)).returncode == 0
+    by_service = json.loads((out / "result.json").read_text())["items"][0]["payload"]
+    assert by_service["status"] == by_cli["status"] == "converged"
+    for cost in costs:
+        assert by_service["mean_contributions"][cost] == pytest.approx(
+            by_cli["mean_contributions"][cost], abs=1e-6
+        )
