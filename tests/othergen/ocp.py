@@ -16,7 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from tests.othergen.model import BOUNDS, COSTS, Arm, Symbols
+from .model import BOUNDS, COSTS, Arm, Symbols
 
 # Variable scaling: the solver sees quantities of order one.
 X_SCALE = np.array([1.0, 1.0, 10.0, 10.0, 10.0, 10.0, 100.0, 100.0])

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tests.othergen.model import Arm
-from tests.othergen.ocp import Plan, sample, symbols_for
+from .model import Arm
+from .ocp import Plan, sample, symbols_for
 
 FORMATS = {"trc": ".trc", "csv": ".csv", "vicon": ".csv"}
 UP = {"trc": "y", "csv": "z", "vicon": "z"}

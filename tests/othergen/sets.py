@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
-from tests.othergen.model import COSTS, POSTURES, Arm
-from tests.othergen.ocp import Plan, Planner
-from tests.othergen.recordings import FORMATS, UP, Placement, record, write
+from .model import COSTS, POSTURES, Arm
+from .ocp import Plan, Planner
+from .recordings import FORMATS, UP, Placement, record, write
 
 STAGES = 50
 VERSION = 1  # bump when the transcription changes: old cached plans are then ignored
