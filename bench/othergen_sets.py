@@ -51,16 +51,18 @@ MIXES = {
 FORMATS = ("trc", "csv", "vicon")
 
 
+def reachlab(args: list[str], truth: dict, *, check: bool = False):
+    """Run reachlab's CLI with the set's subject, JSON output."""
+    subject = truth["subject"]
+    extra = ["--json", "--height", str(subject["height_m"]), "--mass", str(subject["mass_kg"])]
+    return subprocess.run([REACHLAB, *args, *extra], capture_output=True, text=True, check=check)
+
+
 def check_reading(folder: Path, truth: dict) -> dict:
     """``reachlab analyze`` on every file: vertical axis, start posture and duration vs truth."""
     d_theta, d_md, axes = [], [], set()
     for trial in truth["trials"]:
-        out = subprocess.run(
-            [REACHLAB, "analyze", str(folder / trial["file"]), "--json",
-             "--height", str(truth["subject"]["height_m"]),
-             "--mass", str(truth["subject"]["mass_kg"])],
-            capture_output=True, text=True, check=True,
-        )
+        out = reachlab(["analyze", str(folder / trial["file"])], truth, check=True)
         result = json.loads(out.stdout)
         axes.add(result["vertical"]["axis"])
         d_theta.append(np.degrees(result["theta0"]) - np.array(trial["rest_posture_deg"]))
@@ -71,24 +73,25 @@ def check_reading(folder: Path, truth: dict) -> dict:
         "axis_intended": "+" + truth["up"],
         "theta0_error_deg_max": d_theta.max(axis=0).round(2).tolist(),
         "measured_minus_planned_duration_s": {
-            "min": round(float(np.min(d_md)), 3), "max": round(float(np.max(d_md)), 3)},
+            "min": round(float(np.min(d_md)), 3),
+            "max": round(float(np.max(d_md)), 3),
+        },
     }
 
 
 def run_ioc(folder: Path, truth: dict) -> dict:
     files = [str(folder / t["file"]) for t in truth["trials"]]
     start = time.perf_counter()
-    out = subprocess.run(
-        [REACHLAB, "ioc", "--method", "fast", "--json", "--trials", *files,
-         "--height", str(truth["subject"]["height_m"]), "--mass", str(truth["subject"]["mass_kg"])],
-        capture_output=True, text=True,
-    )
+    out = reachlab(["ioc", "--method", "fast", "--trials", *files], truth)
     seconds = time.perf_counter() - start
     if out.returncode != 0:
         return {"returncode": out.returncode, "stderr": out.stderr[-500:], "seconds": seconds}
     result = json.loads(out.stdout)
-    return {"status": result.get("status"), "contributions": result.get("contributions"),
-            "seconds": round(seconds, 1)}
+    return {
+        "status": result.get("status"),
+        "contributions": result.get("contributions"),
+        "seconds": round(seconds, 1),
+    }
 
 
 def main() -> None:
@@ -114,7 +117,8 @@ def main() -> None:
         truth = json.loads((folder / "truth.json").read_text())
         entry["format"], entry["rate_hz"] = fmt, truth["rate_hz"]
         entry["mean_contributions"] = {
-            k: round(v, 4) for k, v in truth["mean_contributions"].items() if v > 1e-4}
+            k: round(v, 4) for k, v in truth["mean_contributions"].items() if v > 1e-4
+        }
         entry["trials_with_gaps"] = sum(bool(t["gaps"]) for t in truth["trials"])
         entry["reading"] = check_reading(folder, truth)
         if args.ioc:
