@@ -3,9 +3,10 @@ program; its OCP code is not read or imported).
 
 For each model (the eight pure costs and the paper's hybrid) and posture P1–P5 at Table 2's
 durations: end-point distance, largest distance between the two fingertip paths at equal
-times, each cost's relative difference, and the contributions (hybrid).  reachlab runs with
-``--energy exact`` (its default is the paper's tanh smoothing) and ``--multistart 2``.  Prints
-JSON.  Usage: nice .venv/bin/python bench/othergen_compare.py [--models hybrid energy ...]
+times and as curves (Hausdorff, 201 points each), each cost's relative difference, and the
+contributions (hybrid).  reachlab runs with ``--energy exact`` (its default is the paper's
+tanh smoothing) and ``--multistart 2``.  Prints JSON.
+Usage: nice .venv/bin/python bench/othergen_compare.py [--models hybrid energy ...]
 """
 
 from __future__ import annotations
@@ -27,6 +28,12 @@ from tests.othergen.sets import nominal, plan  # noqa: E402
 
 REACHLAB = str(Path(sys.executable).with_name("reachlab"))
 HYBRID = {"angle_acceleration": 0.1, "energy": 1.0}
+
+
+def hausdorff(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance from a point of either path to the other path (as point sets)."""
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
 
 
 def compare(model: str, posture: str) -> dict:
@@ -63,6 +70,7 @@ def compare(model: str, posture: str) -> dict:
         "end_y_ours_m": round(float(ours.end_point()[1]), 4),
         "end_y_reachlab_m": round(float(end_ref[1]), 4),
         "path_max_mm": round(1000 * float(np.linalg.norm(hand - hand_ref, axis=1).max()), 2),
+        "geometric_max_mm": round(1000 * hausdorff(hand, hand_ref), 2),
         "cost_rel_diff": {
             k: round((ours.costs[k] - ref["costs"][k]) / abs(ref["costs"][k]), 4)
             for k in COSTS
