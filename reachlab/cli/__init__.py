@@ -17,7 +17,7 @@ from typing import Any
 from reachlab.errors import ReachlabError
 
 # Subcommand modules, in the order `reachlab --help` lists them.
-SUBCOMMANDS = ("simulate", "table", "analyze", "ioc", "synth", "study", "remote")
+SUBCOMMANDS = ("simulate", "table", "paper", "analyze", "ioc", "synth", "study", "remote")
 
 
 def write_json(obj: Any) -> None:

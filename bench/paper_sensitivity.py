@@ -1,0 +1,99 @@
+"""Sensitivity of the hybrid model's P2/P3 curvature (sIPC) and direction (MV); prints JSON.
+
+One value at a time moved from the nominal participant (70 kg, 1.76 m, the nominal start
+posture, Table 2's mean duration, α3 = 0.1, the paper's tanh(10z)z smoothing): body mass and
+height by ± one sd of the paper's participants (8.4 kg, 0.06 m), the duration by ± Table 2's sd
+(0.08 s), each start angle by ± 3° (the posture spread assumed in
+reachlab/data/paper_population.json), the angle-acceleration weight α3 to 0.05 and 0.2
+(energy : acceleration 20 : 1 and 5 : 1) and the exact |·| instead of the smoothing.
+``--markdown`` prints the table of docs/paper_population.md instead.  Run:
+``nice .venv/bin/python bench/paper_sensitivity.py [--markdown]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from reachlab import arm
+from reachlab.costs import COST_NAMES
+from reachlab.ocp import get_solver
+
+POSTURES = ("P2", "P3")
+
+
+def hybrid(alpha3: float = 0.1) -> np.ndarray:
+    w = np.zeros(len(COST_NAMES))
+    w[COST_NAMES.index("angle_acceleration")] = alpha3
+    w[COST_NAMES.index("energy")] = 1.0
+    return w
+
+
+def cases() -> list[tuple[str, dict]]:
+    out: list[tuple[str, dict]] = [("nominal", {})]
+    for sign, word in ((-1, "−"), (1, "+")):
+        out += [
+            (f"mass {word}8.4 kg", {"mass": 70.0 + sign * 8.4}),
+            (f"height {word}0.06 m", {"height": 1.76 + sign * 0.06}),
+            (f"duration {word}0.08 s", {"dT": sign * 0.08}),
+            (f"shoulder start {word}3°", {"dth": (sign * 3.0, 0.0)}),
+            (f"elbow start {word}3°", {"dth": (0.0, sign * 3.0)}),
+        ]
+    out += [
+        ("α3 0.05 (energy : acc. 20 : 1)", {"alpha3": 0.05}),
+        ("α3 0.2 (energy : acc. 5 : 1)", {"alpha3": 0.2}),
+        ("exact |·| (no smoothing)", {"energy": "exact"}),
+    ]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--markdown", action="store_true")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    rows = []
+    for label, c in cases():
+        subject = arm.Subject.from_anthropometry(c.get("mass", 70.0), c.get("height", 1.76))
+        solver = get_solver("bar", None, c.get("energy", "smooth"))
+        row: dict = {"case": label}
+        for p in POSTURES:
+            post = arm.POSTURES[p]
+            theta0 = post.theta + np.radians(c.get("dth", (0.0, 0.0)))
+            sol = solver.solve(hybrid(c.get("alpha3", 0.1)), subject, theta0,
+                               post.duration + c.get("dT", 0.0))  # fmt: skip
+            row[p] = {"converged": bool(sol.converged), "sipc": sol.features.sipc,
+                      "mv_deg": sol.features.mv_deg, "rp": sol.features.rp}  # fmt: skip
+        rows.append(row)
+    result = {
+        "what": "hybrid 0.1 C3 + C7, one value moved at a time from the nominal participant",
+        "rows": rows,
+        "seconds": time.perf_counter() - t0,
+        "load_average_1min": os.getloadavg()[0],
+    }
+    if not args.markdown:
+        print(json.dumps(result, indent=1))
+        return
+    print("| moved | sIPC P2 | sIPC P3 | MV P2 (°) | MV P3 (°) |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        cells = [f"{r[p]['sipc']:+.3f}" for p in POSTURES] + [
+            f"{r[p]['mv_deg']:+.1f}" for p in POSTURES
+        ]
+        flag = "" if all(r[p]["converged"] for p in POSTURES) else " (not converged)"
+        print(f"| {r['case']}{flag} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()

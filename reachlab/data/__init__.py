@@ -1,0 +1,1 @@
+"""Data files shipped with reachlab (read with importlib.resources)."""
