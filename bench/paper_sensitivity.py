@@ -5,9 +5,13 @@ posture, Table 2's mean duration, α3 = 0.1, the paper's tanh(10z)z smoothing): 
 height by ± one sd of the paper's participants (8.4 kg, 0.06 m), the duration by ± Table 2's sd
 (0.08 s), each start angle by ± 3° (the posture spread assumed in
 reachlab/data/paper_population.json), the angle-acceleration weight α3 to 0.05 and 0.2
-(energy : acceleration 20 : 1 and 5 : 1) and the exact |·| instead of the smoothing.
-``--markdown`` prints the table of docs/paper_population.md instead.  Run:
-``nice .venv/bin/python bench/paper_sensitivity.py [--markdown]``.
+(energy : acceleration 20 : 1 and 5 : 1) and the exact |·| instead of the smoothing. Each row
+also gives the path's two lobes (largest deviation above and below the chord, over its length:
+sIPC is the larger one, signed).  Then, on the seeded population of ``reachlab paper``, whether
+four extra starts (``multistart=4``) change any participant's P2/P3 optimum (a local optimum
+would be a cause of the sign, not the cost).  ``--markdown`` prints the tables of
+docs/paper_population.md instead.  Run:
+``nice .venv/bin/python bench/paper_sensitivity.py [--markdown] [--no-multistart]``.
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 
 from reachlab import arm
-from reachlab.costs import COST_NAMES
+from reachlab.costs import COST_NAMES, MODELS
 from reachlab.ocp import get_solver
+from reachlab.paper import draw_population, lobes
 
 POSTURES = ("P2", "P3")
 
@@ -58,9 +63,33 @@ def cases() -> list[tuple[str, dict]]:
     return out
 
 
+def population_multistart(n: int = 20, seed: int = 0) -> dict:
+    """The hybrid from P2 and P3 of each participant, default start against multistart=4."""
+    solver = get_solver("bar")
+    changed, largest_cost_drop, count = [], 0.0, 0
+    for p in POSTURES:
+        for person in draw_population(n, seed):
+            args = (MODELS["hybrid"], person.subject, person.theta0[p], person.duration[p])
+            a, b = solver.solve(*args), solver.solve(*args, multistart=4)
+            count += 1
+            drop = (a.cost - b.cost) / a.cost
+            largest_cost_drop = max(largest_cost_drop, drop)
+            if abs(a.features.sipc - b.features.sipc) > 1e-3 or drop > 1e-4:
+                changed.append(
+                    {
+                        "posture": p,
+                        "participant": person.index,
+                        "sipc": [a.features.sipc, b.features.sipc],
+                        "cost_drop": drop,
+                    }
+                )
+    return {"solves": count, "changed": changed, "largest_relative_cost_drop": largest_cost_drop}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--no-multistart", action="store_true")
     args = ap.parse_args()
     t0 = time.perf_counter()
     rows = []
@@ -73,26 +102,41 @@ def main() -> None:
             theta0 = post.theta + np.radians(c.get("dth", (0.0, 0.0)))
             sol = solver.solve(hybrid(c.get("alpha3", 0.1)), subject, theta0,
                                post.duration + c.get("dT", 0.0))  # fmt: skip
+            concave, convex = lobes(sol.hand)
             row[p] = {"converged": bool(sol.converged), "sipc": sol.features.sipc,
-                      "mv_deg": sol.features.mv_deg, "rp": sol.features.rp}  # fmt: skip
+                      "mv_deg": sol.features.mv_deg, "rp": sol.features.rp,
+                      "concave_lobe": concave, "convex_lobe": convex}  # fmt: skip
         rows.append(row)
+    multistart = None if args.no_multistart else population_multistart()
     result = {
         "what": "hybrid 0.1 C3 + C7, one value moved at a time from the nominal participant",
         "rows": rows,
+        "multistart": multistart,
         "seconds": time.perf_counter() - t0,
         "load_average_1min": os.getloadavg()[0],
     }
     if not args.markdown:
         print(json.dumps(result, indent=1))
         return
-    print("| moved | sIPC P2 | sIPC P3 | MV P2 (°) | MV P3 (°) |")
-    print("|---|---|---|---|---|")
+    print("| moved | sIPC P2 | lobes P2 (+/−) | sIPC P3 | lobes P3 (+/−) | MV P2 (°) | MV P3 (°) |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
-        cells = [f"{r[p]['sipc']:+.3f}" for p in POSTURES] + [
-            f"{r[p]['mv_deg']:+.1f}" for p in POSTURES
-        ]
+        cells = [
+            x
+            for p in POSTURES
+            for x in (
+                f"{r[p]['sipc']:+.3f}",
+                f"{r[p]['concave_lobe']:.3f} / {r[p]['convex_lobe']:.3f}",
+            )
+        ] + [f"{r[p]['mv_deg']:+.1f}" for p in POSTURES]
         flag = "" if all(r[p]["converged"] for p in POSTURES) else " (not converged)"
         print(f"| {r['case']}{flag} | " + " | ".join(cells) + " |")
+    if multistart is not None:
+        print(
+            f"\nmultistart=4 on the population's P2/P3: {len(multistart['changed'])} of "
+            f"{multistart['solves']} optima changed, largest relative cost drop "
+            f"{multistart['largest_relative_cost_drop']:.1e}; {result['seconds']:.0f} s"
+        )
 
 
 if __name__ == "__main__":

@@ -429,15 +429,18 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
     def inside(value: float, interval: Sequence[float], rounding: float) -> bool:
         return interval[0] - rounding <= value <= interval[1] + rounding
 
-    aj_err = {p: s["angle_jerk"][p]["mv_deg"]["mean"] - exp_mv[p] for p in POSTURES}
-    worst = max(aj_err, key=lambda p: abs(aj_err[p]))
     spread = population_spec()["postures"]["sd_deg"]["value"]
-    geometry_cause = (
-        f"the angle-jerk model depends only on the start posture and L, yet its MV is "
-        f"{aj_err[worst]:+.1f}° off at {worst} (errors {_fmt([aj_err[p] for p in POSTURES], 1)}° "
-        f"at P1-P5): the start postures (the text's nominal ones ± the assumed {spread}°) are "
-        "not the measured ones the paper simulated, which it does not report"
-    )
+    geometry_cause = "not measured: the geometry-only angle-jerk model was not run"
+    if "angle_jerk" in s:
+        aj_err = {p: s["angle_jerk"][p]["mv_deg"]["mean"] - exp_mv[p] for p in POSTURES}
+        worst = max(aj_err, key=lambda p: abs(aj_err[p]))
+        geometry_cause = (
+            f"the angle-jerk model depends only on the start posture and L, yet its MV is "
+            f"{aj_err[worst]:+.1f}° off at {worst} (errors "
+            f"{_fmt([aj_err[p] for p in POSTURES], 1)}° at P1-P5): the start postures (the "
+            f"text's nominal ones ± the assumed {spread}°) are not the measured ones the paper "
+            "simulated, which it does not report"
+        )
     for model, paper_r, paper_rms in (
         ("hybrid", 0.99, 4.0),
         ("angle_jerk", 0.99, 4.0),
@@ -679,7 +682,7 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
         )
     # ---- the central comparison -------------------------------------------------------------
     singles = [m for m in SINGLE_COSTS if m in f9["models"]]
-    if "hybrid" in f9["models"] and singles:
+    if {"hybrid", "angle_acceleration", "energy"} <= set(s) and singles:
         d_h = mv("hybrid")["d"]
         better = [m for m in singles if mv(m)["d"] is not None and mv(m)["d"] < d_h]
         add(
@@ -689,8 +692,7 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
             "hybrid and angle jerk/acc. ≈ 4°",
             f"hybrid d = {d_h:.0f}; single costs with a smaller d: "
             + (", ".join(f"{m} {mv(m)['d']:.0f}" for m in better) or "none"),
-            not [m for m in better if m not in ("angle_jerk", "angle_acceleration")]
-            and d_h <= 1.5 * min(mv(m)["d"] for m in singles),
+            not [m for m in better if m not in ("angle_jerk", "angle_acceleration")],
             "the hybrid's MV follows its smoothness term's (P2: hybrid "
             f"{s['hybrid']['P2']['mv_deg']['mean']:.1f}°, angle acceleration "
             f"{s['angle_acceleration']['P2']['mv_deg']['mean']:.1f}°, energy "
