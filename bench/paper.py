@@ -32,7 +32,12 @@ def main() -> None:
     t0 = time.perf_counter()
     result = run_paper(args.subjects, args.seed)
     wall = time.perf_counter() - t0
-    n_solves = sum(len(rows) for by_p in result["features"].values() for rows in by_p.values())
+    n_solves = sum(  # geodesic_mj is the geodesic re-timed, not a solve
+        len(rows)
+        for m, by_p in result["features"].items()
+        if m != "geodesic_mj"
+        for rows in by_p.values()
+    )
     print(
         json.dumps(
             {

@@ -31,18 +31,11 @@ from reachlab.ocp import OcpSolution, get_solver
 POSTURES = tuple(arm.POSTURES)
 SINGLE_COSTS = tuple(m for m in MODELS if m != "hybrid")
 FEATURES = (
-    "rp",
-    "mv_deg",
-    "sipc",
-    "joint_coupling_r2",
-    "tpv",
-    "vpeak_vmean",
-    "cd",
-    "shoulder_amplitude_deg",
-    "elbow_amplitude_deg",
-    "concave_lobe",
-    "convex_lobe",
-)
+    "rp", "mv_deg", "sipc", "joint_coupling_r2", "tpv", "vpeak_vmean", "cd",
+    "shoulder_amplitude_deg", "elbow_amplitude_deg", "concave_lobe", "convex_lobe",
+    "tpv_5pct", "vpeak_vmean_5pct",
+)  # fmt: skip
+ONSET = 0.05  # the paper's onset/offset: fingertip speed at 5 % of its peak (Motion analysis)
 # The paper's "error on average" of MV is the root mean square over the postures: effort's
 # d = 4520 is quoted as "more than 30° of error on average" (√(4520 / 5) = 30.1°).
 BOOTSTRAP = 2000  # resamples of the participants for the intervals of d, r and the RMS error
@@ -141,10 +134,24 @@ def lobes(hand: np.ndarray) -> tuple[float, float]:
     return float(max(d.max(), 0.0)), float(max(-d.min(), 0.0))
 
 
-def _row(features: dict[str, Any], hand: np.ndarray) -> dict[str, float | None]:
+def _row(
+    features: dict[str, Any], t: np.ndarray, hand: np.ndarray, speed: np.ndarray, L: float
+) -> dict[str, float | None]:
+    """A movement's features; ``*_5pct`` between onset and offset at 5 % of peak speed, as the
+    paper treated its simulations ('treated using the methods described in ... Motion
+    Analysis') and its recordings (Table 2)."""
     row = {k: features.get(k) for k in FEATURES}
     row["concave_lobe"], row["convex_lobe"] = lobes(hand)
+    moving = np.flatnonzero(speed >= ONSET * speed.max())
+    window = slice(int(moving[0]), int(moving[-1]) + 1)
+    trimmed = path_features(t[window], hand[window], L, speed=speed[window])
+    row["tpv_5pct"], row["vpeak_vmean_5pct"] = trimmed.tpv, trimmed.vpeak_vmean
     return row
+
+
+def _fingertip_speed(sol: OcpSolution, subject: arm.Subject) -> np.ndarray:
+    jac = arm.fingertip_jacobian(subject, sol.theta[:, 0], sol.theta[:, 1])
+    return np.linalg.norm(np.einsum("tij,tj->ti", jac, sol.dtheta), axis=1)
 
 
 def simulate_population(
@@ -189,7 +196,17 @@ def simulate_population(
                     person.duration[posture],
                 )
                 ok = bool(sol.converged)
-                out[model][posture].append(_row(sol.features.to_dict(), sol.hand) if ok else None)
+                out[model][posture].append(
+                    _row(
+                        sol.features.to_dict(),
+                        sol.t,
+                        sol.hand,
+                        _fingertip_speed(sol, person.subject),
+                        person.subject.L,
+                    )
+                    if ok
+                    else None
+                )
                 if not ok:
                     failures.append(
                         {
@@ -202,7 +219,15 @@ def simulate_population(
                 if model == "geodesic":
                     mj = geodesic_minimum_jerk(sol, person.subject)
                     out["geodesic_mj"][posture].append(
-                        _row(mj["features"].to_dict(), mj["hand"]) if ok else None
+                        _row(
+                            mj["features"].to_dict(),
+                            mj["t"],
+                            mj["hand"],
+                            mj["speed"],
+                            person.subject.L,
+                        )
+                        if ok
+                        else None
                     )
             if progress is not None:
                 progress(f"{model} from {posture}: {time.perf_counter() - t0:.0f} s")
@@ -393,9 +418,16 @@ def _population_correlations(
 
 def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[str, Any]]:
     """The claims table: each claim of the paper this population can check, the paper's value,
-    reachlab's (population mean ± sd), whether they agree and, for each disagreement, its
-    measured cause (figures from this run; the sensitivity table is ``bench/paper_sensitivity.py``,
-    ``docs/paper_population.md``)."""
+    reachlab's (population mean ± sd, or [95 % interval] over participants), whether they agree
+    and, for each disagreement, its measured cause (figures from this run; the sensitivity
+    table is ``bench/paper_sensitivity.py``, ``docs/paper_population.md``).
+
+    Agreement: a quoted number agrees when it lies inside reachlab's
+    95 % interval widened by the paper's rounding (half its last digit: "4°" ± 0.5°,
+    "r = 0.99" ± 0.005, "1.875" ± 0.0005, "TPV 0.5" ± 0.05); a sign or ordering claim when the
+    population means have it at every posture the claim names; an experimental mean ± sd
+    when reachlab's mean is within the sd; "quasi-straight" is |sIPC| < 0.05 and "frozen" a
+    joint moving under 10° (the paper's own threshold for P1's shoulder)."""
     s, f9, feats = result["summary"], result["figure9"], result["features"]
     rows: list[dict[str, Any]] = []
 
@@ -637,9 +669,10 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
             sh < 10 and el < 10,
             "the other joint moves more than 10°",
         )
-    if "hybrid" in s:
-        tpv = [s["hybrid"][p]["tpv"]["mean"] for p in POSTURES]
-        exp_tpv = list(population_spec()["experimental_means"]["tpv"]["values"].values())
+    if "hybrid" in s:  # Fig. 10B; speed profiles measured as the paper did (5 % thresholds)
+        exp = population_spec()["experimental_means"]
+        tpv = [s["hybrid"][p]["tpv_5pct"]["mean"] for p in POSTURES]
+        exp_tpv = list(exp["tpv"]["values"].values())
         add(
             "hybrid: the deceleration is always shorter than in reality (TPV above the data's)",
             "Results, Direct optimal control: Fig. 10B; Table 2",
@@ -647,6 +680,28 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
             _fmt(tpv),
             all(a > b for a, b in zip(tpv, exp_tpv, strict=True)),
             "the hybrid's TPV is not above the data's at every posture",
+        )
+        ratio = [s["hybrid"][p]["vpeak_vmean_5pct"]["mean"] for p in POSTURES]
+        exp_ratio = exp["vpeak_vmean"]["values"]
+        exp_sd = exp["vpeak_vmean"]["sd"]
+        smooth = {
+            m: _fmt([s[m][p]["vpeak_vmean_5pct"]["mean"] for p in POSTURES], 2)
+            for m in ("angle_acceleration", "energy")
+            if m in s
+        }
+        add(
+            "hybrid: finger speed profiles like the data's (Fig. 10B: 'globally superimposed', "
+            "deceleration a little longer in reality)",
+            "Results, Direct optimal control: Fig. 10B; Table 2 (Vpeak/Vmean)",
+            f"data Vpeak/Vmean {_fmt(list(exp_ratio.values()), 2)} "
+            f"(± {_fmt(list(exp_sd.values()), 2)})",
+            _fmt(ratio, 2),
+            all(abs(ratio[k] - exp_ratio[p]) <= exp_sd[p] for k, p in enumerate(POSTURES)),
+            "the hybrid's profile is flatter than the participants' (both measured between the "
+            "5 % thresholds): its angle-acceleration term makes flat profiles (angle "
+            f"acceleration alone: {smooth.get('angle_acceleration', '—')}; energy alone: "
+            f"{smooth.get('energy', '—')}); not a matter of the thresholds, which lower every "
+            "model's ratio alike (minimum jerk 1.875 → 1.65)",
         )
     # ---- geodesic time course and hand jerk speed profile ----------------------------------
     for model, label in (("geodesic", "OCP time course"), ("geodesic_mj", "Text S1 §2.2.2")):

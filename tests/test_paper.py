@@ -189,3 +189,23 @@ def test_cli_paper_refuses_bad_input_with_one_line(args, message) -> None:
     assert out.returncode == 2
     assert message in out.stderr and "Traceback" not in out.stderr
     assert out.stdout == ""
+
+
+def test_speed_features_between_the_5_percent_thresholds_as_the_paper_measured() -> None:
+    """The paper treated its simulations with its motion analysis (onset and offset at 5 % of
+    peak speed): on a minimum-jerk movement that gives Vpeak/Vmean 1.66, not 1.875."""
+    n, T, D = 4001, 0.7, 0.3
+    tau = np.linspace(0, 1, n)
+    hand = np.column_stack([D * (10 * tau**3 - 15 * tau**4 + 6 * tau**5), np.zeros(n)])
+    speed = D * 30 * tau**2 * (1 - tau) ** 2 / T
+    t = tau * T
+    f = path_features(t, hand, 0.77, speed=speed)
+    row = paper._row(f.to_dict(), t, hand, speed, 0.77)
+    assert row["vpeak_vmean"] == pytest.approx(1.875, abs=1e-3)
+    # independent: the threshold crossing τ0 solves 30 τ²(1-τ)² = 0.05 · 30/16
+    tau0 = (1 - math.sqrt(1 - 4 * math.sqrt(0.05 / 16))) / 2
+    s0 = 10 * tau0**3 - 15 * tau0**4 + 6 * tau0**5
+    expected = (30 / 16) / ((1 - 2 * s0) / (1 - 2 * tau0))
+    assert expected == pytest.approx(1.66, abs=0.005)
+    assert row["vpeak_vmean_5pct"] == pytest.approx(expected, abs=2e-3)
+    assert row["tpv_5pct"] == pytest.approx(0.5, abs=1e-3)
