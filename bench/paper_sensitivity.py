@@ -86,6 +86,20 @@ def population_multistart(n: int = 20, seed: int = 0) -> dict:
     return {"solves": count, "changed": changed, "largest_relative_cost_drop": largest_cost_drop}
 
 
+def geometry_at_p2() -> list[dict]:
+    """The angle-jerk model's MV from P2 (it depends only on the start posture and L) as the
+    start elbow angle is flexed further: which start posture the experimental 25° needs."""
+    solver = get_solver("bar")
+    subject = arm.Subject.from_anthropometry()
+    post = arm.POSTURES["P2"]
+    out = []
+    for d_elbow in (0.0, 5.0, 10.0, 15.0, 20.0):
+        theta0 = post.theta + np.radians([0.0, d_elbow])
+        sol = solver.solve(MODELS["angle_jerk"], subject, theta0, post.duration)
+        out.append({"elbow_offset_deg": d_elbow, "mv_deg": sol.features.mv_deg})
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--markdown", action="store_true")
@@ -107,11 +121,13 @@ def main() -> None:
                       "mv_deg": sol.features.mv_deg, "rp": sol.features.rp,
                       "concave_lobe": concave, "convex_lobe": convex}  # fmt: skip
         rows.append(row)
+    geometry = geometry_at_p2()
     multistart = None if args.no_multistart else population_multistart()
     result = {
         "what": "hybrid 0.1 C3 + C7, one value moved at a time from the nominal participant",
         "rows": rows,
         "multistart": multistart,
+        "angle_jerk_mv_p2_by_elbow_offset": geometry,
         "seconds": time.perf_counter() - t0,
         "load_average_1min": os.getloadavg()[0],
     }
@@ -130,7 +146,12 @@ def main() -> None:
             )
         ] + [f"{r[p]['mv_deg']:+.1f}" for p in POSTURES]
         flag = "" if all(r[p]["converged"] for p in POSTURES) else " (not converged)"
-        print(f"| {r['case']}{flag} | " + " | ".join(cells) + " |")
+        case = r["case"].replace("|", "\\|")  # a pipe in a label would end the cell
+        print(f"| {case}{flag} | " + " | ".join(cells) + " |")
+    print(
+        "\nangle jerk, MV from P2 by start elbow offset: "
+        + ", ".join(f"{g['elbow_offset_deg']:+.0f}° → {g['mv_deg']:.1f}°" for g in geometry)
+    )
     if multistart is not None:
         print(
             f"\nmultistart=4 on the population's P2/P3: {len(multistart['changed'])} of "
