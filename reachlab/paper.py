@@ -161,7 +161,6 @@ def simulate_population(
     postures: Sequence[str] = POSTURES,
     nodes: int | None = None,
     energy: str = "smooth",
-    weights_override: dict[str, np.ndarray] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Every model from every posture of every participant: per model, posture and
@@ -179,7 +178,6 @@ def simulate_population(
     bad = [p for p in postures if p not in arm.POSTURES]
     if bad:
         raise ParameterError(f"unknown posture(s) {bad}; expected some of {list(POSTURES)}")
-    weights = {m: MODELS[m] for m in models} | dict(weights_override or {})
     solver = get_solver("bar", nodes, energy)
     out: dict[str, dict[str, list]] = {m: {p: [] for p in postures} for m in models}
     if "geodesic" in models:
@@ -190,7 +188,7 @@ def simulate_population(
         for posture in postures:
             for person in people:
                 sol = solver.solve(
-                    weights[model],
+                    MODELS[model],
                     person.subject,
                     person.theta0[posture],
                     person.duration[posture],
@@ -558,7 +556,7 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
                 "participant's optimum (bench/paper_sensitivity.py, docs/paper_population.md)"
             )
         add(
-            f"{model}: {claim}",
+            claim,
             "Results, Direct optimal control: sIPC, Fig. 9C",
             "concave (> 0)" if sign > 0 else "convex (< 0)",
             f"P2 {ms(model, 'P2', 'sipc')}, P3 {ms(model, 'P3', 'sipc')}",

@@ -209,3 +209,38 @@ def test_speed_features_between_the_5_percent_thresholds_as_the_paper_measured()
     assert expected == pytest.approx(1.66, abs=0.005)
     assert row["vpeak_vmean_5pct"] == pytest.approx(expected, abs=2e-3)
     assert row["tpv_5pct"] == pytest.approx(0.5, abs=1e-3)
+
+
+def test_without_posture_spread_the_participants_start_from_the_nominal_postures() -> None:
+    for person in paper.draw_population(3, seed=2, posture_sd_deg=0.0):
+        for name, posture in arm.POSTURES.items():
+            np.testing.assert_allclose(person.theta0[name], posture.theta, atol=1e-12)
+
+
+def test_the_sensitivity_bench_moves_each_value_the_issue_names() -> None:
+    """bench/paper_sensitivity.py (docs/paper_population.md's table): mass, height, duration,
+    start posture, weight ratio and energy smoothing, each moved alone; its nominal row is the
+    library's nominal hybrid, and the P3 sign flips within one sd of a participant value."""
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "bench/paper_sensitivity.py", "--no-multistart"],
+        capture_output=True, text=True, timeout=600, cwd=root,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    cases = " ".join(r["case"] for r in doc["rows"])
+    for word in ("mass", "height", "duration", "shoulder start", "elbow start", "α3", "exact"):
+        assert word in cases
+    assert all(r[p]["converged"] for r in doc["rows"] for p in ("P2", "P3"))
+    from reachlab.ocp import simulate
+
+    nominal = doc["rows"][0]
+    assert nominal["case"] == "nominal"
+    assert nominal["P3"]["sipc"] == pytest.approx(simulate("hybrid", "P3").features.sipc, abs=1e-6)
+    flips = [
+        r["case"]
+        for r in doc["rows"]
+        if r["case"].startswith(("mass", "duration"))
+        and r["P3"]["sipc"] * nominal["P3"]["sipc"] < 0
+    ]
+    assert flips, "the P3 sign did not move within one sd of mass or duration"
