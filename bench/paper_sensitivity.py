@@ -86,6 +86,32 @@ def population_multistart(n: int = 20, seed: int = 0) -> dict:
     return {"solves": count, "changed": changed, "largest_relative_cost_drop": largest_cost_drop}
 
 
+def population_spread_and_seeds() -> list[dict]:
+    """The hybrid's P2/P3 over the 20-participant population with the assumed start-posture
+    spread at 0, 3 (the data file's) and 6°, and with other seeds: whether the population's
+    findings hang on the assumption or on the draw."""
+    solver = get_solver("bar")
+    out = []
+    for sd, seed in ((0.0, 0), (3.0, 0), (6.0, 0), (3.0, 1), (3.0, 2)):
+        people = draw_population(20, seed, posture_sd_deg=sd)
+        row: dict = {"posture_sd_deg": sd, "seed": seed}
+        for p in POSTURES:
+            sols = [
+                solver.solve(MODELS["hybrid"], q.subject, q.theta0[p], q.duration[p])
+                for q in people
+            ]
+            sipc = np.array([x.features.sipc for x in sols])
+            row[p] = {
+                "converged": sum(x.converged for x in sols),
+                "sipc_mean": float(sipc.mean()),
+                "sipc_sd": float(sipc.std(ddof=1)),
+                "concave": int((sipc > 0).sum()),
+                "mv_mean": float(np.mean([x.features.mv_deg for x in sols])),
+            }
+        out.append(row)
+    return out
+
+
 def geometry_at_p2() -> list[dict]:
     """The angle-jerk model's MV from P2 (it depends only on the start posture and L) as the
     start elbow angle is flexed further: which start posture the experimental 25° needs."""
@@ -103,7 +129,7 @@ def geometry_at_p2() -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--markdown", action="store_true")
-    ap.add_argument("--no-multistart", action="store_true")
+    ap.add_argument("--no-multistart", action="store_true", help="skip the population checks")
     args = ap.parse_args()
     t0 = time.perf_counter()
     rows = []
@@ -123,11 +149,13 @@ def main() -> None:
         rows.append(row)
     geometry = geometry_at_p2()
     multistart = None if args.no_multistart else population_multistart()
+    spread = None if args.no_multistart else population_spread_and_seeds()
     result = {
         "what": "hybrid 0.1 C3 + C7, one value moved at a time from the nominal participant",
         "rows": rows,
         "multistart": multistart,
         "angle_jerk_mv_p2_by_elbow_offset": geometry,
+        "population_by_posture_spread_and_seed": spread,
         "seconds": time.perf_counter() - t0,
         "load_average_1min": os.getloadavg()[0],
     }
@@ -152,6 +180,21 @@ def main() -> None:
         "\nangle jerk, MV from P2 by start elbow offset: "
         + ", ".join(f"{g['elbow_offset_deg']:+.0f}° → {g['mv_deg']:.1f}°" for g in geometry)
     )
+    if spread is not None:
+        print(
+            "\n| posture sd (°), seed | sIPC P2 | concave P2 | sIPC P3 | concave P3 | MV P2 (°) |"
+        )
+        print("|---|---|---|---|---|---|")
+        for r in spread:
+            cells = [
+                f"{r[p]['sipc_mean']:+.3f} ± {r[p]['sipc_sd']:.3f} | {r[p]['concave']}/20"
+                for p in POSTURES
+            ]
+            print(
+                f"| {r['posture_sd_deg']:.0f}, {r['seed']} | "
+                + " | ".join(cells)
+                + f" | {r['P2']['mv_mean']:+.1f} |"
+            )
     if multistart is not None:
         print(
             f"\nmultistart=4 on the population's P2/P3: {len(multistart['changed'])} of "

@@ -75,6 +75,8 @@ def draw_population(
     n = int(spec["subjects"]["n"]["value"]) if n is None else int(n)
     if not 1 <= n <= 1000:
         raise ParameterError(f"the population needs 1-1000 participants, not {n}")
+    if int(seed) < 0:
+        raise ParameterError(f"the seed must be a whole number >= 0, not {seed}")
     rng = np.random.default_rng(seed)
     cut = float(spec["subjects"]["truncation_sd"]["value"])
 

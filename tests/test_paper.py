@@ -182,6 +182,8 @@ def test_cli_paper_json_gives_the_claims_table() -> None:
         (("--subjects", "0"), "1-1000 participants"),
         (("--models", "nonsense"), "unknown model"),
         (("--subjects", "two"), "invalid int value"),
+        (("--seed", "-1"), "seed must be a whole number >= 0"),
+        (("--nodes", "2"), "nodes must be between 4 and 400"),
     ],
 )
 def test_cli_paper_refuses_bad_input_with_one_line(args, message) -> None:

@@ -56,12 +56,12 @@ def _print(result: dict) -> None:
         "\nFigure 9B, MV against the paper's experimental means "
         f"{list(result['figure9']['experimental']['mv_deg'].values())}°"
     )
-    print(f"{'model':<20}{'d':>8}{'r':>7}{'|err|°':>8}  MV P1-P5 (deg)   sIPC P1-P5")
+    print(f"{'model':<20}{'d':>8}{'r':>7}{'RMS °':>8}  MV P1-P5 (deg)   sIPC P1-P5")
     for model, v in result["figure9"]["models"].items():
         mv, sipc = v["mv"], v["sipc"]["per_posture"].values()
         r = "—" if mv["r"] is None else f"{mv['r']:.2f}"
         print(
-            f"{model:<20}{mv['d']:>8.0f}{r:>7}{mv['mean_abs_error_deg']:>8.1f}  "
+            f"{model:<20}{mv['d']:>8.0f}{r:>7}{mv['rms_error_deg']:>8.1f}  "
             + " ".join(f"{x:6.1f}" for x in mv["per_posture"].values())
             + "  "
             + " ".join(f"{x:6.3f}" for x in sipc)
