@@ -293,6 +293,26 @@ def mv_statistics(
     }
 
 
+def sipc_distance(
+    a: dict[str, list], b: dict[str, list], *, seed: int = 0, resamples: int = BOOTSTRAP
+) -> tuple[float, list[float], str]:
+    """‖mean sIPC of a − of b‖ over the postures, its 95 % interval (participants resampled,
+    the same ones for both models) and each posture's share of the squared distance."""
+    va, vb = _matrix(a, "sipc"), _matrix(b, "sipc")
+
+    def dist(idx: np.ndarray) -> float:
+        return float(np.linalg.norm(np.nanmean(va[idx], axis=0) - np.nanmean(vb[idx], axis=0)))
+
+    n = len(va)
+    rng = np.random.default_rng(seed)
+    boot = [dist(rng.integers(0, n, n)) for _ in range(resamples)]
+    diff2 = (np.nanmean(va, axis=0) - np.nanmean(vb, axis=0)) ** 2
+    share = ", ".join(
+        f"{p} {100 * x / diff2.sum():.0f} %" for p, x in zip(POSTURES, diff2, strict=True)
+    )
+    return dist(np.arange(n)), [float(x) for x in np.percentile(boot, [2.5, 97.5])], share
+
+
 def figure9(
     summary: dict, features: dict[str, dict[str, list]], spec: dict | None = None
 ) -> dict[str, Any]:
@@ -607,6 +627,35 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
                 max(vals) < 0.05,
                 "the predicted path is visibly curved",
             )
+    # The paper's sIPC d's bound how far two models' sIPC can be apart whatever the unquoted
+    # experimental values: ‖a − b‖ lies between |√d_a − √d_b| and √d_a + √d_b (triangle
+    # inequality over the five postures), each d widened by its rounding.
+    paper_d = {"hybrid": 0.001, "angle_jerk": 0.016, "geodesic": 0.005}
+    for a, b in (("hybrid", "angle_jerk"), ("hybrid", "geodesic"), ("angle_jerk", "geodesic")):
+        if a not in feats or b not in feats:
+            continue
+        lo_a, hi_a = (math.sqrt(paper_d[a] + e) for e in (-0.0005, 0.0005))
+        lo_b, hi_b = (math.sqrt(paper_d[b] + e) for e in (-0.0005, 0.0005))
+        bound = (max(0.0, lo_a - hi_b, lo_b - hi_a), hi_a + hi_b)
+        dist, interval, share = sipc_distance(feats[a], feats[b])
+        ok = interval[0] <= bound[1] and interval[1] >= bound[0]
+        gaps = {p: abs(s[a][p]["sipc"]["mean"] - s[b][p]["sipc"]["mean"]) for p in POSTURES}
+        worst_gap = max(gaps.items(), key=lambda kv: kv[1])
+        add(
+            f"sIPC: {a} and {b} are as far apart as the paper's d's allow "
+            f"(d = {paper_d[a]} and {paper_d[b]})",
+            "Results, Direct optimal control: sIPC, Fig. 9C (d values; triangle inequality)",
+            f"‖{a} − {b}‖ over P1-P5 in [{bound[0]:.3f}, {bound[1]:.3f}]",
+            f"{dist:.3f} [{interval[0]:.3f}, {interval[1]:.3f}]",
+            ok,
+            f"the distance comes from {share} (share of the squared distance per posture); "
+            f"the largest single-posture difference, {worst_gap[1]:.3f} at {worst_gap[0]}, "
+            f"{'alone exceeds' if worst_gap[1] > bound[1] else 'is within'} the bound: "
+            f"{a} {_fmt([s[a][p]['sipc']['mean'] for p in POSTURES])}, "
+            f"{b} {_fmt([s[b][p]['sipc']['mean'] for p in POSTURES])} at P1-P5; the paper's "
+            "per-posture sIPC are only plotted, so which of the two sits elsewhere in the "
+            "paper cannot be told",
+        )
     # ---- joint coupling (Fig. 9D) and Fig. 10 --------------------------------------------
     for model in ("angle_jerk",):
         if model in s:
@@ -757,6 +806,27 @@ def claims(result: dict[str, Any], people: Sequence[Participant]) -> list[dict[s
     return rows
 
 
+# Claims the population cannot check, and why (each needs what the paper shows only as a plot
+# or does not publish).
+NOT_CHECKABLE = [
+    {"claim": "RP errors: angle jerk/acceleration ≈ 5 cm (6 % of L), hybrid ≈ 8 cm, "
+     "energy ≈ 11 cm, "
+     "effort up to 23 cm (22× the best model's d)",
+     "where": "Results, Direct optimal control: RP, Fig. 9A",
+     "why": "the experimental RP per posture is only plotted (Fig. 4A)"},
+    {"claim": "sIPC d and r: hybrid d = 0.001, r = 0.97; angle jerk/acceleration d = 0.016, "
+     "r = 0.69; geodesic d = 0.005, r = 0.94",
+     "where": "Results, Direct optimal control: sIPC, Fig. 9C",
+     "why": "the experimental sIPC per posture is only plotted (Fig. 4C); the claims table "
+     "checks what the d's imply between models instead"},
+    {"claim": "Δpaths: hybrid best; energy and angle jerk/acceleration good; torque worst",
+     "where": "Fig. 8", "why": "needs the recorded mean paths"},
+    {"claim": "IOC fitting errors per participant (1.7-6.5 cm); energy ≈ 40 % and joint "
+     "smoothness ≈ 35 % of the cost",
+     "where": "Table 3, Figs. 5-6", "why": "needs the recordings (the IOC fits them)"},
+]  # fmt: skip
+
+
 def run_paper(
     n: int | None = None,
     seed: int = 0,
@@ -782,4 +852,5 @@ def run_paper(
     result["ranking"] = ranking(result["figure9"])
     result["figure10"] = figure10(summary)
     result["claims"] = claims(result, people)
+    result["not_checkable"] = NOT_CHECKABLE
     return result

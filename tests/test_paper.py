@@ -246,3 +246,17 @@ def test_the_sensitivity_bench_moves_each_value_the_issue_names() -> None:
         and r["P3"]["sipc"] * nominal["P3"]["sipc"] < 0
     ]
     assert flips, "the P3 sign did not move within one sd of mass or duration"
+
+
+def test_sipc_distance_between_two_models_population_means() -> None:
+    rng = np.random.default_rng(1)
+    base = np.array([0.1, 0.02, -0.03, -0.1, 0.14])
+    shift = np.array([0.0, 0.0, 0.0, 0.0, 0.12])  # all of it at P5
+    rows_a = {p: [{"sipc": base[k] + rng.normal(0, 0.01)} for _ in range(20)]
+              for k, p in enumerate(paper.POSTURES)}  # fmt: skip
+    rows_b = {p: [{"sipc": r["sipc"] - shift[k]} for r in rows_a[p]]
+              for k, p in enumerate(paper.POSTURES)}  # fmt: skip
+    dist, interval, share = paper.sipc_distance(rows_a, rows_b)
+    assert dist == pytest.approx(0.12)  # paired: the noise cancels
+    assert interval[0] == pytest.approx(0.12) and interval[1] == pytest.approx(0.12)
+    assert share.endswith("P5 100 %")

@@ -75,3 +75,6 @@ def _print(result: dict) -> None:
         )
         if c["cause"]:
             print(f"      cause: {c['cause']}")
+    print("\nNot checkable on a simulated population")
+    for c in result["not_checkable"]:
+        print(f"[ — ] {c['claim']}  ({c['where']}): {c['why']}")
