@@ -1,9 +1,11 @@
 """Value types of the API that the database and JSON can always hold.
 
-- ``SafeStr``: a string without NUL.  PostgreSQL's text types cannot store U+0000 (the insert
-  fails: a 500); SQLite would store it and hand it back truncated by some clients.  Every
-  client string that reaches a text column is a ``SafeStr`` (bodies, form fields, query
-  parameters), or goes through ``check_text`` (multipart file names).
+- ``SafeStr``: a string without NUL and without lone UTF-16 surrogates.  PostgreSQL's text
+  types cannot store U+0000 (the insert fails: a 500); SQLite would store it and hand it back
+  truncated by some clients.  JSON's ``"\ud800"`` escape parses to a surrogate that no UTF-8
+  encoder takes (the driver's encode fails: a 500, the connection dropped).  Every client
+  string that reaches a text column is a ``SafeStr`` (bodies, form fields, query parameters),
+  or goes through ``check_text`` (multipart file names).
 - ``Finite``: a float that is neither NaN nor infinite.  Python's JSON parser accepts ``NaN``
   and ``Infinity``, which the database's JSON then refuses; bounds (``ge``/``le``) refuse them
   already, so this is for numbers without bounds.
@@ -14,28 +16,42 @@ know what is refused.
 
 from __future__ import annotations
 
+import re
 from typing import Annotated
 
 from pydantic import AfterValidator, Field, GetJsonSchemaHandler
 from pydantic.json_schema import JsonSchemaValue
 from pydantic_core import CoreSchema, PydanticCustomError
 
-NUL_FREE = "^[^\\x00]*$"  # JSON Schema (ECMA 262) pattern: no U+0000 anywhere
-
+# JSON Schema pattern (ECMA 262 without the "u" flag, so it sees UTF-16 code units): no U+0000
+# and no surrogate except as a pair (an astral character such as an emoji).  Python's JSON
+# parser joins an escaped pair into one character, so the server's check sees lone ones only.
+NUL_FREE = "^(?:[^\\x00\\ud800-\\udfff]|[\\ud800-\\udbff][\\udc00-\\udfff])*$"
 
 NUL_MESSAGE = "must not contain a NUL character (U+0000)"
+SURROGATE_MESSAGE = "must not contain a lone UTF-16 surrogate (U+D800-U+DFFF): not Unicode text"
+_SURROGATE = re.compile("[\\ud800-\\udfff]")
+
+
+def _problem(value: str) -> tuple[str, str] | None:
+    """(error type, message) of what makes ``value`` unstorable, or None."""
+    if "\x00" in value:
+        return "nul_character", NUL_MESSAGE
+    if _SURROGATE.search(value):
+        return "lone_surrogate", SURROGATE_MESSAGE
+    return None
 
 
 def check_text(value: str) -> str:
-    """``value`` unchanged, or ValueError when it holds a NUL character."""
-    if "\x00" in value:
-        raise ValueError(NUL_MESSAGE)
+    """``value`` unchanged, or ValueError when it holds a NUL or a lone surrogate."""
+    if (found := _problem(value)) is not None:
+        raise ValueError(found[1])
     return value
 
 
-def _no_nul(value: str) -> str:
-    if "\x00" in value:
-        raise PydanticCustomError("nul_character", NUL_MESSAGE)
+def _storable(value: str) -> str:
+    if (found := _problem(value)) is not None:
+        raise PydanticCustomError(*found)
     return value
 
 
@@ -48,7 +64,7 @@ class _NulFreeSchema:
         return out
 
 
-SafeStr = Annotated[str, AfterValidator(_no_nul), _NulFreeSchema()]
+SafeStr = Annotated[str, AfterValidator(_storable), _NulFreeSchema()]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
-__all__ = ["NUL_FREE", "Finite", "SafeStr", "check_text"]
+__all__ = ["NUL_FREE", "SURROGATE_MESSAGE", "Finite", "SafeStr", "check_text"]

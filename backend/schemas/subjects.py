@@ -23,7 +23,7 @@ from backend.schemas.common import (
     Timestamp,
     _check_costs,
 )
-from backend.types import SafeStr
+from backend.types import SURROGATE_MESSAGE, SafeStr
 
 # The same bounds as reachlab.arm.Subject.from_anthropometry, so bad values are a 422 up front.
 Mass = Annotated[float, Field(ge=20.0, le=300.0), JsonNumber]
@@ -78,7 +78,10 @@ def _check_attributes(v: dict[str, Any]) -> dict[str, Any]:
         text = json.dumps(v, allow_nan=False, ensure_ascii=False, separators=(",", ":"))
     except ValueError:
         raise ValueError("attributes must not hold NaN or Infinity (not JSON)") from None
-    size = len(text.encode())
+    try:
+        size = len(text.encode())
+    except UnicodeEncodeError:
+        raise ValueError(f"attributes {SURROGATE_MESSAGE}") from None
     if size > MAX_ATTRIBUTES_BYTES:
         raise ValueError(f"attributes take {size} bytes as JSON; at most {MAX_ATTRIBUTES_BYTES}")
     return v

@@ -152,3 +152,49 @@ def test_the_schema_refuses_the_all_zero_generating_mix_the_server_refuses(api) 
     assert not jsonschema_rs.is_valid(mix_schema, mix)
     good = {"weights": {"angle_acceleration": 0.0, "torque_change": 1.0}}
     assert jsonschema_rs.is_valid(mix_schema, good)
+
+
+def _raw_json(client, method: str, path: str, text: str):
+    # JSON text as a client may send it: httpx would refuse to encode a lone surrogate itself
+    return client.request(
+        method, path, content=text.encode(), headers={"content-type": "application/json"}
+    )
+
+
+def test_a_lone_surrogate_in_any_text_field_is_a_422(api, shared_data: Path) -> None:
+    """``"\\ud800"`` parses to a string no UTF-8 encoder takes: the driver's encode was a 500."""
+    client, subject_id, url = api
+    trial = client.post(
+        "/trials",
+        data={"subject_id": str(subject_id)},
+        files={
+            "file": ("reach.csv", (shared_data / VICON).read_bytes(), "text/csv"),
+            "static": ("static.csv", (shared_data / STATIC).read_bytes(), "text/csv"),
+        },
+    )
+    assert trial.status_code == 201, trial.text
+    trial_id = trial.json()["id"]
+    before = _counts(url)
+    lone = "\\ud800"  # as escaped in the JSON text
+    notes = f'{{"name": "s", "mass": 70, "height": 1.7, "notes": "a{lone}"}}'
+    attempts = [  # (method, path, JSON text, the field the problem names)
+        ("POST", "/subjects", notes, "notes"),
+        ("POST", "/subjects", f'{{"name": "s{lone}", "mass": 70, "height": 1.7}}', "name"),
+        ("PATCH", f"/subjects/{subject_id}", f'{{"name": "{lone}b"}}', "name"),
+        ("PATCH", f"/subjects/{subject_id}", '{"notes": "\\udfff"}', "notes"),
+        ("PATCH", f"/subjects/{subject_id}", f'{{"attributes": {{"g": "{lone}"}}}}', "attributes"),
+        ("PATCH", f"/trials/{trial_id}", f'{{"condition": "P{lone}"}}', "condition"),
+    ]
+    for method, path, text, field in attempts:
+        problem = problem_ok(_raw_json(client, method, path, text), 422)
+        # pydantic refuses some itself ("unable to parse raw data as a unicode string")
+        assert field in problem["detail"], (method, path, problem)
+        assert "surrogate" in problem["detail"] or "unicode" in problem["detail"], problem
+    assert _counts(url) == before
+    assert client.get(f"/subjects/{subject_id}").json()["name"] == SUBJECT["name"]
+    assert client.get(f"/trials/{trial_id}").json()["condition"] is None
+    # an escaped pair is one astral character, and stored as such
+    r = _raw_json(client, "PATCH", f"/subjects/{subject_id}", '{"notes": "ok \\ud83d\\ude00"}')
+    assert r.status_code == 200 and r.json()["notes"] == "ok \U0001f600", r.text
+    r = _raw_json(client, "PATCH", f"/trials/{trial_id}", '{"condition": "P \\ud83d\\ude00"}')
+    assert r.status_code == 200 and r.json()["condition"] == "P \U0001f600", r.text
