@@ -10,6 +10,7 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.orm.exc import ObjectDeletedError, StaleDataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
 
@@ -195,6 +196,21 @@ def install(app: FastAPI) -> None:
             title="Service busy",
             headers={"Retry-After": "1"},
         )
+
+    async def _concurrent(request: Request, exc: Exception) -> ProblemResponse:
+        # The net under backend.rows: a route that changed a row without locking it first
+        # (logged, to be fixed) still answers what happened, not a 500.
+        log.warning("unlocked change on %s %s: %s", request.method, request.url.path, exc)
+        return problem(
+            request,
+            409,
+            "the row was changed or deleted by another request at the same time; read it again",
+            type_="urn:reachlab:problem:concurrent-change",
+            title="Concurrent change",
+        )
+
+    for raced in (StaleDataError, ObjectDeletedError):
+        app.add_exception_handler(raced, _concurrent)
 
     @app.exception_handler(ReachlabError)
     async def _reachlab(request: Request, exc: ReachlabError) -> ProblemResponse:

@@ -25,6 +25,7 @@ from backend.dispatch import enqueue, initial_parts, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
 from backend.responses import json_bytes, json_response
+from backend.rows import lock, locked
 from backend.schemas import (
     MAX_ID,
     CompareJob,
@@ -134,7 +135,11 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
     *Params schema.  The row stores them with every default filled in."""
 
     def create(session: Session) -> tuple[Job, bytes]:
-        if body.subject_id is not None and session.get(Subject, body.subject_id) is None:
+        # a share lock: a delete of the subject waits for this job's row, or this for it
+        if (
+            body.subject_id is not None
+            and lock(session, Subject, body.subject_id, shared=True) is None
+        ):
             raise _unprocessable(f"subject_id {body.subject_id} does not exist")
         if isinstance(body, IocJob | CompareJob):
             _check_trials(session, body)
@@ -216,7 +221,7 @@ async def cancel_job(job_id: JobId, caller: CallerDep) -> Response:
     """Cancels a queued or running job (workers stop at their next check, between solves)."""
 
     def cancel(session: Session) -> Response:
-        job = _get_job(session, job_id)
+        job = locked(session, Job, job_id, "job")
         if job.status in ("succeeded", "failed"):
             raise ApiProblem(
                 409,

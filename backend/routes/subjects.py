@@ -18,6 +18,7 @@ from backend.deps import CallerDep, WriteAccess
 from backend.models import Job, Subject, Trial
 from backend.problems import not_found
 from backend.responses import json_bytes, json_response
+from backend.rows import locked
 from backend.schemas import (
     MAX_ID,
     SubjectCreate,
@@ -86,7 +87,7 @@ async def get_subject(request: Request, subject_id: SubjectId) -> Response:
 @router.patch("/{subject_id}", response_model=SubjectOut, dependencies=[WriteAccess])
 async def update_subject(subject_id: SubjectId, body: SubjectUpdate, caller: CallerDep) -> Response:
     def update(session: Session) -> Response:
-        subject = get_subject_or_404(session, subject_id)
+        subject = locked(session, Subject, subject_id, "subject")
         changes = body.model_dump(exclude_unset=True)
         for required in ("name", "mass", "height", "attributes"):
             if required in changes and changes[required] is None:
@@ -106,7 +107,7 @@ async def delete_subject(subject_id: SubjectId, caller: CallerDep) -> Response:
     study job that included it (their parts, results and reports go with them)."""
 
     def withdraw(session: Session) -> None:
-        subject = get_subject_or_404(session, subject_id)
+        subject = locked(session, Subject, subject_id, "subject")
         jobs = _jobs_using(session, subject_id)
         trials = session.scalar(select(func.count()).where(Trial.subject_id == subject_id)) or 0
         if jobs:

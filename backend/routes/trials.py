@@ -20,6 +20,7 @@ from backend.deps import CallerDep, WriteAccess
 from backend.models import Subject, Trial
 from backend.problems import ApiProblem, not_found
 from backend.responses import json_bytes, json_response
+from backend.rows import lock, locked_trial
 from backend.schemas import (
     ARM_DOC,
     MAX_ID,
@@ -250,9 +251,11 @@ async def upload_trial(
     )
 
     def save(session: Session) -> Response:
+        # Under the subject's row lock: two uploads of one file at once store one, and a
+        # subject deleted during the reading is said so (not a foreign-key error).
+        if lock(session, Subject, subject_id) is None:
+            raise _unprocessable(f"subject_id {subject_id} does not exist (deleted meanwhile)")
         if not allow_duplicate:
-            # Again under the subject's row lock: two uploads of one file at once store one.
-            session.execute(select(Subject.id).where(Subject.id == subject_id).with_for_update())
             _refuse_duplicate(session, subject_id, trial.sha256)
         session.add(trial)
         regroup_subject(session, subject_id)  # the new trial may join or split a posture group
@@ -326,7 +329,13 @@ async def get_trial_file(
     """The original uploaded file, byte for byte (``which=static`` for the static trial)."""
 
     def load(session: Session) -> tuple[bytes, str]:
-        trial = session.get(Trial, trial_id)
+        # One statement with the bytes: a lazy load of them after a concurrent delete found
+        # no row (ObjectDeletedError, a 500).
+        trial = session.scalar(
+            select(Trial)
+            .where(Trial.id == trial_id)
+            .options(undefer(Trial.content), undefer(Trial.static_content))
+        )
         if trial is None:
             raise not_found("trial", trial_id)
         if which == "static":
@@ -355,14 +364,9 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
 
     def update(session: Session) -> Response:
         # The re-reading runs inside this hop: the row stays locked until its new fields land.
-        trial = session.scalar(
-            select(Trial)
-            .where(Trial.id == trial_id)
-            .options(undefer(Trial.content), undefer(Trial.static_content))
-            .with_for_update()
+        trial = locked_trial(
+            session, trial_id, undefer(Trial.content), undefer(Trial.static_content)
         )
-        if trial is None:
-            raise not_found("trial", trial_id)
         given = body.model_fields_set
         reading = ("up", "arm", "onset_rule", "marker_map")
         if given & set(reading):
@@ -395,9 +399,7 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
 @router.delete("/{trial_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[WriteAccess])
 async def delete_trial(trial_id: TrialId, caller: CallerDep) -> Response:
     def delete(session: Session) -> None:
-        trial = session.get(Trial, trial_id)
-        if trial is None:
-            raise not_found("trial", trial_id)
+        trial = locked_trial(session, trial_id)
         subject_id = trial.subject_id
         audit(session, caller, "delete", "trial", trial_id, {"subject_id": subject_id})
         session.delete(trial)

@@ -1,0 +1,140 @@
+"""Requests racing a delete of what they touch, on the real server and PostgreSQL: each answers
+what happened to it (a 404 when its row went first), never a 500.
+
+Before ``backend.rows`` (every route locks what it changes, in one order): a PATCH of a subject
+being deleted was a StaleDataError, a GET of a trial's file being deleted an
+ObjectDeletedError, a DELETE of a job whose subject was being deleted "Could not refresh
+instance".  Each round starts its requests at one barrier, from their own connections; the rows
+they race on are written straight to the database (the race is about rows, not readings).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.service.conftest import db_rows
+
+pytestmark = pytest.mark.service
+
+ROUNDS = 20  # each pair failed within a few rounds before the fix
+FILE = b"race\n" * 1000
+
+
+@pytest.fixture(scope="module")
+def rows(pg_url: str) -> Iterator[Callable[..., list[int]]]:
+    """``rows(kind, n, subject_id)``: n trials or jobs of the subject made in the database."""
+    from sqlalchemy.orm import Session
+
+    from backend.db import make_engine
+    from backend.models import Job, Trial
+
+    engine = make_engine(pg_url)
+
+    def make(kind: str, n: int, subject_id: int) -> list[int]:
+        with Session(engine) as session:
+            if kind == "trial":
+                made: list[Any] = [
+                    Trial(subject_id=subject_id, filename=f"r{i}.trc", size=len(FILE),
+                          sha256=f"{i:064x}", content=FILE, fmt="trc", rate=100.0,
+                          n_frames=1000, analysis={}, features={})
+                    for i in range(n)
+                ]  # fmt: skip
+            else:
+                made = [
+                    Job(kind="simulate", subject_id=subject_id, params={}, status="queued",
+                        progress={"fraction": 0.0, "message": "queued"}, parts_total=1)
+                    for _ in range(n)
+                ]  # fmt: skip
+            session.add_all(made)
+            session.commit()
+            return [row.id for row in made]
+
+    yield make
+    engine.dispose()
+
+
+def _race(server, requests: list[tuple[str, str]]) -> list[httpx.Response]:
+    """The requests sent at once, each on its own (already open) connection."""
+    clients = [server.client() for _ in requests]
+    barrier = threading.Barrier(len(requests), timeout=60)
+    for client in clients:
+        client.get("/health")  # connected before the barrier: the requests leave together
+
+    def send(i: int) -> httpx.Response:
+        method, path = requests[i]
+        barrier.wait()
+        if method == "PATCH":
+            return clients[i].patch(path, json={"notes": f"round {i}"})
+        return clients[i].request(method, path)
+
+    try:
+        with ThreadPoolExecutor(len(requests)) as pool:
+            return list(pool.map(send, range(len(requests))))
+    finally:
+        for client in clients:
+            client.close()
+
+
+def _subject(client: httpx.Client) -> int:
+    r = client.post("/subjects", json={"name": "race", "mass": 70, "height": 1.7})
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def _check(answers: list[httpx.Response], allowed: dict[str, set[int]]) -> None:
+    for r in answers:
+        assert r.status_code in allowed[r.request.method], (
+            r.request.method,
+            r.request.url.path,
+            r.status_code,
+            r.text[:300],
+        )
+        if r.status_code >= 400:
+            assert r.headers["content-type"].startswith("application/problem+json")
+
+
+def test_patch_racing_delete_of_a_subject(server) -> None:
+    with server.client() as client:
+        for _ in range(ROUNDS):
+            sid = _subject(client)
+            answers = _race(
+                server, [("DELETE", f"/subjects/{sid}")] + [("PATCH", f"/subjects/{sid}")] * 4
+            )
+            _check(answers, {"DELETE": {204}, "PATCH": {200, 404}})
+            assert client.get(f"/subjects/{sid}").status_code == 404
+
+
+def test_file_download_racing_delete_of_its_trial(server, rows, pg_url) -> None:
+    with server.client() as client:
+        sid = _subject(client)
+        for _ in range(ROUNDS):
+            (tid,) = rows("trial", 1, sid)
+            answers = _race(
+                server, [("DELETE", f"/trials/{tid}")] + [("GET", f"/trials/{tid}/file")] * 4
+            )
+            _check(answers, {"DELETE": {204}, "GET": {200, 404}})
+            assert all(r.content == FILE for r in answers if r.status_code == 200)
+        assert db_rows(pg_url, "SELECT count(*) FROM trials WHERE subject_id = :s", s=sid) == [(0,)]
+
+
+def test_job_cancel_racing_delete_of_its_subject(server, rows, pg_url) -> None:
+    with server.client() as client:
+        for _ in range(ROUNDS):
+            sid = _subject(client)
+            jobs = rows("job", 4, sid)
+            answers = _race(
+                server, [("DELETE", f"/subjects/{sid}")] + [("DELETE", f"/jobs/{j}") for j in jobs]
+            )
+            subject, cancels = answers[0], answers[1:]
+            assert subject.status_code == 204, subject.text
+            _check(cancels, {"DELETE": {200, 404}})
+            assert all(r.json()["status"] == "cancelled" for r in cancels if r.status_code == 200)
+            assert db_rows(pg_url, "SELECT count(*) FROM jobs WHERE subject_id = :s", s=sid) == [
+                (0,)
+            ]
