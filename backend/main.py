@@ -115,7 +115,10 @@ def start_readers(settings: Settings) -> sandbox.Sandbox | None:
         settings.reader_processes,
         memory_mb=settings.reader_memory_mb,
         time_limit=settings.reader_time_limit,
-        preload=("reachlab._c3d_native",),
+        cpu_seconds=settings.reader_cpu_seconds,
+        cpu_per_mb=settings.reader_cpu_per_mb,
+        wait=settings.reader_wait,
+        preload=("reachlab._c3d_native", "reachlab.io"),
     ).start()
     sandbox.install(readers)
     return readers

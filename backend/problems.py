@@ -16,6 +16,7 @@ from starlette.routing import compile_path
 
 from backend.db import DatabaseBusy
 from reachlab.errors import ReachlabError
+from reachlab.sandbox import ReadersBusy
 
 log = logging.getLogger("reachlab.api")
 PROBLEM_JSON = "application/problem+json"
@@ -195,6 +196,17 @@ def install(app: FastAPI) -> None:
             type_="urn:reachlab:problem:busy",
             title="Service busy",
             headers={"Retry-After": "1"},
+        )
+
+    @app.exception_handler(ReadersBusy)
+    async def _readers_busy(request: Request, exc: ReadersBusy) -> ProblemResponse:
+        return problem(
+            request,
+            503,
+            str(exc),
+            type_="urn:reachlab:problem:busy",
+            title="Service busy",
+            headers={"Retry-After": "2"},
         )
 
     async def _concurrent(request: Request, exc: Exception) -> ProblemResponse:

@@ -33,13 +33,21 @@ class Settings(BaseSettings):
     # turn, where waiting costs nothing, is bounded (db_wait) and is cancelled with its client.
     db_threads: int = Field(default=4, ge=1, le=200)
     db_pool_overflow: int = Field(default=4, ge=0, le=200)
-    # Uploads are parsed by native code (ezc3d) in reader processes (reachlab.sandbox): a
-    # damaged file that crashes it or allocates without bound costs a 422, not the API. Each
-    # process gets reader_memory_mb of address space (a 50 MB C3D needs ~750 MB in ezc3d) and
-    # reader_time_limit s per file; 0 processes parses in the API process (unprotected).
+    # Uploads, every format, are parsed in reader processes (reachlab.sandbox): a damaged file
+    # that crashes native code (ezc3d), allocates without bound or spins costs a 422, not the
+    # API. Each process gets reader_memory_mb of address space (a 50 MB C3D needs ~750 MB in
+    # ezc3d), reader_cpu_seconds + reader_cpu_per_mb x MB of CPU time per file (measured: the
+    # 2.2 MB C3D reads in 0.07 s of CPU, a 60 MB CSV in 2.7 s, 0.045 s/MB: ten times that) and
+    # reader_time_limit s of wall clock at most; an upload finding every reader busy for
+    # reader_wait s (a queue of good files clears in far less: 0.02 s of CPU each) is a 503
+    # with Retry-After.  0 processes parses in the API process
+    # (unprotected).
     reader_processes: int = Field(default=2, ge=0, le=32)
     reader_memory_mb: int = Field(default=2048, ge=256)
     reader_time_limit: float = Field(default=120.0, gt=0)
+    reader_cpu_seconds: float = Field(default=2.0, ge=1.0)
+    reader_cpu_per_mb: float = Field(default=0.5, ge=0.0)
+    reader_wait: float = Field(default=2.0, ge=0.0, le=60.0)
     # The longest a request waits for its turn at the database before a 503 + Retry-After (s).
     db_wait: float = Field(default=5.0, gt=0, le=600)
     # Celery queue base name: tests give each session its own so parallel runs cannot steal

@@ -2,9 +2,17 @@
 
 ezc3d (C++) trusts a C3D's parameter section: one changed byte makes it read out of bounds
 (SIGSEGV) or allocate ~12 GB.  A ``Sandbox`` keeps a few child Python processes, each with an
-address-space limit (``RLIMIT_AS``) and no core dumps, that run one call at a time under a wall
-clock limit.  A child that dies, runs out of its memory or time is replaced and the call raises
-``ReaderFailure``; the caller (the API) stays up and answers 4xx.
+address-space limit (``RLIMIT_AS``) and no core dumps, that run one call at a time under a CPU
+time limit the child's kernel enforces (``RLIMIT_CPU``, sized by the input: ``cpu_seconds`` plus
+``cpu_per_mb`` per MB) and a wall-clock limit the parent enforces.  A child that dies, runs out
+of its memory or time is replaced and the call raises ``ReaderFailure``; the caller (the API)
+stays up and answers 4xx.  The CPU limit is what bounds a reader spinning in native code: it
+holds however loaded the machine is (CPU time does not stretch with the load, wall time does),
+and also when the parent is gone (a kill -9 of the API leaves no reader spinning on).
+
+Every child busy: ``call`` waits at most ``wait`` seconds for one, then raises ``ReadersBusy``
+(the API answers 503 with Retry-After) instead of queueing behind files that may take their
+whole limit.
 
 The children are plain ``python -c`` processes (not multiprocessing's spawn, which would import
 the parent's ``__main__``), importing only what ``preload`` names, so one starts in ~0.3 s and a
@@ -20,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import math
 import os
 import queue
 import resource
@@ -33,12 +42,20 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from reachlab.errors import ReachlabError
+
 _ROOT = str(Path(__file__).resolve().parents[1])  # the folder holding the reachlab package
 _CHILD = "import sys; from reachlab.sandbox import _child_main; _child_main(sys.argv[1:])"
 # One thread per numerical library in a child: OpenBLAS would otherwise reserve address space
 # (and threads) per core, counted against the child's RLIMIT_AS.
 _CHILD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 START_TIMEOUT = 60.0  # s for a child to import its modules (a loaded machine)
+
+
+class ReadersBusy(ReachlabError):
+    """Every reader process was busy for the sandbox's ``wait``: try again shortly.  Not the
+    input's fault, but a ReachlabError so that it passes through every reader's and the
+    analysis's "anything else is the file's fault" net; the API answers it with a 503."""
 
 
 class ReaderFailure(Exception):
@@ -71,6 +88,8 @@ def _describe_exit(code: int | None, memory_mb: int) -> str:
             name = signal.Signals(-code).name
         except ValueError:
             name = f"signal {-code}"
+        if code == -signal.SIGXCPU:
+            return "the reader ran past its CPU time limit"
         return f"the reader crashed ({name})"
     # a C++ std::bad_alloc escaping to std::terminate ends in SIGABRT; other exits land here
     return f"the reader stopped (exit status {code}; its memory limit is {memory_mb} MB)"
@@ -78,7 +97,9 @@ def _describe_exit(code: int | None, memory_mb: int) -> str:
 
 class Sandbox:
     """``processes`` children with ``memory_mb`` of address space each (0: no limit), one call
-    at a time each, ``time_limit`` seconds per call."""
+    at a time each, ``time_limit`` seconds of wall clock per call and ``cpu_seconds`` +
+    ``cpu_per_mb`` x the call's ``size`` in MB of CPU time (None: no CPU limit); a call waits
+    up to ``wait`` seconds for a free child (None: as long as it takes)."""
 
     def __init__(
         self,
@@ -86,6 +107,9 @@ class Sandbox:
         *,
         memory_mb: int = 1024,
         time_limit: float = 30.0,
+        cpu_seconds: float | None = None,
+        cpu_per_mb: float = 0.0,
+        wait: float | None = None,
         preload: tuple[str, ...] = (),
     ) -> None:
         if processes < 1:
@@ -93,6 +117,9 @@ class Sandbox:
         self.processes = processes
         self.memory_mb = memory_mb
         self.time_limit = time_limit
+        self.cpu_seconds = cpu_seconds
+        self.cpu_per_mb = cpu_per_mb
+        self.wait = wait
         self.preload = preload
         self.replaced = 0  # children replaced after a crash or a limit (for tests and logs)
         self._idle: queue.Queue[_Child] = queue.Queue()
@@ -101,8 +128,12 @@ class Sandbox:
         self._closed = False
 
     def start(self) -> Sandbox:
-        for _ in range(self.processes):
-            self._idle.put(self._spawn())
+        """Start the children and wait until each has imported its modules (seconds on a
+        loaded machine): a first crowd of uploads then waits for files, not for imports."""
+        children = [self._spawn() for _ in range(self.processes)]
+        for child in children:
+            self._wait_ready(child)
+            self._idle.put(child)
         return self
 
     def pids(self) -> list[int]:
@@ -142,7 +173,12 @@ class Sandbox:
         while True:
             if self._closed:
                 raise ReaderFailure("the reader pool is closed")
-            child = self._idle.get()
+            try:
+                child = self._idle.get(timeout=self.wait)
+            except queue.Empty:
+                raise ReadersBusy(
+                    f"all {self.processes} reader processes are busy; try again shortly"
+                ) from None
             if child.popen.poll() is None:
                 return child
             self._discard(child)  # died while idle (killed from outside): not this call's fault
@@ -157,12 +193,20 @@ class Sandbox:
             raise ReaderFailure(f"a reader process did not start ({tag!r})")
         child.ready = True
 
-    def call(self, target: str, *args: Any) -> Any:
-        """``module:function(*args)`` in a child; its result, or ReaderFailure."""
+    def cpu_limit(self, size: int = 0) -> float | None:
+        """The CPU seconds a call on ``size`` bytes may take (None: no limit)."""
+        if self.cpu_seconds is None:
+            return None
+        return self.cpu_seconds + self.cpu_per_mb * size / 1e6
+
+    def call(self, target: str, *args: Any, size: int = 0) -> Any:
+        """``module:function(*args)`` in a child; its result, ReaderFailure, or ReadersBusy
+        when no child is free within ``wait``.  ``size``: the input's bytes (the CPU limit)."""
         child = self._take()
+        cpu = self.cpu_limit(size)
         try:
             self._wait_ready(child)
-            child.conn.send((target, args))
+            child.conn.send((target, args, cpu))
             if not child.conn.poll(self.time_limit):
                 raise ReaderFailure(f"the reader ran past its time limit of {self.time_limit:g} s")
             answer = child.conn.recv()
@@ -174,7 +218,10 @@ class Sandbox:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 code = child.popen.wait(timeout=5)
             self._discard(child)
-            raise ReaderFailure(_describe_exit(code, self.memory_mb)) from None
+            message = _describe_exit(code, self.memory_mb)
+            if code == -signal.SIGXCPU:
+                message += f" of {cpu:.3g} s"
+            raise ReaderFailure(message) from None
         except BaseException:
             self._discard(child)  # interrupted mid-call: the child's state is unknown
             raise
@@ -214,11 +261,11 @@ def current() -> Sandbox | None:
     return _current
 
 
-def run(target: str, *args: Any) -> Any:
+def run(target: str, *args: Any, size: int = 0) -> Any:
     """``module:function(*args)`` in the installed sandbox, or here when there is none."""
     box = _current
     if box is not None:
-        return box.call(target, *args)
+        return box.call(target, *args, size=size)
     module, name = target.split(":")
     return getattr(importlib.import_module(module), name)(*args)
 
@@ -236,14 +283,30 @@ def _child_main(argv: list[str]) -> None:
     conn.send("ready")
     while True:
         try:
-            target, args = conn.recv()
+            target, args, cpu = conn.recv()
         except (EOFError, OSError):
             return  # the parent is gone
         try:
-            module, name = target.split(":")
-            result = getattr(importlib.import_module(module), name)(*args)
+            _limit_cpu(cpu)
+            try:
+                module, name = target.split(":")
+                result = getattr(importlib.import_module(module), name)(*args)
+            finally:
+                _limit_cpu(None)
             conn.send(("ok", result))
         except MemoryError:
             conn.send(("raised", "MemoryError", "out of memory"))
         except Exception as exc:
             conn.send(("raised", type(exc).__name__, str(exc)))
+
+
+def _limit_cpu(seconds: float | None) -> None:
+    """This process may use ``seconds`` more CPU time (None: any), then the kernel ends it
+    (SIGXCPU, whose default action is to terminate).  RLIMIT_CPU counts the process's whole
+    life in whole seconds: the soft limit is set from what it has used so far."""
+    if seconds is None:
+        soft = resource.RLIM_INFINITY
+    else:
+        used = resource.getrusage(resource.RUSAGE_SELF)
+        soft = math.ceil(used.ru_utime + used.ru_stime + seconds)
+    resource.setrlimit(resource.RLIMIT_CPU, (soft, resource.RLIM_INFINITY))

@@ -78,7 +78,7 @@ def _file_name(upload: UploadFile, default: str) -> str:
 def _load_trial_or_422(content: bytes, filename: str, **kwargs: Any) -> Any:
     try:
         return analyse(content, filename, **kwargs)
-    except ReachlabError:
+    except ReachlabError:  # sandbox.ReadersBusy too: its own handler answers 503
         raise
     except Exception as exc:
         # Uploaded bytes are the client's: a reader crash is still an unreadable file (logged

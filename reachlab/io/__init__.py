@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from reachlab import sandbox
 from reachlab.errors import InputError, ReachlabError
 from reachlab.io import c3d, plain_csv, trc, vicon_csv
 from reachlab.io._common import DEFAULT_MAX_BYTES, DEFAULT_MAX_GAP, MarkerData, source_name
@@ -59,14 +60,84 @@ def read_markers(
     interior gaps up to ``max_gap`` frames are filled by spline interpolation.
     """
     name = source_name(source, filename)
+    if sandbox.current() is not None:
+        return _read_isolated(source, name, fmt, units, max_bytes, max_gap)
+    return _read_guarded(source, name, fmt, units, max_bytes, max_gap)
+
+
+def _read_isolated(
+    source: str | Path | bytes,
+    name: str,
+    fmt: str | None,
+    units: str | None,
+    max_bytes: int,
+    max_gap: int,
+) -> MarkerData:
+    """The whole reading in a reader process of the installed sandbox: a 40 MB CSV costs that
+    process its memory and time, not the API's, and a native reader that hangs or crashes is
+    ended there.  ``sandbox.ReadersBusy`` (every reader busy) passes through."""
+    if isinstance(source, bytes | bytearray | memoryview):
+        source = bytes(source)
+        size = len(source)
+    else:
+        source = str(source)
+        size = Path(source).stat().st_size if Path(source).is_file() else 0
+    if size > max_bytes:  # before the bytes travel
+        raise InputError(name, f"file of {size} bytes exceeds the limit of {max_bytes}")
+    args = (source, name, fmt, units, max_bytes, max_gap)
+    try:
+        tag, value = sandbox.run("reachlab.io:_read_in_child", *args, size=size)
+    except sandbox.ReaderFailure as exc:
+        if exc.raised:  # the reader's own bug, not caught as an InputError
+            raise InputError(name, f"unreadable file ({exc.raised}: {exc})") from None
+        raise InputError(name, f"could not be read: {exc}") from None
+    if tag == "error":
+        raise value
+    return value
+
+
+def _read_in_child(
+    source: str | bytes,
+    name: str,
+    fmt: str | None,
+    units: str | None,
+    max_bytes: int,
+    max_gap: int,
+) -> tuple[str, MarkerData | ReachlabError]:
+    """A reader process's side: the markers, or the error itself (it pickles whole, with
+    its file, line and marker).  A MemoryError goes to the sandbox, which starts a fresh
+    process after one (native code may have run out midway) and names its memory limit."""
+    try:
+        return "ok", _read(source, name, fmt, units, max_bytes, max_gap)
+    except ReachlabError as exc:
+        return "error", exc
+    except MemoryError:
+        raise
+    except Exception as exc:
+        return "error", _unreadable(name, exc)
+
+
+def _read_guarded(
+    source: str | Path | bytes,
+    name: str,
+    fmt: str | None,
+    units: str | None,
+    max_bytes: int,
+    max_gap: int,
+) -> MarkerData:
     try:
         return _read(source, name, fmt, units, max_bytes, max_gap)
     except ReachlabError:
         raise
     except MemoryError:
         raise InputError(name, "the recording does not fit in memory") from None
-    except Exception as exc:  # a parser bug or an exotic file: still the user's 4xx
-        raise InputError(name, f"unreadable file ({type(exc).__name__}: {exc})") from None
+    except Exception as exc:
+        raise _unreadable(name, exc) from None
+
+
+def _unreadable(name: str, exc: Exception) -> InputError:
+    # a parser bug or an exotic file: still the user's 4xx
+    return InputError(name, f"unreadable file ({type(exc).__name__}: {exc})")
 
 
 def _read(

@@ -6,8 +6,11 @@ the header's frame count and the file size are checked against what was read.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import struct
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -40,13 +43,13 @@ def read(
         raise InputError(source, "not a C3D file (no C3D header and parameter section)")
     try:
         if path is not None:
-            points, residuals, params = _load(str(path))
+            points, residuals, params = _load(str(path.resolve()), len(data))
         else:
-            with tempfile.NamedTemporaryFile(suffix=".c3d") as tmp:
-                tmp.write(data)
-                tmp.flush()
-                points, residuals, params = _load(tmp.name)
+            with _as_file(data) as name:
+                points, residuals, params = _load(name, len(data))
     except (RuntimeError, OSError, ValueError, IndexError, KeyError) as exc:
+        if "bad_alloc" in str(exc):  # ezc3d out of memory midway: a reader process starts anew
+            raise MemoryError(str(exc)) from None
         raise InputError(source, f"corrupt C3D ({_first_line(exc)})") from None
     except sandbox.ReaderFailure as exc:
         what = f"corrupt C3D ({_first_line(exc)})" if exc.raised else f"could not be read: {exc}"
@@ -88,10 +91,27 @@ def read(
     return markers
 
 
-def _load(path: str) -> tuple[np.ndarray, np.ndarray, dict]:
+def _load(path: str, size: int) -> tuple[np.ndarray, np.ndarray, dict]:
     """Points, residuals and the POINT parameters, parsed by ezc3d in the process's sandbox
     when one is installed (the API: a damaged file can crash ezc3d), else here."""
-    return sandbox.run("reachlab._c3d_native:load", str(Path(path).resolve()))
+    return sandbox.run("reachlab._c3d_native:load", path, size=size)
+
+
+@contextlib.contextmanager
+def _as_file(data: bytes) -> Iterator[str]:
+    """A path that reads as ``data`` (ezc3d opens a path).  On Linux a memory file with no
+    name on disk: a reader killed midway (a crash, its CPU limit) leaves nothing behind."""
+    here = sandbox.current() is None  # else ezc3d runs in a reader process: a file it can open
+    if here and hasattr(os, "memfd_create") and Path("/proc/self/fd").is_dir():
+        with open(os.memfd_create("upload.c3d"), "wb") as memory:
+            memory.write(data)
+            memory.flush()
+            yield f"/proc/self/fd/{memory.fileno()}"
+        return
+    with tempfile.NamedTemporaryFile(suffix=".c3d") as tmp:
+        tmp.write(data)
+        tmp.flush()
+        yield tmp.name
 
 
 def _text(label: str) -> str:

@@ -112,6 +112,12 @@ def _status(pid: int) -> dict[str, int]:
     return out
 
 
+def _cpu_ticks(pid: int) -> int:
+    """utime + stime of a process, in clock ticks (/proc/PID/stat fields 14 and 15)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
 def _address_limit(pid: int) -> int | None:
     for line in Path(f"/proc/{pid}/limits").read_text().splitlines():
         if line.startswith("Max address space"):
@@ -206,3 +212,79 @@ def test_mutated_c3d_uploads_never_take_the_api_down(
     assert sorted(p.name for p in tmpdir.iterdir()) == []
     rows = db_rows(pg_url, "SELECT count(*) FROM trials")[0][0]
     assert rows - before == 1 + outcomes["201 trial"]
+
+
+HANG_CPU_SECONDS = 5  # the readers' CPU limit in the hang test (the default is 2)
+
+
+@pytest.fixture(scope="module")
+def hang_server(service_env: dict, logs: Path):
+    """Two readers under their CPU limit only (the wall clock's is far off)."""
+    env = {
+        **service_env,
+        "REACHLAB_READER_PROCESSES": "2",
+        "REACHLAB_READER_TIME_LIMIT": "600",
+        "REACHLAB_READER_CPU_SECONDS": str(HANG_CPU_SECONDS),
+        "REACHLAB_READER_WAIT": "0.5",
+    }
+    server = Server(env, logs / "hang-api.log").start()
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+def test_a_c3d_that_spins_the_reader_costs_its_cpu_limit_and_a_busy_pool_is_a_503(
+    hang_server, shared_data: Path, tmp_path: Path
+) -> None:
+    """The two name-length recipes (tests/c3d_damage.py) spin ezc3d for ever: each is a 422
+    at the readers' CPU limit, and while both readers spin, another upload is a 503 with
+    Retry-After at once, not a wait behind them."""
+    import threading
+
+    from tests.c3d_damage import HANG_RECIPES, with_name_length
+
+    clean = _small_c3d(tmp_path)
+    sources = {"fixture": (shared_data / FIXTURE).read_bytes(), "written": clean}
+    hangs = {f"hang-{k}.c3d": with_name_length(sources[k], *v) for k, v in HANG_RECIPES.items()}
+    client = httpx.Client(base_url=hang_server.url, timeout=300)
+    sid = client.post("/subjects", json={"name": "hang", "mass": 70, "height": 1.75}).json()["id"]
+
+    def upload(name: str, content: bytes, c: httpx.Client = client) -> httpx.Response:
+        return c.post(
+            "/trials",
+            data={"subject_id": str(sid), "allow_duplicate": "true"},
+            files={"file": (name, content, "application/octet-stream")},
+        )
+
+    answers: dict[str, httpx.Response] = {}
+
+    def hang(name: str) -> None:
+        with httpx.Client(base_url=hang_server.url, timeout=300) as own:
+            answers[name] = upload(name, hangs[name], own)
+
+    readers = hang_server.children()
+    spun = {pid: _cpu_ticks(pid) for pid in readers}
+    spinning = [threading.Thread(target=hang, args=(name,)) for name in hangs]
+    for thread in spinning:
+        thread.start()
+    # both readers at work on the spinning files (their CPU time grows), then another upload
+    wait_for(lambda: all(_cpu_ticks(pid) - spun[pid] >= 50 for pid in readers), 120, "both to spin")
+    r = upload("clean.c3d", clean)
+    while_spinning = all(t.is_alive() for t in spinning)
+    for thread in spinning:
+        thread.join(timeout=300)
+    assert r.status_code == 503, r.text
+    assert while_spinning, "the 503 came only after a spinning file was answered"
+    assert r.headers["retry-after"] and r.headers["content-type"].startswith(
+        "application/problem+json"
+    )
+    assert "reader processes are busy" in r.json()["detail"]
+    for name, answer in answers.items():
+        assert answer.status_code == 422, (name, answer.text)
+        detail = answer.json()["detail"]
+        assert name in detail and "ran past its CPU time limit of" in detail, detail
+        limit = float(detail.rsplit(" of ", 1)[1].removesuffix(" s"))  # 5 s + 0.5 s per MB
+        assert limit == pytest.approx(HANG_CPU_SECONDS + 0.5 * len(hangs[name]) / 1e6, abs=0.01)
+    assert upload("clean.c3d", clean).status_code == 201  # fresh readers serve the next file
+    assert len(hang_server.children()) == 2
