@@ -187,8 +187,8 @@ def install(app: FastAPI) -> None:
             headers = {**(headers or {}), "Allow": _allowed_methods(request)}
         return problem(request, exc.status_code, detail, headers=headers)
 
-    @app.exception_handler(DatabaseBusy)
-    async def _busy(request: Request, exc: DatabaseBusy) -> ProblemResponse:
+    async def _busy(request: Request, exc: Exception) -> ProblemResponse:
+        # no database turn, or every reader process busy: both clear within a second or two
         return problem(
             request,
             503,
@@ -198,16 +198,8 @@ def install(app: FastAPI) -> None:
             headers={"Retry-After": "1"},
         )
 
-    @app.exception_handler(ReadersBusy)
-    async def _readers_busy(request: Request, exc: ReadersBusy) -> ProblemResponse:
-        return problem(
-            request,
-            503,
-            str(exc),
-            type_="urn:reachlab:problem:busy",
-            title="Service busy",
-            headers={"Retry-After": "2"},
-        )
+    for busy in (DatabaseBusy, ReadersBusy):
+        app.add_exception_handler(busy, _busy)
 
     async def _concurrent(request: Request, exc: Exception) -> ProblemResponse:
         # The net under backend.rows: a route that changed a row without locking it first
