@@ -56,8 +56,8 @@ def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10)
     labels = check_labels(raw_labels, source)
     ncols = 2 + 3 * len(labels)
     notes: list[str] = []
-    declared = header.get("nummarkers")
-    if declared and declared.isdigit() and int(declared) != len(labels):
+    declared = _count(header, "NumMarkers", source)
+    if declared is not None and declared != len(labels):
         raise InputError(
             source, f"NumMarkers says {declared} but {len(labels)} marker names follow", line=3
         )
@@ -73,6 +73,7 @@ def read(text: str, source: str, *, units: str | None = None, max_gap: int = 10)
         raise InputError(source, "the file has no data rows")
     _check_complete(text, body, delim, ncols, first, runs_to_the_end, header, source)
     arr = parse_numeric_rows(body, delim, ncols, first, source)
+    _check_time(arr[:, 1], first, source)
     raw = arr[:, 2:].reshape(len(arr), len(labels), 3)
     return finish(labels, raw, scale, rate, source, "trc", unit_name, max_gap=max_gap, notes=notes)
 
@@ -98,14 +99,42 @@ def _check_complete(
             "it was cut short",
             line=first + len(body) - 1,
         )
-    frames = header.get("numframes", "")
-    if frames.isdigit() and int(frames) != len(body):
+    frames = _count(header, "NumFrames", source)
+    if frames is not None and frames != len(body):
         raise InputError(
             source,
             f"the header's NumFrames says {frames} but {len(body)} rows of frames follow "
             f"(lines {first}-{first + len(body) - 1}): a cut file? (trimmed on purpose: set "
             f"NumFrames to {len(body)})",
             line=3,
+        )
+
+
+def _count(header: dict[str, str], key: str, source: str) -> int | None:
+    """The header's NumFrames / NumMarkers as a count (None when absent or blank); anything but
+    a whole number >= 1 is refused ("-5", "1e9", "abc"), not passed over."""
+    text = header.get(key.lower(), "")
+    if not text:
+        return None
+    if not (text.isascii() and text.isdigit()) or int(text) < 1:
+        problem = f"the header's {key} is {text!r}, not a count of 1 or more"
+        raise InputError(source, problem, line=3)
+    return int(text)
+
+
+def _check_time(time: np.ndarray, first: int, source: str) -> None:
+    """The Time column must increase from row to row: frames out of order (time running
+    backwards, or one time twice) would be analysed as a movement that never happened."""
+    seen = np.flatnonzero(np.isfinite(time))
+    steps = np.diff(time[seen])
+    if (bad := np.flatnonzero(steps <= 0)).size:
+        k = seen[bad[0] + 1]
+        before = time[seen[bad[0]]]
+        what = "runs backwards" if time[k] < before else "repeats"
+        raise InputError(
+            source,
+            f"the Time column {what}: {time[k]:g} s after {before:g} s (frames out of order)",
+            line=first + int(k),
         )
 
 

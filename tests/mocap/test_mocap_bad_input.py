@@ -259,6 +259,44 @@ def case_trc_numframes_disagrees(tmp_path, shared_data):
     return path, "NumFrames says"
 
 
+def _trc_numframes(tmp_path: Path, value: str, name: str) -> tuple[Path, str]:
+    path, lines = _synthetic_trc(tmp_path, name)
+    values = lines[2].split("\t")
+    values[2] = value
+    lines[2] = "\t".join(values)
+    path.write_text("\n".join(lines) + "\n")
+    return path, f"line 3: the header's NumFrames is '{value}', not a count"
+
+
+def case_trc_numframes_negative(tmp_path, shared_data):
+    return _trc_numframes(tmp_path, "-5", "minus.trc")
+
+
+def case_trc_numframes_exponent(tmp_path, shared_data):
+    return _trc_numframes(tmp_path, "1e9", "exp.trc")
+
+
+def case_trc_numframes_text(tmp_path, shared_data):
+    return _trc_numframes(tmp_path, "abc", "text.trc")
+
+
+def case_trc_time_runs_backwards(tmp_path, shared_data):
+    path, lines = _synthetic_trc(tmp_path, "back.trc")
+    k = 7 + 30  # line 37 (the frames start on line 7): its Time set before the line above's
+    cells = lines[k - 1].split("\t")
+    cells[1] = "0.100000"
+    lines[k - 1] = "\t".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return path, f"line {k}: the Time column runs backwards: 0.1 s after 0.29 s"
+
+
+def case_trc_frames_swapped(tmp_path, shared_data):
+    path, lines = _synthetic_trc(tmp_path, "swap.trc")
+    lines[20], lines[21] = lines[21], lines[20]  # lines 21 and 22: two frames out of order
+    path.write_text("\n".join(lines) + "\n")
+    return path, "line 22: the Time column runs backwards"
+
+
 def case_png_with_unknown_extension(tmp_path, shared_data):
     # 0x89 0x50: a PNG's first two bytes are a C3D's key; it is not a "corrupt C3D"
     png = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(3000)
