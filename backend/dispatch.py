@@ -20,7 +20,7 @@ from typing import Any
 
 from celery import Celery, group
 from kombu import Queue
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from backend.models import Job, JobPart
@@ -92,7 +92,8 @@ def enqueue(job_id: int, parts: Iterable[str], kind: str | None = None) -> bool:
     queue of the part's lane (read from the jobs table when ``kind`` is not given).
 
     Called only after the job row is committed.  Returns False when the broker is unreachable:
-    the job stays queued in the table and the sweeper sends it again later.
+    the job stays queued in the table and the sweeper sends it again (a new job at its next
+    pass: it is in the outbox, ``Job.unsent``, until ``mark_sent``; others once stale).
     """
     app = celery_app()
     parts = list(parts)
@@ -111,9 +112,15 @@ def enqueue(job_id: int, parts: Iterable[str], kind: str | None = None) -> bool:
     try:
         group(sigs).apply_async()
     except Exception as exc:  # broker down: not fatal, the row is the job
-        log.warning("could not enqueue job %s (%s); the sweeper will retry", job_id, exc)
+        log.warning("could not enqueue job %s (%s); the sweeper will send it", job_id, exc)
         return False
     return True
+
+
+def mark_sent(session: Session, job_id: int) -> None:
+    """Take the job out of the outbox: its first tasks are with the broker."""
+    session.execute(update(Job).where(Job.id == job_id, Job.unsent).values(unsent=False))
+    session.commit()
 
 
 def unfinished_parts(session: Session, job_id: int) -> list[str]:

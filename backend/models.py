@@ -25,6 +25,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    false,
     text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
@@ -139,6 +140,10 @@ class Job(Base):
     outcome: Mapped[str | None] = mapped_column(String(20))
     outcome_detail: Mapped[str | None] = mapped_column(Text)
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    # The outbox: true from the row's insert until its first tasks reached the broker (the API
+    # sends them after the commit; the broker may be down, the API may die between the two).
+    # Every sweeper pass sends the unsent ones again (worker.sweeper.sweep_outbox).
+    unsent: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
     parts_total: Mapped[int] = mapped_column(Integer, default=0)
     parts_done: Mapped[int] = mapped_column(Integer, default=0)
     worker: Mapped[str | None] = mapped_column(String(200))

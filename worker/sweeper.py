@@ -1,5 +1,9 @@
 """The stale-job sweeper: re-enqueues the parts of jobs that went silent.
 
+The outbox, every pass (at least every ``OUTBOX_INTERVAL`` s): a job whose first tasks never
+reached the broker (``Job.unsent``: it was down, or the API died after the commit) is sent as
+soon as the broker answers again (``sweep_outbox``), not once it is stale.
+
 Two clocks, every ``REACHLAB_SWEEP_INTERVAL`` s:
 
 - a running part whose heartbeat (``worker.heartbeat``, every few seconds while it computes) is
@@ -17,16 +21,19 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from datetime import datetime, timedelta
 
 from sqlalchemy import func, select, update
 
 from backend.db import new_session
-from backend.dispatch import enqueue, unfinished_parts
+from backend.dispatch import enqueue, initial_parts, mark_sent, unfinished_parts
 from backend.models import Job, JobPart, utcnow
 from backend.settings import get_settings
 
 log = logging.getLogger("reachlab.sweeper")
+OUTBOX_GRACE = 5.0  # s a new job is left to its API's own send
+OUTBOX_INTERVAL = 2.0  # s between outbox passes (at most; the sweep interval when shorter)
 
 
 def sweep() -> list[int]:
@@ -57,6 +64,44 @@ def sweep() -> list[int]:
                 log.warning("re-enqueued stale job %s (%d parts)", job_id, len(parts))
                 swept.append(job_id)
     return swept
+
+
+def sweep_outbox() -> list[int]:
+    """One pass over the outbox (jobs whose first tasks never reached the broker: it was down
+    when the API sent them, or the API died in between); returns the ids of the jobs sent.
+
+    A job younger than ``OUTBOX_GRACE`` s may still be in its API's hands; the claim (its
+    heartbeat) gives it as long again before the next attempt.  The first failure ends the
+    pass: the broker is still down, and each attempt waits for its connect timeout."""
+    now = utcnow()
+    cutoff = now - timedelta(seconds=OUTBOX_GRACE)
+    sent = []
+    with new_session() as session:
+        waiting = session.execute(
+            select(Job.id, Job.kind)
+            .where(
+                Job.unsent,
+                Job.status == "queued",
+                Job.cancel_requested.is_(False),
+                Job.heartbeat_at < cutoff,
+            )
+            .order_by(Job.id)
+        ).all()
+        for job_id, kind in waiting:
+            claimed = session.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.unsent, Job.heartbeat_at < cutoff)
+                .values(heartbeat_at=now)
+            )
+            session.commit()
+            if claimed.rowcount != 1:
+                continue  # another worker's sweeper took it, or its API sent it
+            if not enqueue(job_id, initial_parts(kind, unfinished_parts(session, job_id)), kind):
+                break
+            mark_sent(session, job_id)
+            log.warning("sent job %s from the outbox", job_id)
+            sent.append(job_id)
+    return sent
 
 
 def sweep_parts() -> list[tuple[int, str]]:
@@ -124,6 +169,7 @@ def start_sweeper_thread(
     hostname: str | None = None, booted_at: datetime | None = None
 ) -> threading.Thread:
     interval = get_settings().sweep_interval
+    tick = min(interval, OUTBOX_INTERVAL)  # the outbox on every pass, the rest every interval
 
     def loop() -> None:
         stop = threading.Event()
@@ -132,8 +178,12 @@ def start_sweeper_thread(
                 recover_own(hostname, booted_at)
             except Exception:
                 log.exception("recovery of %s's parts failed", hostname)
-        while not stop.wait(interval):
-            for one in (sweep_parts, sweep):
+        last = time.monotonic()
+        while not stop.wait(tick):
+            due = time.monotonic() - last >= interval - 1e-3
+            if due:
+                last = time.monotonic()
+            for one in (sweep_outbox, sweep_parts, sweep) if due else (sweep_outbox,):
                 try:
                     one()
                 except Exception:  # keep sweeping through DB or broker outages

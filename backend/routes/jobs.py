@@ -21,7 +21,7 @@ from backend.auth import audit
 from backend.cache import cached_json
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
-from backend.dispatch import enqueue, initial_parts, plan_parts
+from backend.dispatch import enqueue, initial_parts, mark_sent, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
 from backend.responses import json_bytes, json_response
@@ -157,6 +157,7 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
             progress={"fraction": 0.0, "message": "queued"},
             parts_total=len(parts),
             heartbeat_at=utcnow(),
+            unsent=True,  # in the outbox until the broker has its tasks
         )
         job.parts = [JobPart(part=key, model=model, condition=cond) for key, model, cond in parts]
         session.add(job)
@@ -168,7 +169,8 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
     job, out = await run_in_session(create)
     # Broker I/O off the database's threads (it may retry for a second when Redis is away).
     keys = [part.part for part in job.parts]
-    await run_in_threadpool(enqueue, job.id, initial_parts(job.kind, keys), job.kind)
+    if await run_in_threadpool(enqueue, job.id, initial_parts(job.kind, keys), job.kind):
+        await run_in_session(lambda session: mark_sent(session, job.id))
     return Response(
         out,
         status_code=status.HTTP_202_ACCEPTED,

@@ -1,0 +1,111 @@
+"""A job sent while the broker is down: 202, kept in the outbox (``jobs.unsent``), and sent by
+the sweeper within seconds of the broker's return, not once it is stale (``STALE_AFTER``, an
+hour here: only the outbox can send it).
+
+The broker is a redis-server this test starts on a free port, stops and starts again: the
+machine's Redis, which other tests and engineers use, is never touched.  Every process it
+starts runs in its own process group and is ended however the test ends.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.service.conftest import Proc, Server, Worker, db_rows, free_port, poll_job, wait_for
+
+pytestmark = [pytest.mark.service, pytest.mark.slow]
+
+PARAMS = {"models": ["hybrid"], "conditions": ["P1"]}
+
+
+class Broker(Proc):
+    """A redis-server of the test's own: no disk, one port."""
+
+    def __init__(self, port: int, log: Path) -> None:
+        args = ["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save", "",
+                "--appendonly", "no"]  # fmt: skip
+        super().__init__(args, {}, log)
+        self.port = port
+
+    def answers(self) -> bool:
+        import redis
+
+        client = redis.Redis(host="127.0.0.1", port=self.port, socket_connect_timeout=1)
+        try:
+            return bool(client.ping())
+        except redis.RedisError:
+            return False
+        finally:
+            client.close()
+
+    def start(self) -> Broker:
+        super().start()
+        wait_for(self.answers, 60, f"redis-server on port {self.port}")
+        return self
+
+    def stop(self) -> None:
+        super().stop()
+        assert not self.answers()
+
+
+@pytest.fixture
+def own_broker(service_env: dict, logs: Path) -> Iterator[tuple[Broker, dict]]:
+    if shutil.which("redis-server") is None:
+        pytest.skip("redis-server is not installed")
+    broker = Broker(free_port(), logs / "outbox-redis.log")
+    env = {
+        **service_env,
+        "REACHLAB_BROKER_URL": f"redis://127.0.0.1:{broker.port}/0",
+        "REACHLAB_STALE_AFTER": "3600",  # the stale-job sweep cannot be what sends it
+    }
+    try:
+        yield broker.start(), env
+    finally:
+        broker.stop()
+
+
+def test_a_job_sent_while_the_broker_is_down_runs_when_it_is_back(
+    own_broker, logs: Path, pg_url: str
+) -> None:
+    broker, env = own_broker
+    api = Server(env, logs / "outbox-api.log")
+    worker = Worker(env, logs / "outbox-worker.log", f"woutbox-{os.getpid()}")
+    try:
+        api.start()
+        worker.start()
+        with api.client() as client:
+            broker.stop()
+            r = client.post("/jobs", json={"kind": "simulate", "params": PARAMS})
+            assert r.status_code == 202, r.text  # the row is the job
+            job_id = r.json()["id"]
+            assert "could not enqueue job" in api.log_text()
+            sql = "SELECT unsent, status FROM jobs WHERE id = :j"
+            assert db_rows(pg_url, sql, j=job_id) == [(True, "queued")]
+            broker.start()  # the same port, empty
+            done = poll_job(client, job_id, timeout=300)
+        assert done["status"] == "succeeded", done
+        assert f"sent job {job_id} from the outbox" in worker.log_text()
+        assert db_rows(pg_url, sql, j=job_id) == [(False, "succeeded")]
+    finally:
+        worker.stop()
+        api.stop()
+
+
+def test_a_job_sent_with_the_broker_up_leaves_the_outbox_at_once(own_broker, logs, pg_url):
+    _, env = own_broker
+    api = Server(env, logs / "outbox-api-up.log")
+    try:
+        api.start()
+        with api.client() as client:
+            r = client.post("/jobs", json={"kind": "simulate", "params": PARAMS})
+            assert r.status_code == 202, r.text
+            job_id = r.json()["id"]
+            assert db_rows(pg_url, "SELECT unsent FROM jobs WHERE id = :j", j=job_id) == [(False,)]
+            assert client.delete(f"/jobs/{job_id}").status_code == 200  # no worker here: drop it
+    finally:
+        api.stop()
