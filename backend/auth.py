@@ -9,20 +9,27 @@ A key comes as ``Authorization: Bearer <secret>`` or, for the dashboard, as the 
 carry it).  A cookie-borne write must also carry ``X-Reachlab-Client`` (a header another site's
 form or script cannot add without a CORS preflight this API never grants): no CSRF.
 
-Only the SHA-256 of a secret is stored; a lookup by hash is followed by a constant-time
-comparison.  Resolved keys, and "no key at all", are cached for ``CACHE_SECONDS`` per process: a
-revocation, or the first key made while the API runs, takes effect within that time.
+Only the SHA-256 of a secret is stored.  Each API process keeps every key's hash (the table is
+small) and reads them again at most every ``CACHE_SECONDS``: a secret is resolved by a hash
+and a dict lookup on the event loop, so a made-up key costs no query and no thread hop (one
+query each was 3.5 ms of server CPU per 401 in a flood).  A revocation, a new key, or the first
+key made while the API runs takes effect within that time.  A client address that fails
+authentication ``auth_failure_limit`` times in ``auth_failure_window`` s gets 429 with
+Retry-After for its keyed requests until the window ends (``FailureLimit``, per process).
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
+import math
 import secrets
 import time
 from dataclasses import dataclass
 from typing import Any
 
+import anyio
+from anyio.lowlevel import RunVar
 from fastapi import Request
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -105,47 +112,132 @@ async def auth_enabled_async() -> bool:
     return known if known is not None else await run_in_threadpool(auth_enabled)
 
 
-def _lookup(secret: str) -> Caller | None:
-    digest = secret_hash(secret)
+def _load_keys() -> dict[str, Caller | None]:
+    """Every key by the SHA-256 of its secret (None: revoked).  Blocking: call off the loop."""
     with new_session() as session:
-        row = session.scalar(select(ApiKey).where(ApiKey.secret_sha256 == digest))
-    if row is None or row.revoked_at is not None:
-        return None
-    if not hmac.compare_digest(row.secret_sha256, digest):
-        return None
-    return Caller(row.id, row.name, row.scope)
+        rows = session.execute(
+            select(ApiKey.secret_sha256, ApiKey.id, ApiKey.name, ApiKey.scope, ApiKey.revoked_at)
+        ).all()
+    return {
+        digest: None if revoked is not None else Caller(key_id, name, scope)
+        for digest, key_id, name, scope, revoked in rows
+    }
 
 
-def _resolved_cached(secret: str) -> tuple[bool, Caller | None]:
-    """(known, caller): the bootstrap token, or a secret resolved less than CACHE_SECONDS ago."""
-    settings = get_settings()
-    token = settings.api_token
+# Per database URL: (valid until, the keys by hash).
+_keys: dict[str, tuple[float, dict[str, Caller | None]]] = {}
+
+
+def _bootstrap(secret: str) -> Caller | None:
+    token = get_settings().api_token
     if token and hmac.compare_digest(secret.encode(), token.encode()):
-        return True, Caller(None, BOOTSTRAP_NAME, "admin")
-    cached = _known.get((settings.database_url, secret_hash(secret)))
-    if cached is not None and cached[0] > time.monotonic():
-        return True, cached[1]
-    return False, None
+        return Caller(None, BOOTSTRAP_NAME, "admin")
+    return None
+
+
+def _cached_keys() -> dict[str, Caller | None] | None:
+    entry = _keys.get(get_settings().database_url)
+    return entry[1] if entry is not None and entry[0] > time.monotonic() else None
+
+
+def _keys_now() -> dict[str, Caller | None]:
+    keys = _cached_keys()
+    if keys is None:
+        keys = _load_keys()
+        _keys[get_settings().database_url] = (time.monotonic() + CACHE_SECONDS, keys)
+    return keys
 
 
 def resolve_secret(secret: str) -> Caller | None:
     """The caller a secret names, or None (unknown or revoked).  Blocking: call off the loop."""
-    known, caller = _resolved_cached(secret)
-    if known:
-        return caller
-    caller = _lookup(secret)
-    if len(_known) > 10_000:
-        _known.clear()  # a flood of made-up secrets must not grow the cache without bound
-    _known[(get_settings().database_url, secret_hash(secret))] = (
-        time.monotonic() + CACHE_SECONDS,
-        caller,
-    )
-    return caller
+    return _bootstrap(secret) or _keys_now().get(secret_hash(secret))
 
 
 async def resolve_secret_async(secret: str) -> Caller | None:
-    known, caller = _resolved_cached(secret)
-    return caller if known else await run_in_threadpool(resolve_secret, secret)
+    if (caller := _bootstrap(secret)) is not None:
+        return caller
+    keys = _cached_keys()
+    if keys is None:  # one read of the table per CACHE_SECONDS, whatever the traffic
+        async with _reload_lock():
+            keys = _cached_keys() or await run_in_threadpool(_keys_now)
+    return keys.get(secret_hash(secret))
+
+
+_reload: RunVar[anyio.Lock] = RunVar("reachlab_key_reload")
+
+
+def _reload_lock() -> anyio.Lock:
+    try:
+        return _reload.get()
+    except LookupError:
+        lock = anyio.Lock()
+        _reload.set(lock)
+        return lock
+
+
+class FailureLimit:
+    """Failed authentications per client address in fixed windows of ``window`` s: at most
+    ``limit`` each; ``blocked`` says how long an address that used them up must wait."""
+
+    MAX_ADDRESSES = 10_000  # a flood from many addresses must not grow the table without bound
+
+    def __init__(self, limit: int, window: float) -> None:
+        self.limit, self.window = limit, window
+        self._counts: dict[str, tuple[float, int]] = {}
+
+    def _current(self, address: str, now: float) -> tuple[float, int]:
+        start, count = self._counts.get(address, (now, 0))
+        return (now, 0) if now - start >= self.window else (start, count)
+
+    def blocked(self, address: str) -> float:
+        """Seconds until ``address`` may try again (0: it may now)."""
+        now = time.monotonic()
+        start, count = self._current(address, now)
+        return max(0.0, start + self.window - now) if count >= self.limit else 0.0
+
+    def failed(self, address: str) -> None:
+        now = time.monotonic()
+        if len(self._counts) >= self.MAX_ADDRESSES:
+            self._counts = {a: v for a, v in self._counts.items() if now - v[0] < self.window}
+            if len(self._counts) >= self.MAX_ADDRESSES:
+                self._counts.clear()
+        start, count = self._current(address, now)
+        self._counts[address] = (start, count + 1)
+
+
+def failure_limit(request: Request) -> FailureLimit:
+    """The app's limiter (one per app: each test's app starts with a clean slate)."""
+    state = request.app.state
+    if not hasattr(state, "auth_failures"):
+        settings = get_settings()
+        state.auth_failures = FailureLimit(
+            settings.auth_failure_limit, settings.auth_failure_window
+        )
+    return state.auth_failures
+
+
+async def resolve_limited(request: Request, secret: str) -> Caller | None:
+    """``resolve_secret_async`` under the client address's failure limit: a 429 once it is used
+    up, and an unknown key counts against it (while keys are in use)."""
+    limit = failure_limit(request)
+    address = request.client.host if request.client else "unknown"
+    if (wait := limit.blocked(address)) > 0:
+        raise too_many_failures(wait)
+    caller = await resolve_secret_async(secret)
+    if caller is None and await auth_enabled_async():
+        limit.failed(address)
+    return caller
+
+
+def too_many_failures(wait: float) -> ApiProblem:
+    return ApiProblem(
+        429,
+        f"too many requests with an unknown or revoked API key from this address; try again "
+        f"in {math.ceil(wait)} s",
+        type_="urn:reachlab:problem:too-many-failures",
+        title="Too Many Requests",
+        headers={"Retry-After": str(math.ceil(wait))},
+    )
 
 
 def unauthorized(detail: str) -> ApiProblem:
@@ -177,7 +269,7 @@ async def current_caller(request: Request) -> Caller:
             "this route needs an API key: 'Authorization: Bearer <key>' "
             "(keys: reachlab-admin keys create; or the REACHLAB_API_TOKEN)"
         )
-    caller = await resolve_secret_async(secret)
+    caller = await resolve_limited(request, secret)
     if caller is None:
         if not await auth_enabled_async():
             # No keys on this server: a stale key (header or cookie) is not an error.

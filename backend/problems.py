@@ -250,7 +250,7 @@ def document(openapi: dict[str, Any]) -> dict[str, Any]:
             responses = op["responses"]
             # Every operation may answer these (routes added later included): the handlers
             # above turn each into problem+json.
-            codes = ["400", "401", "403", "404", "405", "409", "413", "422"]
+            codes = ["400", "401", "403", "404", "405", "409", "413", "422", "429"]
             for code in codes:
                 responses[code] = {
                     "description": HTTPStatus(int(code)).phrase,

@@ -11,17 +11,28 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MIN_TOKEN = 32  # characters of REACHLAB_API_TOKEN (a new key's secret has 47)
 
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="REACHLAB_", extra="ignore")
+    # hide_input_in_errors: a refused REACHLAB_API_TOKEN is not printed in the start-up error
+    model_config = SettingsConfigDict(
+        env_prefix="REACHLAB_", extra="ignore", hide_input_in_errors=True
+    )
 
     database_url: str = "sqlite:///./var/reachlab.sqlite"
     broker_url: str = "filesystem://"
     # A bootstrap admin key (keys proper: reachlab-admin keys create); see backend/auth.py.
+    # At least MIN_TOKEN characters (a guessable admin key is refused at start-up); empty: unset.
     api_token: str | None = None
+    # Failed authentications (an unknown or revoked key) one client address may make per
+    # auth_failure_window s in one API process; past them its requests with a key are a 429
+    # with Retry-After, not looked at (a flood of made-up keys costs a counter each).
+    auth_failure_limit: int = Field(default=30, ge=1)
+    auth_failure_window: float = Field(default=60.0, gt=0)
     # Refuse to start the API with no token and no key (the Dockerfile and compose set it).
     require_auth: bool = False
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
@@ -83,6 +94,19 @@ class Settings(BaseSettings):
     demo_subjects: int = Field(default=6, ge=0, le=50)
     demo_trials: int = Field(default=4, ge=1, le=50)
     demo_study_job: bool = True
+
+    @field_validator("api_token")
+    @classmethod
+    def _strong_token(cls, v: str | None) -> str | None:
+        if not v:
+            return None  # docker-compose passes an unset variable as ""
+        if len(v) < MIN_TOKEN:
+            raise ValueError(
+                f"REACHLAB_API_TOKEN has {len(v)} characters; an admin key needs at least "
+                f"{MIN_TOKEN} (make one: python -c 'import secrets; "
+                "print(secrets.token_urlsafe(32))')"
+            )
+        return v
 
     @model_validator(mode="after")
     def _ordered_timeouts(self) -> Settings:

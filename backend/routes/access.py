@@ -14,6 +14,7 @@ from backend.auth import (
     COOKIE,
     Caller,
     auth_enabled_async,
+    resolve_limited,
     resolve_secret_async,
     unauthorized,
 )
@@ -88,7 +89,7 @@ async def open_session(request: Request, response: Response) -> SessionOut:
     secret = _bearer(request)
     if secret is None:
         raise unauthorized("send the key as 'Authorization: Bearer <key>'")
-    caller = await resolve_secret_async(secret)
+    caller = await resolve_limited(request, secret)
     if caller is None:
         raise unauthorized("unknown or revoked API key")
     response.set_cookie(

@@ -276,16 +276,17 @@ def test_upload_size_limit_while_streaming(client) -> None:
 
 
 def test_write_routes_need_the_token_when_set(make_client, pg_url) -> None:
-    client = make_client(pg_url, api_token="s3cret")
+    token = "s3cret-of-at-least-32-characters"
+    client = make_client(pg_url, api_token=token)
     body = {"name": "tok", "mass": 70, "height": 1.7}
     problem = problem_ok(client.post("/subjects", json=body), 401)
     assert "Bearer" in problem["detail"]
     problem_ok(client.post("/subjects", json=body, headers={"Authorization": "Bearer nope"}), 401)
-    ok = client.post("/subjects", json=body, headers={"Authorization": "Bearer s3cret"})
+    ok = client.post("/subjects", json=body, headers={"Authorization": f"Bearer {token}"})
     assert ok.status_code == 201
     # Reads too: the token is a bootstrap admin key (backend/auth.py).
     problem_ok(client.get(f"/subjects/{ok.json()['id']}"), 401)
-    read = client.get(f"/subjects/{ok.json()['id']}", headers={"Authorization": "Bearer s3cret"})
+    read = client.get(f"/subjects/{ok.json()['id']}", headers={"Authorization": f"Bearer {token}"})
     assert read.status_code == 200
     problem_ok(client.delete(f"/subjects/{ok.json()['id']}"), 401)
     problem_ok(client.post("/jobs", json={"kind": "simulate"}), 401)

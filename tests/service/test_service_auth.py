@@ -21,6 +21,7 @@ import pytest
 import yaml
 from fastapi.routing import APIRoute
 
+from backend.auth import CACHE_SECONDS
 from tests.processes import create_key
 from tests.service.conftest import (
     COMPOSE,
@@ -432,3 +433,67 @@ def test_withdrawal_deletes_jobs_and_results_sqlite(sqlite_service, shared_data)
     server, url = sqlite_service
     with server.client() as client:
         check_withdrawal(client, url, shared_data)
+
+
+# --- what a made-up key costs, and how many one address may try -------------------------------
+
+
+def test_a_made_up_key_costs_no_query(make_client, keyed_url, keys) -> None:
+    """Each API process holds every key's hash (read at most every CACHE_SECONDS): a flood of
+    made-up keys is answered from memory, where each was a query before."""
+    from sqlalchemy import event
+
+    from backend.db import get_engine
+
+    client = make_client(keyed_url, auth_failure_limit=1000)
+    assert client.get("/subjects", headers=bearer(keys["read"])).status_code == 200  # loaded
+    queries: list[str] = []
+
+    def count(_conn, _cursor, statement, *_args) -> None:
+        queries.append(statement)
+
+    engine = get_engine()
+    event.listen(engine, "before_cursor_execute", count)
+    t0 = time.monotonic()
+    try:
+        for _ in range(200):
+            r = client.get("/subjects", headers=bearer("rlk_" + secrets.token_urlsafe(32)))
+            assert r.status_code == 401
+    finally:
+        event.remove(engine, "before_cursor_execute", count)
+    elapsed = time.monotonic() - t0
+    key_reads = [q for q in queries if "api_keys" in q]
+    # one read of the keys per CACHE_SECONDS at most, however long the 200 requests took
+    assert len(key_reads) <= 1 + elapsed / CACHE_SECONDS, (len(key_reads), elapsed)
+
+
+def test_failed_authentications_from_one_address_are_limited(make_client, keyed_url, keys):
+    client = make_client(keyed_url, auth_failure_limit=5, auth_failure_window=3)
+    for _ in range(5):
+        problem_ok(client.get("/subjects", headers=bearer("rlk_made-up")), 401)
+    for who in ("rlk_made-up", keys["read"]):  # the address is blocked, whatever key it sends
+        r = client.get("/subjects", headers=bearer(who))
+        problem = problem_ok(r, 429)
+        assert 1 <= int(r.headers["retry-after"]) <= 3 and "try again in" in problem["detail"]
+    problem_ok(client.post("/session", headers=bearer(keys["read"])), 429)  # the login too
+    assert client.get("/subjects").status_code == 401  # no key: no limit to apply
+    time.sleep(3.1)  # the window ends: the address may try again
+    assert client.get("/subjects", headers=bearer(keys["read"])).status_code == 200
+    problem_ok(client.get("/subjects", headers=bearer("rlk_made-up")), 401)
+
+
+def test_a_short_api_token_is_refused_at_start_up(service_env, logs) -> None:
+    """REACHLAB_API_TOKEN=x was an admin key; now the API does not start, saying why, and
+    without printing the token."""
+    env = {**service_env, "REACHLAB_API_TOKEN": "short-token-x"}
+    refused = Server(env, logs / "api-short-token.log")
+    Proc.start(refused)  # not Server.start: that waits for /health
+    try:
+        assert refused.popen is not None
+        refused.popen.wait(timeout=90)
+        assert refused.popen.returncode != 0
+        log = refused.log_text()
+        assert "REACHLAB_API_TOKEN has 13 characters" in log and "at least 32" in log, log[-2000:]
+        assert "short-token-x" not in log
+    finally:
+        refused.stop()

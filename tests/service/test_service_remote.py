@@ -158,9 +158,13 @@ def test_remote_errors_name_the_problem(server, tmp_path) -> None:
     assert gone.returncode == 2 and "404" in gone.stderr and "job 999999 not found" in gone.stderr
 
 
+TOKEN = "s3cret-key-of-at-least-32-characters"
+
+
 @pytest.fixture(scope="module")
 def keyed_server(service_env: dict, logs: Path) -> Iterator[Server]:
-    srv = Server({**service_env, "REACHLAB_API_TOKEN": "s3cret-key"}, logs / "keyed-api.log")
+    env = {**service_env, "REACHLAB_API_TOKEN": TOKEN}
+    srv = Server(env, logs / "keyed-api.log")
     try:
         yield srv.start()
     finally:
@@ -173,7 +177,7 @@ def test_api_key_from_the_environment(keyed_server, shared_data, tmp_path) -> No
     args += [str(info["mass"]), "--height", str(info["height"])]
     refused = remote(keyed_server.url, *args)
     assert refused.returncode == 2 and "401" in refused.stderr, refused.stderr
-    ok = remote(keyed_server.url, *args, key="s3cret-key")
+    ok = remote(keyed_server.url, *args, key=TOKEN)
     assert ok.returncode == 0, ok.stderr
     assert len(json.loads(ok.stdout)["trial_ids"]) == 2
 
