@@ -10,11 +10,13 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.orm.exc import ObjectDeletedError, StaleDataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
 
 from backend.db import DatabaseBusy
 from reachlab.errors import ReachlabError
+from reachlab.sandbox import ReadersBusy
 
 log = logging.getLogger("reachlab.api")
 PROBLEM_JSON = "application/problem+json"
@@ -185,8 +187,8 @@ def install(app: FastAPI) -> None:
             headers = {**(headers or {}), "Allow": _allowed_methods(request)}
         return problem(request, exc.status_code, detail, headers=headers)
 
-    @app.exception_handler(DatabaseBusy)
-    async def _busy(request: Request, exc: DatabaseBusy) -> ProblemResponse:
+    async def _busy(request: Request, exc: Exception) -> ProblemResponse:
+        # no database turn, or every reader process busy: both clear within a second or two
         return problem(
             request,
             503,
@@ -195,6 +197,24 @@ def install(app: FastAPI) -> None:
             title="Service busy",
             headers={"Retry-After": "1"},
         )
+
+    for busy in (DatabaseBusy, ReadersBusy):
+        app.add_exception_handler(busy, _busy)
+
+    async def _concurrent(request: Request, exc: Exception) -> ProblemResponse:
+        # The net under backend.rows: a route that changed a row without locking it first
+        # (logged, to be fixed) still answers what happened, not a 500.
+        log.warning("unlocked change on %s %s: %s", request.method, request.url.path, exc)
+        return problem(
+            request,
+            409,
+            "the row was changed or deleted by another request at the same time; read it again",
+            type_="urn:reachlab:problem:concurrent-change",
+            title="Concurrent change",
+        )
+
+    for raced in (StaleDataError, ObjectDeletedError):
+        app.add_exception_handler(raced, _concurrent)
 
     @app.exception_handler(ReachlabError)
     async def _reachlab(request: Request, exc: ReachlabError) -> ProblemResponse:
@@ -230,7 +250,7 @@ def document(openapi: dict[str, Any]) -> dict[str, Any]:
             responses = op["responses"]
             # Every operation may answer these (routes added later included): the handlers
             # above turn each into problem+json.
-            codes = ["400", "401", "403", "404", "405", "409", "413", "422"]
+            codes = ["400", "401", "403", "404", "405", "409", "413", "422", "429"]
             for code in codes:
                 responses[code] = {
                     "description": HTTPStatus(int(code)).phrase,

@@ -11,17 +11,28 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MIN_TOKEN = 32  # characters of REACHLAB_API_TOKEN (a new key's secret has 47)
 
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="REACHLAB_", extra="ignore")
+    # hide_input_in_errors: a refused REACHLAB_API_TOKEN is not printed in the start-up error
+    model_config = SettingsConfigDict(
+        env_prefix="REACHLAB_", extra="ignore", hide_input_in_errors=True
+    )
 
     database_url: str = "sqlite:///./var/reachlab.sqlite"
     broker_url: str = "filesystem://"
     # A bootstrap admin key (keys proper: reachlab-admin keys create); see backend/auth.py.
+    # At least MIN_TOKEN characters (a guessable admin key is refused at start-up); empty: unset.
     api_token: str | None = None
+    # Failed authentications (an unknown or revoked key) one client address may make per
+    # auth_failure_window s in one API process; past them its requests with a key are a 429
+    # with Retry-After, not looked at (a flood of made-up keys costs a counter each).
+    auth_failure_limit: int = Field(default=30, ge=1)
+    auth_failure_window: float = Field(default=60.0, gt=0)
     # Refuse to start the API with no token and no key (the Dockerfile and compose set it).
     require_auth: bool = False
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
@@ -33,13 +44,21 @@ class Settings(BaseSettings):
     # turn, where waiting costs nothing, is bounded (db_wait) and is cancelled with its client.
     db_threads: int = Field(default=4, ge=1, le=200)
     db_pool_overflow: int = Field(default=4, ge=0, le=200)
-    # Uploads are parsed by native code (ezc3d) in reader processes (reachlab.sandbox): a
-    # damaged file that crashes it or allocates without bound costs a 422, not the API. Each
-    # process gets reader_memory_mb of address space (a 50 MB C3D needs ~750 MB in ezc3d) and
-    # reader_time_limit s per file; 0 processes parses in the API process (unprotected).
+    # Uploads, every format, are parsed in reader processes (reachlab.sandbox): a damaged file
+    # that crashes native code (ezc3d), allocates without bound or spins costs a 422, not the
+    # API. Each process gets reader_memory_mb of address space (a 50 MB C3D needs ~750 MB in
+    # ezc3d), reader_cpu_seconds + reader_cpu_per_mb x MB of CPU time per file (measured: the
+    # 2.2 MB C3D reads in 0.07 s of CPU, a 60 MB CSV in 2.7 s, 0.045 s/MB: ten times that) and
+    # reader_time_limit s of wall clock at most; an upload finding every reader busy for
+    # reader_wait s (a queue of good files clears in far less: 0.02 s of CPU each) is a 503
+    # with Retry-After.  0 processes parses in the API process
+    # (unprotected).
     reader_processes: int = Field(default=2, ge=0, le=32)
     reader_memory_mb: int = Field(default=2048, ge=256)
     reader_time_limit: float = Field(default=120.0, gt=0)
+    reader_cpu_seconds: float = Field(default=2.0, ge=1.0)
+    reader_cpu_per_mb: float = Field(default=0.5, ge=0.0)
+    reader_wait: float = Field(default=2.0, ge=0.0, le=60.0)
     # The longest a request waits for its turn at the database before a 503 + Retry-After (s).
     db_wait: float = Field(default=5.0, gt=0, le=600)
     # Celery queue base name: tests give each session its own so parallel runs cannot steal
@@ -75,6 +94,19 @@ class Settings(BaseSettings):
     demo_subjects: int = Field(default=6, ge=0, le=50)
     demo_trials: int = Field(default=4, ge=1, le=50)
     demo_study_job: bool = True
+
+    @field_validator("api_token")
+    @classmethod
+    def _strong_token(cls, v: str | None) -> str | None:
+        if not v:
+            return None  # docker-compose passes an unset variable as ""
+        if len(v) < MIN_TOKEN:
+            raise ValueError(
+                f"REACHLAB_API_TOKEN has {len(v)} characters; an admin key needs at least "
+                f"{MIN_TOKEN} (make one: python -c 'import secrets; "
+                "print(secrets.token_urlsafe(32))')"
+            )
+        return v
 
     @model_validator(mode="after")
     def _ordered_timeouts(self) -> Settings:

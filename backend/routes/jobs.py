@@ -21,10 +21,11 @@ from backend.auth import audit
 from backend.cache import cached_json
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
-from backend.dispatch import enqueue, initial_parts, plan_parts
+from backend.dispatch import enqueue, initial_parts, mark_sent, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
 from backend.problems import ApiProblem, not_found
 from backend.responses import json_bytes, json_response
+from backend.rows import lock, locked
 from backend.schemas import (
     MAX_ID,
     CompareJob,
@@ -134,7 +135,11 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
     *Params schema.  The row stores them with every default filled in."""
 
     def create(session: Session) -> tuple[Job, bytes]:
-        if body.subject_id is not None and session.get(Subject, body.subject_id) is None:
+        # a share lock: a delete of the subject waits for this job's row, or this for it
+        if (
+            body.subject_id is not None
+            and lock(session, Subject, body.subject_id, shared=True) is None
+        ):
             raise _unprocessable(f"subject_id {body.subject_id} does not exist")
         if isinstance(body, IocJob | CompareJob):
             _check_trials(session, body)
@@ -152,6 +157,7 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
             progress={"fraction": 0.0, "message": "queued"},
             parts_total=len(parts),
             heartbeat_at=utcnow(),
+            unsent=True,  # in the outbox until the broker has its tasks
         )
         job.parts = [JobPart(part=key, model=model, condition=cond) for key, model, cond in parts]
         session.add(job)
@@ -163,7 +169,8 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
     job, out = await run_in_session(create)
     # Broker I/O off the database's threads (it may retry for a second when Redis is away).
     keys = [part.part for part in job.parts]
-    await run_in_threadpool(enqueue, job.id, initial_parts(job.kind, keys), job.kind)
+    if await run_in_threadpool(enqueue, job.id, initial_parts(job.kind, keys), job.kind):
+        await run_in_session(lambda session: mark_sent(session, job.id))
     return Response(
         out,
         status_code=status.HTTP_202_ACCEPTED,
@@ -216,7 +223,7 @@ async def cancel_job(job_id: JobId, caller: CallerDep) -> Response:
     """Cancels a queued or running job (workers stop at their next check, between solves)."""
 
     def cancel(session: Session) -> Response:
-        job = _get_job(session, job_id)
+        job = locked(session, Job, job_id, "job")
         if job.status in ("succeeded", "failed"):
             raise ApiProblem(
                 409,
