@@ -28,8 +28,17 @@ export function attributesText(attributes) {
   return h(
     "span",
     { class: "attributes" },
-    entries.map(([k, v], i) => [i ? " · " : "", h("b", {}, k), `: ${v !== null && typeof v === "object" ? JSON.stringify(v) : fmt(v)}`]),
+    entries.map(([k, v], i) => [i ? " · " : "", h("b", {}, k), `: ${compact(v)}`]),
   );
+}
+
+// A stored value to read, numbers to three significant digits (a generating mix's weights are
+// stored as 0.30000000000000004): {weights: {energy: 1, angle_acceleration: 0.1}}
+function compact(v) {
+  if (typeof v === "number") return Number.isFinite(v) ? String(Number(v.toPrecision(3))) : String(v);
+  if (Array.isArray(v)) return `[${v.map(compact).join(", ")}]`;
+  if (v !== null && typeof v === "object") return `{${Object.entries(v).map(([k, x]) => `${k}: ${compact(x)}`).join(", ")}}`;
+  return fmt(v);
 }
 
 // The attributes field's text as an object, or an error message (checked before anything is sent).
@@ -57,7 +66,7 @@ export async function subjectsView(ctx) {
   const { main, query, alive } = ctx;
   const page = await api(`/subjects?limit=${SUBJECT_PAGE}`);
   const subjects = items(page);
-  const total = page.total ?? subjects.length;
+  let total = page.total ?? subjects.length; // kept in step with creations and deletions
   // Trials per subject from each list's total (one tiny request per subject, not every trial),
   // asked for once the table is on the screen: each count fills its cell when it comes.
   const trialCounts = new Map();
@@ -121,6 +130,7 @@ export async function subjectsView(ctx) {
                       try {
                         await api(`/subjects/${v}`, { method: "DELETE" });
                         subjects.splice(subjects.indexOf(r), 1);
+                        total -= 1;
                         draw();
                       } catch (err) {
                         clear(msg, errorBox(err));
@@ -147,8 +157,8 @@ export async function subjectsView(ctx) {
     "form",
     { class: "row", id: "subject-form" },
     field("name", h("input", { name: "name", required: true, placeholder: "S01" })),
-    field("mass (kg)", h("input", { name: "mass", type: "number", step: "any", min: "1", required: true, value: "70" })),
-    field("height (m)", h("input", { name: "height", type: "number", step: "any", min: "0.5", required: true, value: "1.76" })),
+    field("mass (kg)", h("input", { name: "mass", type: "number", step: "any", min: "1", required: true, placeholder: "e.g. 70" }), "required"),
+    field("height (m)", h("input", { name: "height", type: "number", step: "any", min: "0.5", required: true, placeholder: "e.g. 1.76" }), "required"),
     field("upper arm (m)", h("input", { name: "upper_arm_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("forearm+hand (m)", h("input", { name: "forearm_hand_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("notes", h("input", { name: "notes" })),
@@ -176,6 +186,8 @@ export async function subjectsView(ctx) {
     try {
       const created = await api("/subjects", { method: "POST", json: body });
       subjects.push(created);
+      total += 1;
+      trialCounts.set(String(created.id), 0); // a new subject has no trial yet
       form.reset();
       clear(msg, h("div", { class: "notice" }, `Created subject ${created.name} (id ${created.id}). `, h("a", { href: href("/trials", { subject_id: created.id }) }, "Upload its trials →")));
       draw();

@@ -11,7 +11,6 @@ import {
   fmtTime,
   h,
   progressBar,
-  statusBadge,
   table,
 } from "../ui.js";
 import { conventions, renderCompare, renderIoc, renderSimulate } from "./results.js";
@@ -19,11 +18,29 @@ import { renderStudy } from "./study.js";
 
 const ACTIVE = new Set(["queued", "running"]);
 
-// A job that ran to the end but whose science did not converge (an IOC at its evaluation cap,
-// predictions that did not converge): warned on next to its status, never shown as plain success.
-export function outcomeBadge(job) {
-  if (job.outcome !== "not_converged") return null;
-  return h("span", { class: "badge o-not-converged", title: job.outcome_detail || "" }, "not converged");
+// One status a person can read: what ran, and whether what it computed is an optimum. A job
+// that ran to the end but whose science did not converge (an IOC at its evaluation cap,
+// predictions that did not converge) is never shown as plain success, nor as two badges.
+export function jobStatus(job) {
+  if (job.status === "succeeded" && job.outcome === "not_converged") {
+    return h("span", { class: "badge o-not-converged", "data-status": job.status, title: job.outcome_detail || "" }, "ran to the end · not converged");
+  }
+  return h("span", { class: `badge s-${job.status}`, "data-status": job.status }, job.status);
+}
+
+// The job's parameters as a small definition list (a long list wraps inside its cell, never
+// widens the page); trials as their ids, subjects by name.
+function paramsList(params, names) {
+  const value = (k, v) => {
+    if (k === "subject_ids" && Array.isArray(v)) return v.map((i) => names.get(String(i)) ?? `#${i}`).join(", ");
+    if (k === "trial_ids" && Array.isArray(v)) return `${v.length}: ${v.map((i) => `#${i}`).join(" ")}`;
+    if (Array.isArray(v)) return v.map((x) => (typeof x === "object" && x !== null ? JSON.stringify(x) : String(x).replaceAll("_", " "))).join(", ");
+    if (v !== null && typeof v === "object") return Object.entries(v).map(([a, b]) => `${a.replaceAll("_", " ")} ${typeof b === "object" ? JSON.stringify(b) : b}`).join(", ");
+    return typeof v === "string" ? v.replaceAll("_", " ") : String(v);
+  };
+  const entries = Object.entries(params || {});
+  if (!entries.length) return h("span", { class: "muted" }, "the defaults");
+  return h("dl", { class: "kv params", id: "job-params" }, entries.map(([k, v]) => [h("dt", {}, k.replaceAll("_", " ")), h("dd", { "data-param": k }, value(k, v))]));
 }
 
 export function progressText(p) {
@@ -119,7 +136,7 @@ export async function jobsView(ctx) {
           {
             key: "status",
             label: "status",
-            fmt: (v, j) => h("span", { class: "row nowrap" }, statusBadge(v), outcomeBadge(j)),
+            fmt: (v, j) => jobStatus(j),
             csv: (j) => (j.outcome === "not_converged" ? `${j.status} (not converged)` : j.status),
           },
           {
@@ -385,6 +402,8 @@ export async function jobView(ctx) {
   let early = api(`/jobs/${id}/result`);
   early.catch(() => {});
   conventions().catch(() => {}); // (the renderers wait for it; a failure is shown by them)
+  // subjects by name (the job and its parameters name them by id)
+  const subjectNames = api("/subjects?limit=500").then((p) => new Map(items(p).map((s) => [String(s.id), s.name])), () => new Map());
 
   async function tick() {
     let job;
@@ -394,13 +413,14 @@ export async function jobView(ctx) {
       clear(head, errorBox(err));
       return true;
     }
+    const names = await subjectNames;
     if (!alive()) return true;
     const p = job.progress || {};
     if (p.iteration != null && p.phi != null) phiSeen.set(p.iteration, p.phi);
     const f = jobProgress(job);
     clear(
       head,
-      h("div", { class: "row head-row" }, h("h1", {}, `Job ${job.id} · ${job.kind}`), statusBadge(job.status), outcomeBadge(job), h("span", { class: "spacer" }), ACTIVE.has(job.status) ? h("button", { class: "danger", id: "cancel-job", onclick: () => cancelJob(id, tick) }, "Cancel") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result.csv`, download: `job_${id}.csv` }, "Result CSV") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result`, target: "_blank" }, "Result JSON") : null),
+      h("div", { class: "row head-row" }, h("h1", {}, `Job ${job.id} · ${job.kind}`), jobStatus(job), h("span", { class: "spacer" }), ACTIVE.has(job.status) ? h("button", { class: "danger", id: "cancel-job", onclick: () => cancelJob(id, tick) }, "Cancel") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result.csv`, download: `job_${id}.csv` }, "Result CSV") : null, job.status === "succeeded" ? h("a", { class: "button", href: `/jobs/${id}/result`, target: "_blank" }, "Result JSON") : null),
       h(
         "section",
         { class: "card" },
@@ -409,14 +429,14 @@ export async function jobView(ctx) {
         h(
           "dl",
           { class: "kv" },
-          h("dt", {}, "subject"), h("dd", {}, job.subject_id != null ? h("a", { href: href("/trials", { subject_id: job.subject_id }) }, `#${job.subject_id}`) : "–"),
-          h("dt", {}, "parameters"), h("dd", { class: "mono" }, JSON.stringify(job.params || {})),
+          h("dt", {}, "subject"), h("dd", { id: "job-subject" }, job.subject_id != null ? h("a", { href: href("/trials", { subject_id: job.subject_id }) }, names.get(String(job.subject_id)) ?? `#${job.subject_id}`) : "–"),
+          h("dt", {}, "parameters"), h("dd", {}, paramsList(job.params, names)),
           h("dt", {}, "created / started / finished"), h("dd", {}, `${fmtTime(job.created_at)} / ${fmtTime(job.started_at)} / ${fmtTime(job.finished_at)}`),
           h("dt", {}, "attempts · worker"), h("dd", {}, `${fmt(job.attempts)} · ${job.worker || "–"}`),
         ),
         job.error ? errorBox(job.error) : null,
         job.outcome === "not_converged"
-          ? h("div", { class: "notice warn", id: "job-outcome" }, h("strong", {}, "Not converged. "), h("span", { class: "pre" }, job.outcome_detail || ""))
+          ? h("div", { class: "notice warn", id: "job-outcome" }, h("strong", {}, "Not an optimum. "), h("span", { class: "pre" }, job.outcome_detail || ""), job.kind === "ioc" ? " The weights below are the best the search saw." : "")
           : null,
       ),
     );

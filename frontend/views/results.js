@@ -1,5 +1,5 @@
 // Results of simulate, ioc and compare jobs, drawn as the paper's figures (Figs. 5, 7-10).
-import { api, listAll } from "../api.js";
+import { api } from "../api.js";
 import { href } from "../app.js";
 import { COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
 import { drawContributionIntervals, drawCrossValidation } from "./assessment.js";
@@ -236,21 +236,14 @@ function iocPayload(result) {
 
 const MAX_DRAWN = 12;
 
-async function measuredByCondition(job) {
-  if (job?.subject_id == null) return {};
-  const ids = job.params?.trial_ids;
-  const trials = (await listAll(`/trials?subject_id=${job.subject_id}`)).filter((t) => t.condition && (!ids || ids.includes(t.id)));
-  // at most MAX_DRAWN recorded paths per condition are fetched and drawn
-  const perCond = {};
-  const chosen = trials.filter((t) => (perCond[t.condition] = (perCond[t.condition] || 0) + 1) <= MAX_DRAWN);
-  const out = {};
-  await Promise.all(
-    chosen.map(async (t) => {
-      const full = await api(`/trials/${t.id}`);
-      (out[t.condition] ||= []).push(trialData(full).hand);
-    }),
-  );
-  return out;
+// The recorded paths of each condition, from the result's own list of the trials that formed it
+// (a label or a start-posture group alike); at most MAX_DRAWN per condition are fetched and drawn.
+async function measuredByCondition(conditionTrials) {
+  const conds = Object.entries(conditionTrials || {});
+  // a trial deleted since the job ran is left out, not the whole condition
+  const one = (id) => api(`/trials/${id}`).then((t) => trialData(t).hand, () => null);
+  const paths = await Promise.all(conds.map(([, ids]) => Promise.all(ids.slice(0, MAX_DRAWN).map(one))));
+  return Object.fromEntries(conds.map(([cond], i) => [cond, paths[i].filter(Boolean)]));
 }
 
 export async function renderIoc(body, result, { job }) {
@@ -258,14 +251,15 @@ export async function renderIoc(body, result, { job }) {
   const r = iocPayload(result);
   if (!r) return body.append(errorBox("The job has no IOC result."));
   // the recorded paths (one request per trial) come after the figures that do not need them
-  renderIocPayload(body, r, { measured: measuredByCondition(job).catch(() => ({})), prefix: "" });
+  renderIocPayload(body, r, { measured: measuredByCondition(r.condition_trials).catch(() => ({})), prefix: "", outcomeShown: job?.outcome === "not_converged" });
 }
 
-export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
+// outcomeShown: the job's page already says the search is not an optimum (said once)
+export function renderIocPayload(body, r, { measured = {}, prefix = "", outcomeShown = false } = {}) {
   const conds = Object.keys(r.contributions || r.fitted || {});
   if (r.status === "failed") {
     body.append(h("div", { class: "error" }, `The IOC search failed: ${r.n_solves ?? 0} OCP solves, no weight vector found.${r.notes?.length ? ` ${r.notes.join(" · ")}` : ""}`));
-  } else if (r.status && r.status !== "converged") {
+  } else if (r.status && r.status !== "converged" && !outcomeShown) {
     // capped, a failed step, or a condition failing at the best weights: the best point seen
     body.append(h("div", { class: "notice warn", id: `${prefix}ioc-not-converged` }, h("strong", {}, `Not converged (${r.status}). `), r.status_detail || "", " The weights below are the best seen, not an optimum."));
   }
@@ -571,7 +565,9 @@ function drawDeltaPaths(panel, c, { models, conds, prefix }) {
 const PARAMS = ["rp", "mv_deg", "sipc", "joint_coupling_r2"];
 
 function drawParams(panel, c, { models, conds, prefix }) {
-  const sp = subplots(2, 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: 0.2, vgap: 0.32 });
+  // one condition: one value per panel, so the four panels in one short row
+  const one = conds.length === 1;
+  const sp = subplots(one ? 1 : 2, one ? 4 : 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: one ? 0.35 : 0.2, vgap: 0.32 });
   const traces = [];
   PARAMS.forEach((p, i) => {
     const ax = sp.axis(i);
@@ -591,7 +587,7 @@ function drawParams(panel, c, { models, conds, prefix }) {
     caption: "RP = end height / L, MV = angle of the start→end vector, sIPC > 0 for a concave path, r² = shoulder–elbow coupling. Open black circles: measured, mean ± 1 sd over the trials.",
     traces,
     layout: { ...sp.layout, legend: { orientation: "v", x: 1.02, y: 1 }, margin: { l: 60, r: 180, t: 40, b: 40 } },
-    height: 640,
+    height: one ? 340 : 640,
   });
   const rows = models.map((m) => {
     // conditions whose prediction converged (the others are out of d and r); older results: –

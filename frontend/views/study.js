@@ -189,7 +189,8 @@ export function drawStudy(body, agg, prefix = "") {
     figure(g2, {
       id: `${prefix}fig8-study`,
       title: "Δpaths per model over subjects (Fig. 8)",
-      traces: [{ type: "bar", x: models.map(modelLabel), y: models.map((m) => dp[m]?.mean ?? null), error_y: { type: "data", array: models.map((m) => dp[m]?.sd ?? 0), visible: true }, marker: { color: models.map((m) => MODEL_COLORS[m]) }, name: "Δpaths" }],
+      caption: "Mean + 1 sd over subjects; the bar below stops at 0 (an area is never negative).",
+      traces: [{ type: "bar", x: models.map(modelLabel), y: models.map((m) => dp[m]?.mean ?? null), error_y: { type: "data", array: models.map((m) => dp[m]?.sd ?? 0), arrayminus: models.map((m) => Math.min(dp[m]?.sd ?? 0, dp[m]?.mean ?? 0)), visible: true }, marker: { color: models.map((m) => MODEL_COLORS[m]) }, name: "Δpaths" }],
       layout: { yaxis: { title: { text: "Δpaths (cm², mean ± sd)" }, rangemode: "tozero" }, showlegend: false, margin: { l: 60, r: 20, t: 30, b: 110 } },
       height: 420,
     });

@@ -114,7 +114,12 @@ def _figures(result: Mapping[str, Any]) -> list[dict[str, Any]]:
                     "type": "bar",
                     "x": [model_label(m) for m in models],
                     "y": [dp[m]["mean"] for m in models],
-                    "error_y": {"type": "data", "array": [dp[m]["sd"] or 0 for m in models]},
+                    # the bar below stops at 0: an area is never negative
+                    "error_y": {
+                        "type": "data",
+                        "array": [dp[m]["sd"] or 0 for m in models],
+                        "arrayminus": [min(dp[m]["sd"] or 0, dp[m]["mean"] or 0) for m in models],
+                    },
                     "marker": {"color": [COLORS.get(m, ACCENT) for m in models]},
                     "name": "Δpaths",
                 }
@@ -151,9 +156,12 @@ def _num(v: Any, digits: int = 3) -> str:
     return "–" if v is None else f"{v:.{digits}f}"
 
 
+NO_ANOVA = "ANOVA not computed: too few subjects per posture"
+
+
 def _anova_text(a: Mapping[str, Any] | None) -> str:
     if not a:
-        return "not computed (too few subjects per posture)"
+        return "–"
     p = a["p"]
     star = " *" if p < a.get("alpha", 0.05) else ""
     return f"F({a['df_between']}, {a['df_within']}) = {a['f']:.2f}, p = {p:.3g}{star}"
@@ -168,20 +176,25 @@ def _table2(result: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
         cells = [TABLE2_LABELS.get(key, key)]
         for c in conditions:
             st = entry["by_condition"].get(c) or {}
-            cells.append("–" if st.get("mean") is None else f"{st['mean']:.3f} ± {st['sd']:.3f}")
+            # the no-break space keeps "± sd" whole: a narrow cell breaks after the mean only
+            pm = f"{st.get('mean') or 0:.3f} ±\u00a0{st.get('sd') or 0:.3f}"
+            cells.append("–" if st.get("mean") is None else pm)
         anova = entry.get("anova")
         pairs = (anova or {}).get("different_pairs") or []
         cells += [_anova_text(anova), ", ".join("–".join(p) for p in pairs) or "–"]
         rows.append(cells)
     header = ["feature", *[f"{c} (mean ± sd)" for c in conditions]]
+    if not any(e.get("anova") for e in result["table2"].values()):
+        # said once in the title, not in every row
+        return header, [r[:-2] for r in rows]
     return [*header, "one-way ANOVA of posture", "Scheffé p < 0.05"], rows
 
 
-def _classes(header: list[str], wrapped: int = 0) -> list[str]:
-    """Each column's cell class: the first one text, numbers after it, the last ``wrapped``
-    ones text that wraps in its cell (the table stays as wide as the page)."""
+def _classes(header: list[str], wrapped: int = 0, num: str = "num") -> list[str]:
+    """Each column's cell class: the first one text, numbers (``num``) after it, the last
+    ``wrapped`` ones text that wraps in its cell (the table stays as wide as the page)."""
     n = len(header)
-    return ["", *["num"] * (n - 1 - wrapped), *["wrap"] * wrapped]
+    return ["", *[num] * (n - 1 - wrapped), *["wrap"] * wrapped]
 
 
 def _recovery(rec: Mapping[str, Any]) -> list[str]:
@@ -275,8 +288,10 @@ def html_report(
     contrib = result["contributions"]
     dp = result["delta_paths_cm2"]
     t2_header, t2_rows = _table2(result)
+    with_anova = t2_header[-1].startswith("Scheffé")
+    t2_title = "Movement features per posture (Table 2)" + ("" if with_anova else f" ({NO_ANOVA})")
     tables = [
-        ("Movement features per posture (Table 2)", t2_header, t2_rows),
+        (t2_title, t2_header, t2_rows),
         (
             "IOC error per subject (Table 3)",
             ["subject", "error (cm)"],
@@ -327,7 +342,10 @@ def html_report(
         nonce_attr=Markup(f' nonce="{nonce}"') if nonce else "",
         figures=[htmlsafe_json_dumps(f, dumps=to_json_plotly) for f in _figures(result)],
         figure_width=FIGURE_WIDTH,
-        tables=[(*t, _classes(t[1], 2 if i == 0 else 0)) for i, t in enumerate(tables)],
+        tables=[
+            (*tables[0], _classes(t2_header, 2 if with_anova else 0, num="num pm")),
+            *((*t, _classes(t[1])) for t in tables[1:]),
+        ],
         not_converged=not_converged,
         recovery=recovery,
         outcomes=outcomes,

@@ -99,13 +99,17 @@ def _study_subject(solves: dict, k: int, truth_shift: float, atypical: bool, phi
     }
 
 
-def _insert(url: str, kind: str, subject_id: int | None, items: list[tuple[str, dict]]) -> int:
+def _insert(
+    url: str, kind: str, subject_id: int | None, items: list[tuple[str, dict]], **fields
+) -> int:
+    """A finished job with these result parts (``fields``: other columns, e.g. its outcome)."""
     now = datetime.now(UTC)
     engine = create_engine(url)
     with Session(engine) as session:
-        job = Job(kind=kind, subject_id=subject_id, params={}, status="succeeded",
+        job = Job(kind=kind, subject_id=subject_id, status="succeeded",
                   progress={"fraction": 1.0}, attempts=1, parts_total=len(items),
-                  parts_done=len(items), started_at=now, finished_at=now)  # fmt: skip
+                  parts_done=len(items), started_at=now, finished_at=now,
+                  **{"params": {}, **fields})  # fmt: skip
         session.add(job)
         session.flush()
         for part, payload in items:
