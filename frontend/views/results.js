@@ -428,7 +428,10 @@ export async function renderCompare(body, result, { id, query, prefix = "", path
   if (!c) return body.append(errorBox("The job has no comparison result."));
   const view = COMPARE_VIEWS.some(([k]) => k === query.view) ? query.view : "paths";
   const base = path || `/jobs/${id}`;
-  tabs(body, COMPARE_VIEWS, view, (k) => href(base, { ...query, view: k }));
+  // the cost along the bar is a tab only when it was computed (an empty tab says nothing);
+  // an address that names it still opens the notice saying why there is none
+  const hasBar = Object.keys(c.bar_costs || {}).length > 0;
+  tabs(body, COMPARE_VIEWS.filter(([k]) => k !== "bar" || hasBar || view === "bar"), view, (k) => href(base, { ...query, view: k }));
   const panel = h("div", { id: "compare-view", "data-view": view });
   body.append(panel);
   const models = modelOrder(c.models || []);
@@ -485,7 +488,7 @@ function drawBar(panel, c, { conds, prefix }) {
   const bar = c.bar_costs || {};
   const bmodels = Object.keys(bar);
   if (!bmodels.length) {
-    panel.append(h("div", { class: "notice", id: "no-bar-costs" }, "This comparison was run without the cost-along-the-bar computation (no bar-cost models in the job's parameters)."));
+    panel.append(h("div", { class: "notice", id: "no-bar-costs" }, "This comparison was run without the cost-along-the-bar computation: launch a compare job with bar cost models ticked (a few models; each is one solve per bar point and condition) to draw it."));
     return;
   }
   const sp = subplots(1, bmodels.length, { titles: bmodels.map(modelLabel), gap: 0.2, vgap: 0.15, xtitle: "cost C(α) of the point-to-point movement", ytitle: "height on the bar y (m)" });

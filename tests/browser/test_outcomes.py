@@ -67,8 +67,10 @@ def test_posture_groups_and_a_not_converged_job_on_the_page(page, service, tmp_p
     row.locator(".badge.o-not-converged").wait_for()
     goto(pg, f"#/jobs/{job['id']}")
     pg.wait_for_selector("#job-result[data-ready='1']", timeout=60_000)
+    # said once, by the job's status and its notice (the IOC view does not repeat it)
     assert "evaluation cap" in pg.inner_text("#job-outcome")
-    assert "Not converged" in pg.inner_text("#ioc-not-converged")
+    assert "Not an optimum" in pg.inner_text("#job-outcome")
+    assert pg.locator("#ioc-not-converged").count() == 0
     conditions = pg.inner_text("#ioc-condition-trials")
     assert all(f"{p}: #{i}" in conditions for i, p in ids.items()), conditions
     assert console.unexpected() == [], console.errors

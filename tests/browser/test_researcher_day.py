@@ -188,6 +188,9 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     goto(pg, f"#/jobs/{cmp_id}?view=params")
     pg.wait_for_selector("#job-result[data-ready='1']")
     drawn(pg, "#fig9-params")
+    # no cost along the bar computed: no tab that would open on nothing
+    tabs = pg.inner_text("#job-result .tabs")
+    assert "hand paths" in tabs and "cost along the bar" not in tabs, tabs
     size = pg.evaluate("() => document.getElementById('fig9-params')._fullLayout.height")
     assert size <= 400, size
     assert page_width(pg) <= WIDTH, page_width(pg)
