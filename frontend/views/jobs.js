@@ -28,12 +28,24 @@ export function jobStatus(job) {
   return h("span", { class: `badge s-${job.status}`, "data-status": job.status }, job.status);
 }
 
+// ids as runs: "#1–#40 #45 #47–#49"
+function idRanges(ids) {
+  const sorted = [...ids].sort((a, b) => a - b);
+  const runs = [];
+  for (const i of sorted) {
+    const last = runs.at(-1);
+    if (last && i === last[1] + 1) last[1] = i;
+    else runs.push([i, i]);
+  }
+  return runs.map(([a, b]) => (a === b ? `#${a}` : `#${a}–#${b}`)).join(" ");
+}
+
 // The job's parameters as a small definition list (a long list wraps inside its cell, never
 // widens the page); trials as their ids, subjects by name.
 function paramsList(params, names) {
   const value = (k, v) => {
     if (k === "subject_ids" && Array.isArray(v)) return v.map((i) => names.get(String(i)) ?? `#${i}`).join(", ");
-    if (k === "trial_ids" && Array.isArray(v)) return `${v.length}: ${v.map((i) => `#${i}`).join(" ")}`;
+    if (k === "trial_ids" && Array.isArray(v)) return `${v.length}: ${idRanges(v)}`;
     if (Array.isArray(v)) return v.map((x) => (typeof x === "object" && x !== null ? JSON.stringify(x) : String(x).replaceAll("_", " "))).join(", ");
     if (v !== null && typeof v === "object") return Object.entries(v).map(([a, b]) => `${a.replaceAll("_", " ")} ${typeof b === "object" ? JSON.stringify(b) : b}`).join(", ");
     return typeof v === "string" ? v.replaceAll("_", " ") : String(v);

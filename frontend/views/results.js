@@ -235,6 +235,13 @@ function iocPayload(result) {
 }
 
 const MAX_DRAWN = 12;
+// what the search's status means for the weights (reachlab.ioc.result.IocResult.status)
+const IOC_STATUS = {
+  converged: "converged: the weights are an optimum",
+  not_converged: "stopped before an optimum: the best weights seen",
+  failed: "failed: no weights",
+  stopped: "stopped on request: the best weights seen",
+};
 
 // The recorded paths of each condition, from the result's own list of the trials that formed it
 // (a label or a start-posture group alike); at most MAX_DRAWN per condition are fetched and drawn.
@@ -271,7 +278,7 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "", outcomeS
       h(
         "dl",
         { class: "kv" },
-        h("dt", {}, "status"), h("dd", {}, `${r.status} · ${r.method} · metric ${r.metric}`),
+        h("dt", {}, "status"), h("dd", { id: `${prefix}ioc-status` }, `${IOC_STATUS[r.status] || r.status} · ${r.method} · metric ${r.metric}`),
         r.condition_trials ? [h("dt", {}, "conditions (trial ids)"), h("dd", { id: `${prefix}ioc-condition-trials` }, Object.entries(r.condition_trials).map(([c, ids]) => `${c}: ${ids.map((i) => `#${i}`).join(" ")}`).join(" · "))] : null,
         h("dt", {}, "Φ"), h("dd", {}, fmt(r.phi, 5)),
         h("dt", {}, "Table 3 error"), h("dd", {}, `${fmt(r.table3_error_cm, 2)} cm (mean of ½(E_Cart + E_Curv) over the conditions)`),

@@ -17,7 +17,7 @@ from typing import Any
 from reachlab.errors import ReachlabError
 
 # Subcommand modules, in the order `reachlab --help` lists them.
-SUBCOMMANDS = ("simulate", "table", "analyze", "ioc", "synth", "study", "remote")
+SUBCOMMANDS = ("simulate", "table", "analyze", "ioc", "synth", "study", "remote", "reproduce")
 
 
 def write_json(obj: Any) -> None:
@@ -43,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv  # the command a result's provenance records (reachlab reproduce re-runs it)
     try:
         return int(args.func(args) or 0)
     except ReachlabError as exc:

@@ -210,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
         }
         for c in conditions
     }
+    out["provenance"] = _provenance(args, labels, costs)
     code = 1 if result.status == "failed" else 0  # no weights at all: the command failed
     if args.json:
         write_json(out)
@@ -233,6 +234,31 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {note}")
     _print_assessment(out)
     return code
+
+
+def _provenance(args: argparse.Namespace, labels: list[str], costs: list[str]) -> dict[str, Any]:
+    from reachlab.provenance import provenance
+
+    return provenance(
+        command=getattr(args, "argv", None),
+        files=[*args.trials, *([args.static] if args.static else [])],
+        seeds={"bootstrap": args.seed, "starts": args.starts},
+        analysis={
+            "onset_rule": "paper", "up": args.up, "arm": args.arm, "marker_map": args.markers,
+            "static": args.static, "bar_distance": args.bar_distance,
+            "segment_lengths": "anthropometric" if args.anthropometric else "measured",
+        },
+        grouping={
+            "rule": "--condition labels, else start-posture groups (reachlab.ioc.group_by_posture)",
+            "conditions": dict(zip(args.trials, labels, strict=True)),
+        },
+        options={
+            "method": args.method, "metric": args.metric, "costs": costs, "fixed": args.fixed,
+            "rescaling": args.rescaling, "target": args.target, "nodes": args.nodes,
+            "max_evaluations": args.max_evaluations, "bootstrap": args.bootstrap,
+            "level": args.level, "profile": args.profile, "cross_validate": args.cross_validate,
+        },
+    )  # fmt: skip
 
 
 def _print_assessment(out: dict[str, Any]) -> None:

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         arm=args.arm,
         **({"uncertainty": assessing} if assessing else {}),
     )
+    result["provenance"] = _provenance(args, assessing)
     if args.report:
         for path in write_report(result, args.report):
             print(f"wrote {path}", file=sys.stderr)
@@ -57,3 +58,31 @@ def run(args: argparse.Namespace) -> int:
             err = "n/a" if error is None else f"{error:.1f} cm"
             print(f"{subject}: error {err}; {mix}")
     return 0
+
+
+def _provenance(args: argparse.Namespace, assessing: dict) -> dict:
+    """The study's block: its manifest and every trial file hashed, the options it ran with."""
+    from pathlib import Path
+
+    from reachlab.provenance import provenance
+    from reachlab.study import load_manifest
+
+    root = Path(args.study_dir)
+    manifest = load_manifest(root)
+    chosen = None if args.subjects is None else set(args.subjects.split(","))
+    trials = [t for t in manifest["trials"] if chosen is None or t["subject"] in chosen]
+    names = sorted({t["file"] for t in trials} | {t["static"] for t in trials if t.get("static")})
+    manifest_file = next(
+        (root / n for n in ("study.json", "subjects.csv") if (root / n).exists()), None
+    )
+    return provenance(
+        command=getattr(args, "argv", None),
+        files=[*(root / n for n in names), *([manifest_file] if manifest_file else [])],
+        seeds={"bootstrap": args.seed},
+        analysis={"onset_rule": "paper", "up": args.up or manifest.get("up"),
+                  "arm": args.arm or manifest.get("arm")},
+        grouping={"rule": "the manifest's condition of each trial",
+                  "conditions": {t["file"]: t["condition"] for t in trials}},
+        options={"ioc_method": args.method, "metric": args.metric, "target": args.target,
+                 "subjects": args.subjects, "uncertainty": assessing},
+    )  # fmt: skip

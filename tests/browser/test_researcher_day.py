@@ -144,7 +144,8 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     # the subject by name, the parameters as a definition list inside the window
     assert pg.inner_text("#job-subject") == "day-grouped"
     assert pg.locator("#job-params dt").all_inner_texts()[:2] == ["method", "max evaluations"]
-    assert pg.inner_text("#job-params dd[data-param=trial_ids]").startswith("399: #1 #2 ")
+    assert pg.inner_text("#job-params dd[data-param=trial_ids]") == "399: #1–#399"
+    assert pg.inner_text("#ioc-status").startswith("stopped before an optimum")
     assert page_width(pg) <= WIDTH, page_width(pg)
     shot(pg, "ioc-grouped")
 
