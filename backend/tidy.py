@@ -15,6 +15,7 @@ CSV or Parquet, and the column lists below are the ones documented in backend/RE
 from __future__ import annotations
 
 import io
+import json
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
@@ -178,12 +179,25 @@ def to_csv(table: str, records: list[dict[str, Any]]) -> str:
     return csv_records(list(TABLES[table]), records)
 
 
-def to_parquet(table: str, records: list[dict[str, Any]]) -> bytes:
+PROVENANCE_KEY = b"reachlab.provenance"  # the Parquet file's key-value metadata
+
+
+def provenance_of(payloads: Iterable[tuple[str, Mapping[str, Any]]]) -> dict[str, Any]:
+    """{part: its provenance block} of the parts that carry one (reachlab.provenance)."""
+    return {part: p["provenance"] for part, p in payloads if isinstance(p.get("provenance"), dict)}
+
+
+def to_parquet(
+    table: str, records: list[dict[str, Any]], provenance: Mapping[str, Any] | None = None
+) -> bytes:
+    """The table with typed columns; ``provenance`` ({part: block}) in the file's metadata."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     columns = TABLES[table]
     schema = pa.schema([(name, getattr(pa, kind)()) for name, kind in columns.items()])
+    if provenance:
+        schema = schema.with_metadata({PROVENANCE_KEY: json.dumps(provenance).encode()})
     arrays = {name: [r.get(name) for r in records] for name in columns}
     buf = io.BytesIO()
     pq.write_table(pa.Table.from_pydict(arrays, schema=schema), buf)

@@ -21,7 +21,7 @@ Table = Literal["features", "contributions"]
 PARQUET = "application/vnd.apache.parquet"
 
 
-def _table(session: Session, job_id: int, table: str) -> tuple[Job, list[dict], dict]:
+def _table(session: Session, job_id: int, table: str) -> tuple[Job, list[dict], dict, dict]:
     job = session.get(Job, job_id)
     if job is None:
         raise not_found("job", job_id)
@@ -40,7 +40,10 @@ def _table(session: Session, job_id: int, table: str) -> tuple[Job, list[dict], 
     # it is the whole result.
     complete = len(results) >= job.parts_total
     headers = {"X-Job-Status": job.status, "X-Job-Complete": "true" if complete else "false"}
-    return job, records, headers
+    # what produced the rows: in a Parquet file's metadata; a CSV points at the JSON result
+    headers["Link"] = f'</jobs/{job_id}/result>; rel="describedby"; type="application/json"'
+    provenance = tidy.provenance_of((r.part, r.payload) for r in results)
+    return job, records, headers, provenance
 
 
 def _attachment(job: Job, table: str, ext: str) -> str:
@@ -58,7 +61,7 @@ async def get_tidy_csv(job_id: JobId, table: Table) -> Response:
     Columns are documented in backend/README.md; ``X-Job-Complete: false`` while parts are
     missing."""
     # One database hop (as every route: backend.db), the table built off the event loop.
-    job, records, headers = await run_in_session(lambda session: _table(session, job_id, table))
+    job, records, headers, _ = await run_in_session(lambda s: _table(s, job_id, table))
     headers["Content-Disposition"] = _attachment(job, table, "csv")
     body = await run_in_threadpool(tidy.to_csv, table, records)
     return Response(body, media_type="text/csv", headers=headers)
@@ -71,7 +74,7 @@ async def get_tidy_csv(job_id: JobId, table: Table) -> Response:
 )
 async def get_tidy_parquet(job_id: JobId, table: Table) -> Response:
     """The same table as ``tidy/{table}.csv``, as Parquet with typed columns."""
-    job, records, headers = await run_in_session(lambda session: _table(session, job_id, table))
+    job, records, headers, prov = await run_in_session(lambda s: _table(s, job_id, table))
     headers["Content-Disposition"] = _attachment(job, table, "parquet")
-    body = await run_in_threadpool(tidy.to_parquet, table, records)
+    body = await run_in_threadpool(tidy.to_parquet, table, records, prov)
     return Response(body, media_type=PARQUET, headers=headers)

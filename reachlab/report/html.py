@@ -264,6 +264,35 @@ def recovery_outcome_rows(recovery: Mapping[str, Any]) -> list[tuple[str, int, s
     return [(OUTCOME_LABELS[k], len(v), ", ".join(v)) for k, v in groups.items() if v]
 
 
+def provenance_rows(prov: Mapping[str, Any] | None) -> list[tuple[str, str]]:
+    """The provenance block (``reachlab.provenance``) as a few lines a reader can check; the
+    whole block is in the result's JSON."""
+    if not prov:
+        return []
+    sw = prov.get("software") or {}
+    commit = sw.get("commit")
+    version = f"reachlab {sw.get('reachlab')}"
+    if commit:
+        version += f", commit {commit[:12]}{' (modified)' if sw.get('dirty') else ''}"
+    solver = prov.get("solver") or {}
+    ipopt = solver.get("ipopt") or {}
+    files = prov.get("inputs") or []
+    rows = [
+        ("software", version),
+        ("libraries", f"Python {sw.get('python')} · NumPy {sw.get('numpy')} · SciPy "
+                      f"{sw.get('scipy')} · CasADi {sw.get('casadi')} · IPOPT {sw.get('ipopt')}"),
+        ("solver", f"IPOPT tol {ipopt.get('tol')}, max_iter {ipopt.get('max_iter')}, "
+                   f"{ipopt.get('mu_strategy')} barrier; at most "
+                   f"{solver.get('max_wall_time_s')} s per solve"),
+        ("inputs", f"{len(files)} file(s), each with its sha256 in the result's JSON"),
+        ("seeds", ", ".join(f"{k} {v}" for k, v in (prov.get("seeds") or {}).items()) or "–"),
+        ("created", str(prov.get("created"))),
+    ]  # fmt: skip
+    if prov.get("job"):
+        rows.insert(0, ("job", f"{prov['job'].get('kind')} job {prov['job'].get('id')}"))
+    return rows
+
+
 @cache
 def _icon() -> str:
     svg = (HERE / "favicon.svg").read_bytes()
@@ -351,4 +380,5 @@ def html_report(
         outcomes=outcomes,
         outcome_rows=recovery_outcome_rows(result.get("recovery") or {}),
         coverage=coverage,
+        provenance=provenance_rows(result.get("provenance")),
     )

@@ -3,6 +3,7 @@ exceptions a runner raises to the task entry (``worker.tasks.run_part``)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from sqlalchemy import select
@@ -64,3 +65,42 @@ def measured_conditions(trials: list[Trial]) -> list[Any]:
     from reachlab.compare import measured_condition
 
     return [measured_condition(name, analyses) for name, analyses in by_condition(trials).items()]
+
+
+def job_provenance(job: Job, trials: Sequence[Trial], parts: Sequence[dict] = ()) -> dict[str, Any]:
+    """The result's provenance block (``reachlab.provenance``): the job's parameters, and of
+    each trial its stored file's sha256, how it was read and the condition it formed.
+    ``parts``: the blocks of the parts a study's aggregate combines (their inputs are its own)."""
+    from backend.conditions import condition_trials
+    from reachlab.provenance import provenance
+
+    files = [
+        {"file": t.filename, "trial_id": t.id, "sha256": t.sha256, "bytes": t.size,
+         **({"static": t.static_filename, "static_sha256": t.static_sha256}
+            if t.static_sha256 else {})}
+        for t in trials
+    ]  # fmt: skip
+    settings = {
+        str(t.id): {"onset_rule": t.onset_rule or "paper", "up": t.up, "arm": t.arm,
+                    "marker_map": t.marker_map, "bar_distance": t.bar_distance}
+        for t in trials
+    }  # fmt: skip
+    grouping: dict[str, Any] = {
+        "rule": "the trial's label, else its start-posture group (reachlab.ioc.group_by_posture)",
+        "conditions": condition_trials(trials),
+    }
+    for block in parts:
+        files += block.get("inputs") or []
+        settings.update(block.get("analysis") or {})
+        grouping.setdefault("subjects", {}).update(
+            {block.get("subject", "?"): block.get("grouping", {}).get("conditions")}
+        )
+    out = provenance(
+        trials=files,
+        seeds={"bootstrap": job.params.get("seed", 0), "starts": job.params.get("starts", 1)},
+        analysis=settings,
+        grouping=grouping,
+        options=job.params,
+    )
+    out["job"] = {"id": job.id, "kind": job.kind, "subject_id": job.subject_id}
+    return out

@@ -12,6 +12,7 @@ from backend.models import Job, JobPart, Trial
 from backend.science import subject_model
 from backend.settings import get_settings
 from worker.runners.common import (
+    job_provenance,
     job_trials,
     measured_conditions,
     release,
@@ -47,4 +48,5 @@ def run(
     )
     out["trial_ids"] = [t.id for t in trials]
     out["condition_trials"] = condition_trials(trials)
+    out["provenance"] = job_provenance(job, trials)
     return out

@@ -15,6 +15,7 @@ from backend.settings import get_settings
 from worker.runners.assess import run_assessment_part
 from worker.runners.common import (
     JobFailed,
+    job_provenance,
     job_trials,
     release,
     subject_row,
@@ -76,4 +77,5 @@ def run(
     out = result.to_dict()
     out["trial_ids"] = [t.id for t in trials]
     out["condition_trials"] = condition_trials(trials)
+    out["provenance"] = job_provenance(job, trials)
     return out

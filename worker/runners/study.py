@@ -18,6 +18,7 @@ from worker.runners.common import (
     JobFailed,
     NotReady,
     by_condition,
+    job_provenance,
     measured_conditions,
     release,
     subject_trials,
@@ -73,6 +74,7 @@ def run(
     )
     out["subject"] = {"id": subject_id, "name": name}
     out["condition_trials"] = grouped
+    out["provenance"] = {**job_provenance(job, trials), "subject": name}
     return out
 
 
@@ -105,10 +107,16 @@ def _aggregate(session: Session, job: Job) -> dict[str, Any]:
     for r in fits:  # a subject's assessment goes with its IOC, as run_subject(uncertainty=) has it
         r.payload["ioc"].update(by_part.get(f"{r.part}/assessment", {}))
     names = [r.payload["subject"]["name"] for r in fits]
+    # the study's block: its parameters and every subject part's inputs (results from before
+    # provenance have none)
+    blocks = [r.payload["provenance"] for r in fits if r.payload.get("provenance")]
+    provenance = job_provenance(job, [], parts=blocks)
     release(session)
-    return aggregate(
+    out = aggregate(
         {
             (n if names.count(n) == 1 else f"{n}#{r.payload['subject']['id']}"): r.payload
             for n, r in zip(names, fits, strict=True)
         }
     )
+    out["provenance"] = provenance
+    return out
