@@ -20,12 +20,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--url", default=None, help="the service (default: $REACHLAB_URL)")
     sub = p.add_subparsers(dest="remote_command", required=True, parser_class=type(p))
 
-    up = sub.add_parser("upload", help="create/find a subject and upload a folder's trials")
+    up = sub.add_parser(
+        "upload",
+        help="create/find a subject and upload a folder's trials",
+        description="Every recording of FOLDER is read here first, as the service reads it; "
+        "only when all can be read is anything sent (one line per file). UE-ADL folders: the "
+        "static trial goes with each reach, the database's processed *angles.csv are skipped, "
+        "FRn/FLn reaches are labelled FR/FL and read as the right/left arm, and the subject "
+        "(named after the folder) is created from subjects.csv.",
+    )
     up.add_argument("folder", type=Path)
-    up.add_argument("--subject", required=True, help="subject name (created when new)")
+    up.add_argument(
+        "--subject", default=None,
+        help="subject name, created when new (default: the folder's name, with --subjects-csv)",
+    )  # fmt: skip
     up.add_argument("--mass", type=float, default=None, help="kg, for a new subject")
     up.add_argument("--height", type=float, default=None, help="m, for a new subject")
     up.add_argument("--condition", default=None, help="condition label of every trial")
+    up.add_argument("--static", type=Path, default=None, help="the static calibration trial")
+    up.add_argument(
+        "--subjects-csv", type=Path, default=None,
+        help="UE-ADL subjects.csv creating the subject (default: FOLDER/../subjects.csv if any)",
+    )  # fmt: skip
     up.set_defaults(func=upload)
 
     run_p = sub.add_parser("run", help="submit a job (simulate, ioc, compare, study)")
@@ -51,18 +67,49 @@ def _remote(args: argparse.Namespace) -> Any:
 
 
 def upload(args: argparse.Namespace) -> int:
-    from reachlab.remote import trial_files
+    from reachlab.remote import folder_plan, subjects_csv_record, validate_plan
 
+    plan = folder_plan(args.folder, args.static)
+    table = args.subjects_csv
+    if table is None and (args.folder / ".." / "subjects.csv").is_file():
+        table = args.folder.resolve().parent / "subjects.csv"
+    name = args.subject or (args.folder.resolve().name if table else None)
+    if not name:
+        raise ParameterError("--subject names the subject (or give a --subjects-csv)")
+    record = subjects_csv_record(table, name) if table else None
+    mass = args.mass if args.mass is not None else (record or {}).get("mass")
+    height = args.height if args.height is not None else (record or {}).get("height")
+    for path, why in plan.skipped:
+        print(f"{path.name}: skipped ({why})", file=sys.stderr)
+    problems = validate_plan(plan, mass, height)  # every file, before anything is sent
+    if problems:
+        for line in problems:
+            print(line, file=sys.stderr)
+        raise ParameterError(
+            f"{len(problems)} of {len(plan.trials)} file(s) in {args.folder} cannot be read: "
+            "nothing was uploaded"
+        )
     remote = _remote(args)
-    trials, static = trial_files(args.folder)
-    subject = remote.ensure_subject(args.subject, args.mass, args.height)
-    ids = []
-    for path in trials:
-        trial = remote.upload_trial(subject["id"], path, args.condition, static)
-        ids.append(trial["id"])
-        done = "already there as" if trial.get("already_uploaded") else "uploaded ->"
-        print(f"{path.name}: {done} trial {ids[-1]}", file=sys.stderr)
-    write_json({"subject_id": subject["id"], "trial_ids": ids})
+    attributes = (record or {}).get("attributes")
+    subject = remote.ensure_subject(name, mass, height, attributes)
+    files = []
+    for path in plan.trials:
+        condition = args.condition or plan.conditions.get(path)
+        arm = plan.arms.get(path)
+        trial = remote.upload_trial(subject["id"], path, condition, plan.static, arm)
+        status = "already there" if trial.get("already_uploaded") else "uploaded"
+        static = plan.static.name if plan.static else None
+        files.append({"file": path.name, "trial_id": trial["id"], "status": status,
+                      "condition": condition, "static": static})  # fmt: skip
+        done = "already there as" if status == "already there" else "uploaded ->"
+        with_static = f" (static {plan.static.name})" if plan.static else ""
+        print(f"{path.name}: {done} trial {trial['id']}{with_static}", file=sys.stderr)
+    write_json({
+        "subject_id": subject["id"],
+        "trial_ids": [f["trial_id"] for f in files],
+        "files": files,
+        "skipped": [{"file": p.name, "why": why} for p, why in plan.skipped],
+    })  # fmt: skip
     return 0
 
 

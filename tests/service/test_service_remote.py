@@ -243,3 +243,51 @@ def test_simulate_contributions_table(server, running_worker, tmp_path) -> None:
             assert num(r["contribution"]) == pytest.approx(w * c / total, rel=1e-9, abs=1e-12)
         assert math.fsum(num(r["contribution"]) for r in mine) == pytest.approx(1.0)
         assert math.fsum(num(r["weight_normalised"]) for r in mine) == pytest.approx(1.0)
+
+
+def test_a_ue_adl_folder_goes_in_whole_or_not_at_all(server, shared_data, tmp_path) -> None:
+    """``remote upload ADL010/``: its subject from subjects.csv (both sides' tape measures),
+    the static trial with the left-arm reach, the processed *angles.csv skipped; a folder with a
+    file that cannot be read sends nothing and names the file."""
+    src = shared_data / "ue_adl_left"
+    shutil.copy(src / "subjects.csv", tmp_path / "subjects.csv")
+    folder = tmp_path / "ADL010"
+    shutil.copytree(src / "ADL010", folder)
+    with open(src / "subjects.csv", newline="") as fh:
+        row = next(r for r in csv.DictReader(fh) if r["participant"] == "ADL010")
+
+    broken = folder / "ADL010FL2.csv"
+    broken.write_text("Trajectories\n100\nnot a marker header\n")
+    bad = remote(server.url, "upload", str(folder))
+    assert bad.returncode == 2, bad.stderr
+    assert "ADL010FL2.csv" in bad.stderr and "nothing was uploaded" in bad.stderr, bad.stderr
+    assert "Traceback" not in bad.stderr
+    with server.client() as client:
+        names = [s["name"] for s in client.get("/subjects", params={"limit": 500}).json()["items"]]
+    assert "ADL010" not in names  # not even the subject
+
+    broken.unlink()
+    up = remote(server.url, "upload", str(folder))
+    assert up.returncode == 0, up.stderr
+    out = json.loads(up.stdout)
+    assert out["skipped"] == [
+        {"file": "ADL010FL1angles.csv", "why": "processed output of the database, not a recording"}
+    ]
+    (entry,) = out["files"]
+    assert entry == {
+        "file": "ADL010FL1.csv", "trial_id": out["trial_ids"][0], "status": "uploaded",
+        "condition": "FL", "static": "ADL010_static.csv",
+    }  # fmt: skip
+    assert "ADL010FL1.csv: uploaded -> trial" in up.stderr
+    assert "ADL010FL1angles.csv: skipped" in up.stderr
+    with server.client() as client:
+        subject = client.get(f"/subjects/{out['subject_id']}").json()
+        trial = client.get(f"/trials/{entry['trial_id']}").json()
+    assert subject["name"] == "ADL010"
+    assert subject["mass"] == float(row["mass_kg"]) and subject["height"] == float(row["height_m"])
+    assert subject["attributes"]["tape_mm"] == {
+        side: {part: float(row[f"{side}_{part}_mm"]) for part in ("upper_arm", "lower_arm")}
+        for side in ("left", "right")
+    }
+    assert trial["static_filename"] == "ADL010_static.csv"
+    assert trial["arm"] == "left" and trial["condition"] == "FL"
