@@ -1,4 +1,10 @@
 # One image for the api, the worker and the one-shot migration (docker-compose.yml).
+# Plotly's partial bundle for the dashboard (package.json's dependency; not the lint tools).
+FROM node:20-slim AS plotly
+WORKDIR /vendor
+COPY package.json package-lock.json ./
+RUN npm ci --omit=dev --no-audit --no-fund --loglevel=error
+
 FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
 # The image serves on 0.0.0.0: the API refuses to start without an API key (backend/auth.py).
@@ -16,6 +22,7 @@ RUN pip install -c requirements.lock ".[service]"
 COPY migrations ./migrations
 COPY alembic.ini ./
 COPY frontend ./frontend
+COPY --from=plotly /vendor/node_modules/plotly.js-basic-dist-min ./node_modules/plotly.js-basic-dist-min
 RUN useradd --create-home reachlab && mkdir -p /app/var && chown reachlab /app/var
 USER reachlab
 EXPOSE 8000

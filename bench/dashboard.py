@@ -260,6 +260,9 @@ def main() -> None:
         if (ROOT / name).is_file():
             (after / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, after / name)
+    # the npm packages (Plotly's partial bundle) are not in git: the after tree uses this one's
+    if (ROOT / "node_modules").is_dir():
+        (after / "node_modules").symlink_to(ROOT / "node_modules")
     result: dict = {"machine": {"cpus": os.cpu_count(), "loadavg_1m": os.getloadavg()[0]}}
     procs = []
     try:

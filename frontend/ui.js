@@ -121,7 +121,8 @@ export function baseLayout(extra = {}) {
 }
 
 // ---------- Plotly, loaded and drawn on demand ----------
-// The bundle is 4.8 MB of script: only the views with figures load it (once per page, from
+// The bundle (Plotly's basic partial bundle, 1.2 MB; the full 4.8 MB one where it is not
+// installed) is the largest script: only the views with figures load it (once per page, from
 // the versioned address index.html names, which the browser keeps), and figures are drawn
 // one at a time, those on the screen first, the rest after, between frames.
 

@@ -159,7 +159,7 @@ def test_layout_polish_and_the_report(page, service, solves, tmp_path):
     # --- subjects: the table fits its card, every row's links on the screen; masses alike
     goto(pg, "#/subjects")
     pg.wait_for_selector("table.data tbody tr >> text=polish-long")
-    assert pg.evaluate("window.Plotly") is None  # a list view does not load the 4.8 MB bundle
+    assert pg.evaluate("window.Plotly") is None  # a list view does not load the bundle
     dashboard_look = pg.evaluate(
         "() => { const s = getComputedStyle(document.documentElement);"
         " return [s.fontFamily, s.backgroundColor, s.color]; }"
@@ -182,7 +182,7 @@ def test_layout_polish_and_the_report(page, service, solves, tmp_path):
     pg.screenshot(path=str(tmp_path / "subjects.png"), full_page=True)
 
     # --- an IOC job: Plotly from its versioned address, kept by the browser
-    with pg.expect_response(re.compile(r"/static/vendor/plotly-[\d.]+\.min\.js$")) as got:
+    with pg.expect_response(re.compile(r"/static/vendor/plotly-(basic-)?[\d.]+\.min\.js$")) as got:
         goto(pg, f"#/jobs/{ioc_id}")
     assert "immutable" in got.value.headers["cache-control"]
     pg.wait_for_selector("#job-result[data-ready='1']")

@@ -41,6 +41,22 @@ def page_width(pg) -> int:
     return pg.evaluate("() => document.documentElement.scrollWidth")
 
 
+def all_drawn_by_the_bundle(pg) -> None:
+    """Every trace of every drawn figure is of a type the loaded bundle has, and each one
+    with data is drawn."""
+    missing = pg.evaluate(
+        """() => { const have = Object.keys(Plotly.PlotSchema.get().traces); const out = [];
+        for (const gd of document.querySelectorAll('.js-plotly-plot'))
+          gd._fullData.forEach((t, i) => {
+            const n = (gd.data[i].y || gd.data[i].x || []).length;
+            if (!have.includes(t.type) || (n && t.visible === false))
+              out.push([gd.id, t.type, t.name]);
+          });
+        return out; }"""
+    )
+    assert missing == [], missing
+
+
 def _grouped_ioc(condition_trials: dict[str, list[int]], paths: dict[str, list]) -> dict:
     """An IOC result over posture groups, stopped at its evaluation cap (not an optimum)."""
     share = np.full(len(COST_NAMES), 1 / len(COST_NAMES))
@@ -118,7 +134,10 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     )  # fmt: skip
 
     # --- the IOC job's page: Fig. 5C draws every recorded trial of each group in grey
-    goto(pg, f"#/jobs/{ioc_id}")
+    # (Plotly's basic partial bundle: a quarter of the full one's bytes)
+    with pg.expect_response(re.compile(r"/static/vendor/plotly-basic-[\d.]+\.min\.js$")) as got:
+        goto(pg, f"#/jobs/{ioc_id}")
+    assert len(got.value.body()) < 1_500_000
     pg.wait_for_selector("#job-result[data-ready='1']")
     drawn(pg, "#fig-fit")
     pg.wait_for_function(
@@ -147,6 +166,7 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     assert pg.inner_text("#job-params dd[data-param=trial_ids]") == "399: #1–#399"
     assert pg.inner_text("#ioc-status").startswith("stopped before an optimum")
     assert page_width(pg) <= WIDTH, page_width(pg)
+    all_drawn_by_the_bundle(pg)
     shot(pg, "ioc-grouped")
 
     # --- the jobs list: one status badge per row
@@ -195,7 +215,28 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     size = pg.evaluate("() => document.getElementById('fig9-params')._fullLayout.height")
     assert size <= 400, size
     assert page_width(pg) <= WIDTH, page_width(pg)
+    all_drawn_by_the_bundle(pg)
     shot(pg, "compare-fig9-one-condition")
+
+    for view in ("paths", "dpaths", "profiles"):  # the other tabs, with the same bundle
+        goto(pg, f"#/jobs/{cmp_id}?view={view}")
+        pg.wait_for_selector("#job-result[data-ready='1']")
+        pg.wait_for_function(
+            "() => [...document.querySelectorAll('#compare-view .plot')]"
+            ".every((g) => g.querySelector('.main-svg'))"
+        )
+        all_drawn_by_the_bundle(pg)
+        assert page_width(pg) <= WIDTH, (view, page_width(pg))
+        shot(pg, f"compare-{view}")
+    # a trial's own page
+    goto(pg, f"#/trials/{trials[0]['id']}")
+    pg.wait_for_function(
+        "() => document.querySelectorAll('.plot').length"
+        " && [...document.querySelectorAll('.plot')].every((g) => g.querySelector('.main-svg'))"
+    )
+    all_drawn_by_the_bundle(pg)
+    assert page_width(pg) <= WIDTH, page_width(pg)
+    shot(pg, "trial")
 
     # --- a study whose Δpaths spread more than their mean: the error bars stop at 0
     per_subject = {f"S{k + 1}": _study_subject(solves, k, 0.01, False, 0.02) for k in range(3)}
@@ -209,6 +250,7 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     low = pg.evaluate("() => document.getElementById('fig8-study')._fullLayout.yaxis.range[0]")
     assert low >= 0, low
     assert page_width(pg) <= WIDTH, page_width(pg)
+    all_drawn_by_the_bundle(pg)
     shot(pg, "study")
     pg.goto(f"/jobs/{study_id}/report.html")
     pg.wait_for_function("() => document.querySelectorAll('.js-plotly-plot .main-svg').length")
