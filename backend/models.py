@@ -108,6 +108,9 @@ class Trial(Base):
     arm: Mapped[str | None] = mapped_column(String(5))  # left, right
     # The movement-onset rule (reachlab.analysis.ONSET_RULES; None: the library's default).
     onset_rule: Mapped[str | None] = mapped_column(String(20))
+    # The reaching task, as the client said: "bar" (a vertical bar, at bar_distance or the
+    # paper's 0.85 L) or "point" (point targets: jobs use the measured end points); None: not said.
+    task: Mapped[str | None] = mapped_column(String(10))
     # reachlab.analysis.TrialAnalysis.to_dict(): trajectory, parameters, the marker map used.
     analysis: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True)
     features: Mapped[dict[str, Any]] = mapped_column(JSON)

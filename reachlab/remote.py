@@ -114,9 +114,11 @@ class Remote:
 
     def upload_trial(
         self, subject_id: int, path: Path, condition: str | None, static: Path | None,
-        arm: str | None = None,
+        arm: str | None = None, task: str | None = None,
     ) -> dict:  # fmt: skip
         fields = {"subject_id": str(subject_id)}
+        if task:
+            fields["task"] = task
         if condition:
             fields["condition"] = condition
         if arm:
@@ -229,6 +231,7 @@ class FolderPlan:
 
     trials: list[Path]
     static: Path | None
+    task: str | None = None  # "point" for UE-ADL (its reaches touch a target: no bar)
     conditions: dict[Path, str | None] = field(default_factory=dict)
     arms: dict[Path, str | None] = field(default_factory=dict)
     skipped: list[tuple[Path, str]] = field(default_factory=list)
@@ -257,6 +260,8 @@ def folder_plan(folder: Path, static: Path | None = None) -> FolderPlan:
         m = UE_ADL_REACH.match(p.stem)
         plan.conditions[p] = m["code"].upper() if m else None
         plan.arms[p] = ({"FR": "right", "FL": "left"}[m["code"].upper()]) if m else None
+        if m:
+            plan.task = "point"
     return plan
 
 

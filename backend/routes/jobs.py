@@ -19,6 +19,7 @@ from starlette.concurrency import run_in_threadpool
 
 from backend.auth import audit
 from backend.cache import cached_json
+from backend.conditions import resolve_target
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, plan_parts
@@ -55,23 +56,35 @@ def _unprocessable(detail: str) -> ApiProblem:
     return ApiProblem(422, detail, type_="urn:reachlab:problem:invalid-job", title="Invalid job")
 
 
-def _check_trials(session: Session, body: IocJob | CompareJob) -> None:
+def _check_trials(session: Session, body: IocJob | CompareJob) -> str:
     if body.subject_id is None:
         raise _unprocessable(f"a {body.kind} job needs subject_id")
     ids = body.params.trial_ids
-    query = select(Trial.id, Trial.subject_id, Trial.condition).where(
+    query = select(Trial.id, Trial.subject_id, Trial.condition, Trial.task).where(
         Trial.subject_id == body.subject_id
     )
+    rows = session.execute(query.where(Trial.id.in_(ids)) if ids else query).all()
     if ids:
-        found = {r.id for r in session.execute(query.where(Trial.id.in_(ids)))}
-        missing = sorted(set(ids) - found)
+        missing = sorted(set(ids) - {r.id for r in rows})
         if missing:
             raise _unprocessable(f"trials {missing} do not exist or belong to another subject")
-    elif not session.execute(query.limit(1)).first():
+    elif not rows:
         raise _unprocessable(f"subject {body.subject_id} has no trial to fit")
+    return _choose_target(body, [(r.id, r.task) for r in rows])
 
 
-def _check_study(session: Session, body: StudyJob) -> None:
+def _choose_target(
+    body: IocJob | CompareJob | StudyJob, tasks: list[tuple[int, str | None]]
+) -> str:
+    """The job's target from what the trials say of their task; the reason, stored with it."""
+    try:
+        body.params.target, reason = resolve_target(body.params.target, tasks)
+    except ValueError as exc:
+        raise _unprocessable(str(exc)) from None
+    return reason
+
+
+def _check_study(session: Session, body: StudyJob) -> str:
     # every trial has a condition: its label, else its start-posture group
     have = set(session.scalars(select(Trial.subject_id).distinct()))
     ids = body.params.subject_ids
@@ -83,12 +96,17 @@ def _check_study(session: Session, body: StudyJob) -> None:
     if missing:
         raise _unprocessable(f"subjects {missing} do not exist or have no trials")
     body.params.subject_ids = list(dict.fromkeys(ids))
+    tasks = session.execute(
+        select(Trial.id, Trial.task).where(Trial.subject_id.in_(body.params.subject_ids))
+    ).all()
+    reason = _choose_target(body, [(r.id, r.task) for r in tasks])
     resamples = len(body.params.subject_ids) * body.params.bootstrap
     if resamples > MAX_STUDY_RESAMPLES:
         raise _unprocessable(
             f"{len(body.params.subject_ids)} subjects x bootstrap {body.params.bootstrap} = "
             f"{resamples} resamples, one job part each; at most {MAX_STUDY_RESAMPLES} per study"
         )
+    return reason
 
 
 def _check_end_point(session: Session, body: SimulateJob) -> None:
@@ -136,13 +154,16 @@ async def create_job(body: JobCreate, caller: CallerDep) -> Response:
     def create(session: Session) -> tuple[Job, bytes]:
         if body.subject_id is not None and session.get(Subject, body.subject_id) is None:
             raise _unprocessable(f"subject_id {body.subject_id} does not exist")
+        reason = None
         if isinstance(body, IocJob | CompareJob):
-            _check_trials(session, body)
+            reason = _check_trials(session, body)
         if isinstance(body, StudyJob):
-            _check_study(session, body)
+            reason = _check_study(session, body)
         if isinstance(body, SimulateJob):
             _check_end_point(session, body)
         params = body.params.model_dump()
+        if reason is not None:  # why this target: the trials' task, or that they did not say
+            params["target_reason"] = reason
         parts = plan_parts(body.kind, params)
         job = Job(
             kind=body.kind,

@@ -24,9 +24,11 @@ from backend.schemas import (
     ARM_DOC,
     MAX_ID,
     ONSET_DOC,
+    TASK_DOC,
     UP_DOC,
     ArmSide,
     OnsetRule,
+    Task,
     TrialDetail,
     TrialList,
     TrialOut,
@@ -138,8 +140,13 @@ def build_trial(
     up: str | None = None,
     arm: str | None = None,
     onset_rule: str | None = None,
+    task: str | None = None,
 ) -> Trial:
     """Analyse the file with reachlab and make its row (not added to any session yet)."""
+    if task == "point" and bar_distance is not None:
+        raise _unprocessable("bar_distance is the bar's: a trial of task 'point' has none")
+    if task is None and bar_distance is not None:
+        task = "bar"  # a bar distance says there was a bar
     static_content, static_name = static if static is not None else (None, None)
     fields = _reading(
         subject,
@@ -163,6 +170,7 @@ def build_trial(
         static_sha256=hashlib.sha256(static_content).hexdigest() if static_content else None,
         static_content=static_content,
         bar_distance=bar_distance,
+        task=task,
         **fields,
     )
 
@@ -213,6 +221,7 @@ async def upload_trial(
     onset_rule: Annotated[
         Literal[OnsetRule, ""] | None, Form(description=f"{ONSET_DOC}; empty: null")
     ] = None,
+    task: Annotated[Literal[Task, ""] | None, Form(description=f"{TASK_DOC}; empty: null")] = None,
     allow_duplicate: Annotated[
         bool, Form(description="store a file this subject already has (else 409)")
     ] = False,
@@ -247,6 +256,7 @@ async def upload_trial(
         up=up or None,
         arm=arm or None,
         onset_rule=onset_rule or None,
+        task=task or None,
     )
 
     def save(session: Session) -> Response:

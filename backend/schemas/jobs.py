@@ -43,6 +43,12 @@ JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 Evaluations = Annotated[int, Field(ge=1, le=100_000), JsonNumber]
 Target = Literal["bar", "point"]
+TARGET_DOC = (
+    "bar: the bar (free height); point: each condition's measured end point; null (the "
+    "default): from the trials' task (backend.conditions.resolve_target): point when they were "
+    "recorded with point targets, the bar when they say bar or do not say; the stored params "
+    "name the target chosen and why (target_reason)"
+)
 Metric = Annotated[
     Literal["phi1", "phi2"],
     Field(description="phi1: Φ1 = E_Cart + E_Curv (path errors); phi2: Φ2, a GMM likelihood"),
@@ -202,9 +208,7 @@ class _IocFit(BaseModel):
     starts: Annotated[int, Field(ge=1, le=20), JsonNumber] = Field(
         default=1, description="searches: the paper's start plus random ones"
     )
-    target: Target = Field(
-        default="bar", description="bar: the bar (free height); point: each trial's end point"
-    )
+    target: Target | None = Field(default=None, description=TARGET_DOC)
     max_evaluations: Evaluations | None = Field(
         default=None,
         description="cap on outer evaluations (each: 1 OCP/condition)",
@@ -246,9 +250,7 @@ class CompareParams(BaseModel):
         max_length=500,
         description="measured trials (default: all the subject's trials; each in condition_used)",
     )
-    target: Target = Field(
-        default="bar", description="bar: the bar (free height); point: the measured end point"
-    )
+    target: Target | None = Field(default=None, description=TARGET_DOC)
     nodes: Nodes = None
     # Fig. 7: the cost of reaching each point of the bar, for these models (each one OCP per
     # bar point and condition, so few), the bar sampled every bar_step metres
@@ -277,9 +279,7 @@ class _StudyFit(BaseModel):
     )
     ioc_method: IocMethod = "fast"
     metric: Metric = "phi1"
-    target: Target = Field(
-        default="bar", description="bar: the bar (free height); point: the measured end points"
-    )
+    target: Target | None = Field(default=None, description=TARGET_DOC)
     models: ModelList | None = Field(
         default=None, description="the models compared (default: every model)"
     )

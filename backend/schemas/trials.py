@@ -21,6 +21,12 @@ ArmSide = Literal["left", "right"]
 UP_DOC = "the lab's vertical axis (null: the format's convention, e.g. Y for TRC, Z for Vicon)"
 ARM_DOC = "the arm analysed (null: the side whose fingertip travels)"
 OnsetRule = Literal["paper", "ue-adl"]  # reachlab.analysis.ONSET_RULES
+Task = Literal["bar", "point"]
+TASK_DOC = (
+    "the reaching task: bar (a vertical bar, at bar_distance or the paper's 0.85 L) or point "
+    "(point targets: jobs fit each condition's measured end point); null: not said (a "
+    "bar_distance given says bar)"
+)
 ONSET_DOC = (
     "how movement onset and offset are found: paper (the default) or ue-adl, as the UE-ADL "
     "database's processed files do (null: the library's default)"
@@ -52,6 +58,7 @@ class TrialOut(BaseModel):
     up: UpAxis | None = Field(description=UP_DOC)
     arm: ArmSide | None = Field(description=ARM_DOC)
     onset_rule: OnsetRule | None = Field(default=None, description=ONSET_DOC)
+    task: Task | None = Field(default=None, description=TASK_DOC)
     static_filename: str | None
     features: dict[str, Any]
     created_at: Timestamp

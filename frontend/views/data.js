@@ -328,6 +328,18 @@ export async function trialsView(ctx) {
   const staticInput = h("input", { type: "file", id: "upload-static", accept: ".c3d,.csv,.trc,.txt" });
   const condUpload = h("input", { name: "condition", id: "upload-condition", placeholder: "P1 … P5 or a label", list: "posture-list" });
   const barInput = h("input", { name: "bar_distance", id: "upload-bar", type: "number", step: "any", min: "0", placeholder: "0.85 L" });
+  // the task decides what a job fits the movements to: never a bar the subject did not have
+  const taskSel = h(
+    "select",
+    { name: "task", id: "upload-task", required: true, title: "what the subject reached for" },
+    h("option", { value: "" }, "choose…"),
+    h("option", { value: "bar" }, "a vertical bar (at the bar distance)"),
+    h("option", { value: "point" }, "point targets (no bar)"),
+  );
+  taskSel.addEventListener("change", () => {
+    barInput.disabled = taskSel.value === "point";
+    if (barInput.disabled) barInput.value = "";
+  });
   // How to read the files (the trial row keeps them; PATCH /trials/{id} reads them again).
   const upSel = h(
     "select",
@@ -366,6 +378,7 @@ export async function trialsView(ctx) {
     clear(uploadMsg);
     if (!uploadSubject.value) return clear(uploadMsg, errorBox("Choose the subject these trials belong to."));
     if (!queued.length) return clear(uploadMsg, errorBox("Add at least one trial file."));
+    if (!taskSel.value) return clear(uploadMsg, errorBox("Say the task: a vertical bar, or point targets (jobs then fit the measured end points)."));
     let markerMap = mapInput.value.trim();
     if (markerMap) {
       try {
@@ -387,6 +400,7 @@ export async function trialsView(ctx) {
       if (condUpload.value.trim()) fd.append("condition", condUpload.value.trim());
       if (staticInput.files[0]) fd.append("static", staticInput.files[0], staticInput.files[0].name);
       if (markerMap) fd.append("marker_map", markerMap);
+      fd.append("task", taskSel.value);
       if (barInput.value) fd.append("bar_distance", barInput.value);
       if (upSel.value) fd.append("up", upSel.value);
       if (armSel.value) fd.append("arm", armSel.value);
@@ -420,7 +434,7 @@ export async function trialsView(ctx) {
       { class: "card", id: "upload" },
       h("h2", {}, "Upload trials"),
       h("datalist", { id: "posture-list" }, ["P1", "P2", "P3", "P4", "P5"].map((p) => h("option", { value: p }))),
-      h("div", { class: "row" }, field("subject", uploadSubject), field("condition label", condUpload), field("bar distance (m)", barInput, "optional"), field("static trial", staticInput, "optional calibration file")),
+      h("div", { class: "row" }, field("subject", uploadSubject), field("condition label", condUpload), field("task", taskSel, "required"), field("bar distance (m)", barInput, "optional"), field("static trial", staticInput, "optional calibration file")),
       h("div", { class: "row" }, field("vertical axis", upSel, "the lab's up"), field("arm", armSel), field("store again", dupBox, "a file this subject already has")),
       h("div", { style: { margin: "0.6rem 0" } }, drop, fileInput, fileList),
       h("details", {}, h("summary", { class: "muted" }, "Marker map (optional JSON: role → marker label)"), mapInput),
@@ -525,6 +539,7 @@ export async function trialView(ctx) {
     h("dt", {}, "subject"), h("dd", {}, subject ? h("a", { href: href("/trials", { subject_id: subject.id }) }, `${subject.name} (#${subject.id})`) : trial.subject_id),
     subject && Object.keys(subject.attributes || {}).length ? [h("dt", {}, "subject attributes"), h("dd", {}, attributesText(subject.attributes))] : null,
     h("dt", {}, "condition"), h("dd", { id: "trial-condition" }, trial.condition ? trial.condition : trial.condition_used ? `${trial.condition_used} (start-posture group; no label given)` : "–"),
+    h("dt", {}, "task"), h("dd", { id: "trial-task" }, { bar: "a vertical bar", point: "point targets (jobs fit the measured end point)" }[trial.task] || "not said (jobs use the paper's bar unless told otherwise)"),
     h("dt", {}, "file"), h("dd", {}, h("a", { href: `/trials/${id}/file` }, trial.filename || trial.file_name || "original file")),
     h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt)} · ${fmt(trial.rate)} Hz · ${fmt(trial.n_frames)} frames`),
     trial.static_filename ? [h("dt", {}, "static trial"), h("dd", {}, trial.static_filename)] : null,
@@ -533,7 +548,7 @@ export async function trialView(ctx) {
     h("dt", {}, "onset / offset"), h("dd", {}, `${fmt(d.onset)} s / ${fmt(d.offset)} s`),
     d.plane ? [h("dt", {}, "movement plane"), h("dd", {}, `variance explained ${fmt(100 * (d.plane.variance_explained ?? NaN), 1)} % · tilt ${fmt(d.plane.tilt_deg, 1)}°`)] : null,
     d.segment_lengths ? [h("dt", {}, "segments (measured)"), h("dd", {}, `upper arm ${fmt(d.segment_lengths.upper_arm)} m · forearm+hand ${fmt(d.segment_lengths.forearm_hand)} m`)] : null,
-    L ? [h("dt", {}, "arm length L"), h("dd", {}, `${fmt(L)} m · bar at x = ${fmt(barX)} m`)] : null,
+    L ? [h("dt", {}, "arm length L"), h("dd", {}, trial.task === "point" ? `${fmt(L)} m` : `${fmt(L)} m · bar at x = ${fmt(barX)} m`)] : null,
     d.notes.length ? [h("dt", {}, "notes"), h("dd", {}, d.notes.join(" · "))] : null,
   );
 

@@ -321,7 +321,9 @@ function paramInput(spec, { kind, subjects, subj }) {
   }
   if (spec.type === "array" && spec.items?.enum) return checks(spec, id, spec.items.enum);
   if (spec.enum) {
-    const select = h("select", { id }, spec.enum.map((v) => h("option", { value: v, selected: v === spec.default }, v)));
+    // a null default leaves the choice to the server (its description says how): an empty option
+    const empty = spec.default === null ? h("option", { value: "" }, "default (see below)") : null;
+    const select = h("select", { id }, empty, spec.enum.map((v) => h("option", { value: v, selected: v === spec.default }, v)));
     return param(spec, select);
   }
   if (spec.type === "boolean") return flag(spec, id);

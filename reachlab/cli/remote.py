@@ -39,6 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     up.add_argument("--condition", default=None, help="condition label of every trial")
     up.add_argument("--static", type=Path, default=None, help="the static calibration trial")
     up.add_argument(
+        "--task", choices=("bar", "point"), default=None,
+        help="what the subject reached for: a vertical bar, or point targets (UE-ADL: point)",
+    )  # fmt: skip
+    up.add_argument(
         "--subjects-csv", type=Path, default=None,
         help="UE-ADL subjects.csv creating the subject (default: FOLDER/../subjects.csv if any)",
     )  # fmt: skip
@@ -96,11 +100,12 @@ def upload(args: argparse.Namespace) -> int:
     for path in plan.trials:
         condition = args.condition or plan.conditions.get(path)
         arm = plan.arms.get(path)
-        trial = remote.upload_trial(subject["id"], path, condition, plan.static, arm)
+        task = args.task or plan.task
+        trial = remote.upload_trial(subject["id"], path, condition, plan.static, arm, task)
         status = "already there" if trial.get("already_uploaded") else "uploaded"
         static = plan.static.name if plan.static else None
         files.append({"file": path.name, "trial_id": trial["id"], "status": status,
-                      "condition": condition, "static": static})  # fmt: skip
+                      "condition": condition, "static": static, "task": task})  # fmt: skip
         done = "already there as" if status == "already there" else "uploaded ->"
         with_static = f" (static {plan.static.name})" if plan.static else ""
         print(f"{path.name}: {done} trial {trial['id']}{with_static}", file=sys.stderr)

@@ -98,6 +98,10 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
         dz.dispatchEvent(new DragEvent('drop', {dataTransfer: dt, bubbles: true}));
     }"""
     )
+    # no task said: refused before anything is sent (a job would otherwise guess a bar)
+    pg.click("#upload-button")
+    assert "Say the task" in pg.inner_text("#upload-msg")
+    pg.select_option("#upload-task", "point")  # UE-ADL: the fingertip touches a target
     pg.click("#upload-button")
     err = pg.wait_for_selector(".upload-error")
     text = err.inner_text()
@@ -118,6 +122,7 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     pg.set_input_files("#upload-files", [str(adl / "ADL001FR1.csv"), str(adl / "ADL001FR2.csv")])
     pg.set_input_files("#upload-static", str(adl / "ADL001_static.csv"))
     pg.fill("#upload-condition", "FR")
+    pg.select_option("#upload-task", "point")
     pg.click("#upload-button")
     pg.wait_for_selector("#upload-msg >> text=2 of 2 file(s) uploaded", timeout=60_000)
     links = pg.locator(".uploaded-link").all_inner_texts()

@@ -37,11 +37,12 @@ def test_upload_form_sends_up_and_arm(page, service, shared_data):
     pg.set_input_files("#upload-files", str(trial_file))
     pg.set_input_files("#upload-static", str(static))
     pg.select_option("#upload-up", "z")
+    pg.select_option("#upload-task", "point")
     pg.click("#upload-button")
     pg.wait_for_selector("#upload-msg >> text=1 of 1 file(s) uploaded", timeout=60_000)
     trial_id = int(pg.locator(".uploaded-link").inner_text().split()[-1])
     stored = api.get(f"/trials/{trial_id}").json()
-    assert (stored["up"], stored["arm"]) == ("z", None)
+    assert (stored["up"], stored["arm"], stored["task"]) == ("z", None, "point")
     shot(pg, "20-upload-reading")
 
     # the same file again: the API's 409 names the trial it already is; ticked, it is stored

@@ -276,7 +276,7 @@ def test_a_ue_adl_folder_goes_in_whole_or_not_at_all(server, shared_data, tmp_pa
     (entry,) = out["files"]
     assert entry == {
         "file": "ADL010FL1.csv", "trial_id": out["trial_ids"][0], "status": "uploaded",
-        "condition": "FL", "static": "ADL010_static.csv",
+        "condition": "FL", "static": "ADL010_static.csv", "task": "point",
     }  # fmt: skip
     assert "ADL010FL1.csv: uploaded -> trial" in up.stderr
     assert "ADL010FL1angles.csv: skipped" in up.stderr
@@ -290,4 +290,4 @@ def test_a_ue_adl_folder_goes_in_whole_or_not_at_all(server, shared_data, tmp_pa
         for side in ("left", "right")
     }
     assert trial["static_filename"] == "ADL010_static.csv"
-    assert trial["arm"] == "left" and trial["condition"] == "FL"
+    assert trial["arm"] == "left" and trial["condition"] == "FL" and trial["task"] == "point"
