@@ -168,10 +168,12 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
         # (the one-line inputs first, then the fieldsets of ticks)
         assert sorted(shown) == sorted(props) and len(set(shown)) == len(shown), kind
         for param, prop in props.items():
-            if "enum" in prop:  # a select, the default chosen
+            if "enum" in prop:  # a select, the default chosen (a null one: the empty option)
                 sel = f"#form-{kind} [data-param={param}] select"
                 options = pg.eval_on_selector_all(f"{sel} option", "os => os.map(o => o.value)")
-                assert options == prop["enum"] and pg.input_value(sel) == prop["default"]
+                empty = [""] if prop.get("default") is None else []
+                assert options == empty + prop["enum"], (kind, param, options)
+                assert pg.input_value(sel) == (prop.get("default") or "")
             items = next((s["items"] for s in [prop, *prop.get("anyOf", [])] if "items" in s), {})
             if "enum" in items:  # ticks, the default ticked
                 boxes = f"#form-{kind} [data-param={param}] input"

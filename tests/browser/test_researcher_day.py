@@ -238,6 +238,22 @@ def test_what_the_pages_show(page, service, solves, tmp_path):
     assert page_width(pg) <= WIDTH, page_width(pg)
     shot(pg, "trial")
 
+    # the other pages: lists, the launch forms, across subjects (no horizontal scroll)
+    for name, hash_ in (
+        ("trials", f"#/trials?subject_id={subject['id']}"),
+        ("launch-ioc", "#/jobs?launch=ioc"),
+        ("launch-study", "#/jobs?launch=study"),
+        ("across-subjects", "#/study"),
+    ):
+        goto(pg, hash_)
+        pg.wait_for_load_state("networkidle")
+        assert page_width(pg) <= WIDTH, (name, page_width(pg))
+        shot(pg, name)
+    # the launch form leaves the target to the trials' task unless one is chosen
+    goto(pg, "#/jobs?launch=ioc")
+    target = pg.locator("#form-ioc [data-param=target] select")
+    assert target.input_value() == "" and "trials' task" in pg.inner_text("#form-ioc")
+
     # --- a study whose Δpaths spread more than their mean: the error bars stop at 0
     per_subject = {f"S{k + 1}": _study_subject(solves, k, 0.01, False, 0.02) for k in range(3)}
     agg = aggregate(per_subject)

@@ -491,6 +491,8 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
                     subjects = params.pop("subject_ids")
                     assert subject["id"] in subjects
                     parts = len(subjects) + 1
+                if kind != "simulate":  # the target chosen from the trials' task, and why
+                    assert "do not say their task" in params.pop("target_reason"), kind
                 assert params == defaults, kind
                 assert job["parts_total"] == parts
     finally:
