@@ -499,7 +499,9 @@ def ue_adl_manifest(data_dir: str | Path) -> dict[str, Any]:
             ]
     if not subjects:
         raise ParameterError(f"{root}: no UE-ADL participants with forward-reach trials")
-    return {"format": "vicon_csv", "source": str(root), "subjects": subjects, "trials": trials}
+    # the reaches touch a target on the table: point targets, no bar
+    return {"format": "vicon_csv", "source": str(root), "subjects": subjects, "trials": trials,
+            "task": "point"}  # fmt: skip
 
 
 def load_manifest(study_dir: str | Path) -> dict[str, Any]:

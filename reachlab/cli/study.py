@@ -14,7 +14,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("study_dir", help="a folder written by `reachlab synth` (with study.json)")
     p.add_argument("--method", choices=("bilevel", "fast"), default="fast")
     p.add_argument("--metric", choices=("phi1", "phi2"), default="phi1")
-    p.add_argument("--target", choices=("bar", "point"), default="bar")
+    p.add_argument(
+        "--target", choices=("bar", "point"), default=None,
+        help="bar, or each condition's measured end point (default: the study's task: point "
+        "for the UE-ADL layout, else the bar)",
+    )  # fmt: skip
     p.add_argument("--processes", type=int, default=1)
     p.add_argument("--subjects", default=None, help="comma-separated subset, e.g. S01,S02")
     p.add_argument("--report", default=None, help="folder for report.html and the CSV tables")
@@ -32,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from reachlab.study import run_study_dir
 
     assessing = uncertainty_options(args)
+    args.target = study_target(args.study_dir, args.target)
     result = run_study_dir(
         args.study_dir,
         processes=args.processes,
@@ -58,6 +63,20 @@ def run(args: argparse.Namespace) -> int:
             err = "n/a" if error is None else f"{error:.1f} cm"
             print(f"{subject}: error {err}; {mix}")
     return 0
+
+
+def study_target(study_dir: str, target: str | None) -> str:
+    """--target, else the study's task (its manifest's "task": UE-ADL says point), else the bar;
+    said on stderr when not asked for."""
+    if target is not None:
+        return target
+    from reachlab.study import load_manifest
+
+    task = load_manifest(study_dir).get("task")
+    chosen = task if task in ("bar", "point") else "bar"
+    why = f"the study's task ({task})" if task else "the study does not say its task"
+    print(f"target: {chosen} ({why}; --target overrides)", file=sys.stderr)
+    return chosen
 
 
 def _provenance(args: argparse.Namespace, assessing: dict) -> dict:

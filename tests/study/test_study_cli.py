@@ -52,3 +52,16 @@ def test_bad_arguments_give_one_line_and_exit_2(
     assert out.returncode == 2
     assert message in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_the_study_target_follows_its_task(tmp_path: Path, shared_data: Path, capsys) -> None:
+    """UE-ADL reaches touch a target (no bar): point unless asked; a synthetic study: the bar."""
+    from reachlab.cli.study import study_target
+    from reachlab.synth import write_study
+
+    assert study_target(str(shared_data / "ue_adl"), None) == "point"
+    assert "the study's task (point)" in capsys.readouterr().err
+    assert study_target(str(shared_data / "ue_adl"), "bar") == "bar"  # asked for
+    write_study(tmp_path, n_subjects=1, trials=1, postures=("P1",), nodes=10)
+    assert study_target(str(tmp_path), None) == "bar"
+    assert "does not say its task" in capsys.readouterr().err
