@@ -28,8 +28,17 @@ export function attributesText(attributes) {
   return h(
     "span",
     { class: "attributes" },
-    entries.map(([k, v], i) => [i ? " · " : "", h("b", {}, k), `: ${v !== null && typeof v === "object" ? JSON.stringify(v) : fmt(v)}`]),
+    entries.map(([k, v], i) => [i ? " · " : "", h("b", {}, k), `: ${compact(v)}`]),
   );
+}
+
+// A stored value to read, numbers to three significant digits (a generating mix's weights are
+// stored as 0.30000000000000004): {weights: {energy: 1, angle_acceleration: 0.1}}
+function compact(v) {
+  if (typeof v === "number") return Number.isFinite(v) ? String(Number(v.toPrecision(3))) : String(v);
+  if (Array.isArray(v)) return `[${v.map(compact).join(", ")}]`;
+  if (v !== null && typeof v === "object") return `{${Object.entries(v).map(([k, x]) => `${k}: ${compact(x)}`).join(", ")}}`;
+  return fmt(v);
 }
 
 // The attributes field's text as an object, or an error message (checked before anything is sent).
@@ -57,7 +66,7 @@ export async function subjectsView(ctx) {
   const { main, query, alive } = ctx;
   const page = await api(`/subjects?limit=${SUBJECT_PAGE}`);
   const subjects = items(page);
-  const total = page.total ?? subjects.length;
+  let total = page.total ?? subjects.length; // kept in step with creations and deletions
   // Trials per subject from each list's total (one tiny request per subject, not every trial),
   // asked for once the table is on the screen: each count fills its cell when it comes.
   const trialCounts = new Map();
@@ -121,6 +130,7 @@ export async function subjectsView(ctx) {
                       try {
                         await api(`/subjects/${v}`, { method: "DELETE" });
                         subjects.splice(subjects.indexOf(r), 1);
+                        total -= 1;
                         draw();
                       } catch (err) {
                         clear(msg, errorBox(err));
@@ -147,8 +157,8 @@ export async function subjectsView(ctx) {
     "form",
     { class: "row", id: "subject-form" },
     field("name", h("input", { name: "name", required: true, placeholder: "S01" })),
-    field("mass (kg)", h("input", { name: "mass", type: "number", step: "any", min: "1", required: true, value: "70" })),
-    field("height (m)", h("input", { name: "height", type: "number", step: "any", min: "0.5", required: true, value: "1.76" })),
+    field("mass (kg)", h("input", { name: "mass", type: "number", step: "any", min: "1", required: true, placeholder: "e.g. 70" }), "required"),
+    field("height (m)", h("input", { name: "height", type: "number", step: "any", min: "0.5", required: true, placeholder: "e.g. 1.76" }), "required"),
     field("upper arm (m)", h("input", { name: "upper_arm_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("forearm+hand (m)", h("input", { name: "forearm_hand_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("notes", h("input", { name: "notes" })),
@@ -176,6 +186,8 @@ export async function subjectsView(ctx) {
     try {
       const created = await api("/subjects", { method: "POST", json: body });
       subjects.push(created);
+      total += 1;
+      trialCounts.set(String(created.id), 0); // a new subject has no trial yet
       form.reset();
       clear(msg, h("div", { class: "notice" }, `Created subject ${created.name} (id ${created.id}). `, h("a", { href: href("/trials", { subject_id: created.id }) }, "Upload its trials →")));
       draw();
@@ -316,6 +328,18 @@ export async function trialsView(ctx) {
   const staticInput = h("input", { type: "file", id: "upload-static", accept: ".c3d,.csv,.trc,.txt" });
   const condUpload = h("input", { name: "condition", id: "upload-condition", placeholder: "P1 … P5 or a label", list: "posture-list" });
   const barInput = h("input", { name: "bar_distance", id: "upload-bar", type: "number", step: "any", min: "0", placeholder: "0.85 L" });
+  // the task decides what a job fits the movements to: never a bar the subject did not have
+  const taskSel = h(
+    "select",
+    { name: "task", id: "upload-task", required: true, title: "what the subject reached for" },
+    h("option", { value: "" }, "choose…"),
+    h("option", { value: "bar" }, "a vertical bar (at the bar distance)"),
+    h("option", { value: "point" }, "point targets (no bar)"),
+  );
+  taskSel.addEventListener("change", () => {
+    barInput.disabled = taskSel.value === "point";
+    if (barInput.disabled) barInput.value = "";
+  });
   // How to read the files (the trial row keeps them; PATCH /trials/{id} reads them again).
   const upSel = h(
     "select",
@@ -354,6 +378,7 @@ export async function trialsView(ctx) {
     clear(uploadMsg);
     if (!uploadSubject.value) return clear(uploadMsg, errorBox("Choose the subject these trials belong to."));
     if (!queued.length) return clear(uploadMsg, errorBox("Add at least one trial file."));
+    if (!taskSel.value) return clear(uploadMsg, errorBox("Say the task: a vertical bar, or point targets (jobs then fit the measured end points)."));
     let markerMap = mapInput.value.trim();
     if (markerMap) {
       try {
@@ -375,6 +400,7 @@ export async function trialsView(ctx) {
       if (condUpload.value.trim()) fd.append("condition", condUpload.value.trim());
       if (staticInput.files[0]) fd.append("static", staticInput.files[0], staticInput.files[0].name);
       if (markerMap) fd.append("marker_map", markerMap);
+      fd.append("task", taskSel.value);
       if (barInput.value) fd.append("bar_distance", barInput.value);
       if (upSel.value) fd.append("up", upSel.value);
       if (armSel.value) fd.append("arm", armSel.value);
@@ -408,7 +434,7 @@ export async function trialsView(ctx) {
       { class: "card", id: "upload" },
       h("h2", {}, "Upload trials"),
       h("datalist", { id: "posture-list" }, ["P1", "P2", "P3", "P4", "P5"].map((p) => h("option", { value: p }))),
-      h("div", { class: "row" }, field("subject", uploadSubject), field("condition label", condUpload), field("bar distance (m)", barInput, "optional"), field("static trial", staticInput, "optional calibration file")),
+      h("div", { class: "row" }, field("subject", uploadSubject), field("condition label", condUpload), field("task", taskSel, "required"), field("bar distance (m)", barInput, "optional"), field("static trial", staticInput, "optional calibration file")),
       h("div", { class: "row" }, field("vertical axis", upSel, "the lab's up"), field("arm", armSel), field("store again", dupBox, "a file this subject already has")),
       h("div", { style: { margin: "0.6rem 0" } }, drop, fileInput, fileList),
       h("details", {}, h("summary", { class: "muted" }, "Marker map (optional JSON: role → marker label)"), mapInput),
@@ -513,6 +539,7 @@ export async function trialView(ctx) {
     h("dt", {}, "subject"), h("dd", {}, subject ? h("a", { href: href("/trials", { subject_id: subject.id }) }, `${subject.name} (#${subject.id})`) : trial.subject_id),
     subject && Object.keys(subject.attributes || {}).length ? [h("dt", {}, "subject attributes"), h("dd", {}, attributesText(subject.attributes))] : null,
     h("dt", {}, "condition"), h("dd", { id: "trial-condition" }, trial.condition ? trial.condition : trial.condition_used ? `${trial.condition_used} (start-posture group; no label given)` : "–"),
+    h("dt", {}, "task"), h("dd", { id: "trial-task" }, { bar: "a vertical bar", point: "point targets (jobs fit the measured end point)" }[trial.task] || "not said (jobs use the paper's bar unless told otherwise)"),
     h("dt", {}, "file"), h("dd", {}, h("a", { href: `/trials/${id}/file` }, trial.filename || trial.file_name || "original file")),
     h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt)} · ${fmt(trial.rate)} Hz · ${fmt(trial.n_frames)} frames`),
     trial.static_filename ? [h("dt", {}, "static trial"), h("dd", {}, trial.static_filename)] : null,
@@ -521,7 +548,7 @@ export async function trialView(ctx) {
     h("dt", {}, "onset / offset"), h("dd", {}, `${fmt(d.onset)} s / ${fmt(d.offset)} s`),
     d.plane ? [h("dt", {}, "movement plane"), h("dd", {}, `variance explained ${fmt(100 * (d.plane.variance_explained ?? NaN), 1)} % · tilt ${fmt(d.plane.tilt_deg, 1)}°`)] : null,
     d.segment_lengths ? [h("dt", {}, "segments (measured)"), h("dd", {}, `upper arm ${fmt(d.segment_lengths.upper_arm)} m · forearm+hand ${fmt(d.segment_lengths.forearm_hand)} m`)] : null,
-    L ? [h("dt", {}, "arm length L"), h("dd", {}, `${fmt(L)} m · bar at x = ${fmt(barX)} m`)] : null,
+    L ? [h("dt", {}, "arm length L"), h("dd", {}, trial.task === "point" ? `${fmt(L)} m` : `${fmt(L)} m · bar at x = ${fmt(barX)} m`)] : null,
     d.notes.length ? [h("dt", {}, "notes"), h("dd", {}, d.notes.join(" · "))] : null,
   );
 

@@ -1,5 +1,5 @@
 // Results of simulate, ioc and compare jobs, drawn as the paper's figures (Figs. 5, 7-10).
-import { api, listAll } from "../api.js";
+import { api } from "../api.js";
 import { href } from "../app.js";
 import { COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
 import { drawContributionIntervals, drawCrossValidation } from "./assessment.js";
@@ -235,22 +235,22 @@ function iocPayload(result) {
 }
 
 const MAX_DRAWN = 12;
+// what the search's status means for the weights (reachlab.ioc.result.IocResult.status)
+const IOC_STATUS = {
+  converged: "converged: the weights are an optimum",
+  not_converged: "stopped before an optimum: the best weights seen",
+  failed: "failed: no weights",
+  stopped: "stopped on request: the best weights seen",
+};
 
-async function measuredByCondition(job) {
-  if (job?.subject_id == null) return {};
-  const ids = job.params?.trial_ids;
-  const trials = (await listAll(`/trials?subject_id=${job.subject_id}`)).filter((t) => t.condition && (!ids || ids.includes(t.id)));
-  // at most MAX_DRAWN recorded paths per condition are fetched and drawn
-  const perCond = {};
-  const chosen = trials.filter((t) => (perCond[t.condition] = (perCond[t.condition] || 0) + 1) <= MAX_DRAWN);
-  const out = {};
-  await Promise.all(
-    chosen.map(async (t) => {
-      const full = await api(`/trials/${t.id}`);
-      (out[t.condition] ||= []).push(trialData(full).hand);
-    }),
-  );
-  return out;
+// The recorded paths of each condition, from the result's own list of the trials that formed it
+// (a label or a start-posture group alike); at most MAX_DRAWN per condition are fetched and drawn.
+async function measuredByCondition(conditionTrials) {
+  const conds = Object.entries(conditionTrials || {});
+  // a trial deleted since the job ran is left out, not the whole condition
+  const one = (id) => api(`/trials/${id}`).then((t) => trialData(t).hand, () => null);
+  const paths = await Promise.all(conds.map(([, ids]) => Promise.all(ids.slice(0, MAX_DRAWN).map(one))));
+  return Object.fromEntries(conds.map(([cond], i) => [cond, paths[i].filter(Boolean)]));
 }
 
 export async function renderIoc(body, result, { job }) {
@@ -258,14 +258,15 @@ export async function renderIoc(body, result, { job }) {
   const r = iocPayload(result);
   if (!r) return body.append(errorBox("The job has no IOC result."));
   // the recorded paths (one request per trial) come after the figures that do not need them
-  renderIocPayload(body, r, { measured: measuredByCondition(job).catch(() => ({})), prefix: "" });
+  renderIocPayload(body, r, { measured: measuredByCondition(r.condition_trials).catch(() => ({})), prefix: "", outcomeShown: job?.outcome === "not_converged" });
 }
 
-export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
+// outcomeShown: the job's page already says the search is not an optimum (said once)
+export function renderIocPayload(body, r, { measured = {}, prefix = "", outcomeShown = false } = {}) {
   const conds = Object.keys(r.contributions || r.fitted || {});
   if (r.status === "failed") {
     body.append(h("div", { class: "error" }, `The IOC search failed: ${r.n_solves ?? 0} OCP solves, no weight vector found.${r.notes?.length ? ` ${r.notes.join(" · ")}` : ""}`));
-  } else if (r.status && r.status !== "converged") {
+  } else if (r.status && r.status !== "converged" && !outcomeShown) {
     // capped, a failed step, or a condition failing at the best weights: the best point seen
     body.append(h("div", { class: "notice warn", id: `${prefix}ioc-not-converged` }, h("strong", {}, `Not converged (${r.status}). `), r.status_detail || "", " The weights below are the best seen, not an optimum."));
   }
@@ -277,7 +278,7 @@ export function renderIocPayload(body, r, { measured = {}, prefix = "" } = {}) {
       h(
         "dl",
         { class: "kv" },
-        h("dt", {}, "status"), h("dd", {}, `${r.status} · ${r.method} · metric ${r.metric}`),
+        h("dt", {}, "status"), h("dd", { id: `${prefix}ioc-status` }, `${IOC_STATUS[r.status] || r.status} · ${r.method} · metric ${r.metric}`),
         r.condition_trials ? [h("dt", {}, "conditions (trial ids)"), h("dd", { id: `${prefix}ioc-condition-trials` }, Object.entries(r.condition_trials).map(([c, ids]) => `${c}: ${ids.map((i) => `#${i}`).join(" ")}`).join(" · "))] : null,
         h("dt", {}, "Φ"), h("dd", {}, fmt(r.phi, 5)),
         h("dt", {}, "Table 3 error"), h("dd", {}, `${fmt(r.table3_error_cm, 2)} cm (mean of ½(E_Cart + E_Curv) over the conditions)`),
@@ -434,7 +435,10 @@ export async function renderCompare(body, result, { id, query, prefix = "", path
   if (!c) return body.append(errorBox("The job has no comparison result."));
   const view = COMPARE_VIEWS.some(([k]) => k === query.view) ? query.view : "paths";
   const base = path || `/jobs/${id}`;
-  tabs(body, COMPARE_VIEWS, view, (k) => href(base, { ...query, view: k }));
+  // the cost along the bar is a tab only when it was computed (an empty tab says nothing);
+  // an address that names it still opens the notice saying why there is none
+  const hasBar = Object.keys(c.bar_costs || {}).length > 0;
+  tabs(body, COMPARE_VIEWS.filter(([k]) => k !== "bar" || hasBar || view === "bar"), view, (k) => href(base, { ...query, view: k }));
   const panel = h("div", { id: "compare-view", "data-view": view });
   body.append(panel);
   const models = modelOrder(c.models || []);
@@ -491,7 +495,7 @@ function drawBar(panel, c, { conds, prefix }) {
   const bar = c.bar_costs || {};
   const bmodels = Object.keys(bar);
   if (!bmodels.length) {
-    panel.append(h("div", { class: "notice", id: "no-bar-costs" }, "This comparison was run without the cost-along-the-bar computation (no bar-cost models in the job's parameters)."));
+    panel.append(h("div", { class: "notice", id: "no-bar-costs" }, "This comparison was run without the cost-along-the-bar computation: launch a compare job with bar cost models ticked (a few models; each is one solve per bar point and condition) to draw it."));
     return;
   }
   const sp = subplots(1, bmodels.length, { titles: bmodels.map(modelLabel), gap: 0.2, vgap: 0.15, xtitle: "cost C(α) of the point-to-point movement", ytitle: "height on the bar y (m)" });
@@ -571,7 +575,9 @@ function drawDeltaPaths(panel, c, { models, conds, prefix }) {
 const PARAMS = ["rp", "mv_deg", "sipc", "joint_coupling_r2"];
 
 function drawParams(panel, c, { models, conds, prefix }) {
-  const sp = subplots(2, 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: 0.2, vgap: 0.32 });
+  // one condition: one value per panel, so the four panels in one short row
+  const one = conds.length === 1;
+  const sp = subplots(one ? 1 : 2, one ? 4 : 2, { titles: PARAMS.map((p) => PARAM_LABELS[p]), gap: one ? 0.35 : 0.2, vgap: 0.32 });
   const traces = [];
   PARAMS.forEach((p, i) => {
     const ax = sp.axis(i);
@@ -591,7 +597,7 @@ function drawParams(panel, c, { models, conds, prefix }) {
     caption: "RP = end height / L, MV = angle of the start→end vector, sIPC > 0 for a concave path, r² = shoulder–elbow coupling. Open black circles: measured, mean ± 1 sd over the trials.",
     traces,
     layout: { ...sp.layout, legend: { orientation: "v", x: 1.02, y: 1 }, margin: { l: 60, r: 180, t: 40, b: 40 } },
-    height: 640,
+    height: one ? 340 : 640,
   });
   const rows = models.map((m) => {
     // conditions whose prediction converged (the others are out of d and r); older results: –

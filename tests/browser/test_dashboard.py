@@ -98,6 +98,10 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
         dz.dispatchEvent(new DragEvent('drop', {dataTransfer: dt, bubbles: true}));
     }"""
     )
+    # no task said: refused before anything is sent (a job would otherwise guess a bar)
+    pg.click("#upload-button")
+    assert "Say the task" in pg.inner_text("#upload-msg")
+    pg.select_option("#upload-task", "point")  # UE-ADL: the fingertip touches a target
     pg.click("#upload-button")
     err = pg.wait_for_selector(".upload-error")
     text = err.inner_text()
@@ -118,6 +122,7 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
     pg.set_input_files("#upload-files", [str(adl / "ADL001FR1.csv"), str(adl / "ADL001FR2.csv")])
     pg.set_input_files("#upload-static", str(adl / "ADL001_static.csv"))
     pg.fill("#upload-condition", "FR")
+    pg.select_option("#upload-task", "point")
     pg.click("#upload-button")
     pg.wait_for_selector("#upload-msg >> text=2 of 2 file(s) uploaded", timeout=60_000)
     links = pg.locator(".uploaded-link").all_inner_texts()
@@ -163,10 +168,12 @@ def test_dashboard_end_to_end(page, service, shared_data, tmp_path):
         # (the one-line inputs first, then the fieldsets of ticks)
         assert sorted(shown) == sorted(props) and len(set(shown)) == len(shown), kind
         for param, prop in props.items():
-            if "enum" in prop:  # a select, the default chosen
+            if "enum" in prop:  # a select, the default chosen (a null one: the empty option)
                 sel = f"#form-{kind} [data-param={param}] select"
                 options = pg.eval_on_selector_all(f"{sel} option", "os => os.map(o => o.value)")
-                assert options == prop["enum"] and pg.input_value(sel) == prop["default"]
+                empty = [""] if prop.get("default") is None else []
+                assert options == empty + prop["enum"], (kind, param, options)
+                assert pg.input_value(sel) == (prop.get("default") or "")
             items = next((s["items"] for s in [prop, *prop.get("anyOf", [])] if "items" in s), {})
             if "enum" in items:  # ticks, the default ticked
                 boxes = f"#form-{kind} [data-param={param}] input"

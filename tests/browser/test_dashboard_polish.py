@@ -99,13 +99,17 @@ def _study_subject(solves: dict, k: int, truth_shift: float, atypical: bool, phi
     }
 
 
-def _insert(url: str, kind: str, subject_id: int | None, items: list[tuple[str, dict]]) -> int:
+def _insert(
+    url: str, kind: str, subject_id: int | None, items: list[tuple[str, dict]], **fields
+) -> int:
+    """A finished job with these result parts (``fields``: other columns, e.g. its outcome)."""
     now = datetime.now(UTC)
     engine = create_engine(url)
     with Session(engine) as session:
-        job = Job(kind=kind, subject_id=subject_id, params={}, status="succeeded",
+        job = Job(kind=kind, subject_id=subject_id, status="succeeded",
                   progress={"fraction": 1.0}, attempts=1, parts_total=len(items),
-                  parts_done=len(items), started_at=now, finished_at=now)  # fmt: skip
+                  parts_done=len(items), started_at=now, finished_at=now,
+                  **{"params": {}, **fields})  # fmt: skip
         session.add(job)
         session.flush()
         for part, payload in items:
@@ -155,7 +159,7 @@ def test_layout_polish_and_the_report(page, service, solves, tmp_path):
     # --- subjects: the table fits its card, every row's links on the screen; masses alike
     goto(pg, "#/subjects")
     pg.wait_for_selector("table.data tbody tr >> text=polish-long")
-    assert pg.evaluate("window.Plotly") is None  # a list view does not load the 4.8 MB bundle
+    assert pg.evaluate("window.Plotly") is None  # a list view does not load the bundle
     dashboard_look = pg.evaluate(
         "() => { const s = getComputedStyle(document.documentElement);"
         " return [s.fontFamily, s.backgroundColor, s.color]; }"
@@ -178,7 +182,7 @@ def test_layout_polish_and_the_report(page, service, solves, tmp_path):
     pg.screenshot(path=str(tmp_path / "subjects.png"), full_page=True)
 
     # --- an IOC job: Plotly from its versioned address, kept by the browser
-    with pg.expect_response(re.compile(r"/static/vendor/plotly-[\d.]+\.min\.js$")) as got:
+    with pg.expect_response(re.compile(r"/static/vendor/plotly-(basic-)?[\d.]+\.min\.js$")) as got:
         goto(pg, f"#/jobs/{ioc_id}")
     assert "immutable" in got.value.headers["cache-control"]
     pg.wait_for_selector("#job-result[data-ready='1']")
