@@ -176,6 +176,16 @@ def test_cli_paper_json_gives_the_claims_table() -> None:
     ]
 
 
+def test_cli_paper_prints_the_claims_for_a_reader() -> None:
+    out = _cli("--subjects", "1", "--models", "hand_jerk")
+    assert out.returncode == 0, out.stderr
+    assert "Figure 9B" in out.stdout and "\nClaims\n" in out.stdout
+    assert "[NO ] hand jerk: Vpeak/Vmean = 1.875" in out.stdout  # with its cause below
+    assert "cause: (Σ)'s equilibrium start and end" in out.stdout
+    assert "Not checkable on a simulated population" in out.stdout
+    assert "hand_jerk from P5" in out.stderr  # progress goes to stderr
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
