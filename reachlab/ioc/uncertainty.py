@@ -225,6 +225,7 @@ def _resample(
     t0 = time.perf_counter()
     conds = resample_conditions(setup.conditions, seed, index)
     out = {"index": int(index), **_refit(token, setup, conds, max_iterations, radius)}
+    out["min_trials"] = min(len(c.paths) for c in conds)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -314,6 +315,20 @@ def _interval(values: np.ndarray, level: float) -> dict[str, float]:
     return {"median": float(med), "low": float(lo), "high": float(hi)}
 
 
+def expanded_level(level: float, n: int | None) -> float:
+    """The percentile level of the expanded percentile interval (Hesterberg 2015): a
+    bootstrap of n trials sees their spread with divisor n, not n − 1, and a normal tail, not
+    Student's; the percentiles taken are Φ(±√(n/(n−1)) t_{n−1}) instead of ``level``'s.  At
+    n = 5 and level 0.9: 0.983; at n = 20: 0.918."""
+    if n is None or n < 2:
+        return level
+    from scipy.stats import norm
+    from scipy.stats import t as student
+
+    z = math.sqrt(n / (n - 1)) * float(student.ppf((1 + level) / 2, n - 1))
+    return float(2 * norm.cdf(z) - 1)
+
+
 def summarise_bootstrap(
     resamples: Sequence[dict[str, Any]], level: float = 0.9, requested: int | None = None
 ) -> dict[str, Any]:
@@ -334,11 +349,15 @@ def summarise_bootstrap(
         return out
     contrib = np.array([r["mean_contributions"] for r in ok])
     weights = np.array([r["weights_normalised"] for r in ok])
-    out["contributions"] = {n: _interval(contrib[:, i], level) for i, n in enumerate(COST_NAMES)}
-    out["weights"] = {n: _interval(weights[:, i], level) for i, n in enumerate(COST_NAMES)}
+    # the fewest trials of a condition sets the small-sample expansion of the percentiles
+    sizes = [r["min_trials"] for r in ok if r.get("min_trials") is not None]
+    pct = expanded_level(level, min(sizes) if sizes else None)
+    out["percentile_level"] = pct
+    out["contributions"] = {n: _interval(contrib[:, i], pct) for i, n in enumerate(COST_NAMES)}
+    out["weights"] = {n: _interval(weights[:, i], pct) for i, n in enumerate(COST_NAMES)}
     out["by_condition"] = {
         c: {
-            n: _interval(np.array([r["contributions"][c][i] for r in ok]), level)
+            n: _interval(np.array([r["contributions"][c][i] for r in ok]), pct)
             for i, n in enumerate(COST_NAMES)
         }
         for c in ok[0]["contributions"]
@@ -746,8 +765,10 @@ def cross_validation_summary(cv: dict[str, Any]) -> dict[str, Any]:
 # 4. anchors across the simplex, and the reported intervals
 
 INTERVAL_RULE = (
-    "low/high = the bootstrap percentile interval at the stated level (a confidence interval of "
-    "the sampling spread of the trials; the forward model measures predictions as the "
+    "low/high = the bootstrap's expanded percentile interval at the stated level (Hesterberg "
+    "2015: percentiles at percentile_level, widened for the few trials per condition; a "
+    "confidence interval of the sampling spread of the trials; the forward model measures "
+    "predictions as the "
     "recordings are, so no processing bias is added); the mixes the data cannot reject are "
     "the identifiability ranges, reported apart and never merged into it"
 )

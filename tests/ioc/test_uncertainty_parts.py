@@ -47,3 +47,19 @@ def test_resamples_one_by_one_from_a_stored_fit_equal_the_bootstrap() -> None:
     assert energy["low"] < energy["median"] < energy["high"]
     with pytest.raises(ParameterError, match="2 trials"):
         bootstrap_setup(subject, [dataclasses.replace(c, paths=c.paths[:1]) for c in conds], stored)
+
+
+def test_the_expanded_percentile_level_against_its_closed_form() -> None:
+    import math
+    from statistics import NormalDist
+
+    from reachlab.ioc.uncertainty import expanded_level
+
+    # Student's t with one degree of freedom is Cauchy: t_p = tan(π (p − ½)), in closed form
+    t = math.tan(math.pi * (0.95 - 0.5))
+    expected = 2 * NormalDist().cdf(math.sqrt(2) * t) - 1
+    assert expanded_level(0.9, 2) == pytest.approx(expected, rel=1e-9)
+    # wider for fewer trials, the plain level for many or unknown
+    assert expanded_level(0.9, 5) > expanded_level(0.9, 10) > expanded_level(0.9, 40) > 0.9
+    assert expanded_level(0.9, 10_000) == pytest.approx(0.9, abs=1e-3)
+    assert expanded_level(0.9, None) == 0.9
