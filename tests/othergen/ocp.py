@@ -292,13 +292,10 @@ def initial_guess(
 
 
 def sample(plan: Plan, times: np.ndarray) -> np.ndarray:
-    """States (len(times), 8) at times in [0, T]: each from its stage's node, integrated
-    with 16 RK4 steps under that stage's constant μ."""
-    sym = symbols_for(plan.arm)
+    """States (len(times), 8) at times in [0, T] (clipped): each from its stage's node,
+    integrated with 16 RK4 steps under that stage's constant μ (all times in one call)."""
+    times = np.clip(np.asarray(times, dtype=float), 0.0, plan.duration)
     h = plan.duration / plan.stages
-    out = np.empty((len(times), 8))
-    for i, t in enumerate(np.clip(times, 0.0, plan.duration)):
-        k = min(int(t // h), plan.stages - 1)
-        dt = t - k * h
-        out[i] = plan.x[k] if dt == 0 else np.asarray(sym.flow(plan.x[k], plan.u[k], dt)).ravel()
-    return out
+    k = np.minimum((times // h).astype(int), plan.stages - 1)
+    flow = symbols_for(plan.arm).flow.map(len(times))
+    return np.asarray(flow(plan.x[k].T, plan.u[k].T, times - k * h)).T
