@@ -87,9 +87,12 @@ def run_ioc(folder: Path, truth: dict) -> dict:
     if out.returncode != 0:
         return {"returncode": out.returncode, "stderr": out.stderr[-500:], "seconds": seconds}
     result = json.loads(out.stdout)
+    fit = result["mean_contributions"]
+    truth_mean = truth["mean_contributions"]
     return {
-        "status": result.get("status"),
-        "contributions": result.get("contributions"),
+        "status": result["status"],
+        "fit": {k: round(v, 4) for k, v in fit.items() if v > 1e-4},
+        "max_abs_error_points": round(100 * max(abs(fit[k] - truth_mean[k]) for k in fit), 1),
         "seconds": round(seconds, 1),
     }
 
