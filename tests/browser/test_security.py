@@ -203,6 +203,8 @@ def test_dashboard_sends_the_key_it_was_given(browser, keyed_service: Service, s
         assert secret not in pg.evaluate("JSON.stringify(localStorage) + document.cookie")
         # A write from the page's form (cookie + the client header).
         pg.fill("#subject-form input[name=name]", "Made From The Page")
+        pg.fill("#subject-form input[name=mass]", "70")  # required, never pre-filled
+        pg.fill("#subject-form input[name=height]", "1.76")
         pg.click("#subject-form button[type=submit]")
         pg.wait_for_selector("#subject-msg .notice")
         names = [s["name"] for s in api.get("/subjects", headers=auth).json()["items"]]
