@@ -60,6 +60,10 @@ class Subject(Base):
     height: Mapped[float] = mapped_column(Float)  # m
     upper_arm_length: Mapped[float | None] = mapped_column(Float)  # m, measured, optional
     forearm_hand_length: Mapped[float | None] = mapped_column(Float)
+    # The left arm's, when measured apart (UE-ADL's subjects.csv has both sides): a left-arm
+    # reach uses them (backend.science.subject_model); None: the pair above serves both arms.
+    left_upper_arm_length: Mapped[float | None] = mapped_column(Float)
+    left_forearm_hand_length: Mapped[float | None] = mapped_column(Float)
     notes: Mapped[str | None] = mapped_column(Text)
     # Free-form metadata (age, sex, handedness, group, ...); the reserved key "generating_mix"
     # holds a known generating cost mix (synthetic subjects), see backend.schemas.GeneratingMix.

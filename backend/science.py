@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Iterable
 from typing import Any
 
 from backend.models import Subject as SubjectRow
@@ -14,19 +15,35 @@ from reachlab.jsonsafe import json_safe
 jsonable = json_safe
 
 
-def subject_model(row: SubjectRow | None, *, plane: str = "vertical") -> Any:
-    """reachlab Subject from a subjects row (the library's default subject when there is none)."""
+def subject_model(
+    row: SubjectRow | None, *, plane: str = "vertical", side: str | None = None
+) -> Any:
+    """reachlab Subject from a subjects row (the library's default subject when there is none);
+    ``side="left"``: the left arm's segment lengths where the row has them."""
     from reachlab.arm import Subject
 
     if row is None:
         return Subject.from_anthropometry(plane=plane)
-    return Subject.from_anthropometry(
-        row.mass,
-        row.height,
-        upper_arm_length=row.upper_arm_length,
-        forearm_hand_length=row.forearm_hand_length,
-        plane=plane,
+    upper, forearm = row.upper_arm_length, row.forearm_hand_length
+    left = (
+        getattr(row, "left_upper_arm_length", None),
+        getattr(row, "left_forearm_hand_length", None),
     )
+    if side == "left" and any(v is not None for v in left):
+        upper, forearm = left
+    return Subject.from_anthropometry(
+        row.mass, row.height, upper_arm_length=upper, forearm_hand_length=forearm, plane=plane
+    )
+
+
+def side_of(trials: Iterable[Any]) -> str | None:
+    """The arm the trials' analyses (TrialAnalysis or its dict) read: "left" when every one is
+    a left-arm reach, else None (the right arm's lengths)."""
+    sides = set()
+    for t in trials:
+        arm = (t.get("arm") if isinstance(t, dict) else getattr(t, "arm", None)) or {}
+        sides.add(arm.get("side") if isinstance(arm, dict) else arm)
+    return "left" if sides == {"left"} else None
 
 
 # CLI flags that a library message may name, and the API's field for each (others: the flag's
@@ -99,7 +116,7 @@ def analyse(
             static=static,
             static_filename=static_filename,
             marker_map=marker_map,
-            subject=subject_model(subject) if subject is not None else None,
+            subject=subject_model(subject, side=arm) if subject is not None else None,
             bar_distance=bar_distance,
             **reading,
         )

@@ -100,17 +100,18 @@ class Remote:
         raise RemoteError(f"no subject named {name!r} on {self.url}", 404)
 
     def ensure_subject(
-        self, name: str, mass: float | None, height: float | None, attributes: dict | None = None
-    ) -> dict:
+        self, name: str, mass: float | None, height: float | None, attributes: dict | None = None,
+        **lengths: float,
+    ) -> dict:  # fmt: skip
         for s in self.subjects():
             if s["name"] == name:
                 return s
         if mass is None or height is None:
             raise RemoteError(f"subject {name!r} is new on {self.url}: give --mass and --height")
-        body = {"name": name, "mass": mass, "height": height}
-        return self.json(
-            "POST", "/subjects", body | ({"attributes": attributes} if attributes else {})
-        )
+        body: dict[str, Any] = {"name": name, "mass": mass, "height": height, **lengths}
+        if attributes:
+            body["attributes"] = attributes
+        return self.json("POST", "/subjects", body)
 
     def upload_trial(
         self, subject_id: int, path: Path, condition: str | None, static: Path | None,
@@ -303,8 +304,16 @@ def subjects_csv_record(csv_path: Path, name: str) -> dict[str, Any] | None:
             }  # fmt: skip
             extra = {k: row[k] for k in ("age_years", "sex", "handedness_score", "start_hand")
                      if row.get(k)}  # fmt: skip
-            return {"name": name, "mass": mass, "height": height,
-                    "attributes": {**extra, "tape_mm": tape, "source": csv_path.name}}  # fmt: skip
+            out: dict[str, Any] = {
+                "name": name, "mass": mass, "height": height,
+                "attributes": {**extra, "tape_mm": tape, "source": csv_path.name},
+            }  # fmt: skip
+            # each side's upper arm as taped (a left-arm reach uses the left one); the tape's
+            # lower arm stops at the wrist, so forearm+hand stays the anthropometric estimate
+            for side, key in (("right", "upper_arm_length"), ("left", "left_upper_arm_length")):
+                if "upper_arm" in tape[side]:
+                    out[key] = tape[side]["upper_arm"] / 1000
+            return out
     return None
 
 

@@ -29,6 +29,7 @@ from backend.types import SafeStr
 Mass = Annotated[float, Field(ge=20.0, le=300.0), JsonNumber]
 Height = Annotated[float, Field(ge=0.5, le=2.5), JsonNumber]
 Segment = Annotated[float, Field(ge=0.05, le=1.5), JsonNumber]
+LEFT_DOC = "the left arm's, m (a left-arm reach uses it; null: the right arm's serves both)"
 
 MAX_ATTRIBUTES = 50
 MAX_ATTRIBUTES_BYTES = 16 * 1024  # the attributes as compact UTF-8 JSON
@@ -116,6 +117,8 @@ class SubjectCreate(BaseModel):
     height: Height = Field(description="body height, m")
     upper_arm_length: Segment | None = None
     forearm_hand_length: Segment | None = None
+    left_upper_arm_length: Segment | None = Field(default=None, description=LEFT_DOC)
+    left_forearm_hand_length: Segment | None = Field(default=None, description=LEFT_DOC)
     notes: SafeStr | None = Field(default=None, max_length=10_000)
     attributes: Attributes = Field(default_factory=dict)
 
@@ -128,6 +131,8 @@ class SubjectUpdate(BaseModel):
     height: Height | None = None
     upper_arm_length: Segment | None = None
     forearm_hand_length: Segment | None = None
+    left_upper_arm_length: Segment | None = Field(default=None, description=LEFT_DOC)
+    left_forearm_hand_length: Segment | None = Field(default=None, description=LEFT_DOC)
     notes: SafeStr | None = Field(default=None, max_length=10_000)
     attributes: Attributes | None = Field(
         default=None, description="replaces the subject's attributes (null: unchanged)"
@@ -143,6 +148,8 @@ class SubjectOut(BaseModel):
     height: float
     upper_arm_length: float | None
     forearm_hand_length: float | None
+    left_upper_arm_length: float | None = Field(default=None, description=LEFT_DOC)
+    left_forearm_hand_length: float | None = Field(default=None, description=LEFT_DOC)
     notes: str | None
     attributes: dict[str, Any] = Field(
         description=ATTRIBUTES_DOC, json_schema_extra=_attributes_schema

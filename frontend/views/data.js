@@ -161,6 +161,8 @@ export async function subjectsView(ctx) {
     field("height (m)", h("input", { name: "height", type: "number", step: "any", min: "0.5", required: true, placeholder: "e.g. 1.76" }), "required"),
     field("upper arm (m)", h("input", { name: "upper_arm_length", type: "number", step: "any", min: "0" }), "optional, measured"),
     field("forearm+hand (m)", h("input", { name: "forearm_hand_length", type: "number", step: "any", min: "0" }), "optional, measured"),
+    field("left upper arm (m)", h("input", { name: "left_upper_arm_length", type: "number", step: "any", min: "0" }), "optional: if the left arm differs"),
+    field("left forearm+hand (m)", h("input", { name: "left_forearm_hand_length", type: "number", step: "any", min: "0" }), "optional: a left-arm reach uses these"),
     field("notes", h("input", { name: "notes" })),
     field(
       "attributes (JSON)",
@@ -180,7 +182,7 @@ export async function subjectsView(ctx) {
         if (parsed.error) return clear(msg, errorBox(parsed.error));
         body[k] = parsed.value;
       } else {
-        body[k] = ["mass", "height", "upper_arm_length", "forearm_hand_length"].includes(k) ? Number(v) : v;
+        body[k] = ["mass", "height", "upper_arm_length", "forearm_hand_length", "left_upper_arm_length", "left_forearm_hand_length"].includes(k) ? Number(v) : v;
       }
     }
     try {

@@ -95,7 +95,8 @@ def upload(args: argparse.Namespace) -> int:
         )
     remote = _remote(args)
     attributes = (record or {}).get("attributes")
-    subject = remote.ensure_subject(name, mass, height, attributes)
+    lengths = {k: v for k, v in (record or {}).items() if k.endswith("_length")}
+    subject = remote.ensure_subject(name, mass, height, attributes, **lengths)
     files = []
     for path in plan.trials:
         condition = args.condition or plan.conditions.get(path)

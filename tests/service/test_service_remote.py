@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.service.conftest import Server, ue_adl_files, ue_adl_subject
+from tests.service.conftest import Server, poll_job, ue_adl_files, ue_adl_subject
 
 pytestmark = [pytest.mark.service, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
@@ -289,5 +289,36 @@ def test_a_ue_adl_folder_goes_in_whole_or_not_at_all(server, shared_data, tmp_pa
         side: {part: float(row[f"{side}_{part}_mm"]) for part in ("upper_arm", "lower_arm")}
         for side in ("left", "right")
     }
+    # each side's taped upper arm; the left-arm reach is modelled with the left one
+    assert subject["upper_arm_length"] == float(row["right_upper_arm_mm"]) / 1000
+    assert subject["left_upper_arm_length"] == float(row["left_upper_arm_mm"]) / 1000
+    assert subject["forearm_hand_length"] is None  # the tape's lower arm stops at the wrist
     assert trial["static_filename"] == "ADL010_static.csv"
     assert trial["arm"] == "left" and trial["condition"] == "FL" and trial["task"] == "point"
+
+
+def test_a_left_arm_reach_uses_the_left_arm_segments(server, running_worker, shared_data) -> None:
+    """A compare job on ADL010's left-arm reach: the model arm's L is the left upper arm plus
+    forearm+hand, not the right's (the two are given apart here)."""
+    src = shared_data / "ue_adl_left" / "ADL010"
+    with server.client() as client:
+        subject = client.post("/subjects", json={
+            "name": "left-segments", "mass": 46.3, "height": 1.65,
+            "upper_arm_length": 0.33, "forearm_hand_length": 0.40,
+            "left_upper_arm_length": 0.29, "left_forearm_hand_length": 0.36,
+        }).json()  # fmt: skip
+        files = {
+            name: (f.name, f.read_bytes())
+            for name, f in (("file", src / "ADL010FL1.csv"), ("static", src / "ADL010_static.csv"))
+        }
+        data = {"subject_id": str(subject["id"]), "condition": "FL", "task": "point"}
+        r = client.post("/trials", data=data, files=files)
+        assert r.status_code == 201, r.text
+        assert r.json()["analysis"]["arm"]["side"] == "left"
+        params = {"models": ["hybrid"], "nodes": 10}
+        body = {"kind": "compare", "subject_id": subject["id"], "params": params}
+        job = client.post("/jobs", json=body).json()
+        done = poll_job(client, job["id"], timeout=300)
+        assert done["status"] == "succeeded", done
+        (item,) = client.get(f"/jobs/{job['id']}/result").json()["items"]
+    assert item["payload"]["subject"]["L"] == pytest.approx(0.29 + 0.36)

@@ -9,7 +9,7 @@ from sqlalchemy.orm import Session
 
 from backend.conditions import condition_trials
 from backend.models import Job, JobPart, Trial
-from backend.science import subject_model
+from backend.science import side_of, subject_model
 from backend.settings import get_settings
 from worker.runners.common import (
     job_provenance,
@@ -32,7 +32,9 @@ def run(
 
     p = job.params
     trials = job_trials(session, job, Trial.analysis)
-    subject, measured = subject_model(subject_row(session, job)), measured_conditions(trials)
+    side = side_of(t.analysis for t in trials)  # a left-arm reach: the left arm's lengths
+    subject = subject_model(subject_row(session, job), side=side)
+    measured = measured_conditions(trials)
     release(session)
     out = compare_models(
         subject,

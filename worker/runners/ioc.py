@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 
 from backend.conditions import condition_trials
 from backend.models import Job, JobPart, Result, Trial
-from backend.science import reanalyse, subject_model
+from backend.science import reanalyse, side_of, subject_model
 from backend.settings import get_settings
 from worker.runners.assess import run_assessment_part
 from worker.runners.common import (
@@ -33,7 +33,7 @@ def inputs(session: Session, job: Job) -> tuple[Any, list[Any], list[Trial]]:
     labels = [t.condition_used for t in trials]
     point = job.params["target"] == "point"
     conditions = conditions_from_trials(analyses, labels, point_to_point=point)
-    return subject_model(row), conditions, trials
+    return subject_model(row, side=side_of(analyses)), conditions, trials
 
 
 def run(

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from backend.conditions import condition_trials
 from backend.models import Job, JobPart, Result, Subject, Trial
-from backend.science import subject_model
+from backend.science import side_of, subject_model
 from backend.settings import get_settings
 from worker.runners.assess import run_assessment_part
 from worker.runners.common import (
@@ -53,7 +53,7 @@ def run(
     grouped_trials = by_condition(trials)
     grouped = condition_trials(trials)
     options = {k: p[k] for k in ("max_evaluations", "costs") if p.get(k)} or None
-    subject = subject_model(subject_row)
+    subject = subject_model(subject_row, side=side_of(t.analysis for t in trials))
     # Any subject with a known generating mix (validated on write: schemas.GeneratingMix, the
     # form run_subject takes) gets the recovery evaluation.
     generating = (subject_row.attributes or {}).get("generating_mix")
@@ -86,7 +86,8 @@ def _inputs(session: Session, subject_id: int, target: str) -> tuple[Any, list[A
     if row is None:
         raise JobFailed(f"subject {subject_id} was deleted")
     trials = subject_trials(session, subject_id, Trial.analysis)
-    return subject_model(row), ioc_conditions(measured_conditions(trials), target)
+    side = side_of(t.analysis for t in trials)
+    return subject_model(row, side=side), ioc_conditions(measured_conditions(trials), target)
 
 
 def _aggregate(session: Session, job: Job) -> dict[str, Any]:
