@@ -3,6 +3,9 @@ never a bar for trials recorded with point targets, and a job says why it chose 
 
 from __future__ import annotations
 
+import contextlib
+
+import httpx
 import pytest
 
 from tests.service.conftest import problem_ok
@@ -31,18 +34,37 @@ def _subject(client, tiny: dict, name: str, task: str | None, n: int = 2) -> tup
     return sid, ids
 
 
+CREATED: list[int] = []
+
+
 def _job(client, sid: int | None, kind: str = "ioc", **params):
-    fit = {"method": "fast", "nodes": 10} if kind == "ioc" else {}
-    body = {"kind": kind, "params": {**fit, **params}}
+    # small jobs (only their parameters are looked at), cancelled when the test ends
+    fit = {"method": "fast", "nodes": 10, "max_evaluations": 2} if kind == "ioc" else {}
+    small = {"models": ["hybrid"], "nodes": 10} if kind == "compare" else {}
+    if kind == "study":
+        small = {"models": ["hybrid"], "max_evaluations": 2}
+    body = {"kind": kind, "params": {**fit, **small, **params}}
     if kind != "study":
         body["subject_id"] = sid
     r = client.post("/jobs", json=body)
     if r.status_code == 202:
-        client.delete(f"/jobs/{r.json()['id']}")  # only its parameters are looked at here
+        CREATED.append(r.json()["id"])
     return r
 
 
-def test_the_target_follows_the_trials_task(server, tiny) -> None:
+@pytest.fixture
+def cancelled_after(server):
+    yield
+    with server.client() as client:
+        for job_id in CREATED:
+            # a cancel racing a worker's claim of the part can fail (a deadlock, a 500 on
+            # main too): the job is small and runs to its end then
+            with contextlib.suppress(httpx.HTTPError):
+                client.delete(f"/jobs/{job_id}")
+    CREATED.clear()
+
+
+def test_the_target_follows_the_trials_task(server, tiny, cancelled_after) -> None:
     with server.client() as client:
         point, point_ids = _subject(client, tiny, "task-point", "point")
         bar, _ = _subject(client, tiny, "task-bar", "bar")
