@@ -1,8 +1,8 @@
 """subjects.left_upper_arm_length, left_forearm_hand_length: the left arm's segments (null: the
 one pair, upper_arm_length / forearm_hand_length, serves both arms)
 
-Revision ID: 0008_left_segments
-Revises: 0007_trial_task
+Revision ID: 0009_left_segments
+Revises: 0008_trial_task
 Create Date: 2026-12-23 22:10:00
 """
 
@@ -11,8 +11,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0008_left_segments"
-down_revision: str | None = "0007_trial_task"
+revision: str = "0009_left_segments"
+down_revision: str | None = "0008_trial_task"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
