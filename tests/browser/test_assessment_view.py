@@ -80,15 +80,16 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
         assert ranges["y"][i] + ranges["plus"][i] == pytest.approx(100 * ident[cost]["max"])
         assert ranges["y"][i] - ranges["minus"][i] == pytest.approx(100 * ident[cost]["min"])
     assert pg.locator("#identifiability table tr:has(td)").count() == len(COSTS)
-    # the caption says what the floor is made of, as the API reports it
+    # the caption names the two things apart and says what the floor is, as the API reports it
     caption = pg.evaluate(
         "document.getElementById('fig-contribution-intervals').closest('figure, section, div')"
         ".parentElement.querySelector('.caption').textContent"
     )
-    assert "noise" in caption and "processing" in caption
-    noise, processing = (float(caption.split(w)[1].split()[0]) for w in ("noise ", "processing "))
+    assert "90 % confidence interval" in caption
+    assert "identifiability range, not a confidence interval" in caption
+    assert "processing" not in caption  # predictions are measured as recordings: no such gap
+    noise = float(caption.split("noise ")[1].split()[0])
     assert noise == pytest.approx(1000 * ident["phi_floor_noise"], abs=5e-3)  # mm, 2 decimals
-    assert processing == pytest.approx(1000 * ident["phi_floor_processing"], abs=5e-3)
     if ident.get("noise_per_mix") and ident["phi_threshold_max"] > ident["phi_threshold"]:
         # mixes far from the optimum carry their own, larger noise term: the caption says so
         largest = float(caption.split("accepted mix ")[1].split()[0])

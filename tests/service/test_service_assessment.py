@@ -38,7 +38,7 @@ def _library_bootstrap(tiny: dict, fit_payload: dict, b: int, seed: int) -> dict
     ]
     conds = conditions_from_trials(trials, [c for _, c in tiny["files"]])
     fit = IocResult.from_dict(fit_payload)
-    # what the CLI reports: the resamples, then the processing bias and the reported intervals
+    # what the CLI reports: the resamples, then the reported intervals
     resampled = bootstrap(subject, conds, fit, b, seed=seed, nodes=NODES)
     return after_bootstrap(subject, conds, fit, resampled, nodes=NODES)["uncertainty"]
 
@@ -208,7 +208,7 @@ def test_a_study_profile_judges_the_generating_mix_by_its_own_threshold(
     assert own == pytest.approx(
         generating_threshold(judged, conds, items[s]["generating"]), rel=1e-6
     )
-    assert own >= items[s]["ioc"]["phi"] + ident["phi_floor_processing"]
+    assert own >= items[s]["ioc"]["phi"]  # Φ* + a noise term that is never negative
     (name,) = items["aggregate"]["subjects"]
     per = items["aggregate"]["recovery"]["per_subject"][name]
     assert per["true_within_phi_floor"] is (items[s]["generating"]["phi"] <= own)
