@@ -24,11 +24,13 @@ stop() {
   trap - INT TERM EXIT
   # Each child runs in its own session (setsid): signal its whole group (celery's pool too).
   for pid in "${pids[@]}"; do kill -TERM -- "-$pid" 2>/dev/null || true; done
-  for _ in $(seq 50); do
+  # 10 s by the clock, not a count of sleeps (each a fork, slow on a loaded machine)
+  local until=$((SECONDS + 10))
+  while [ "$SECONDS" -lt "$until" ]; do
     alive=0
     for pid in "${pids[@]}"; do kill -0 -- "-$pid" 2>/dev/null && alive=1; done
     [ "$alive" = 0 ] && break
-    sleep 0.1
+    sleep 0.2
   done
   for pid in "${pids[@]}"; do kill -KILL -- "-$pid" 2>/dev/null || true; done
   wait 2>/dev/null || true

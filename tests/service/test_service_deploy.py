@@ -4,11 +4,11 @@ with the settings module and with the commands the other tests run; and README c
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import httpx
@@ -122,7 +122,6 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
             start_new_session=True,
         )
     url = f"http://127.0.0.1:{port}/"
-    children: list[int] = []
     try:
         wait_for(
             lambda: url in log.read_text() or proc.poll() is not None,
@@ -130,7 +129,7 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
             "serve.sh to print the URL",
         )
         assert proc.poll() is None, log.read_text()[-3000:]
-        children = [int(p) for p in (tmp_path / "var" / "serve.pids").read_text().split()]
+        children = _serve_pids(tmp_path / "var" / "serve.pids")
         assert len(children) == 3  # the batch and the interactive worker, the API
         with httpx.Client(base_url=url, timeout=30) as client:
             health = client.get("/health").json()
@@ -175,25 +174,39 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
         assert (tmp_path / "var" / "reachlab.sqlite").exists()
         assert list((tmp_path / "var" / "broker").iterdir())
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C goes to the foreground group
-        try:
-            proc.wait(timeout=30)
-        finally:
-            alive = _group_alive(proc.pid)
-            if alive:
-                os.killpg(proc.pid, signal.SIGKILL)
-    assert not alive, "serve.sh left processes behind"
+        # However the test ends: Ctrl-C, then SIGKILL of every process group still there,
+        # serve.sh's and the API's and workers' (each in its own session, named in serve.pids).
+        stopped = _ctrl_c(proc, timeout=120)
+        groups = [proc.pid, *_serve_pids(tmp_path / "var" / "serve.pids")]
+        with contextlib.suppress(AssertionError):
+            wait_for(lambda: not any(map(_group_alive, groups)), 30, "serve.sh's processes")
+        leftovers = [pid for pid in groups if _group_alive(pid)]
+        for pid in leftovers:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(pid, signal.SIGKILL)
+    assert stopped, f"serve.sh did not stop within 120 s of Ctrl-C:\n{log.read_text()[-3000:]}"
     assert "reachlab stopped" in log.read_text()
-    # Its API and worker ran in their own sessions: none of them may survive Ctrl-C.
-    deadline = time.monotonic() + 10
-    while any(_group_alive(pid) for pid in children) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    leftovers = [pid for pid in children if _group_alive(pid)]
-    for pid in leftovers:
-        os.killpg(pid, signal.SIGKILL)
-    assert not leftovers, "the API or the worker survived Ctrl-C"
+    assert not leftovers, "serve.sh, the API or a worker survived Ctrl-C"
     assert not _listening(port)
+
+
+def _ctrl_c(proc: subprocess.Popen, timeout: float) -> bool:
+    """Ctrl-C to serve.sh's (foreground) group; whether it exited within ``timeout`` s."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return False
+    return True
+
+
+def _serve_pids(path: Path) -> list[int]:
+    try:
+        return [int(p) for p in path.read_text().split()]
+    except (OSError, ValueError):
+        return []
 
 
 def _group_alive(pgid: int) -> bool:

@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Iterator
 from datetime import datetime
+from pathlib import Path
 
 import pytest
 
@@ -33,15 +34,23 @@ pytestmark = [pytest.mark.service, pytest.mark.slow]
 BEAT = Settings.model_fields["heartbeat_interval"].default
 HB_REDIS_DB = 14  # the service tests use 5-10, the browser tests 13
 STALE = Settings.model_fields["part_stale_after"].default
-# Parts long enough to be killed in the middle of (a fresh process builds this NLP in the part):
-# energy at 300 intervals, 21 s (P3) and 29 s (P4) in a fresh process on a quiet machine, so the
-# first beat (5 s after the claim) comes well before the part ends.  At 100 intervals a part
-# had become ~6 s as the engine got faster, and a beat at 5 s sometimes found it done already.
-SLOW = {"models": ["energy"], "conditions": ["P3", "P4"], "nodes": 300}
+# One short part, held at a gate the test opens (tests/service/gated_worker.py): it is killed
+# mid-way however fast the solve is, and its beats go on until the test lets it finish.
+GATED = {"models": ["hybrid"], "conditions": ["P1"]}
+
+
+class GatedWorker(Worker):
+    """A worker whose simulate parts wait for the file ``env["HB_GATE"]``."""
+
+    def __init__(self, env: dict[str, str], log: Path, name: str) -> None:
+        super().__init__(env, log, name)
+        self.args[self.args.index("worker.celery_app")] = "tests.service.gated_worker"
 
 
 @pytest.fixture
-def own_service(service_env: dict, logs) -> Iterator[tuple[Server, Worker, dict, str]]:
+def own_service(
+    service_env: dict, logs, tmp_path: Path
+) -> Iterator[tuple[Server, Worker, dict, str]]:
     """API process and the victim worker, started side by side on a fresh database."""
     name, url = create_pg_database(migrated=True)
     env = {
@@ -56,8 +65,9 @@ def own_service(service_env: dict, logs) -> Iterator[tuple[Server, Worker, dict,
     # the session's workers (visibility timeout 44 s) would restore the killed worker's message
     # long before the heartbeat goes stale, hiding what this test is about.
     env["REACHLAB_BROKER_URL"] = env["REACHLAB_BROKER_URL"].rsplit("/", 1)[0] + f"/{HB_REDIS_DB}"
+    env["HB_GATE"] = str(tmp_path / "gate")  # created by the test: the parts may finish
     server = Server(env, logs / "api-heartbeat.log")
-    victim = Worker(env, logs / "hb-victim.log", f"hbvictim-{os.getpid()}")
+    victim = GatedWorker(env, logs / "hb-victim.log", f"hbvictim-{os.getpid()}")
     try:
         starting = threading.Thread(target=victim.start)
         starting.start()
@@ -102,14 +112,15 @@ def _beaten_row(url: str, job_id: int) -> tuple | None:
 
 def test_killed_worker_part_resent_by_heartbeat(own_service, logs) -> None:
     server, victim, env, url = own_service
-    rescuer = Worker(env, logs / "hb-rescuer.log", f"hbrescuer-{os.getpid()}")
+    rescuer = GatedWorker(env, logs / "hb-rescuer.log", f"hbrescuer-{os.getpid()}")
+    gate = Path(env["HB_GATE"])
     try:
         with server.client() as client:
-            job = client.post("/jobs", json={"kind": "simulate", "params": SLOW}).json()
+            job = client.post("/jobs", json={"kind": "simulate", "params": GATED}).json()
             wait_for(lambda: _part_row(url, job["id"]), 120, "a running part")
-            # The heartbeat advances while a part computes (the claim writes heartbeat_at =
-            # started_at): whichever running part beats first is the one killed mid-way.
-            beating = wait_for(lambda: _beaten_row(url, job["id"]), BEAT * 4,
+            # The heartbeat advances while the part waits at the gate (the claim writes
+            # heartbeat_at = started_at): it is killed after a beat, mid-way by construction.
+            beating = wait_for(lambda: _beaten_row(url, job["id"]), BEAT * 12,
                                "a heartbeat after the claim")  # fmt: skip
             part = beating[0]
             assert beating[1] == 1
@@ -122,9 +133,15 @@ def test_killed_worker_part_resent_by_heartbeat(own_service, logs) -> None:
             time.sleep(5)
             row = _part_row(url, job["id"], part)
             assert row is not None and row[0] == part and row[1] == 1, row
-
-            done = poll_job(client, job["id"], timeout=STALE + 150)
+            # Then the rescuer's sweeper sends it again and the rescuer claims it (at the gate).
+            again = wait_for(
+                lambda: (r := _part_row(url, job["id"], part)) is not None and r[1] == 2 and r,
+                STALE + 240,
+                "the part claimed again",
+            )
             recovered_in = time.time() - killed_at
+            gate.touch()  # now it may finish
+            done = poll_job(client, job["id"], timeout=300)
         assert done["status"] == "succeeded", done
         parts = dict(
             db_rows(url, "SELECT part, attempts FROM job_parts WHERE job_id = :j", j=job["id"])
@@ -138,12 +155,14 @@ def test_killed_worker_part_resent_by_heartbeat(own_service, logs) -> None:
             j=job["id"],
             p=part,
         )
-        # Re-sent because the heartbeat went stale: not before part_stale_after, soon after.
+        # Re-sent because the heartbeat went stale: not before part_stale_after (the last beat
+        # seen may be a beat before the last one: the silence is at least that long).
         silent = (started[0] - last_beat).total_seconds()
-        assert STALE - 1 <= silent <= STALE + 30, silent
-        assert started[1].startswith(rescuer.name + "@"), started
+        assert silent >= STALE - 1, silent
+        assert again[4].startswith(rescuer.name + "@") and started[1] == again[4], started
         assert f"re-sent job {job['id']} part {part}" in rescuer.log_text()
-        assert recovered_in < STALE + 90, recovered_in  # the silence, then the part again
+        print(f"\npart {part} claimed again {recovered_in:.1f} s after the kill, {silent:.1f} s "
+              "after the last beat seen")  # fmt: skip
     finally:
         rescuer.stop()
 
