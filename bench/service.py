@@ -1,6 +1,8 @@
 """Service benchmark: prints one JSON object.
 
 - upload latency (median, p99) of a UE-ADL trial (POST /trials, processed by reachlab);
+- hostile files: C3D files that spin ezc3d for ever (``tests/c3d_damage.py``) uploaded while good
+  uploads keep coming, one at a time and as many as there are readers (``bench_hostile``);
 - GET /trials/{id} and GET /jobs/{id} from 50 concurrent clients, after a 5 s warm-up: 30 s at
   an offered 300 requests/s (latency p50/p99, errors), 15 s at 500/s (headroom), then 15 s as
   fast as the server answers (requests/s);
@@ -14,13 +16,14 @@
 Real parts: a fresh PostgreSQL database, Redis (its own database number and queue), uvicorn and
 Celery worker processes started here and stopped at the end.  ``--quick`` shortens every phase.
 Usage: .venv/bin/python bench/service.py [--quick] [--server-workers N] [--skip-jobs]
-       [--only crowd]
+       [--only crowd|hostile]
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import collections
 import contextlib
 import csv
 import json
@@ -179,6 +182,69 @@ def bench_uploads(client: httpx.Client, subject_id: int, n: int) -> tuple[dict, 
         "median_ms": round(1e3 * statistics.median(times), 1),
         "p99_ms": round(1e3 * pct(times, 0.99), 1),
     }, ids
+
+
+def bench_hostile(url: str, subject_id: int) -> dict:
+    """C3D files that spin ezc3d for ever (tests/c3d_damage.py: a parameter's name length set
+    to 127, from the pyomeca fixture and from a C3D reachlab wrote) uploaded while a good
+    upload (a UE-ADL reach and its static trial) is sent every 0.2 s.  Two rounds: one spinning
+    file at a time (a reader stays free: the good uploads are served), then as many at once as
+    there are readers (every reader busy: the good uploads are answered 503 + Retry-After at
+    once).  Each spinning file ends at its readers' CPU limit as a 422."""
+    import threading
+
+    sys.path.insert(0, str(ROOT))
+    from reachlab.io import write_c3d
+    from tests.c3d_damage import HANG_RECIPES, with_name_length
+    from tests.mocap.mocap_synth import reach_markers, synthetic_reach
+
+    with tempfile.TemporaryDirectory() as tmp:
+        written = write_c3d(Path(tmp) / "w.c3d", *reach_markers(synthetic_reach()), 100.0)
+        sources = {"fixture": (UE_ADL.parent / "formats" / "pyomeca_markers_analogs.c3d"),
+                   "written": written}  # fmt: skip
+        hangs = {f"hang-{k}.c3d": with_name_length(sources[k].read_bytes(), *v)
+                 for k, v in HANG_RECIPES.items()}  # fmt: skip
+    reach, static = UE_ADL / "ADL001" / "ADL001FR1.csv", UE_ADL / "ADL001" / "ADL001_static.csv"
+    good = {"file": (reach.name, reach.read_bytes()), "static": (static.name, static.read_bytes())}
+    form = {"subject_id": str(subject_id), "allow_duplicate": "true"}
+
+    def one_round(names: list[str]) -> dict:
+        answers: dict[str, dict] = {}
+
+        def spin(name: str) -> None:
+            with httpx.Client(base_url=url, timeout=600) as c:
+                t0 = time.perf_counter()
+                r = c.post("/trials", data=form, files={"file": (name, hangs[name])})
+                answers[name] = {"status": r.status_code, "s": round(time.perf_counter() - t0, 2),
+                                 "detail": r.json().get("detail", "")[-80:]}  # fmt: skip
+
+        threads = [threading.Thread(target=spin, args=(n,)) for n in names]
+        for t in threads:
+            t.start()
+        good_answers: list[tuple[int, float]] = []
+        with httpx.Client(base_url=url, timeout=600) as c:
+            while any(t.is_alive() for t in threads):
+                t0 = time.perf_counter()
+                r = c.post("/trials", data=form, files=good)
+                good_answers.append((r.status_code, time.perf_counter() - t0))
+                time.sleep(0.2)
+        for t in threads:
+            t.join()
+        codes = collections.Counter(str(code) for code, _ in good_answers)
+        return {
+            "spinning": answers,
+            "good_uploads_meanwhile": dict(codes),
+            "good_answer_max_s": round(max((s for _, s in good_answers), default=0.0), 2),
+            "good_201_median_s": round(
+                statistics.median([s for code, s in good_answers if code == 201] or [0.0]), 2
+            ),
+        }
+
+    names = sorted(hangs)
+    return {
+        "one_at_a_time": [one_round([n]) for n in names],
+        "all_readers_busy": one_round(names),
+    }
 
 
 async def _http_get(
@@ -572,7 +638,7 @@ def main() -> None:
     ap.add_argument("--server-workers", type=int, default=2, help="uvicorn worker processes")
     ap.add_argument("--repeats", type=int, default=2, help="runs of each worker count")
     ap.add_argument("--skip-jobs", action="store_true", help="no job throughput phase")
-    ap.add_argument("--only", choices=["crowd"], help="one phase (after one upload)")
+    ap.add_argument("--only", choices=["crowd", "hostile"], help="one phase (after one upload)")
     ap.add_argument(
         "--baseline", type=Path, metavar="CHECKOUT",
         help="crowd phase: also a server with this checkout's code (e.g. a worktree of main) on "
@@ -622,6 +688,10 @@ def run_phases(
 ) -> None:  # fmt: skip
     subject = client.post("/subjects", json=subject_row()).json()
     result["upload"], trial_ids = bench_uploads(client, subject["id"], n_uploads)
+    if args.only in (None, "hostile"):
+        result["hostile"] = bench_hostile(str(client.base_url).rstrip("/"), subject["id"])
+        if args.only:
+            return
     job = client.post("/jobs", json={"kind": "simulate"}).json()  # a job row to read
     paths = [f"/trials/{trial_ids[0]}", f"/jobs/{job['id']}"]
     for p in paths:

@@ -1,10 +1,10 @@
 """Upload latency with and without the reader processes (reachlab.sandbox): prints JSON.
 
 One PostgreSQL database, two uvicorn servers started here (``REACHLAB_READER_PROCESSES=2``, the
-default, and ``0``: ezc3d in the API process, as before the sandbox), uploads alternated
-between them so the machine's load drifts equally on both: the 2.2 MB pyomeca C3D (markers and
-analogs), an 11 kB synthetic C3D reach, and a UE-ADL Vicon CSV with its static trial (no
-native reader: the same code path in both).  Median and p90 per file and server, and the ratio.
+default, and ``0``: every reader in the API process, as before the sandbox), uploads
+alternated between them so the machine's load drifts equally on both: the 2.2 MB pyomeca C3D
+(markers and analogs), an 11 kB synthetic C3D reach, and a UE-ADL Vicon CSV with its static
+trial (parsed in the readers too since every format is).  Median and p90 per file and server, and the ratio.
 Usage: .venv/bin/python bench/upload.py [--n 15]
 """
 
