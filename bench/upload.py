@@ -4,7 +4,8 @@ One PostgreSQL database, two uvicorn servers started here (``REACHLAB_READER_PRO
 default, and ``0``: every reader in the API process, as before the sandbox), uploads
 alternated between them so the machine's load drifts equally on both: the 2.2 MB pyomeca C3D
 (markers and analogs), an 11 kB synthetic C3D reach, and a UE-ADL Vicon CSV with its static
-trial (parsed in the readers too since every format is).  Median and p90 per file and server, and the ratio.
+trial (parsed in the readers too since every format is).  Median and p90 per file and server,
+and the ratio.
 Usage: .venv/bin/python bench/upload.py [--n 15]
 """
 

@@ -249,9 +249,11 @@ async def cancel_job(job_id: JobId, caller: CallerDep) -> Response:
             .values(status="cancelled", finished_at=now)
         )
         audit(session, caller, "cancel", "job", job_id)
+        session.flush()
+        session.refresh(job)  # before the commit: the lock still keeps a delete out
+        out = json_response(JobOut, job)
         session.commit()
-        session.refresh(job)
-        return json_response(JobOut, job)
+        return out
 
     return await run_in_session(cancel)
 

@@ -95,8 +95,10 @@ async def update_subject(subject_id: SubjectId, body: SubjectUpdate, caller: Cal
         for key, value in changes.items():
             setattr(subject, key, value)
         audit(session, caller, "update", "subject", subject_id, {"fields": sorted(changes)})
+        session.flush()
+        out = json_response(SubjectOut, subject)  # under the lock, as the commit will leave it
         session.commit()
-        return json_response(SubjectOut, subject)
+        return out
 
     return await run_in_session(update)
 

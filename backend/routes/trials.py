@@ -390,8 +390,10 @@ async def update_trial(trial_id: TrialId, body: TrialUpdate, caller: CallerDep) 
             trial.condition = _label(body.condition)
         regroup_subject(session, trial.subject_id)  # a relabel or a new start posture
         audit(session, caller, "update", "trial", trial_id, {"fields": sorted(given)})
+        session.flush()
+        out = json_response(TrialDetail, trial)  # under the lock: its deferred columns load
         session.commit()
-        return json_response(TrialDetail, trial)
+        return out
 
     return await run_in_session(update)
 

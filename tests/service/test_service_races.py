@@ -59,16 +59,19 @@ def rows(pg_url: str) -> Iterator[Callable[..., list[int]]]:
     engine.dispose()
 
 
-def _race(server, requests: list[tuple[str, str]]) -> list[httpx.Response]:
-    """The requests sent at once, each on its own (already open) connection."""
+def _race(server, requests: list) -> list[httpx.Response]:
+    """The requests sent at once, each on its own (already open) connection: (method, path),
+    or a function of the client that sends one."""
     clients = [server.client() for _ in requests]
     barrier = threading.Barrier(len(requests), timeout=60)
     for client in clients:
         client.get("/health")  # connected before the barrier: the requests leave together
 
     def send(i: int) -> httpx.Response:
-        method, path = requests[i]
         barrier.wait()
+        if callable(requests[i]):
+            return requests[i](clients[i])
+        method, path = requests[i]
         if method == "PATCH":
             return clients[i].patch(path, json={"notes": f"round {i}"})
         return clients[i].request(method, path)
@@ -138,3 +141,30 @@ def test_job_cancel_racing_delete_of_its_subject(server, rows, pg_url) -> None:
             assert db_rows(pg_url, "SELECT count(*) FROM jobs WHERE subject_id = :s", s=sid) == [
                 (0,)
             ]
+
+
+def test_upload_racing_delete_of_its_subject(server, shared_data, pg_url) -> None:
+    """The subject deleted while its upload is being read: the upload is a 422 naming the
+    subject (it was a foreign-key error, a 500), or a 201 when it was stored first (the delete
+    then takes it along)."""
+    from tests.service.conftest import ue_adl_files
+
+    files = ue_adl_files(shared_data)
+    form = {
+        "file": ("reach.csv", files["trials"][0].read_bytes()),
+        "static": ("static.csv", files["static"].read_bytes()),
+    }
+    with server.client() as client:
+        for _ in range(ROUNDS // 4):
+            sid = _subject(client)
+
+            def upload(c: httpx.Client, sid: int = sid) -> httpx.Response:
+                return c.post("/trials", data={"subject_id": str(sid)}, files=form)
+
+            up, gone = _race(server, [upload, ("DELETE", f"/subjects/{sid}")])
+            assert gone.status_code == 204, gone.text
+            assert up.status_code in (201, 422), (up.status_code, up.text[:300])
+            if up.status_code == 422:
+                assert f"subject_id {sid} does not exist" in up.json()["detail"], up.text
+            sql = "SELECT count(*) FROM trials WHERE subject_id = :s"
+            assert db_rows(pg_url, sql, s=sid) == [(0,)]
