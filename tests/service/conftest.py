@@ -400,6 +400,54 @@ def running_worker(worker: Worker) -> Worker:
     return worker
 
 
+# --- a broker of the test's own ---------------------------------------------------------------
+
+
+class Broker(Proc):
+    """A redis-server of the test's own: no disk, one port."""
+
+    def __init__(self, port: int, log: Path) -> None:
+        server = shutil.which("redis-server") or "redis-server"
+        args = [server, "--port", str(port), "--bind", "127.0.0.1", "--save", "",
+                "--appendonly", "no"]  # fmt: skip
+        super().__init__(args, {}, log)
+        self.port = port
+
+    def answers(self) -> bool:
+        import redis
+
+        client = redis.Redis(host="127.0.0.1", port=self.port, socket_connect_timeout=1)
+        try:
+            return bool(client.ping())
+        except redis.RedisError:
+            return False
+        finally:
+            client.close()
+
+    def start(self) -> Broker:
+        super().start()
+        wait_for(self.answers, 60, f"redis-server on port {self.port}")
+        return self
+
+    def stop(self) -> None:
+        super().stop()
+        assert not self.answers()
+
+
+@pytest.fixture
+def own_broker(service_env: dict, logs: Path) -> Iterator[tuple[Broker, dict]]:
+    """A redis-server on a free port, and the service environment pointing at it: a test may
+    stop and start it (the machine's Redis, which others use, is never touched)."""
+    if shutil.which("redis-server") is None:
+        pytest.skip("redis-server is not installed")
+    broker = Broker(free_port(), logs / "own-redis.log")
+    env = {**service_env, "REACHLAB_BROKER_URL": f"redis://127.0.0.1:{broker.port}/0"}
+    try:
+        yield broker.start(), env
+    finally:
+        broker.stop()
+
+
 # --- helpers used by the tests -----------------------------------------------------------
 
 

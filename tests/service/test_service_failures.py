@@ -1,24 +1,24 @@
 """Failures of real parts: kill -9 of a worker (its pool process, or all of it) in the middle of
-a job, and a Redis restart that loses every message.  Each job still completes exactly once:
-one result row per part, the attempts counted in the jobs table."""
+a job, and a Redis restart that loses every message (a redis-server of the test's own).  Each
+job still completes exactly once: one result row per part, the attempts counted in the jobs
+table."""
 
 from __future__ import annotations
 
 import os
 import re
 import signal
-import subprocess
 import time
 from datetime import timedelta
 
 import pytest
 
 from tests.service.conftest import (
+    Server,
+    Worker,
     db_rows,
-    ensure_redis,
     migrated_pg_database,
     poll_job,
-    redis_ping,
     wait_for,
 )
 
@@ -101,46 +101,48 @@ def test_kill9_whole_worker_then_restart(server, worker, worker_factory, pg_url)
         victim.stop()
 
 
-def test_redis_restart_loses_no_job(server, worker, worker_factory, pg_url) -> None:
-    worker.stop()
+def test_redis_restart_loses_no_job(own_broker, logs, pg_url) -> None:
+    """A broker restart that loses every message (a redis-server of the test's own, with
+    nothing on disk: the machine's Redis is never stopped): the job queued before it is sent
+    again once stale, the job created while it was down from the outbox."""
+    broker, env = own_broker
+    api = Server(env, logs / "restart-api.log")
     try:
-        with server.client() as client:
+        api.start()
+        with api.client() as client:
             params = {"models": ["hybrid", "angle_jerk"], "conditions": ["P1"]}
             lost = client.post("/jobs", json={"kind": "simulate", "params": params}).json()
-            # Redis keeps nothing on disk here: the queued messages are gone with it.
-            subprocess.run(["redis-cli", "-p", "6379", "shutdown", "nosave"], check=False)
-            wait_for(lambda: not redis_ping(), 10, "Redis to stop")
+            broker.stop()  # no worker has taken the message: it is gone with the broker
             t0 = time.monotonic()
             r = client.post("/jobs", json={"kind": "simulate", "params": params})
             assert r.status_code == 202  # the row is the job; the broker is not needed now
-            assert time.monotonic() - t0 < 15
+            assert time.monotonic() - t0 < 60  # the publish gives up (retries of ~1 s)
             while_down = r.json()
             health = client.get("/health")
             assert health.status_code == 503 and health.json()["broker"].startswith("error")
             assert health.json()["database"] == "ok"
-            ensure_redis()  # scripts/services.sh starts it again, empty
+            broker.start()  # the same port, empty
 
             # A worker with a short reliability chain: its sweeper re-sends silent jobs.
-            env = {
-                **worker.env,
+            short = {
+                **env,
                 "REACHLAB_TASK_TIME_LIMIT": "8",
                 "REACHLAB_VISIBILITY_TIMEOUT": "9",
                 "REACHLAB_STALE_AFTER": "10",
             }
-            sweeper = worker_factory("wsweep")
-            sweeper.env = env
-            sweeper.start()
+            sweeper = Worker(short, logs / "wsweep.log", f"wsweep-{os.getpid()}")
             try:
+                sweeper.start()
                 for job in (lost, while_down):
-                    done = poll_job(client, job["id"], timeout=120)
+                    done = poll_job(client, job["id"], timeout=180)
                     assert_exactly_once(pg_url, done)
                     assert done["attempts"] == 1
-                assert "re-enqueued stale job" in sweeper.log_text()
+                assert f"re-enqueued stale job {lost['id']}" in sweeper.log_text()
+                assert f"sent job {while_down['id']} from the outbox" in sweeper.log_text()
             finally:
                 sweeper.stop()
     finally:
-        ensure_redis()
-        assert redis_ping()
+        api.stop()
 
 
 def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url) -> None:

@@ -10,69 +10,22 @@ starts runs in its own process group and is ended however the test ends.
 from __future__ import annotations
 
 import os
-import shutil
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from tests.service.conftest import Proc, Server, Worker, db_rows, free_port, poll_job, wait_for
+from tests.service.conftest import Server, Worker, db_rows, poll_job
 
 pytestmark = [pytest.mark.service, pytest.mark.slow]
 
 PARAMS = {"models": ["hybrid"], "conditions": ["P1"]}
 
 
-class Broker(Proc):
-    """A redis-server of the test's own: no disk, one port."""
-
-    def __init__(self, port: int, log: Path) -> None:
-        args = ["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save", "",
-                "--appendonly", "no"]  # fmt: skip
-        super().__init__(args, {}, log)
-        self.port = port
-
-    def answers(self) -> bool:
-        import redis
-
-        client = redis.Redis(host="127.0.0.1", port=self.port, socket_connect_timeout=1)
-        try:
-            return bool(client.ping())
-        except redis.RedisError:
-            return False
-        finally:
-            client.close()
-
-    def start(self) -> Broker:
-        super().start()
-        wait_for(self.answers, 60, f"redis-server on port {self.port}")
-        return self
-
-    def stop(self) -> None:
-        super().stop()
-        assert not self.answers()
-
-
-@pytest.fixture
-def own_broker(service_env: dict, logs: Path) -> Iterator[tuple[Broker, dict]]:
-    if shutil.which("redis-server") is None:
-        pytest.skip("redis-server is not installed")
-    broker = Broker(free_port(), logs / "outbox-redis.log")
-    env = {
-        **service_env,
-        "REACHLAB_BROKER_URL": f"redis://127.0.0.1:{broker.port}/0",
-        "REACHLAB_STALE_AFTER": "3600",  # the stale-job sweep cannot be what sends it
-    }
-    try:
-        yield broker.start(), env
-    finally:
-        broker.stop()
-
-
 def test_a_job_sent_while_the_broker_is_down_runs_when_it_is_back(
     own_broker, logs: Path, pg_url: str
 ) -> None:
     broker, env = own_broker
+    env = {**env, "REACHLAB_STALE_AFTER": "3600"}  # the stale-job sweep cannot be what sends it
     api = Server(env, logs / "outbox-api.log")
     worker = Worker(env, logs / "outbox-worker.log", f"woutbox-{os.getpid()}")
     try:
