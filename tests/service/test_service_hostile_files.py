@@ -10,6 +10,7 @@ RSS, and leave no temporary file behind.
 from __future__ import annotations
 
 import collections
+import contextlib
 import random
 import struct
 import time
@@ -288,3 +289,57 @@ def test_a_c3d_that_spins_the_reader_costs_its_cpu_limit_and_a_busy_pool_is_a_50
         assert limit == pytest.approx(HANG_CPU_SECONDS + 0.5 * len(hangs[name]) / 1e6, abs=0.01)
     assert upload("clean.c3d", clean).status_code == 201  # fresh readers serve the next file
     assert len(hang_server.children()) == 2
+
+
+def test_a_reader_spinning_when_its_api_is_killed_stops_at_its_cpu_limit(
+    service_env: dict, logs: Path, tmp_path: Path
+) -> None:
+    """kill -9 of the API process while its reader spins on a hang recipe: the idle reader
+    leaves at once (EOF), the spinning one at its CPU limit, the kernel's (the API that
+    enforced the old wall-clock limit is gone)."""
+    import os
+    import signal
+    import threading
+
+    from tests.c3d_damage import HANG_RECIPES, with_name_length
+
+    env = {
+        **service_env,
+        "REACHLAB_READER_PROCESSES": "2",
+        "REACHLAB_READER_TIME_LIMIT": "600",
+        "REACHLAB_READER_CPU_SECONDS": "3",
+    }
+    server = Server(env, logs / "killed-api.log").start()
+    readers = server.children()
+    try:
+        spin = with_name_length(_small_c3d(tmp_path), *HANG_RECIPES["written"])
+        spun = {pid: _cpu_ticks(pid) for pid in readers}
+        client = httpx.Client(base_url=server.url, timeout=600)
+        sid = client.post("/subjects", json={"name": "k", "mass": 70, "height": 1.7}).json()["id"]
+
+        def upload() -> None:
+            with contextlib.suppress(httpx.HTTPError):  # its API is killed: no answer
+                client.post("/trials", data={"subject_id": str(sid)},
+                            files={"file": ("spin.c3d", spin)})  # fmt: skip
+
+        sender = threading.Thread(target=upload, daemon=True)
+        sender.start()
+        wait_for(lambda: any(_cpu_ticks(p) - spun[p] >= 50 for p in readers), 120, "a spin")
+        os.kill(server.pid, signal.SIGKILL)  # the API process alone, not its group
+
+        def gone(pid: int) -> bool:
+            try:
+                state = Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1][0]
+            except OSError:
+                return True
+            return state == "Z"
+
+        # 3 s of CPU at most: at load 10 a few times that in wall-clock time
+        wait_for(lambda: all(gone(p) for p in readers), 120, "the readers to stop")
+        sender.join(timeout=60)
+        client.close()
+    finally:
+        server.stop()
+        for pid in readers:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
