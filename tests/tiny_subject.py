@@ -16,6 +16,17 @@ def tiny_study(folder: Path) -> dict[str, Any]:
     return {"record": manifest["subjects"][0], "files": files}
 
 
+def analysed_by_condition(tiny: dict[str, Any], subject: Any) -> dict[str, list[dict]]:
+    """The tiny subject's trials read as the CLI reads them, stored analyses by condition."""
+    from reachlab.analysis import load_trial
+
+    trials: dict[str, list[dict]] = {}
+    for path, cond in tiny["files"]:
+        trial = load_trial(path.read_bytes(), filename=path.name, subject=subject)
+        trials.setdefault(cond, []).append(trial.to_dict())
+    return trials
+
+
 def upload_tiny(
     client: Any, tiny: dict[str, Any], name: str = "tiny", *, generating: bool = False
 ) -> int:

@@ -8,13 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from reachlab.analysis import load_trial
 from reachlab.arm import Subject
 from reachlab.compare import measured_condition
 from reachlab.ioc.conditions import resample_conditions
 from reachlab.ioc.metrics import Phi1
 from reachlab.study import aggregate, ioc_conditions, run_subject
-from tests.tiny_subject import tiny_study
+from tests.tiny_subject import analysed_by_condition, tiny_study
 
 pytestmark = pytest.mark.slow
 
@@ -23,10 +22,7 @@ def test_the_generating_mix_gets_its_own_threshold(tmp_path) -> None:
     tiny = tiny_study(tmp_path)
     rec = tiny["record"]
     subject = Subject.from_anthropometry(rec["mass"], rec["height"])
-    trials: dict[str, list[dict]] = {}
-    for path, cond in tiny["files"]:
-        trial = load_trial(path.read_bytes(), filename=path.name, subject=subject)
-        trials.setdefault(cond, []).append(trial.to_dict())
+    trials = analysed_by_condition(tiny, subject)
     seed = 2
     out = run_subject(
         subject, trials, models=["hybrid"],

@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import pytest
 
-from reachlab.analysis import load_trial
 from reachlab.arm import POSTURES, Subject
 from reachlab.compare import measured_condition
 from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ocp import get_solver
 from reachlab.study import _true_contributions
-from tests.tiny_subject import tiny_study
+from tests.tiny_subject import analysed_by_condition, tiny_study
 
 pytestmark = pytest.mark.slow
 
@@ -21,10 +20,7 @@ def test_true_contributions_are_those_of_the_generating_durations(tmp_path) -> N
     tiny = tiny_study(tmp_path)
     rec = tiny["record"]
     subject = Subject.from_anthropometry(rec["mass"], rec["height"])
-    trials: dict[str, list[dict]] = {}
-    for path, cond in tiny["files"]:
-        trial = load_trial(path.read_bytes(), filename=path.name, subject=subject)
-        trials.setdefault(cond, []).append(trial.to_dict())
+    trials = analysed_by_condition(tiny, subject)
     conds = [measured_condition(n, ts) for n, ts in trials.items()]
     truth = _true_contributions(subject, conds, rec["weights"], "bar", "phi1")
     assert truth["converged"]
