@@ -101,9 +101,6 @@ class TrialAnalysis:
     )
     onset_rule: str = "paper"
     bounds_speed: np.ndarray | None = None  # (n,) the speed onset and offset were found on, m/s
-    # white marker noise per coordinate (m), from the fingertip while the arm rests (None: too
-    # few rest frames); the IOC measures its predictions with noise like it
-    marker_noise_m: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able: lists and floats, None for what is unknown (never NaN)."""
@@ -137,7 +134,6 @@ class TrialAnalysis:
                 "vertical": self.vertical,
                 "arm": self.arm,
                 "onset_rule": self.onset_rule,
-                "marker_noise_m": self.marker_noise_m,
             }
         )
 
@@ -436,10 +432,6 @@ def analyse_landmarks(
             f"the movement plane is {arm.plane.tilt_deg:.0f}° from vertical with the vertical "
             f"axis {vertical['axis']} ({vertical['why']})"
         )
-    noise = _rest_noise(
-        np.asarray(landmarks["finger"], dtype=float), smooth["finger"], rate, cutoff_hz, onset,
-        offset,
-    )  # fmt: skip
     result = TrialAnalysis(
         t=t,
         hand=hand,
@@ -474,29 +466,8 @@ def analyse_landmarks(
         vertical=vertical,
         onset_rule=onset_rule,
         bounds_speed=bounds_speed,
-        marker_noise_m=noise,
     )
     return result, arm
-
-
-REST_GUARD_S = 0.15  # rest frames lie this far from the movement's bounds (the filter's reach)
-REST_MIN_FRAMES = 10
-
-
-def _rest_noise(
-    raw: np.ndarray, smooth: np.ndarray, rate: float, cutoff_hz: float, onset: float,
-    offset: float,
-) -> float | None:
-    """White noise per coordinate (m) of a marker: its residual from the low-passed trajectory
-    on the rest frames, whose variance is that of the noise less the share the filter passes
-    (≈ 2 cutoff / rate); None when the recording has too few rest frames."""
-    t = np.arange(len(raw)) / rate
-    rest = (t < onset - REST_GUARD_S) | (t > offset + REST_GUARD_S)
-    if rest.sum() < REST_MIN_FRAMES:
-        return None
-    residual = (raw - smooth)[rest]
-    kept = max(1.0 - 2.0 * cutoff_hz / rate, 0.1)
-    return float(np.sqrt(np.mean(residual**2) / kept))
 
 
 def _vertical(up: str | np.ndarray, why: str) -> dict[str, Any]:

@@ -79,9 +79,7 @@ def _measurement(trials: Sequence[Mapping[str, Any]]) -> Measurement | None:
     if not all(all(t.get(k) is not None for k in keys) for t in trials):
         return None
     return Measurement.of_settings(
-        (t["rate"], t["cutoff_hz"], t["threshold"], t.get("onset_rule", "paper"),
-         t.get("marker_noise_m"))
-        for t in trials
+        (t["rate"], t["cutoff_hz"], t["threshold"], t.get("onset_rule", "paper")) for t in trials
     )
 
 

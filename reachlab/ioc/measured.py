@@ -27,8 +27,6 @@ MAX_STRETCH = 2.0  # planned over measured duration at most (minimum jerk: 1.13)
 TOL_DEG = 0.05  # matching tolerances: crossings are interpolated, so the match is continuous
 TOL_S = 0.002
 TOL_M = 0.0002
-NOISE_DRAWS = 8  # noise realisations a prediction is measured with (their mean is compared)
-NOISE_SEED = 20261223
 
 
 @dataclass(frozen=True)
@@ -39,32 +37,23 @@ class Measurement:
     cutoff_hz: float = 10.0
     threshold: float = 0.05
     onset_rule: str = "paper"
-    # the recordings' white marker noise per coordinate (m): it lifts their speed over the 5 %
-    # level before the movement starts (at 2 mm, the noise at rest is 12-17 % of a slow reach's
-    # peak speed), so predictions are measured with the same noise, in NOISE_DRAWS fixed draws
-    noise_m: float = 0.0
 
     @classmethod
     def of_trials(cls, trials: Any) -> Measurement:
         """The processing of analysed trials (``TrialAnalysis``)."""
-        return cls.of_settings(
-            (t.rate, t.cutoff_hz, t.threshold, t.onset_rule, t.marker_noise_m) for t in trials
-        )
+        return cls.of_settings((t.rate, t.cutoff_hz, t.threshold, t.onset_rule) for t in trials)
 
     @classmethod
     def of_settings(cls, rows: Any) -> Measurement:
-        """From (rate, cutoff, threshold, onset rule, marker noise or None) per trial: their
-        median rate (the interpolated crossings make the analysis nearly rate-free) and noise,
-        and their shared settings."""
+        """From (rate, cutoff, threshold, onset rule) per trial: their median rate (the
+        interpolated crossings make the analysis nearly rate-free) and their shared settings."""
         rows = list(rows)
-        settings = {(float(r[1]), float(r[2]), str(r[3])) for r in rows}
+        settings = {(float(c), float(th), str(rule)) for _, c, th, rule in rows}
         if len(settings) != 1:
             raise ParameterError("the trials of a condition were analysed with different settings")
         cutoff, threshold, rule = settings.pop()
         rate = float(np.median([r[0] for r in rows]))
-        noises = [float(r[4]) for r in rows if len(r) > 4 and r[4] is not None]
-        return cls(rate=rate, cutoff_hz=cutoff, threshold=threshold, onset_rule=rule,
-                   noise_m=float(np.median(noises)) if noises else 0.0)  # fmt: skip
+        return cls(rate=rate, cutoff_hz=cutoff, threshold=threshold, onset_rule=rule)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -72,7 +61,6 @@ class Measurement:
             "cutoff_hz": self.cutoff_hz,
             "threshold": self.threshold,
             "onset_rule": self.onset_rule,
-            "noise_m": self.noise_m,
         }
 
 
@@ -145,38 +133,17 @@ def measure(
     landmarks = {
         role: SHOULDER_LAB_M + np.column_stack([zeros, px, py]) for role, (px, py) in planar.items()
     }
-    draws = []
-    for k in range(NOISE_DRAWS if measurement.noise_m > 0 else 1):
-        marked = landmarks
-        if measurement.noise_m > 0:  # common random numbers: Φ stays a function of α
-            rng = np.random.default_rng([NOISE_SEED, k])
-            marked = {r: p + rng.normal(0.0, measurement.noise_m, p.shape)
-                      for r, p in landmarks.items()}  # fmt: skip
-        a, _ = analyse_landmarks(
-            marked, rate, subject=subject, up="z", cutoff_hz=measurement.cutoff_hz,
-            threshold=measurement.threshold, onset_rule=measurement.onset_rule,
-            bar_distance=bar_distance,
-        )  # fmt: skip
-        draws.append(a)
-    a = draws[0]
-    hand = np.mean([d.hand for d in draws], axis=0)
-    theta = np.mean([d.theta for d in draws], axis=0)
-    speed = np.mean([d.speed for d in draws], axis=0)
-    md = float(np.mean([d.features.md for d in draws]))
-    features = a.features
-    if len(draws) > 1:  # the features of the mean measured movement, as a condition's are
-        from reachlab.features import path_features
-
-        features = path_features(
-            np.linspace(0.0, md, len(hand)), hand, subject.L, theta=theta, speed=speed,
-            bar_x=bar_distance,
-        )  # fmt: skip
+    a, _ = analyse_landmarks(
+        landmarks, rate, subject=subject, up="z", cutoff_hz=measurement.cutoff_hz,
+        threshold=measurement.threshold, onset_rule=measurement.onset_rule,
+        bar_distance=bar_distance,
+    )  # fmt: skip
+    hand = np.asarray(a.hand, dtype=float)
     return Measured(
-        path=hand, theta=theta, speed=speed,
-        theta0=np.mean([d.theta0 for d in draws], axis=0), duration=md, end=hand[-1],
-        onset_s=float(np.mean([d.onset_s for d in draws])) - rest / rate,
-        offset_s=float(np.mean([d.offset_s for d in draws])) - rest / rate,
-        features=features,
+        path=hand, theta=np.asarray(a.theta, dtype=float), speed=np.asarray(a.speed, dtype=float),
+        theta0=np.asarray(a.theta0, dtype=float), duration=float(a.features.md), end=hand[-1],
+        onset_s=float(a.onset_s) - rest / rate, offset_s=float(a.offset_s) - rest / rate,
+        features=a.features,
     )  # fmt: skip
 
 

@@ -10,12 +10,11 @@ bench/calibration.py measures coverage at study scale on a second, independent g
 from __future__ import annotations
 
 import dataclasses
-import json
 
 import numpy as np
 import pytest
 
-from reachlab.analysis import analyse_landmarks, load_trial
+from reachlab.analysis import analyse_landmarks
 from reachlab.arm import POSTURES, Subject
 from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ioc import run_ioc
@@ -67,7 +66,7 @@ def test_the_measured_prediction_finds_the_planned_start_and_duration(subject) -
     weights = weights_vector(weights=HYBRID)
     post = POSTURES["P4"]
     (cond,) = _recorded_conditions(subject, weights, ("P4",), 1, seed=0, **EXACT)
-    assert cond.measurement.rate == RATE_HZ
+    assert cond.measurement == Measurement(rate=RATE_HZ)
     assert cond.duration < post.duration - 0.03  # the 5 % rule trims the ends
     ev = InnerEvaluator(subject, [cond], [Phi1(cond.paths)], InnerConfig(nodes=NODES))
     sol, path, matched = ev.solve_condition(weights, cond)
@@ -117,7 +116,7 @@ def test_the_true_mix_fits_its_own_recordings_only_when_measured_alike(subject) 
 def test_the_fit_and_its_confidence_interval_hold_the_truth(subject) -> None:
     # the hybrid with its two costs searched, recordings with trial-to-trial variability: the
     # fit lands within 5 points of the truth, and the reported interval is the bootstrap's
-    # expanded percentile interval at its level (nothing merged into it), near the truth
+    # percentile interval at its level (nothing merged into it) and holds the truth
     truth = weights_vector(weights=HYBRID)
     costs = ["angle_acceleration", "energy"]
     conds = _recorded_conditions(subject, truth, ("P2", "P4"), trials=4, seed=12)
@@ -128,7 +127,7 @@ def test_the_fit_and_its_confidence_interval_hold_the_truth(subject) -> None:
     for n in costs:
         i = COST_NAMES.index(n)
         assert abs(fit.mean_contributions()[i] - true_mean[i]) < 0.05, (n, fit.mean_contributions())
-    out = assess(subject, conds, fit, bootstrap=10, seed=12, processes=2,
+    out = assess(subject, conds, fit, bootstrap=5, seed=12, processes=2,
                  ioc_options={"nodes": NODES})  # fmt: skip
     unc = out["uncertainty"]
     assert unc["interval_rule"] == INTERVAL_RULE and unc["interval_kind"] == "confidence"
@@ -136,32 +135,5 @@ def test_the_fit_and_its_confidence_interval_hold_the_truth(subject) -> None:
     for n in costs:
         iv = unc["contributions"][n]
         t = true_mean[COST_NAMES.index(n)]
-        # within a point of it: on this tiny set (2 postures x 4 trials) every refit sits
-        # 0.1 point below the truth; coverage itself is bench/calibration.py's to measure
-        assert iv["low"] - 0.01 <= t <= iv["high"] + 0.01, (n, iv, t)
+        assert iv["low"] <= t <= iv["high"], (n, iv, t)
         assert iv["high"] - iv["low"] < 0.25  # informative: its width counts
-
-
-@pytest.mark.parametrize("noise_mm", [0.5, 2.0])
-def test_the_marker_noise_the_predictions_are_measured_with_is_the_recordings(
-    subject, noise_mm
-) -> None:
-    # reachlab.synth's marker error: 0.5 mm of white jitter plus a slow part (1 Hz) making up
-    # noise_mm RMS; the estimate, from the fingertip at rest, is the white part only (the slow
-    # one passes the 10 Hz filter as movement would, and does not trip the onset rule)
-    weights = weights_vector(weights=HYBRID)
-    (cond,) = _recorded_conditions(
-        subject, weights, ("P2",), 3, seed=5, noise_mm=noise_mm, endpoint_sd=0.0
-    )
-    assert cond.measurement.noise_m == pytest.approx(0.5e-3, rel=0.15)
-
-
-def test_the_marker_noise_of_another_generators_recordings() -> None:
-    # tests/othergen's recordings: 2 mm of white noise per coordinate plus soft-tissue drift
-    from pathlib import Path
-
-    folder = Path(__file__).resolve().parents[1] / "data" / "othergen_hybrid"
-    truth = json.loads((folder / "truth.json").read_text())
-    body = Subject.from_anthropometry(truth["subject"]["mass_kg"], truth["subject"]["height_m"])
-    noise = [load_trial(f, subject=body).marker_noise_m for f in sorted(folder.glob("*.trc"))]
-    assert float(np.median(noise)) == pytest.approx(truth["noise_mm"] * 1e-3, rel=0.15)
