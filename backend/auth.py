@@ -44,6 +44,7 @@ COOKIE = "reachlab_key"
 CLIENT_HEADER = "x-reachlab-client"
 SECRET_PREFIX = "rlk_"
 CACHE_SECONDS = 2.0
+MISS_RELOAD_S = 0.25  # an unknown secret reads the keys again, at most this often
 SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 BOOTSTRAP_NAME = "REACHLAB_API_TOKEN"
 
@@ -140,27 +141,39 @@ def _cached_keys() -> dict[str, Caller | None] | None:
     return entry[1] if entry is not None and entry[0] > time.monotonic() else None
 
 
-def _keys_now() -> dict[str, Caller | None]:
+def _keys_now(*, missed: bool = False) -> dict[str, Caller | None]:
+    """The cached keys, read again when stale, or after a miss when they were read more than
+    MISS_RELOAD_S ago (a key created a moment ago by another process is known at once; a flood
+    of made-up keys costs at most one read per MISS_RELOAD_S)."""
+    url = get_settings().database_url
     keys = _cached_keys()
-    if keys is None:
+    loaded = _keys.get(url, (0.0, None))[0] - CACHE_SECONDS
+    if keys is None or (missed and time.monotonic() - loaded > MISS_RELOAD_S):
         keys = _load_keys()
-        _keys[get_settings().database_url] = (time.monotonic() + CACHE_SECONDS, keys)
+        _keys[url] = (time.monotonic() + CACHE_SECONDS, keys)
     return keys
 
 
 def resolve_secret(secret: str) -> Caller | None:
     """The caller a secret names, or None (unknown or revoked).  Blocking: call off the loop."""
-    return _bootstrap(secret) or _keys_now().get(secret_hash(secret))
+    if (caller := _bootstrap(secret)) is not None:
+        return caller
+    digest = secret_hash(secret)
+    keys = _keys_now()
+    if digest not in keys:
+        keys = _keys_now(missed=True)
+    return keys.get(digest)
 
 
 async def resolve_secret_async(secret: str) -> Caller | None:
     if (caller := _bootstrap(secret)) is not None:
         return caller
+    digest = secret_hash(secret)
     keys = _cached_keys()
-    if keys is None:  # one read of the table per CACHE_SECONDS, whatever the traffic
+    if keys is None or digest not in keys:  # one read per CACHE_SECONDS (MISS_RELOAD_S on a miss)
         async with _reload_lock():
-            keys = _cached_keys() or await run_in_threadpool(_keys_now)
-    return keys.get(secret_hash(secret))
+            keys = await run_in_threadpool(_keys_now, missed=keys is not None)
+    return keys.get(digest)
 
 
 _reload: RunVar[anyio.Lock] = RunVar("reachlab_key_reload")

@@ -10,8 +10,8 @@
   and ``Infinity``, which the database's JSON then refuses; bounds (``ge``/``le``) refuse them
   already, so this is for numbers without bounds.
 
-``SafeStr`` declares its pattern in the OpenAPI schema, so generated clients and Schemathesis
-know what is refused.
+``SafeStr`` declares its NUL rule as a pattern in the OpenAPI schema, so generated clients and
+Schemathesis know what is refused (the surrogate rule is the validator's alone: see NUL_FREE).
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ from pydantic import AfterValidator, Field, GetJsonSchemaHandler
 from pydantic.json_schema import JsonSchemaValue
 from pydantic_core import CoreSchema, PydanticCustomError
 
-# JSON Schema pattern (ECMA 262 without the "u" flag, so it sees UTF-16 code units): no U+0000
-# and no surrogate except as a pair (an astral character such as an emoji).  Python's JSON
-# parser joins an escaped pair into one character, so the server's check sees lone ones only.
-NUL_FREE = "^(?:[^\\x00\\ud800-\\udfff]|[\\ud800-\\udbff][\\udc00-\\udfff])*$"
+# JSON Schema (ECMA 262) pattern: no U+0000.  Lone surrogates are refused by the validator
+# (a 422 naming the rule) but not written into the pattern: surrogate escapes in a pattern are
+# not a regex that schema tools (Schemathesis, hypothesis-jsonschema) compile, and generated
+# Unicode text never holds one.
+NUL_FREE = "^[^\\x00]*$"
 
 NUL_MESSAGE = "must not contain a NUL character (U+0000)"
 SURROGATE_MESSAGE = "must not contain a lone UTF-16 surrogate (U+D800-U+DFFF): not Unicode text"

@@ -21,7 +21,7 @@ import pytest
 import yaml
 from fastapi.routing import APIRoute
 
-from backend.auth import CACHE_SECONDS
+from backend.auth import MISS_RELOAD_S
 from tests.processes import create_key
 from tests.service.conftest import (
     COMPOSE,
@@ -439,8 +439,9 @@ def test_withdrawal_deletes_jobs_and_results_sqlite(sqlite_service, shared_data)
 
 
 def test_a_made_up_key_costs_no_query(make_client, keyed_url, keys) -> None:
-    """Each API process holds every key's hash (read at most every CACHE_SECONDS): a flood of
-    made-up keys is answered from memory, where each was a query before."""
+    """Each API process holds every key's hash (read at most every CACHE_SECONDS, or every
+    MISS_RELOAD_S after an unknown secret, so that a key created a moment ago works): a flood
+    of made-up keys is answered from memory, where each was a query before."""
     from sqlalchemy import event
 
     from backend.db import get_engine
@@ -463,8 +464,8 @@ def test_a_made_up_key_costs_no_query(make_client, keyed_url, keys) -> None:
         event.remove(engine, "before_cursor_execute", count)
     elapsed = time.monotonic() - t0
     key_reads = [q for q in queries if "api_keys" in q]
-    # one read of the keys per CACHE_SECONDS at most, however long the 200 requests took
-    assert len(key_reads) <= 1 + elapsed / CACHE_SECONDS, (len(key_reads), elapsed)
+    # one read of the keys per MISS_RELOAD_S at most, however long the 200 requests took
+    assert len(key_reads) <= 1 + elapsed / MISS_RELOAD_S, (len(key_reads), elapsed)
 
 
 def test_failed_authentications_from_one_address_are_limited(make_client, keyed_url, keys):
