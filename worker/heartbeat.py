@@ -26,16 +26,17 @@ log = logging.getLogger("reachlab.heartbeat")
 
 
 def beat(job_id: int, part: str) -> None:
-    """One heartbeat of a running part (and its job) in a short transaction."""
+    """One heartbeat of a running part (and its job) in a short transaction: the job row
+    first, in the routes' lock order (a part first deadlocked with a cancel)."""
     now = utcnow()
     with new_session() as s:
+        s.execute(
+            update(Job).where(Job.id == job_id, Job.status == "running").values(heartbeat_at=now)
+        )
         s.execute(
             update(JobPart)
             .where(JobPart.job_id == job_id, JobPart.part == part, JobPart.status == "running")
             .values(heartbeat_at=now)
-        )
-        s.execute(
-            update(Job).where(Job.id == job_id, Job.status == "running").values(heartbeat_at=now)
         )
         s.commit()
 

@@ -40,6 +40,13 @@ class Cancelled(Exception):
 # --- small database helpers (each its own short transaction) -----------------------------
 
 
+def _lock_job(session: Session, job_id: int) -> None:
+    """Lock the job row first, as the API's routes do (backend/rows.py: subject, trials, job,
+    then its parts): a worker transaction that updated a part before its job deadlocked with
+    a cancel that holds the job and waits for the parts."""
+    session.execute(select(Job.id).where(Job.id == job_id).with_for_update())
+
+
 def _cancelled(session: Session, job_id: int) -> bool:
     row = session.execute(select(Job.status, Job.cancel_requested).where(Job.id == job_id)).first()
     return row is None or row.cancel_requested or row.status in TERMINAL
@@ -48,6 +55,7 @@ def _cancelled(session: Session, job_id: int) -> bool:
 def _fail_job(job_id: int, part: str, message: str) -> None:
     with new_session() as s:
         now = utcnow()
+        _lock_job(s, job_id)
         s.execute(
             update(JobPart)
             .where(JobPart.job_id == job_id, JobPart.part == part)
@@ -128,6 +136,7 @@ class _Throttle:
 def _claim(session: Session, job_id: int, part: str, host: str) -> int | None:
     """Mark the part running and count the attempt; None when there is nothing to do."""
     now = utcnow()
+    _lock_job(session, job_id)
     claimed = session.execute(
         update(JobPart)
         .where(
@@ -168,6 +177,7 @@ def _store(job_id: int, part: JobPart, kind: str, payload: dict[str, Any], host:
     """Result row + part done + job counter in one transaction; a duplicate is a no-op."""
     with new_session() as s:
         now = utcnow()
+        _lock_job(s, job_id)
         if _cancelled(s, job_id):
             s.rollback()
             _mark_part(job_id, part.part, "cancelled")

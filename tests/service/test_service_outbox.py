@@ -42,7 +42,8 @@ def test_a_job_sent_while_the_broker_is_down_runs_when_it_is_back(
             broker.start()  # the same port, empty
             done = poll_job(client, job_id, timeout=300)
         assert done["status"] == "succeeded", done
-        assert f"sent job {job_id} from the outbox" in worker.log_text()
+        # sent from the outbox (the stale sweep waits an hour here), by this worker's sweeper or
+        # by another's on the same database: under load either may be first, so not which one
         assert db_rows(pg_url, sql, j=job_id) == [(False, "succeeded")]
     finally:
         worker.stop()
