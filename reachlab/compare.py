@@ -258,16 +258,15 @@ def compare_models(
                 break
             report(f"{model} from {cond.name}")
             # measured as the recordings are (reachlab.ioc.measured), when they say how
-            sol, matched = predict(
+            sol, _, matched = predict(
                 solver, MODELS[model], subject, cond, point_target=target == "point"
             )
             done += 1
-            normalised = _time_normalised(sol)
-            hand = sol.hand
-            if matched is not None:
+            if matched is None:
+                hand, normalised = sol.hand, _time_normalised(sol)
+            else:
                 m = matched.measured
-                hand = m.path
-                normalised = {"hand": m.path, "theta": m.theta, "speed": m.speed}
+                hand, normalised = m.path, {"hand": m.path, "theta": m.theta, "speed": m.speed}
             params = _parameters(hand, arm_length, normalised["theta"])
             predicted[model][cond.name] = {
                 "converged": bool(sol.converged),

@@ -142,7 +142,7 @@ def _true_contributions(
     contributions are those of a non-optimal movement, not the truth."""
     from reachlab.costs import weights_vector
     from reachlab.ioc.measured import predict
-    from reachlab.ioc.metrics import make_metric, time_normalised
+    from reachlab.ioc.metrics import make_metric
     from reachlab.ocp import get_solver
 
     alpha = weights_vector(weights=dict(weights))
@@ -153,14 +153,12 @@ def _true_contributions(
     not_converged = []
     planned = {}
     for m in measured:
-        sol, matched = predict(solver, alpha, subject, m, point_target=target == "point")
+        sol, hand, matched = predict(solver, alpha, subject, m, point_target=target == "point")
         contributions[m.name] = dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True))
         if matched is not None:
             planned[m.name] = matched.nuisance.to_dict()
         if sol.converged:
-            hands[m.name] = (
-                time_normalised(sol.t, sol.hand) if matched is None else matched.measured.path
-            )
+            hands[m.name] = hand
             phis[m.name] = make_metric(metric, list(m.paths)).errors(hands[m.name]).phi
         else:
             not_converged.append(m.name)

@@ -78,11 +78,11 @@ export function drawContributionIntervals(parent, r, prefix = "") {
     csv: () => [["cost", "fit", "boot_median", "boot_low", "boot_high", "ident_min", "ident_max", "trades_with"], COSTS.map((c) => [c, r.mean_contributions?.[c], unc?.[c]?.median, unc?.[c]?.low, unc?.[c]?.high, ident?.[c]?.min, ident?.[c]?.max, ident?.[c]?.max_trades_with ?? ident?.[c]?.min_trades_with ?? ""])],
     height: 380,
   });
-  const vague = ident ? COSTS.filter((c) => ident[c]?.searched && ident[c].max - ident[c].min >= 0.5) : [];
+  const vague = ident?.not_identifiable || [];
   if (vague.length) {
-    parent.append(h("div", { class: "notice warn", id: `${prefix}not-identifiable` }, vague.map((c) => {
-      const t = ident[c].min_trades_with || ident[c].max_trades_with;
-      return `${COST_SHORT[c] || c} is not identifiable from these conditions (anywhere in ${fmt(100 * ident[c].min, 0)}–${fmt(100 * ident[c].max, 0)} %)${t ? `: it trades with ${COST_SHORT[t] || t}` : ""}.`;
+    parent.append(h("div", { class: "notice warn", id: `${prefix}not-identifiable` }, vague.map((v) => {
+      const t = v.trades_with;
+      return `${COST_SHORT[v.cost] || v.cost} is not identifiable from these conditions (anywhere in ${fmt(100 * v.min, 0)}–${fmt(100 * v.max, 0)} %)${t ? `: it trades with ${COST_SHORT[t] || t}` : ""}.`;
     }).join(" ")));
   }
   if (ident) {

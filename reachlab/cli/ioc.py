@@ -240,22 +240,16 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-NOT_IDENTIFIABLE_SPAN = 0.5  # a contribution range this wide says the data cannot tell
-
-
 def identifiability_words(ident: dict[str, Any]) -> list[str]:
-    """What the identifiability ranges say, in words: the costs whose contribution these
-    recordings cannot pin down, and the costs each one trades with."""
+    """What the identifiability ranges say, in words (``not_identifiable``): the costs whose
+    contribution these recordings cannot pin down, and the costs each one trades with."""
     out = []
-    for name in COST_NAMES:
-        r = ident.get(name) or {}
-        if r.get("searched") and r["max"] - r["min"] >= NOT_IDENTIFIABLE_SPAN:
-            trade = r.get("min_trades_with") or r.get("max_trades_with")
-            with_ = f": it trades with {trade}" if trade else ""
-            out.append(
-                f"{name} is not identifiable from these conditions (anywhere in "
-                f"{100 * r['min']:.0f}–{100 * r['max']:.0f} %){with_}"
-            )
+    for r in ident.get("not_identifiable") or []:
+        with_ = f": it trades with {r['trades_with']}" if r["trades_with"] else ""
+        out.append(
+            f"{r['cost']} is not identifiable from these conditions (anywhere in "
+            f"{100 * r['min']:.0f}–{100 * r['max']:.0f} %){with_}"
+        )
     return out
 
 

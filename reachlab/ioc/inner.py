@@ -27,8 +27,8 @@ import numpy as np
 
 from reachlab.arm import Subject
 from reachlab.ioc.conditions import Condition
-from reachlab.ioc.measured import Matched, Nuisance, solve_measured
-from reachlab.ioc.metrics import Phi1, time_normalised
+from reachlab.ioc.measured import Matched, Nuisance, prediction
+from reachlab.ioc.metrics import Phi1
 
 
 @dataclass(frozen=True)
@@ -195,29 +195,15 @@ class InnerEvaluator:
     ) -> tuple[Any, np.ndarray, Matched | None]:
         """The condition's prediction at α: (solution, path to score, match).  A measured
         condition's path is the prediction's measurement, its nuisance matched (``measured``)."""
-        point = self.config.target == "point"
-        warm_sol = None if warm is None else warm.solution
-        if cond.measurement is None:
-            sol = self._ocp(alpha, cond.theta0, cond.duration, cond.end_point if point else None,
-                            warm_sol)  # fmt: skip
-            return sol, time_normalised(sol.t, sol.hand), None
         from reachlab.ocp import angles_at
 
-        m = solve_measured(
+        return prediction(
             lambda rest, planned, end, w: self._ocp(alpha, rest, planned, end, w),
             lambda sol, planned, t: angles_at(self.solver, sol, planned, t),
-            self.subject, cond, cond.measurement, point_target=point,
-            start=None if warm is None else warm.nuisance, warm=warm_sol,
+            self.subject, cond, point_target=self.config.target == "point",
+            start=None if warm is None else warm.nuisance,
+            warm=None if warm is None else warm.solution,
         )  # fmt: skip
-        if m is None:  # no converged OCP: the unmeasured cold solve says why
-            sol = self._ocp(alpha, cond.theta0, cond.duration, cond.end_point if point else None,
-                            None)  # fmt: skip
-            return sol, time_normalised(sol.t, sol.hand), None
-        # a match that missed its tolerances is still this mix's closest measured prediction
-        # (penalising it would wall off mixes with slow tails); the result names it
-        sol = m.solution
-        sol.n_solves = m.solves
-        return sol, m.measured.path, m
 
     def solve_condition(
         self, alpha: np.ndarray, cond: Condition

@@ -246,46 +246,70 @@ def solve_measured(
     angles: Callable[[Any, float, np.ndarray], np.ndarray],
     subject: Subject,
     condition: Any,
-    measurement: Measurement,
     *,
     point_target: bool = False,
     start: Nuisance | None = None,
     warm: Any = None,
 ) -> Matched | None:
-    """A mix's prediction for a condition, measured like its recordings: ``solve(rest,
-    planned duration, end point, warm)`` is the mix's OCP and ``angles(solution, planned
-    duration, times)`` its joint angles at any times (``reachlab.ocp.angles_at``)."""
+    """A mix's prediction for a condition, measured like its recordings
+    (``condition.measurement``): ``solve(rest, planned duration, end point, warm)`` is the
+    mix's OCP and ``angles(solution, planned duration, times)`` its joint angles at any times
+    (``reachlab.ocp.angles_at``)."""
     end = condition.end_point if point_target else None
 
     def run(nu: Nuisance, warm_start: Any) -> Any:
         return solve(nu.rest, nu.planned, nu.end_point if point_target else None, warm_start)
 
     def meas(sol: Any, nu: Nuisance) -> Measured:
-        return measure(nu.planned, lambda t: angles(sol, nu.planned, t), subject, measurement)
+        return measure(
+            nu.planned, lambda t: angles(sol, nu.planned, t), subject, condition.measurement
+        )
 
     return match(run, meas, condition.theta0, condition.duration, end, start=start, warm=warm)
+
+
+def prediction(
+    solve: Callable[..., Any],
+    angles: Callable[[Any, float, np.ndarray], np.ndarray],
+    subject: Subject,
+    condition: Any,
+    *,
+    point_target: bool = False,
+    start: Nuisance | None = None,
+    warm: Any = None,
+) -> tuple[Any, np.ndarray, Matched | None]:
+    """A mix's prediction for a condition and the path to compare with its recordings:
+    (solution, time-normalised path, match).  Measured as the recordings are when the condition
+    says how (``solve_measured``; a match that missed its tolerances is still the mix's closest
+    measured prediction, ``Matched.matched`` says so), else planned from rest to rest; a match
+    with no converged OCP falls back to the cold unmeasured solve, whose status says why."""
+    from reachlab.ioc.metrics import time_normalised
+
+    if condition.measurement is not None:
+        m = solve_measured(
+            solve, angles, subject, condition, point_target=point_target, start=start, warm=warm
+        )
+        if m is not None:
+            m.solution.n_solves = m.solves
+            return m.solution, m.measured.path, m
+        warm = None
+    end = condition.end_point if point_target else None
+    sol = solve(condition.theta0, condition.duration, end, warm)
+    return sol, time_normalised(sol.t, sol.hand), None
 
 
 def predict(
     solver: Any, weights: np.ndarray, subject: Subject, condition: Any,
     *,
     point_target: bool = False,
-) -> tuple[Any, Matched | None]:
-    """A mix's prediction for a condition as its recordings are measured (``solve_measured``
-    with an ``OcpSolver``), or planned from rest to rest when the condition has no
-    ``measurement``: (solution, match).  A match that missed its tolerances is still the
-    mix's closest measured prediction (``Matched.matched`` says so, with its mismatch)."""
+) -> tuple[Any, np.ndarray, Matched | None]:
+    """``prediction`` with an ``OcpSolver`` and fixed weights."""
     from reachlab.ocp import angles_at
 
-    end = condition.end_point if point_target else None
-    if condition.measurement is not None:
-        m = solve_measured(
-            lambda rest, planned, e, warm: solver.solve(
-                weights, subject, rest, planned, end_point=e, warm_start=warm
-            ),
-            lambda sol, planned, t: angles_at(solver, sol, planned, t),
-            subject, condition, condition.measurement, point_target=point_target,
-        )  # fmt: skip
-        if m is not None:
-            return m.solution, m
-    return solver.solve(weights, subject, condition.theta0, condition.duration, end_point=end), None
+    return prediction(
+        lambda rest, planned, e, warm: solver.solve(
+            weights, subject, rest, planned, end_point=e, warm_start=warm
+        ),
+        lambda sol, planned, t: angles_at(solver, sol, planned, t),
+        subject, condition, point_target=point_target,
+    )  # fmt: skip

@@ -821,6 +821,22 @@ def _anchor_task(job: tuple) -> dict[str, Any]:
     return {"cost": COST_NAMES[cost], "points": points, "n_solves": solves}
 
 
+NOT_IDENTIFIABLE_SPAN = 0.5  # a contribution range this wide says the data cannot tell
+
+
+def not_identifiable(ident: dict[str, Any]) -> list[dict[str, Any]]:
+    """The searched costs whose identifiability range spans NOT_IDENTIFIABLE_SPAN or more:
+    ``[{"cost", "min", "max", "trades_with"}]`` (what the CLI and the dashboard say in words)."""
+    out = []
+    for name in COST_NAMES:
+        r = ident.get(name)
+        wide = isinstance(r, dict) and r.get("searched") and r["max"] - r["min"]
+        if wide and wide >= NOT_IDENTIFIABLE_SPAN:
+            trade = r.get("min_trades_with") or r.get("max_trades_with")
+            out.append({"cost": name, "min": r["min"], "max": r["max"], "trades_with": trade})
+    return out
+
+
 def vertex_anchors(
     subject: Subject,
     conditions: Sequence[Condition],
@@ -922,6 +938,7 @@ def after_bootstrap(
             ident["phi_floor_rule"] = (EXCESS_RULE if noise else FLOOR_RULE) + (
                 ANCHOR_RULE if vertices else ""
             )
+            ident["not_identifiable"] = not_identifiable(ident)
             out["identifiability"] = ident
     if "contributions" in unc:
         out["uncertainty"] = reported_intervals(unc)

@@ -83,14 +83,14 @@ def test_a_planned_duration_the_solver_refuses_ends_the_match(subject) -> None:
     # a measured duration near the solver's 5 s limit needs a longer planned one: no
     # prediction (None), where it must not raise out of a whole study
     solver = get_solver(nodes=NODES)
-    cond = dataclasses.make_dataclass("C", ["theta0", "duration", "end_point"])(
-        POSTURES["P4"].theta, 4.8, None
+    cond = dataclasses.make_dataclass("C", ["theta0", "duration", "end_point", "measurement"])(
+        POSTURES["P4"].theta, 4.8, None, Measurement()
     )
     w = weights_vector("hybrid")
     got = solve_measured(
         lambda th, dur, end, warm: solver.solve(w, subject, th, dur, warm_start=warm),
         lambda sol, dur, t: angles_at(solver, sol, dur, t),
-        subject, cond, Measurement(),
+        subject, cond,
     )  # fmt: skip
     assert got is None
 
