@@ -168,3 +168,78 @@ def test_upload_racing_delete_of_its_subject(server, shared_data, pg_url) -> Non
                 assert f"subject_id {sid} does not exist" in up.json()["detail"], up.text
             sql = "SELECT count(*) FROM trials WHERE subject_id = :s"
             assert db_rows(pg_url, sql, s=sid) == [(0,)]
+
+
+def _waiting_on_locks(engine: Any) -> int:
+    from sqlalchemy import text
+
+    with engine.connect() as conn:
+        return conn.scalar(
+            text(
+                "SELECT count(*) FROM pg_stat_activity "
+                "WHERE datname = current_database() AND wait_event_type = 'Lock'"
+            )
+        )
+
+
+def _until(condition: Callable[[], bool], what: str, timeout: float = 60.0) -> None:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.02)
+
+
+def test_worker_claim_queued_behind_a_cancel_does_not_deadlock(server, pg_url) -> None:
+    """The interleaving that deadlocked, made deterministic: a cancel (DELETE /jobs) holds the
+    job row and goes on to its parts while a worker claims one of them.  The worker must wait
+    for the job row before it touches a part; claiming the part first (as workers did) held the
+    part the cancel waits for while waiting for the job the cancel holds, and PostgreSQL killed
+    one of the two.  A third transaction holds the job row so that the cancel, then the claim,
+    queue behind it in that order; pg_stat_activity tells when each is waiting."""
+    from sqlalchemy import select
+    from sqlalchemy.orm import Session
+
+    from backend.db import make_engine
+    from backend.models import Job, JobPart
+    from worker.tasks import _claim
+
+    engine = make_engine(pg_url)
+    try:
+        with Session(engine) as session:
+            job = Job(kind="simulate", params={}, status="queued", parts_total=2,
+                      progress={"fraction": 0.0, "message": "queued"})  # fmt: skip
+            session.add(job)
+            session.flush()
+            session.add_all(JobPart(job_id=job.id, part=p, status="queued") for p in ("a", "b"))
+            session.commit()
+            job_id = job.id
+        assert _waiting_on_locks(engine) == 0
+        holder = Session(engine)
+        holder.execute(select(Job.id).where(Job.id == job_id).with_for_update())
+        with ThreadPoolExecutor(2) as pool, server.client() as client:
+            cancel = pool.submit(client.delete, f"/jobs/{job_id}")
+            _until(lambda: _waiting_on_locks(engine) >= 1, "the cancel to wait for the job row")
+
+            def claim() -> int | None:
+                with Session(engine) as session:
+                    return _claim(session, job_id, "a", "w@host")
+
+            claimed = pool.submit(claim)
+            _until(lambda: _waiting_on_locks(engine) >= 2, "the claim to wait behind it")
+            holder.commit()
+            holder.close()
+            answer = cancel.result(timeout=60)
+            assert claimed.result(timeout=60) is None  # the part was cancelled first
+        assert answer.status_code == 200, answer.text
+        assert answer.json()["status"] == "cancelled"
+        with Session(engine) as session:
+            parts = session.execute(
+                select(JobPart.part, JobPart.status, JobPart.attempts)
+                .where(JobPart.job_id == job_id)
+                .order_by(JobPart.part)
+            ).all()
+        assert [tuple(p) for p in parts] == [("a", "cancelled", 0), ("b", "cancelled", 0)]
+    finally:
+        engine.dispose()
