@@ -281,20 +281,25 @@ def prediction(
     """A mix's prediction for a condition and the path to compare with its recordings:
     (solution, time-normalised path, match).  Measured as the recordings are when the condition
     says how (``solve_measured``; a match that missed its tolerances is still the mix's closest
-    measured prediction, ``Matched.matched`` says so), else planned from rest to rest; a match
-    with no converged OCP falls back to the cold unmeasured solve, whose status says why."""
+    measured prediction, ``Matched.matched`` says so), else planned from rest to rest.  A
+    match with no converged OCP returns the cold unmeasured solve, marked not converged: its
+    path was not measured like the recordings, so it is no prediction to score."""
     from reachlab.ioc.metrics import time_normalised
 
-    if condition.measurement is not None:
-        m = solve_measured(
-            solve, angles, subject, condition, point_target=point_target, start=start, warm=warm
-        )
-        if m is not None:
-            m.solution.n_solves = m.solves
-            return m.solution, m.measured.path, m
-        warm = None
     end = condition.end_point if point_target else None
-    sol = solve(condition.theta0, condition.duration, end, warm)
+    if condition.measurement is None:
+        sol = solve(condition.theta0, condition.duration, end, warm)
+        return sol, time_normalised(sol.t, sol.hand), None
+    m = solve_measured(
+        solve, angles, subject, condition, point_target=point_target, start=start, warm=warm
+    )
+    if m is not None:
+        m.solution.n_solves = m.solves
+        return m.solution, m.measured.path, m
+    sol = solve(condition.theta0, condition.duration, end, None)
+    if sol.converged:
+        sol.converged = False
+        sol.status = f"no OCP of the measured match converged (unmeasured solve: {sol.status})"
     return sol, time_normalised(sol.t, sol.hand), None
 
 

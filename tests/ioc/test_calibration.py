@@ -20,7 +20,7 @@ from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ioc import run_ioc
 from reachlab.ioc.conditions import conditions_from_trials
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
-from reachlab.ioc.measured import Measurement, solve_measured
+from reachlab.ioc.measured import Measurement, prediction, solve_measured
 from reachlab.ioc.metrics import Phi1
 from reachlab.ioc.uncertainty import INTERVAL_RULE, assess
 from reachlab.ocp import angles_at, get_solver
@@ -93,6 +93,15 @@ def test_a_planned_duration_the_solver_refuses_ends_the_match(subject) -> None:
         subject, cond,
     )  # fmt: skip
     assert got is None
+    # the mix's prediction for it is then no prediction to score: the cold solve over the
+    # measured duration converges, but it was not measured like the recordings
+    sol, _, matched = prediction(
+        lambda th, dur, end, warm: solver.solve(w, subject, th, dur, warm_start=warm),
+        lambda sol, dur, t: angles_at(solver, sol, dur, t),
+        subject, cond,
+    )  # fmt: skip
+    assert matched is None and sol.t[-1] == pytest.approx(4.8)
+    assert not sol.converged and "measured match" in sol.status
 
 
 def test_the_true_mix_fits_its_own_recordings_only_when_measured_alike(subject) -> None:
