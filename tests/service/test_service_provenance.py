@@ -8,6 +8,9 @@ import hashlib
 import importlib.metadata
 import io
 import json
+import os
+import subprocess
+import sys
 
 import pytest
 
@@ -90,3 +93,49 @@ def test_an_ioc_result_and_a_study_aggregate_carry_their_provenance(
     assert "What produced this report" in report.text
     assert f"study job {study['id']}" in report.text
     assert f"CasADi {importlib.metadata.version('casadi')}" in report.text
+
+
+def _reproduce(url: str, *args: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("REACHLAB_")}
+    env["REACHLAB_URL"] = url
+    return subprocess.run(
+        [sys.executable, "-m", "reachlab", "reproduce", *args, "--remote", "--json"],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+
+
+def test_a_job_result_reproduces_against_the_service(server, running_worker, tiny, tmp_path):
+    """`reachlab reproduce RESULT.json --remote` checks the recorded trials' sha256 on the
+    service, runs the same job there again and compares every number of the two results."""
+    with server.client() as client:
+        sid = upload_tiny(client, tiny, "prov-reproduce")
+        job = client.post("/jobs", json={"kind": "ioc", "subject_id": sid, "params": FIT}).json()
+        assert poll_job(client, job["id"], timeout=300)["status"] == "succeeded"
+        result = client.get(f"/jobs/{job['id']}/result").json()
+        jobs_before = client.get("/jobs").json()["total"]
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(result))
+    out = _reproduce(server.url, str(path))
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["reproduced"] and report["other_differences"] == [], report
+    assert report["largest_difference"] <= 1e-6 and report["software_changed"] == {}
+    assert f"re-running job {job['id']} on {server.url} as job" in out.stderr
+
+    # a recorded number changed: not reproduced, and the place named
+    payload = result["items"][0]["payload"]
+    payload["phi"] = payload["phi"] + 0.5
+    path.write_text(json.dumps(result))
+    out = _reproduce(server.url, str(path))
+    assert out.returncode == 1, out.stderr
+    report = json.loads(out.stdout)
+    assert not report["reproduced"] and report["at"] == "ioc.phi"
+    assert report["largest_difference"] == pytest.approx(0.5, abs=1e-6)
+
+    # a trial whose stored file is not the one recorded: refused before any job is sent
+    payload["provenance"]["inputs"][0]["sha256"] = "0" * 64
+    path.write_text(json.dumps(result))
+    out = _reproduce(server.url, str(path))
+    assert out.returncode == 2 and "its file differs (sha256)" in out.stderr, out.stderr
+    with server.client() as client:
+        assert client.get("/jobs").json()["total"] == jobs_before + 2
