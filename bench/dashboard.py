@@ -256,10 +256,10 @@ def main() -> None:
     after = work / "after"
     listed = ["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard"]
     files = subprocess.run(listed, capture_output=True, text=True, check=True).stdout.split("\n")
-    for name in filter(None, files):
-        if (ROOT / name).is_file():
-            (after / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(ROOT / name, after / name)
+    for rel in filter(None, files):
+        if (ROOT / rel).is_file():
+            (after / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, after / rel)
     # the npm packages (Plotly's partial bundle) are not in git: the after tree uses this one's
     if (ROOT / "node_modules").is_dir():
         (after / "node_modules").symlink_to(ROOT / "node_modules")
