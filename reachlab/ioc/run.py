@@ -44,6 +44,7 @@ def run_ioc(
     initial_weights: Sequence[float] | np.ndarray | None = None,
     basin_check: bool = True,
     max_wall_time: float | None = None,
+    vertex_check: bool = True,
 ) -> IocResult:
     """Find the weights α of ``costs`` whose optimal movements best reproduce ``conditions``.
 
@@ -55,7 +56,9 @@ def run_ioc(
     stability report.  ``initial_weights`` replaces the r-start.  ``target``: "bar", "point"
     (every condition needs an end point) or "auto" (point when all conditions have one).
     ``max_wall_time``: the wall-clock cap of each inner IPOPT run (s; a capped run is a failed
-    inner solve).  The result's ``status`` says what happened (``IocResult``).
+    inner solve).  ``vertex_check`` (fast method): a fit dominated by one cost is scored
+    against that cost alone and searched again from there when that fits better.  The
+    result's ``status`` says what happened (``IocResult``).
     """
     t0 = time.perf_counter()
     if method not in METHODS:
@@ -145,6 +148,11 @@ def run_ioc(
                     final_fixed = search.fixed
                 if k == 0:
                     status = st
+            if vertex_check and method == "fast" and tracker.best is not None:
+                final_fixed = _vertex_check(
+                    tracker, searched, r_full, metrics, max_evaluations, rhobeg, rhoend,
+                    start_reports, notes, final_fixed,
+                )  # fmt: skip
         except bl.Stopped:
             status = "stopped"
         best = tracker.best
@@ -210,6 +218,56 @@ def run_ioc(
             }
         )
     return result
+
+
+# A fit this close to one cost is checked against that cost alone (see _vertex_check).
+VERTEX_SHARE = 0.5
+
+
+def _vertex_check(
+    tracker: Any,
+    searched: list[int],
+    r: np.ndarray,
+    metrics: list[Any],
+    max_evaluations: int,
+    rhobeg: float,
+    rhoend: float,
+    reports: list[dict[str, Any]],
+    notes: list[str],
+    fixed: int,
+) -> int:
+    """The dominant cost alone, scored once; a search from there when it fits better.
+
+    The trust region stops where Φ's kinks stop it: a pure angle-jerk set recorded with 2 mm
+    of noise came back 70/30 angle jerk / angle acceleration with a Φ above the truth's
+    (bench/results/calibration_notes.md).  One OCP round at the dominant cost's vertex tells;
+    a fit it does not beat is kept.  Returns the fixed cost of the best search."""
+    best = tracker.best
+    shares = bl._mean_shares(best)
+    dom = int(np.argmax(shares))
+    if shares[dom] < VERTEX_SHARE or shares[dom] > 0.999 or len(searched) < 2:
+        return fixed
+    search = bl.Search(searched, dom, r)
+    x0 = np.zeros(len(search.free))
+    tracker.label = f"vertex check ({COST_NAMES[dom]})"
+    tracker.start_best = None
+    used = tracker.evaluations
+    vertex = tracker(search.alpha(x0), sensitivity=True)
+    if vertex.failed or vertex.phi >= best.phi:
+        reports.append(_start_report(len(reports), x0, search, vertex, "not better", tracker, used))
+        reports[-1].update(kind="vertex check", fixed=COST_NAMES[dom])
+        return fixed
+    _, _, st, _ = fast_search_from(
+        tracker, search, metrics, x0, max_iterations=max_evaluations, radius=rhobeg,
+        min_radius=rhoend, auto_fixed=False,
+    )  # fmt: skip
+    reports.append(_start_report(len(reports), x0, search, tracker.start_best, st, tracker, used))
+    reports[-1].update(kind="vertex check", fixed=COST_NAMES[dom])
+    notes.append(
+        f"{COST_NAMES[dom]} alone fitted better than the search's end (Φ {vertex.phi:.4g} < "
+        f"{best.phi:.4g}): searched again from it"
+    )
+    return dom if tracker.best is not best else fixed
 
 
 def _outcome(raw: str, best: Any, n_conditions: int, cap: int) -> tuple[str, str]:

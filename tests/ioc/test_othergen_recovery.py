@@ -1,8 +1,13 @@
-"""The default IOC on recordings reachlab did not make: the paper's hybrid (0.1 angle
-acceleration + energy, SI weights) planned by the second generator (``tests/othergen``: its own
-arm model and multiple-shooting transcription), written as OpenSim TRC files with soft-tissue
-drift, 2 mm marker noise and gaps (``tests/data/othergen_hybrid``: 3 postures × 3 trials of
-``bench/othergen_sets.py``'s hybrid set, its truth.json restricted to them)."""
+"""The default IOC on recordings reachlab did not make, planned by the second generator
+(``tests/othergen``: its own arm model and multiple-shooting transcription) with soft-tissue
+drift, 2 mm marker noise and gaps; 3 postures × 3 trials of ``bench/othergen_sets.py``'s sets,
+their truth.json restricted to them:
+
+- ``tests/data/othergen_hybrid``: the paper's hybrid (0.1 angle acceleration + energy, SI
+  weights), OpenSim TRC files;
+- ``tests/data/othergen_angle_jerk``: pure angle jerk, plain CSV (``# up: z``), 120 Hz.  The
+  trust region stopped at 72/28 angle jerk / angle acceleration on it, with a Φ above pure
+  angle jerk's (the vertex check of ``run_ioc`` finds it)."""
 
 from __future__ import annotations
 
@@ -14,8 +19,10 @@ import pytest
 
 from reachlab.analysis import load_trial
 from reachlab.arm import Subject
-from reachlab.costs import COST_NAMES
+from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ioc import conditions_from_trials, group_by_posture, run_ioc
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator
+from reachlab.ioc.metrics import Phi1
 
 pytestmark = pytest.mark.slow
 SET = Path(__file__).resolve().parents[1] / "data" / "othergen_hybrid"
@@ -44,3 +51,22 @@ def test_the_default_ioc_converges_and_recovers_another_solvers_hybrid() -> None
     assert max(shares, key=shares.__getitem__) == max(true, key=true.__getitem__) == "energy"
     for cost in COST_NAMES:
         assert abs(shares[cost] - true.get(cost, 0.0)) < 0.10, (cost, shares, true)
+
+
+def test_the_default_ioc_finds_pure_angle_jerk_where_the_search_stopped_short() -> None:
+    folder = SET.with_name("othergen_angle_jerk")
+    truth = json.loads((folder / "truth.json").read_text())
+    subject = Subject.from_anthropometry(truth["subject"]["mass_kg"], truth["subject"]["height_m"])
+    trials = [load_trial(folder / t["file"], subject=subject) for t in truth["trials"]]
+    assert {t.vertical["axis"] for t in trials} == {"+z"}  # the files' "# up: z"
+    conds = conditions_from_trials(trials, [t["posture"] for t in truth["trials"]])
+    fit = run_ioc(subject, conds, processes=2)
+    assert fit.status == "converged", fit.status_detail
+    shares = dict(zip(COST_NAMES, fit.mean_contributions(), strict=True))
+    assert shares["angle_jerk"] >= 0.9, shares
+    # the reported mix fits the recordings as well as the generating one does, to what the
+    # measured match's tolerances move Φ (0.05°, 2 ms: ~0.3 % here); it was 3.6 % worse
+    truth_phi = InnerEvaluator(
+        subject, conds, [Phi1(c.paths) for c in conds], InnerConfig()
+    ).solve_all(weights_vector(weights={"angle_jerk": 1.0}))
+    assert fit.phi <= float(np.mean([r.phi for r in truth_phi])) * 1.01
