@@ -40,7 +40,7 @@ from reachlab.analysis import load_trial  # noqa: E402
 from reachlab.arm import Subject  # noqa: E402
 from reachlab.costs import COST_NAMES  # noqa: E402
 from reachlab.ioc import conditions_from_trials, group_by_posture, run_ioc  # noqa: E402
-from reachlab.ioc.uncertainty import assess  # noqa: E402
+from reachlab.ioc.uncertainty.assess import assess  # noqa: E402
 
 USED_SHARE = 0.05  # a cost the truth uses
 

@@ -11,7 +11,7 @@ over fast time, and the fast method's time to reach the bi-level's final Φ ("at
 --quick: three postures and three costs (a smoke run of a few seconds).
 
 --bootstrap B: instead of the method comparison, the fast fit followed by what ``reachlab ioc
---bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess``) on ``--processes``
+--bootstrap B [--profile]`` runs (``reachlab.ioc.uncertainty.assess.assess``) on ``--processes``
 processes, with wall and CPU times.  Earlier sessions' figures: bench/results/ioc_notes.md.
 """
 
@@ -168,7 +168,7 @@ def main() -> None:
 
 
 def _bench_uncertainty(args, subject, conds, costs, postures, phi_true) -> None:
-    from reachlab.ioc.uncertainty import assess
+    from reachlab.ioc.uncertainty.assess import assess
 
     cpu0 = _cpu()
     fit = run_ioc(subject, conds, method="fast", costs=costs, processes=args.processes)

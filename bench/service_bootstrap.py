@@ -3,7 +3,7 @@
 One synthetic subject (``reachlab synth``: P postures x T trials), the fast IOC over four costs,
 then B bootstrap resamples two ways, in one run on this machine:
 
-- ``library``: ``reachlab.ioc.uncertainty.bootstrap(..., processes=W)`` in this process;
+- ``library``: ``reachlab.ioc.uncertainty.bootstrap.bootstrap(..., processes=W)`` in this process;
 - ``service``: an ioc job with ``bootstrap: B`` on a fresh PostgreSQL database, Redis (database
   12, the service benchmark's, with a queue of its own), uvicorn and W one-process Celery workers
   started here: from the fit part's end to the assessment's (the resample parts and the aggregate).
@@ -51,7 +51,7 @@ def main() -> None:
     from reachlab.arm import POSTURES, Subject
     from reachlab.ioc import conditions_from_trials
     from reachlab.ioc.result import IocResult
-    from reachlab.ioc.uncertainty import bootstrap
+    from reachlab.ioc.uncertainty.bootstrap import bootstrap
     from reachlab.synth import write_study
     from tests.service.conftest import Server, Worker, migrated_pg_database, poll_job
     from tests.tiny_subject import upload_tiny

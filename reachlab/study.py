@@ -77,7 +77,7 @@ def run_subject(
     )
     ioc = fit.to_dict()
     if uncertainty:
-        from reachlab.ioc.uncertainty import assess
+        from reachlab.ioc.uncertainty.assess import assess
 
         ioc.update(
             assess(subject, conditions, fit, **dict(uncertainty), ioc_options=ioc_options,
@@ -391,7 +391,7 @@ RANGE_TOLERANCE = 0.01  # profile ranges are spanned by verified mixes: inner bo
 def _uncertainty_check(
     ioc: Mapping[str, Any], truth: Mapping[str, float], phi_true: float | None, recovered: bool
 ) -> dict[str, Any]:
-    """Against the known truth: whether each reported interval (``reachlab.ioc.uncertainty.
+    """Against the known truth: whether each reported interval (``reachlab.ioc.uncertainty.assess.
     reported_intervals``) covers the true contribution,
     and the outcome "recovered" / "missed_not_identifiable" (the true mix lies inside every
     identifiability range: the recordings cannot tell it from the fit) / "missed"."""

@@ -92,7 +92,7 @@ def add_uncertainty_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def uncertainty_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The ``reachlab.ioc.uncertainty.assess`` options the arguments ask for ({} for none)."""
+    """The ``uncertainty.assess.assess`` options the arguments ask for ({} for none)."""
     if args.bootstrap < 0 or (args.bootstrap == 1):
         raise ParameterError(f"--bootstrap needs at least 2 resamples, got {args.bootstrap}")
     if not 0 < args.level < 1:
@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
     )
     out = result.to_dict()
     if assessing:
-        from reachlab.ioc.uncertainty import assess
+        from reachlab.ioc.uncertainty.assess import assess
 
         options = {"nodes": args.nodes, "max_evaluations": args.max_evaluations}
         out.update(

@@ -1,7 +1,7 @@
 """The noise in a candidate mix's excess Φ(α) − Φ*, from the bootstrap over trials.
 
 The identifiability set is the mixes a true one could be: {α : Φ(α) − Φ* ≤ g(α) + noise(α)},
-with g the processing gap (``reachlab.ioc.uncertainty.vertex_gaps``) and noise(α) how much the
+with g the processing gap (``reachlab.ioc.uncertainty.anchors``) and noise(α) how much the
 trials' sampling noise alone can raise the excess of a true α.  Write the noise-free recordings
 of the truth α_t as Φ0 (its optimum α°, Φ0(α_t) − Φ0(α°) = g(α_t)) and the recorded ones as Φ:
 

@@ -22,7 +22,7 @@ from reachlab.ioc.conditions import conditions_from_trials
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.measured import Measurement, solve_measured
 from reachlab.ioc.metrics import Phi1
-from reachlab.ioc.uncertainty import INTERVAL_RULE, assess
+from reachlab.ioc.uncertainty.assess import INTERVAL_RULE, assess
 from reachlab.ocp import angles_at, get_solver
 from reachlab.synth import RATE_HZ, markers_from_angles, trial_angles
 

@@ -17,7 +17,10 @@ from reachlab.ioc import run_ioc
 from reachlab.ioc.metrics import Phi1, time_normalised
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.synthetic import synthetic_conditions
-from reachlab.ioc.uncertainty import Setup, bootstrap, bootstrap_resamples, cross_validate, profile
+from reachlab.ioc.uncertainty.bootstrap import bootstrap, bootstrap_resamples
+from reachlab.ioc.uncertainty.common import Setup
+from reachlab.ioc.uncertainty.crossval import cross_validate
+from reachlab.ioc.uncertainty.profile import profile
 from reachlab.ocp import get_solver, path_jacobian
 
 NODES = 12

@@ -14,7 +14,7 @@ from reachlab.errors import ParameterError
 from reachlab.ioc import run_ioc
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.synthetic import synthetic_conditions
-from reachlab.ioc.uncertainty import (
+from reachlab.ioc.uncertainty.bootstrap import (
     aggregate_bootstrap,
     bootstrap,
     bootstrap_resample,
@@ -53,7 +53,7 @@ def test_the_expanded_percentile_level_against_its_closed_form() -> None:
     import math
     from statistics import NormalDist
 
-    from reachlab.ioc.uncertainty import expanded_level
+    from reachlab.ioc.uncertainty.bootstrap import expanded_level
 
     # Student's t with one degree of freedom is Cauchy: t_p = tan(π (p − ½)), in closed form
     t = math.tan(math.pi * (0.95 - 0.5))

@@ -29,7 +29,8 @@ def _library_bootstrap(tiny: dict, fit_payload: dict, b: int, seed: int) -> dict
     from reachlab.arm import Subject
     from reachlab.ioc import conditions_from_trials
     from reachlab.ioc.result import IocResult
-    from reachlab.ioc.uncertainty import after_bootstrap, bootstrap
+    from reachlab.ioc.uncertainty.assess import after_bootstrap
+    from reachlab.ioc.uncertainty.bootstrap import bootstrap
 
     rec = tiny["record"]
     subject = Subject.from_anthropometry(rec["mass"], rec["height"])

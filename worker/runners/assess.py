@@ -57,14 +57,13 @@ def run_assessment_part(
     as the fit saw them; ``fit_of`` finds the IocResult dict in the fit part's payload."""
     from reachlab.costs import COST_NAMES
     from reachlab.ioc.result import IocResult
-    from reachlab.ioc.uncertainty import (
-        after_bootstrap,
+    from reachlab.ioc.uncertainty.assess import after_bootstrap
+    from reachlab.ioc.uncertainty.bootstrap import (
         aggregate_bootstrap,
         bootstrap_resample,
         bootstrap_setup,
-        cross_validate,
-        cross_validation_summary,
     )
+    from reachlab.ioc.uncertainty.crossval import cross_validate, cross_validation_summary
     from reachlab.study import generating_threshold
 
     p = job.params
