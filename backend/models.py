@@ -111,7 +111,7 @@ class Trial(Base):
     # that moved); the analysis says which axis and side were used and why.
     up: Mapped[str | None] = mapped_column(String(2))  # x, y, z, -x, -y, -z
     arm: Mapped[str | None] = mapped_column(String(5))  # left, right
-    # The movement-onset rule (reachlab.analysis.ONSET_RULES; None: the library's default).
+    # The movement-onset rule (reachlab.onset.ONSET_RULES; None: the library's default).
     onset_rule: Mapped[str | None] = mapped_column(String(20))
     # The reaching task, as the client said: "bar" (a vertical bar, at bar_distance or the
     # paper's 0.85 L) or "point" (point targets: jobs use the measured end points); None: not said.

@@ -46,9 +46,10 @@ from scipy.optimize import minimize_scalar
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from reachlab.analysis import UE_ADL_ORDER, TrialAnalysis, load_trial, lowpass  # noqa: E402
+from reachlab.analysis import TrialAnalysis, load_trial  # noqa: E402
 from reachlab.io import read_markers  # noqa: E402
 from reachlab.io.markers import resolve_landmarks  # noqa: E402
+from reachlab.onset import UE_ADL_ORDER, lowpass  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 RIGHT_DIR = DATA / "ue_adl"

@@ -8,30 +8,42 @@ features (reachlab.features, shared with the OCP results).
 from __future__ import annotations
 
 import functools
-import itertools
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.signal import butter, find_peaks, sosfiltfilt
 
 from reachlab.arm import BOUNDS, Subject
 from reachlab.errors import InputError, ParameterError, ReachlabError
-from reachlab.features import PathFeatures, area_between_paths, path_features
+from reachlab.features import PathFeatures, path_features
 from reachlab.io import MarkerData, read_markers
 from reachlab.io._common import DEFAULT_MAX_GAP, source_name
 from reachlab.io.markers import Landmark
 from reachlab.io.vertical import CALLER_WHY, DEFAULT_UP, normalise_axis
 from reachlab.jsonsafe import json_safe
-from reachlab.planar import PlanarArm, Plane, lab_vertical, planar_arm
+from reachlab.onset import (
+    ONSET_RULES,
+    UE_ADL_AMBIGUITY_S,
+    UE_ADL_CUTOFF_HZ,
+    UE_ADL_ORDER,
+    bounds_notes,
+    lowpass,
+    movement_bounds,
+)
+from reachlab.planar import (
+    NOTE_TILT_DEG,
+    PlanarArm,
+    check_plane,
+    lab_vertical,
+    planar_arm,
+    vertical_of,
+)
 from reachlab.sides import choose_arm, mirror, reflect, travel
 
-FILTER_ORDER = 5
 MIN_FRAMES = 32  # a 5th-order filtfilt needs a few times its order of samples, and a movement
 # A recording is a reach only if its fingertip (low-passed, lab frame) peaks at 0.10 m/s or more
 # and travels at least 5 cm.  Reaches, even slow pathological ones, peak at a few tenths of a m/s
@@ -39,33 +51,6 @@ MIN_FRAMES = 32  # a 5th-order filtfilt needs a few times its order of samples, 
 # around 0.02-0.05 m/s and 1-2 cm (the right arm during the UE-ADL left reaches).
 MIN_PEAK_SPEED = 0.10  # m/s
 MIN_PATH = 0.05  # m
-# The model's arm moves in a vertical plane: a movement plane more than 45° from the chosen
-# vertical (closer to horizontal than to vertical) means the wrong axis, and is refused; from
-# 30° on, the tilt is noted.  A horizontal-plane subject (Text S2 §2, g = 0) expects a plane
-# within 10° of horizontal instead.
-MAX_TILT_DEG = 45.0
-NOTE_TILT_DEG = 30.0
-# The plane test cannot tell the vertical from the forward axis (both lie in a sagittal plane):
-# a forward axis taken for the vertical keeps the plane vertical and turns the arm by 90°.  Only
-# the file (C3D POINT:Y_SCREEN, a CSV's "# up:") or the caller can say which is up; the markers
-# cannot (the paper's P1 reaches keep the upper arm above the horizontal, as overhead reaches do).
-
-# Onset/offset rules.  "paper": where the analysed fingertip speed (the trajectory low-passed as
-# in science.md §7) crosses ``threshold`` x its peak, interpolated between frames.  "ue-adl": what
-# the UE-ADL database's processed files (*angles.csv) contain.  Their README says "3 % finger
-# velocity" and "4th-order 10 Hz Butterworth"; their Finger Velocity column is instead, on all
-# 160 forward reaches of its 16 participants (github.com/MiaH-kin/UE_ADLdatabase), the lab-frame
-# 3-D speed of the fingertip marker after a 4th-order zero-phase Butterworth whose cut-off is
-# 2.24 Hz, applied to the whole recording (least-squares fit per trial: 2.19-2.28 Hz, residual
-# under 0.5 % of the peak), and their rows begin and end at the first and last frame at or above
-# 5 % of its peak (median first/last row 5.2 % of the peak, the frames outside 4.1/4.6 %).
-# bench/ue_adl_agreement.py measures both.
-ONSET_RULES = ("paper", "ue-adl")
-UE_ADL_CUTOFF_HZ = 2.24
-UE_ADL_ORDER = 4
-SUBMOVEMENT_PROMINENCE = 0.1  # a speed peak rising 10 % of the main peak above its dips
-UE_ADL_AMBIGUITY_S = 0.25  # returns to the level this close to a bound make it ambiguous
-PLATEAU_BAND, PLATEAU_S = 1.25, 0.05  # as does a speed within level/1.25..level*1.25 for 50 ms
 
 
 @dataclass
@@ -137,156 +122,6 @@ class TrialAnalysis:
             }
         )
 
-
-def lowpass(x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
-    """Zero-phase Butterworth low-pass along axis 0 (filtfilt doubles the order's roll-off)."""
-    return sosfiltfilt(_butter(order, cutoff_hz, rate), x, axis=0)
-
-
-@lru_cache(maxsize=32)
-def _butter(order: int, cutoff_hz: float, rate: float) -> np.ndarray:
-    return butter(order, cutoff_hz, fs=rate, output="sos")
-
-
-def movement_bounds(
-    speed: np.ndarray, rate: float, threshold: float, *, frames: bool = False
-) -> tuple[float, float]:
-    """Onset and offset (s): where the speed crosses ``threshold`` × peak around the peak.
-
-    The crossing times are interpolated linearly between frames, so the duration is not
-    quantised to the frame period; ``frames=True`` returns instead the first and the last frame
-    at or above the level (a database that keeps whole frames, e.g. UE-ADL's rows).  A speed
-    above the level from the first (or to the last) frame gives the recording's start (end).
-    """
-    i_peak = int(np.argmax(speed))
-    level = threshold * speed[i_peak]
-    below = speed < level
-    before = np.flatnonzero(below[:i_peak])
-    after = np.flatnonzero(below[i_peak:]) + i_peak
-    i0 = int(before[-1]) if before.size else None
-    i1 = int(after[0]) if after.size else None
-    if frames:
-        first = i0 + 1 if i0 is not None else 0
-        last = i1 - 1 if i1 is not None else len(speed) - 1
-        return first / rate, last / rate
-
-    def cross(a: int, b: int) -> float:
-        va, vb = speed[a], speed[b]
-        return (a + (level - va) / (vb - va)) / rate if vb != va else a / rate
-
-    onset = cross(i0, i0 + 1) if i0 is not None else 0.0
-    offset = cross(i1 - 1, i1) if i1 is not None else (len(speed) - 1) / rate
-    return onset, offset
-
-
-def _excursion(
-    speed: np.ndarray, bound: int, level: float, step: int
-) -> tuple[int, float, float] | None:
-    """The nearest frame at or above ``level`` beyond ``bound`` (step -1: before it, +1: after),
-    the top of that excursion and the lowest speed between the bound and it."""
-    n = len(speed)
-    outside = np.arange(bound - 1, -1, -1) if step < 0 else np.arange(bound + 1, n)
-    hits = outside[speed[outside] >= level]
-    if hits.size == 0:
-        return None
-    j = int(hits[0])
-    k = j
-    while 0 <= k + step < n and speed[k + step] >= level:
-        k += step
-    lo, hi = sorted((j, k))
-    between = speed[min(j, bound) : max(j, bound) + 1]
-    return j, float(speed[lo : hi + 1].max()), float(between.min())
-
-
-def bounds_notes(
-    speed: np.ndarray,
-    rate: float,
-    threshold: float,
-    onset: float,
-    offset: float,
-    *,
-    ambiguity_window: float | None = None,
-) -> list[str]:
-    """What makes a reach's bounds or speed profile unusual, for the analysis notes.
-
-    ``speed`` (per frame) is the fingertip speed of the analysis.  Flags a recording that
-    starts or ends in motion; a sub-movement before the onset or after the offset (the speed
-    back above the level and rising SUBMOVEMENT_PROMINENCE × peak above its dip: a corrective
-    movement left out of the analysed one); and more than one speed peak of that prominence
-    within the bounds (a pause or a corrective sub-movement: not a single stroke).  With
-    ``ambiguity_window`` (s), also any return to the level that close to a bound: a rule taking
-    that crossing instead (the UE-ADL rows sometimes do) would move the bound by that much.
-    """
-    notes: list[str] = []
-    n = len(speed)
-    peak = float(speed.max())
-    level = threshold * peak
-    pct = f"{100 * threshold:g} %"
-    i0 = min(n - 1, math.ceil(onset * rate - 1e-9))  # first frame inside the movement
-    i1 = max(i0, math.floor(offset * rate + 1e-9))  # last frame inside
-
-    def share(x: float) -> str:
-        return f"{100 * x / peak:.0f} %"
-
-    if speed[0] >= level and i0 == 0:
-        notes.append(
-            f"the recording starts in motion ({share(speed[0])} of the peak speed at the first "
-            f"frame, above {pct}): the onset is the first frame and the movement's start is "
-            "missing"
-        )
-    if speed[-1] >= level and i1 == n - 1:
-        notes.append(
-            f"the recording ends in motion ({share(speed[-1])} of the peak speed at the last "
-            f"frame, above {pct}): the offset is the last frame and the movement's end is missing"
-        )
-    for name, bound, step, t_bound in (("onset", i0, -1, onset), ("offset", i1, 1, offset)):
-        found = _excursion(speed, bound, level, step)
-        where, shift = ("before", "earlier") if step < 0 else ("after", "later")
-        if found is not None:
-            j, top, dip = found
-            gap = abs(j / rate - t_bound)
-            if top - dip >= SUBMOVEMENT_PROMINENCE * peak:
-                notes.append(
-                    f"sub-movement {where} the {name}: {gap:.2f} s {where} it the speed rises "
-                    f"again to {share(top)} of the peak (from a dip to {share(dip)}): left out "
-                    "of the analysed movement"
-                )
-                continue
-            if ambiguity_window is not None and gap <= ambiguity_window:
-                notes.append(
-                    f"ambiguous {name}: {gap:.2f} s {where} it the speed is back at the {pct} "
-                    f"level (up to {share(top)} of the peak, from a dip to {share(dip)}); a rule "
-                    f"taking that crossing would move the {name} {gap:.2f} s {shift}"
-                )
-                continue
-        if ambiguity_window is not None:
-            near = (speed >= level / PLATEAU_BAND) & (speed <= level * PLATEAU_BAND)
-            a = b = bound
-            while a > 0 and near[a - 1]:
-                a -= 1
-            while b < n - 1 and near[b + 1]:
-                b += 1
-            if near[bound] and (b - a) / rate >= PLATEAU_S:
-                notes.append(
-                    f"ambiguous {name}: the speed stays within {100 * (PLATEAU_BAND - 1):.0f} % "
-                    f"of the {pct} level for {(b - a) / rate:.2f} s around it (a slow or "
-                    f"hesitant {'start' if step < 0 else 'stop'}): its time is uncertain by as "
-                    "much"
-                )
-    inside = speed[i0 : i1 + 1]
-    peaks, _ = find_peaks(inside, prominence=SUBMOVEMENT_PROMINENCE * peak)
-    if len(peaks) > 1:
-        dips = [float(inside[a:b].min()) for a, b in itertools.pairwise(peaks)]
-        notes.append(
-            f"{len(peaks)} speed peaks within the movement (at "
-            + ", ".join(f"{(i0 + k) / rate - onset:.2f}" for k in peaks)
-            + " s from the onset; "
-            + ", ".join(share(float(inside[k])) for k in peaks)
-            + " of the peak, dips to "
-            + ", ".join(share(d) for d in dips)
-            + "): a pause or a corrective sub-movement, not a single stroke"
-        )
-    return notes
 
 
 def analyse_landmarks(
@@ -360,8 +195,8 @@ def analyse_landmarks(
             f"path (a reach needs {MIN_PEAK_SPEED:g} m/s and {100 * MIN_PATH:g} cm); is this "
             "the resting arm? Choose the arm that moved (arm='left' or arm='right')",
         )
-    vertical = _vertical(up, up_why)
-    _check_plane(arm.plane, vertical, source, subject)
+    vertical = vertical_of(up, up_why)
+    check_plane(arm.plane, vertical, source, subject)
     lab_frames = np.linalg.norm(np.gradient(smooth["finger"], 1.0 / rate, axis=0), axis=1)
     if onset_rule == "ue-adl":
         bounds_finger = lowpass(
@@ -470,46 +305,6 @@ def analyse_landmarks(
     return result, arm
 
 
-def _vertical(up: str | np.ndarray, why: str) -> dict[str, Any]:
-    axis = normalise_axis(up) if isinstance(up, str) else lab_vertical(up).tolist()
-    return {"axis": axis, "why": why}
-
-
-def _check_plane(
-    plane: Plane, vertical: dict[str, Any], source: str, subject: Subject | None
-) -> None:
-    """Refuse a movement plane that the chosen vertical does not fit (see MAX_TILT_DEG)."""
-    if subject is not None and subject.plane == "horizontal":
-        if plane.horizontal:
-            return
-        expected = "horizontal (the subject's plane)"
-    elif plane.tilt_deg <= MAX_TILT_DEG:
-        return
-    else:
-        expected = f"vertical (at most {MAX_TILT_DEG:g}° of tilt)"
-    raise InputError(
-        source,
-        f"the movement plane is {plane.tilt_deg:.0f}° from vertical with the vertical axis "
-        f"{vertical['axis']} ({vertical['why']}); the model needs it {expected}: "
-        + _axis_fix(plane, vertical, horizontal=expected.startswith("horizontal")),
-    )
-
-
-def _axis_fix(plane: Plane, vertical: dict[str, Any], horizontal: bool = False) -> str:
-    """The fix to suggest: the other lab axes within 30° of the movement plane (of its normal for
-    a horizontal-plane subject), the common vertical axes first (OpenSim's Y, Vicon's Z, X)."""
-
-    def fits(name: str) -> bool:  # cos 60° = 0.5, cos 30° = 0.866 (angles to the normal)
-        c = abs(float(plane.normal["xyz".index(name)]))
-        return (c > 0.866 if horizontal else c < 0.5) and name != str(vertical["axis"])[-1:]
-
-    in_plane = [name for name in "yzx" if fits(name)]
-    if not in_plane:
-        return (
-            "no other lab axis fits the movement plane: set the vertical axis (up=...) or "
-            "check that the recording is a planar reach"
-        )
-    return "set the vertical axis: " + " or ".join(f"up='{name}'" for name in in_plane)
 
 
 def _as_input_error(load: Callable[..., TrialAnalysis]) -> Callable[..., TrialAnalysis]:
@@ -642,66 +437,3 @@ def _describe(lm: Landmark) -> str:
     return text + ")"
 
 
-# ---------------------------------------------------------------- per subject and condition
-
-
-@dataclass
-class ConditionSummary:
-    n_trials: int
-    mean_path: np.ndarray  # (n_samples, 2)
-    mean_features: dict[str, float | None]
-    sd_features: dict[str, float | None]
-    variable_error: float  # RMS distance of the end points from their mean, m
-    end_height_sd: float  # m
-    consistency_index: float | None  # end-height sd / length of the reachable bar
-
-    def to_dict(self) -> dict[str, Any]:
-        return json_safe(self.__dict__)
-
-
-def summarise_condition(
-    trials: Sequence[TrialAnalysis], arm_length: float | None = None, bar_fraction: float = 0.85
-) -> ConditionSummary:
-    """Mean path, variable error and consistency index CI of the trials of one condition.
-
-    CI = sd of the end height / length of the reachable part of the bar, 2 L √(1 − 0.85²);
-    L defaults to the mean arm length of the trials.
-    """
-    if not trials:
-        raise ParameterError("no trials to summarise")
-    shapes = {tr.hand.shape for tr in trials}
-    if len(shapes) != 1:
-        raise ParameterError(f"trials have different numbers of samples: {sorted(shapes)}")
-    paths = np.stack([tr.hand for tr in trials])
-    ends = paths[:, -1, :]
-    ve = float(np.sqrt(((ends - ends.mean(axis=0)) ** 2).sum(axis=1).mean()))
-    sd_y = float(ends[:, 1].std(ddof=1)) if len(trials) > 1 else 0.0
-    L = arm_length if arm_length is not None else float(np.mean([tr.arm_length for tr in trials]))
-    reach = 2 * L * math.sqrt(1 - bar_fraction**2)
-    names = [k for k, v in trials[0].features.to_dict().items()]
-    mean_f: dict[str, float | None] = {}
-    sd_f: dict[str, float | None] = {}
-    for name in names:
-        vals = [tr.features.to_dict()[name] for tr in trials]
-        if any(v is None for v in vals):
-            mean_f[name] = sd_f[name] = None
-            continue
-        arr = np.asarray(vals, dtype=float)
-        mean_f[name] = float(arr.mean())
-        sd_f[name] = float(arr.std(ddof=1)) if len(arr) > 1 else 0.0
-    return ConditionSummary(
-        n_trials=len(trials),
-        mean_path=paths.mean(axis=0),
-        mean_features=mean_f,
-        sd_features=sd_f,
-        variable_error=ve,
-        end_height_sd=sd_y,
-        consistency_index=sd_y / reach if reach > 0 else None,
-    )
-
-
-def delta_paths(a: TrialAnalysis | np.ndarray, b: TrialAnalysis | np.ndarray) -> float:
-    """Δpaths: the exact area (m²) between two planar paths (trials or (N, 2) arrays)."""
-    pa = a.hand if isinstance(a, TrialAnalysis) else np.asarray(a, dtype=float)
-    pb = b.hand if isinstance(b, TrialAnalysis) else np.asarray(b, dtype=float)
-    return area_between_paths(pa, pb)

@@ -3,16 +3,21 @@
 The plane is the PCA plane of the arm markers.  In it, ``y`` is the direction closest to the lab
 vertical (the vertical's projection) and ``x`` is perpendicular to it, pointing where the
 fingertip is relative to the shoulder (forward).  The shoulder is the origin in every frame.
+A plane the chosen vertical does not fit is refused (``check_plane``), naming the axis to try.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from reachlab.errors import InputError, ParameterError
 from reachlab.io.vertical import normalise_axis
+
+if TYPE_CHECKING:
+    from reachlab.arm import Subject
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -122,3 +127,57 @@ def _project(
     fore = h2 - e2
     th2 = np.angle(np.exp(1j * (np.arctan2(fore[:, 1], fore[:, 0]) - th1)))
     return e2, h2, th1, th2
+
+
+# The model's arm moves in a vertical plane: a movement plane more than 45° from the chosen
+# vertical (closer to horizontal than to vertical) means the wrong axis, and is refused; from
+# 30° on, the tilt is noted.  A horizontal-plane subject (Text S2 §2, g = 0) expects a plane
+# within 10° of horizontal instead.
+MAX_TILT_DEG = 45.0
+NOTE_TILT_DEG = 30.0
+# The plane test cannot tell the vertical from the forward axis (both lie in a sagittal plane):
+# a forward axis taken for the vertical keeps the plane vertical and turns the arm by 90°.  Only
+# the file (C3D POINT:Y_SCREEN, a CSV's "# up:") or the caller can say which is up; the markers
+# cannot (the paper's P1 reaches keep the upper arm above the horizontal, as overhead reaches do).
+
+
+def vertical_of(up: str | np.ndarray, why: str) -> dict[str, Any]:
+    axis = normalise_axis(up) if isinstance(up, str) else lab_vertical(up).tolist()
+    return {"axis": axis, "why": why}
+
+
+def check_plane(
+    plane: Plane, vertical: dict[str, Any], source: str, subject: Subject | None
+) -> None:
+    """Refuse a movement plane that the chosen vertical does not fit (see MAX_TILT_DEG)."""
+    if subject is not None and subject.plane == "horizontal":
+        if plane.horizontal:
+            return
+        expected = "horizontal (the subject's plane)"
+    elif plane.tilt_deg <= MAX_TILT_DEG:
+        return
+    else:
+        expected = f"vertical (at most {MAX_TILT_DEG:g}° of tilt)"
+    raise InputError(
+        source,
+        f"the movement plane is {plane.tilt_deg:.0f}° from vertical with the vertical axis "
+        f"{vertical['axis']} ({vertical['why']}); the model needs it {expected}: "
+        + axis_fix(plane, vertical, horizontal=expected.startswith("horizontal")),
+    )
+
+
+def axis_fix(plane: Plane, vertical: dict[str, Any], horizontal: bool = False) -> str:
+    """The fix to suggest: the other lab axes within 30° of the movement plane (of its normal for
+    a horizontal-plane subject), the common vertical axes first (OpenSim's Y, Vicon's Z, X)."""
+
+    def fits(name: str) -> bool:  # cos 60° = 0.5, cos 30° = 0.866 (angles to the normal)
+        c = abs(float(plane.normal["xyz".index(name)]))
+        return (c > 0.866 if horizontal else c < 0.5) and name != str(vertical["axis"])[-1:]
+
+    in_plane = [name for name in "yzx" if fits(name)]
+    if not in_plane:
+        return (
+            "no other lab axis fits the movement plane: set the vertical axis (up=...) or "
+            "check that the recording is a planar reach"
+        )
+    return "set the vertical axis: " + " or ".join(f"up='{name}'" for name in in_plane)

@@ -20,7 +20,7 @@ UpAxis = Literal["x", "y", "z", "-x", "-y", "-z"]
 ArmSide = Literal["left", "right"]
 UP_DOC = "the lab's vertical axis (null: the format's convention, e.g. Y for TRC, Z for Vicon)"
 ARM_DOC = "the arm analysed (null: the side whose fingertip travels)"
-OnsetRule = Literal["paper", "ue-adl"]  # reachlab.analysis.ONSET_RULES
+OnsetRule = Literal["paper", "ue-adl"]  # reachlab.onset.ONSET_RULES
 Task = Literal["bar", "point"]
 TASK_DOC = (
     "the reaching task: bar (a vertical bar, at bar_distance or the paper's 0.85 L) or point "

@@ -11,17 +11,13 @@ import pytest
 from mocap_synth import min_jerk, plane_basis
 from scipy import stats
 
-from reachlab.analysis import (
-    analyse_landmarks,
-    delta_paths,
-    load_trial,
-    movement_bounds,
-    summarise_condition,
-)
+from reachlab.analysis import analyse_landmarks, load_trial
 from reachlab.arm import BAR_FRACTION, Subject, elbow, inverse_kinematics
 from reachlab.errors import ParameterError
 from reachlab.io import write_c3d
+from reachlab.onset import movement_bounds
 from reachlab.stats import posture_anova, posture_anova_from_trials
+from reachlab.summary import delta_paths, summarise_condition
 
 L1, L2 = 0.31, 0.44
 SUBJECT = Subject.from_anthropometry(70.0, 1.75, upper_arm_length=L1, forearm_hand_length=L2)

@@ -10,9 +10,10 @@ import pytest
 from mocap_synth import min_jerk
 from scipy.signal import butter, filtfilt
 
-from reachlab.analysis import analyse_landmarks, bounds_notes, movement_bounds
+from reachlab.analysis import analyse_landmarks
 from reachlab.arm import Subject, elbow, inverse_kinematics
 from reachlab.errors import ParameterError
+from reachlab.onset import bounds_notes, movement_bounds
 
 RATE = 100.0
 SUBJECT = Subject.from_anthropometry(70.0, 1.75, upper_arm_length=0.31, forearm_hand_length=0.44)

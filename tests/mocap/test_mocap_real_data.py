@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reachlab.analysis import load_trial, summarise_condition
+from reachlab.analysis import load_trial
 from reachlab.arm import Subject
 from reachlab.io import MarkerData, read_markers
 from reachlab.io.markers import resolve_landmarks
+from reachlab.summary import summarise_condition
 
 _spec = importlib.util.spec_from_file_location(
     "bench_ue_adl_agreement", Path(__file__).resolve().parents[2] / "bench" / "ue_adl_agreement.py"

@@ -113,7 +113,7 @@ def test_empty_up_and_arm_are_the_defaults(client, subject, y_up, pg_url) -> Non
 
 
 def test_openapi_documents_up_arm_and_allow_duplicate(client) -> None:
-    from reachlab.analysis import ONSET_RULES
+    from reachlab.onset import ONSET_RULES
 
     schema = client.get("/openapi.json").json()
     components = schema["components"]["schemas"]
