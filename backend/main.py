@@ -27,7 +27,7 @@ from starlette.middleware.gzip import GZipMiddleware
 from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from backend import cache, problems
+from backend import cache, problems, sandbox
 from backend.auth import check_deployment
 from backend.deps import ReadAccess
 from backend.disconnect import CancelOnDisconnect
@@ -36,7 +36,6 @@ from backend.routes import access, conventions, exports, health, jobs, subjects,
 from backend.schemas import Problem
 from backend.security import SecurityHeaders
 from backend.settings import Settings, get_settings
-from reachlab import sandbox
 
 ROOT = Path(__file__).resolve().parents[1]
 FRONTEND = ROOT / "frontend"

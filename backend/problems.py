@@ -16,7 +16,7 @@ from starlette.routing import compile_path
 
 from backend.db import DatabaseBusy
 from reachlab.errors import ReachlabError
-from reachlab.sandbox import ReadersBusy
+from reachlab.io.isolation import ReadersBusy
 
 log = logging.getLogger("reachlab.api")
 PROBLEM_JSON = "application/problem+json"

@@ -44,7 +44,7 @@ class Settings(BaseSettings):
     # turn, where waiting costs nothing, is bounded (db_wait) and is cancelled with its client.
     db_threads: int = Field(default=4, ge=1, le=200)
     db_pool_overflow: int = Field(default=4, ge=0, le=200)
-    # Uploads, every format, are parsed in reader processes (reachlab.sandbox): a damaged file
+    # Uploads, every format, are parsed in reader processes (backend.sandbox): a damaged file
     # that crashes native code (ezc3d), allocates without bound or spins costs a 422, not the
     # API. Each process gets reader_memory_mb of address space (a 50 MB C3D needs ~750 MB in
     # ezc3d), reader_cpu_seconds + reader_cpu_per_mb x MB of CPU time per file (measured: the

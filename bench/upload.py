@@ -1,4 +1,4 @@
-"""Upload latency with and without the reader processes (reachlab.sandbox): prints JSON.
+"""Upload latency with and without the reader processes (backend.sandbox): prints JSON.
 
 One PostgreSQL database, two uvicorn servers started here (``REACHLAB_READER_PROCESSES=2``, the
 default, and ``0``: every reader in the API process, as before the sandbox), uploads

@@ -1,5 +1,5 @@
 """The one place ezc3d parses a C3D file: light to import (numpy and ezc3d only), because it is
-what a reader process of ``reachlab.sandbox`` loads."""
+what a reader process of ``backend.sandbox`` loads."""
 
 from __future__ import annotations
 

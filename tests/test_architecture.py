@@ -1,142 +1,59 @@
-"""The layers: `reachlab/` is pure science (no web, queue or database code), `worker/` loads no web
-framework, and no module of reachlab, backend or worker takes part in an import cycle."""
+"""The layers and the module sizes.
+
+The import rules are import-linter contracts in ``pyproject.toml`` (``[tool.importlinter]``:
+the science library imports no service, queue, database or HTTP code; workers and the client sit
+above the API, the API above the library; no import cycle between the modules of a package).
+What a fresh interpreter loads is checked here too: a library module may import nothing
+forbidden itself and still pull it in through a third-party package.
+"""
 
 from __future__ import annotations
 
-import ast
-import functools
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
-import reachlab
-
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("reachlab", "backend", "worker")
+LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 SERVICE_CODE = (
-    "fastapi",
-    "starlette",
-    "sqlalchemy",
-    "alembic",
-    "celery",
-    "kombu",
-    "redis",
-    "psycopg",
-    "uvicorn",
-    "backend",
-    "worker",
-)
+    "fastapi", "starlette", "uvicorn", "sqlalchemy", "alembic", "psycopg", "celery", "kombu",
+    "redis", "httpx", "pydantic_settings", "backend", "worker", "reachlab_client",
+)  # fmt: skip
 WEB_CODE = ("fastapi", "starlette", "uvicorn")
 
-
-@functools.cache
-def modules() -> dict[str, tuple[ast.Module, bool]]:
-    """Dotted name -> (parsed source, is a package) of every module of the three packages."""
-    found = {}
-    for package in PACKAGES:
-        for path in sorted((ROOT / package).rglob("*.py")):
-            parts = list(path.relative_to(ROOT).with_suffix("").parts)
-            is_package = parts[-1] == "__init__"
-            tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
-            found[".".join(parts[:-1] if is_package else parts)] = (tree, is_package)
-    return found
+MAX_LINES = 450
+# Modules over MAX_LINES for now, each with its reason (remove an entry once it is split).
+OVERSIZE_FOLDERS = {"reachlab/ocp/": "being reshaped into one module per transcription"}
+OVERSIZE = {
+    "reachlab/ioc/inner.py": "the inner loop is being reworked with reachlab/ioc/measured.py",
+    "reachlab/paper.py": "not split yet (population draw, Fig. 9 metrics, claims table)",
+    "reachlab/study.py": "not split yet (per-subject pipeline, recovery checks, study I/O)",
+}
 
 
-def _type_checking_only(node: ast.AST, parents: dict[ast.AST, ast.AST]) -> bool:
-    while node in parents:
-        node = parents[node]
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            return True
-    return False
+def _lint_imports(config: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(LINT_IMPORTS), "--config", str(config), "--no-cache"],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+    )  # fmt: skip
 
 
-@functools.cache
-def import_graph() -> dict[str, set[str]]:
-    """Module -> the project modules it imports, wherever the import statement is (a function's
-    lazy import runs too: it only hides a cycle until the function is called).  ``from a import
-    b`` names module ``a.b`` when there is one, else ``a``; imports under ``TYPE_CHECKING`` never
-    run and are left out."""
-    mods = modules()
-
-    def project_module(name: str) -> str | None:
-        while name and name not in mods:
-            name = name.rpartition(".")[0]
-        return name or None
-
-    graph: dict[str, set[str]] = {}
-    for name, (tree, is_package) in mods.items():
-        parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
-        targets: set[str | None] = set()
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import | ast.ImportFrom) and _type_checking_only(node, parents):
-                continue
-            if isinstance(node, ast.Import):
-                targets.update(project_module(alias.name) for alias in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:  # relative: from the module's package, up level - 1
-                    package = name if is_package else name.rpartition(".")[0]
-                    for _ in range(node.level - 1):
-                        package = package.rpartition(".")[0]
-                    base = f"{package}.{base}" if base else package
-                targets.update(project_module(f"{base}.{alias.name}") for alias in node.names)
-        graph[name] = {t for t in targets if t and t != name}
-    return graph
-
-
-def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
-    """A cycle (its modules, the first repeated at the end) or None: depth-first search with
-    the three colours (white unseen, grey on the current path, black finished)."""
-    state: dict[str, str] = {}
-    path: list[str] = []
-
-    def visit(node: str) -> list[str] | None:
-        state[node] = "grey"
-        path.append(node)
-        for nxt in sorted(graph.get(node, ())):
-            if state.get(nxt) == "grey":
-                return [*path[path.index(nxt) :], nxt]
-            if nxt not in state and (cycle := visit(nxt)):
-                return cycle
-        path.pop()
-        state[node] = "black"
-        return None
-
-    for start in sorted(graph):
-        if start not in state and (cycle := visit(start)):
-            return cycle
-    return None
-
-
-def test_the_cycle_finder_finds_cycles() -> None:
-    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
-    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
-    # the graph sees lazy imports, relative ones, and ``from package import module``
-    graph = import_graph()
-    assert "reachlab.ocp.solver" in graph["reachlab.ocp"]
-    assert "worker.sweeper" in graph["worker.celery_app"]  # inside a signal handler
-
-
-def test_no_import_cycles() -> None:
-    cycle = find_cycle(import_graph())
-    assert cycle is None, "import cycle: " + " -> ".join(cycle or ())
-
-
-def test_the_library_imports_no_service_code_directly() -> None:
-    """No import statement of `reachlab/` names a web, queue or database package."""
-    mods = modules()
-    bad = []
-    for name, (tree, _) in mods.items():
-        if not name.startswith("reachlab"):
-            continue
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and not node.level:
-                names = [node.module or ""]
-            bad += [f"{name}:{node.lineno} {n}" for n in names if n.split(".")[0] in SERVICE_CODE]
-    assert not bad, bad
+def test_the_import_contracts_hold(tmp_path) -> None:
+    out = _lint_imports(ROOT / "pyproject.toml")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert " 0 broken" in out.stdout
+    # a negative control: the same linter, one contract the code breaks (reachlab uses numpy)
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    broken = tmp_path / "broken.toml"
+    roots = ", ".join(f'"{r}"' for r in config["root_packages"])
+    broken.write_text(
+        f"[tool.importlinter]\nroot_packages = [{roots}]\ninclude_external_packages = true\n"
+        '[[tool.importlinter.contracts]]\nname = "no numpy"\ntype = "forbidden"\n'
+        'source_modules = ["reachlab"]\nforbidden_modules = ["numpy"]\n'
+    )
+    out = _lint_imports(broken)
+    assert out.returncode != 0 and "BROKEN" in out.stdout, out.stdout
 
 
 def _loaded_by_importing(package: str, forbidden: tuple[str, ...]) -> list[str]:
@@ -156,10 +73,40 @@ def _loaded_by_importing(package: str, forbidden: tuple[str, ...]) -> list[str]:
     return [n for n in out.stdout.strip().split(",") if n]
 
 
-def test_the_library_imports_no_service_code() -> None:
+def test_the_library_loads_no_service_or_http_package() -> None:
     assert _loaded_by_importing("reachlab", SERVICE_CODE) == []
-    assert reachlab.__version__
 
 
 def test_the_worker_loads_no_web_framework() -> None:
     assert _loaded_by_importing("worker", WEB_CODE) == []
+
+
+def test_reachlab_remote_without_httpx_says_what_to_install() -> None:
+    # httpx made unimportable (a None entry in sys.modules): the library's own install
+    code = (
+        "import sys; sys.modules['httpx'] = None\n"
+        "from reachlab.cli import main\n"
+        "sys.exit(main(['remote', 'fetch', '1', '--out', 'x']))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT
+    )
+    assert out.returncode == 2, out.stderr
+    assert "reachlab[client]" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_every_module_is_at_most_450_lines() -> None:
+    sizes = {
+        str(p.relative_to(ROOT)): len(p.read_text(encoding="utf-8").splitlines())
+        for package in ("reachlab", "reachlab_client", "backend", "worker")
+        for p in (ROOT / package).rglob("*.py")
+    }
+    over = {
+        path: n
+        for path, n in sizes.items()
+        if n > MAX_LINES and path not in OVERSIZE and not path.startswith(tuple(OVERSIZE_FOLDERS))
+    }
+    assert not over, f"modules over {MAX_LINES} lines (split them by topic): {over}"
+    # an exception that no longer applies is removed, so the list says what is left
+    stale = [path for path in OVERSIZE if sizes.get(path, 0) <= MAX_LINES]
+    assert not stale, f"no longer over {MAX_LINES} lines, remove from OVERSIZE: {stale}"

@@ -1,4 +1,4 @@
-"""reachlab.sandbox: a call that crashes, allocates without bound or hangs costs a ReaderFailure
+"""backend.sandbox: a call that crashes, allocates without bound or hangs costs a ReaderFailure
 and a fresh child process, never the caller; a call that works returns its result."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from reachlab.sandbox import ReaderFailure, ReadersBusy, Sandbox
+from backend.sandbox import ReaderFailure, ReadersBusy, Sandbox
 from tests.processes import wait_for
 
 
@@ -75,7 +75,7 @@ def test_a_spinning_call_ends_at_its_cpu_limit() -> None:
 
 
 PARENT = f"""
-from reachlab.sandbox import Sandbox
+from backend.sandbox import Sandbox
 box = Sandbox(1, memory_mb=512, time_limit=600.0, cpu_seconds=2.0).start()
 print(box.pids()[0], flush=True)
 box.call("math:sqrt", 1.0)  # started and ready
@@ -164,7 +164,7 @@ def test_every_format_is_read_in_the_reader_process(tmp_path, monkeypatch) -> No
     errors, while this process's own parsers are broken on purpose."""
     import numpy as np
 
-    from reachlab import sandbox
+    from backend import sandbox
     from reachlab.errors import InputError
     from reachlab.io import c3d, plain_csv, read_markers, trc
 

@@ -1,4 +1,5 @@
-"""`reachlab remote upload|run|fetch`: batch use of a reachlab service (``reachlab.remote``).
+"""`reachlab remote upload|run|fetch`: batch use of a reachlab service (``reachlab_client``,
+imported only here and only when the command runs: the library needs no HTTP package).
 
 URL from ``REACHLAB_URL`` (or ``--url``), API key from ``REACHLAB_API_KEY``.
 """
@@ -64,15 +65,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fe.set_defaults(func=fetch)
 
 
-def _remote(args: argparse.Namespace) -> Any:
-    from reachlab.remote import Remote
+def _client() -> Any:
+    """The ``reachlab_client`` package, or a ParameterError saying how to install what it needs."""
+    try:
+        import reachlab_client
+    except ImportError as exc:
+        raise ParameterError(
+            f"`reachlab remote` needs the HTTP client ({exc.name} is not installed): "
+            "pip install 'reachlab[client]'"
+        ) from None
+    return reachlab_client
 
-    return Remote(args.url)
+
+def _remote(args: argparse.Namespace) -> Any:
+    return _client().Remote(args.url)
 
 
 def upload(args: argparse.Namespace) -> int:
-    from reachlab.remote import folder_plan, subjects_csv_record, validate_plan
-
+    client = _client()
+    folder_plan, subjects_csv_record = client.folder_plan, client.subjects_csv_record
+    validate_plan = client.validate_plan
     plan = folder_plan(args.folder, args.static)
     table = args.subjects_csv
     if table is None and (args.folder / ".." / "subjects.csv").is_file():
@@ -120,8 +132,8 @@ def upload(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from reachlab.remote import names_to_ids, progress_bar
-
+    client = _client()
+    names_to_ids, progress_bar = client.names_to_ids, client.progress_bar
     try:
         params = json.loads(args.params)
     except ValueError as exc:

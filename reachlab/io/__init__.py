@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reachlab import sandbox
 from reachlab.errors import InputError, ReachlabError
 from reachlab.io import c3d, plain_csv, trc, vicon_csv
+from reachlab.io import isolation as sandbox
 from reachlab.io._common import DEFAULT_MAX_BYTES, DEFAULT_MAX_GAP, MarkerData, source_name
 from reachlab.io.c3d import write_c3d
 from reachlab.io.trc import write_trc

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reachlab import sandbox
 from reachlab.errors import InputError
+from reachlab.io import isolation as sandbox
 from reachlab.io._common import MarkerData, check_labels, check_rate, finish, unit_scale
 from reachlab.io.vertical import c3d_up, screen_parameters
 

@@ -19,9 +19,9 @@ the parent's ``__main__``), importing only what ``preload`` names, so one starts
 crash costs little.  A call names its function as ``"module:function"``; arguments and the result
 travel pickled over a socket pair.
 
-This module is the library's: the API installs one sandbox for its process (``install``);
-without one (the CLI, workers reading stored files that already passed the API) readers run in
-the calling process as before.
+The API installs one sandbox for its process (``install``, the library's hook
+``reachlab.io.isolation``); without one (the CLI, workers reading stored files that already
+passed the API) readers run in the calling process.
 """
 
 from __future__ import annotations
@@ -42,30 +42,17 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from reachlab.errors import ReachlabError
+# the errors and the hook the library's readers call (install makes a Sandbox theirs)
+from reachlab.io.isolation import ReaderFailure, ReadersBusy, current, install, run
 
-_ROOT = str(Path(__file__).resolve().parents[1])  # the folder holding the reachlab package
-_CHILD = "import sys; from reachlab.sandbox import _child_main; _child_main(sys.argv[1:])"
+__all__ = ["ReaderFailure", "ReadersBusy", "Sandbox", "current", "install", "run"]
+
+_ROOT = str(Path(__file__).resolve().parents[1])  # the folder holding the packages
+_CHILD = "import sys; from backend.sandbox import _child_main; _child_main(sys.argv[1:])"
 # One thread per numerical library in a child: OpenBLAS would otherwise reserve address space
 # (and threads) per core, counted against the child's RLIMIT_AS.
 _CHILD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 START_TIMEOUT = 60.0  # s for a child to import its modules (a loaded machine)
-
-
-class ReadersBusy(ReachlabError):
-    """Every reader process was busy for the sandbox's ``wait``: try again shortly.  Not the
-    input's fault, but a ReachlabError so that it passes through every reader's and the
-    analysis's "anything else is the file's fault" net; the API answers it with a 503."""
-
-
-class ReaderFailure(Exception):
-    """A sandboxed call that did not return.  ``raised`` is the name of the exception type the
-    function raised in the child (its message is the text), None when the child died or was
-    stopped (crash, memory or time limit)."""
-
-    def __init__(self, message: str, *, raised: str | None = None) -> None:
-        super().__init__(message)
-        self.raised = raised
 
 
 @dataclass(eq=False)
@@ -244,30 +231,6 @@ class Sandbox:
             self._all.clear()
         for child in children:
             child.kill()
-
-
-_current: Sandbox | None = None
-
-
-def install(box: Sandbox | None) -> Sandbox | None:
-    """Make ``box`` the sandbox readers of this process use (None: run in-process); returns
-    the one it replaces."""
-    global _current
-    previous, _current = _current, box
-    return previous
-
-
-def current() -> Sandbox | None:
-    return _current
-
-
-def run(target: str, *args: Any, size: int = 0) -> Any:
-    """``module:function(*args)`` in the installed sandbox, or here when there is none."""
-    box = _current
-    if box is not None:
-        return box.call(target, *args, size=size)
-    module, name = target.split(":")
-    return getattr(importlib.import_module(module), name)(*args)
 
 
 def _child_main(argv: list[str]) -> None:
