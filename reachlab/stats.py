@@ -1,7 +1,7 @@
 """One-way ANOVA of the starting posture on a movement parameter, Scheffé post-hoc (§7).
 
-scipy.stats.f_oneway gives the omnibus test; scikit-posthocs' posthoc_scheffe the pairwise
-comparisons (α = 0.05 in the paper).
+scipy.stats.f_oneway gives the omnibus test; ``scheffe`` the pairwise comparisons (α = 0.05 in
+the paper), from the textbook formula on scipy's F distribution.
 """
 
 from __future__ import annotations
@@ -63,9 +63,6 @@ def posture_anova(
     values: Mapping[str, Sequence[float]], parameter: str = "", alpha: float = 0.05
 ) -> AnovaResult:
     """ANOVA of ``values`` = {posture: one value per subject (or trial)} and Scheffé post-hoc."""
-    import pandas as pd
-    import scikit_posthocs as sp
-
     groups = [str(k) for k in values]
     data = {str(k): np.asarray(v, dtype=float) for k, v in values.items()}
     if len(groups) < 2:
@@ -77,14 +74,7 @@ def posture_anova(
             raise ParameterError(f"posture {g!r} has non-finite values")
     f, p = stats.f_oneway(*data.values())
     total = sum(len(v) for v in data.values())
-    frame = pd.DataFrame(
-        {
-            "value": np.concatenate(list(data.values())),
-            "group": np.repeat(groups, [len(data[g]) for g in groups]),
-        }
-    )
-    table = sp.posthoc_scheffe(frame, val_col="value", group_col="group")
-    posthoc = {a: {b: float(table.loc[a, b]) for b in groups} for a in groups}
+    posthoc = scheffe(data)
     return AnovaResult(
         parameter=parameter,
         groups=groups,
@@ -98,6 +88,25 @@ def posture_anova(
         posthoc=posthoc,
         alpha=alpha,
     )
+
+
+def scheffe(data: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Scheffé's pairwise p-values {a: {b: p}} (1 on the diagonal): for groups a, b of k groups
+    and N values, F = (m_a − m_b)² / (MS_within (1/n_a + 1/n_b) (k − 1)) on F(k − 1, N − k),
+    MS_within the pooled within-group variance."""
+    names = list(data)
+    n = np.array([len(data[g]) for g in names], dtype=float)
+    means = np.array([data[g].mean() for g in names])
+    variances = np.array([data[g].var(ddof=1) for g in names])
+    k, total = len(names), n.sum()
+    ms_within = np.sum(variances * (n - 1.0)) / (total - k)
+    out: dict[str, dict[str, float]] = {a: {a: 1.0} for a in names}
+    for i, a in enumerate(names):
+        for j in range(i + 1, k):
+            with np.errstate(divide="ignore", invalid="ignore"):  # no spread: F = inf (p = 0)
+                f = (means[i] - means[j]) ** 2 / (ms_within * (1 / n[i] + 1 / n[j]) * (k - 1.0))
+            out[a][names[j]] = out[names[j]][a] = float(stats.f.sf(f, k - 1.0, total - k))
+    return out
 
 
 def posture_anova_from_trials(
