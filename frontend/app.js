@@ -9,6 +9,7 @@
 //                            study results ?subject=NAME&part=ioc|compare
 //   #/study?job=ID           across subjects (a study job, or assembled from IOC jobs)
 import { api } from "./api.js";
+import { parseHash } from "./router.js";
 import { clear, errorBox, h, loadPlotly } from "./ui.js";
 import { subjectsView, trialsView, trialView } from "./views/data.js";
 import { jobsView, jobView } from "./views/jobs.js";
@@ -27,25 +28,6 @@ const ROUTES = [
 
 let cleanup = null;
 let generation = 0;
-
-export function parseHash() {
-  const raw = location.hash.replace(/^#/, "") || "/";
-  const [path, qs = ""] = raw.split("?");
-  return { path, query: Object.fromEntries(new URLSearchParams(qs)) };
-}
-
-export function href(path, query = {}) {
-  const q = new URLSearchParams(
-    Object.entries(query).filter(([, v]) => v !== undefined && v !== null && v !== ""),
-  ).toString();
-  return `#${path}${q ? `?${q}` : ""}`;
-}
-
-// Replace the query of the current view without adding history entries for every keystroke.
-export function setQuery(query) {
-  const { path } = parseHash();
-  history.replaceState(null, "", href(path, query));
-}
 
 async function render() {
   const gen = ++generation;

@@ -2,7 +2,7 @@
 // beside the contributions, and the cross-validation across postures, from an ioc result's
 // "uncertainty", "identifiability" and "cross_validation" (a study: per subject, in its aggregate).
 import { figure, fmt, h, table } from "../ui.js";
-import { COST_COLORS, COST_SHORT, COSTS, modelLabel } from "./results.js";
+import { COST_COLORS, COST_SHORT, COSTS, modelLabel } from "../conventions.js";
 
 const BOOT_DX = -0.15; // x offsets of the two interval kinds beside each cost's bar
 const RANGE_DX = 0.15;

@@ -1,6 +1,6 @@
 // Subjects, trials (table, filters, upload, delete) and the single-trial view.
 import { api, items } from "../api.js";
-import { href, setQuery } from "../app.js";
+import { href, setQuery } from "../router.js";
 import { clear, COLORS, errorBox, field, figure, fmt, fmtTime, h, table } from "../ui.js";
 
 const BAR_FRACTION = 0.85; // science.md §4: the bar stands at x = 0.85 L

@@ -1,7 +1,7 @@
 // Jobs: the live list (auto-refresh, progress, cancel), the launch forms, and one job's page
 // (live progress, then its result drawn by kind).
 import { api, items } from "../api.js";
-import { href, setQuery } from "../app.js";
+import { href, setQuery } from "../router.js";
 import {
   clear,
   errorBox,
@@ -13,7 +13,8 @@ import {
   progressBar,
   table,
 } from "../ui.js";
-import { conventions, renderCompare, renderIoc, renderSimulate } from "./results.js";
+import { conventions } from "../conventions.js";
+import { renderCompare, renderIoc, renderSimulate } from "./results.js";
 import { renderStudy } from "./study.js";
 
 const ACTIVE = new Set(["queued", "running"]);

@@ -1,70 +1,13 @@
 // Results of simulate, ioc and compare jobs, drawn as the paper's figures (Figs. 5, 7-10).
 import { api } from "../api.js";
-import { href } from "../app.js";
+import { BAR_FRACTION, BAR_REACH, conventions, COST_COLORS, COST_SHORT, COSTS, MODEL_COLORS, modelLabel, modelOrder } from "../conventions.js";
+import { href } from "../router.js";
 import { COLORS, errorBox, figure, fmt, h, table, tabs } from "../ui.js";
 import { drawContributionIntervals, drawCrossValidation } from "./assessment.js";
 import { trialData } from "./data.js";
 
-// The costs C1…C8 in the paper's order, the models' weights and the bar's place come from the
-// API (GET /conventions, asked once per page): the renderers await conventions() first.
-export let COSTS = [];
-export let COST_SHORT = {};
-let MODEL_ORDER = [];
-let MODEL_WEIGHTS = {};
-let BAR_FRACTION = null;
-let BAR_REACH = null; // reachable part of the bar, in units of L
-let convLoading = null;
-
-const SHORTER = { angle_acceleration: "angle acc." }; // keeps the C3 label as short as the others
-
-export function conventions() {
-  if (!convLoading) {
-    convLoading = api("/conventions").then((c) => {
-      COSTS = c.costs;
-      COST_SHORT = Object.fromEntries(COSTS.map((k, i) => [k, `C${i + 1} ${SHORTER[k] || k.replaceAll("_", " ")}`]));
-      MODEL_WEIGHTS = c.models;
-      MODEL_ORDER = [...COSTS, ...Object.keys(c.models).filter((m) => !COSTS.includes(m))];
-      BAR_FRACTION = c.bar_fraction;
-      BAR_REACH = Math.sqrt(1 - BAR_FRACTION ** 2);
-      return c;
-    });
-    convLoading.catch(() => {
-      convLoading = null; // asked again by the next view
-    });
-  }
-  return convLoading;
-}
-
-// models in the paper's order (C1…C8, then the mixes), unknown names last
-export function modelOrder(models) {
-  const rank = (m) => (MODEL_ORDER.includes(m) ? MODEL_ORDER.indexOf(m) : MODEL_ORDER.length);
-  return [...models].sort((a, b) => rank(a) - rank(b));
-}
-
-export const MODEL_COLORS = {
-  hand_jerk: "#1f77b4",
-  angle_jerk: "#17becf",
-  angle_acceleration: "#2ca02c",
-  torque_change: "#9467bd",
-  torque: "#8c564b",
-  geodesic: "#bcbd22",
-  energy: "#ff7f0e",
-  effort: "#7f7f7f",
-  hybrid: "#d62728",
-};
-// a single cost has the same colour as the single-cost model made of it
-export const COST_COLORS = MODEL_COLORS;
 const PARAM_LABELS = { rp: "RP (end height / L)", mv_deg: "MV (°)", sipc: "sIPC", joint_coupling_r2: "joint coupling r²" };
 const MEASURED = "#111";
-
-// "C3 angle acc.", or a mix as its weights: "hybrid 0.1 C3 + C7"
-export function modelLabel(m) {
-  if (COST_SHORT[m]) return COST_SHORT[m];
-  const w = MODEL_WEIGHTS[m];
-  if (!w) return m;
-  const terms = COSTS.filter((c) => w[c]).map((c) => `${w[c] === 1 ? "" : `${fmt(w[c], 2).replace(/0+$/, "").replace(/\.$/, "")} `}C${COSTS.indexOf(c) + 1}`);
-  return `${m} ${terms.join(" + ")}`;
-}
 
 function xs(path) {
   return (path || []).map((p) => p[0]);

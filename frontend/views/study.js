@@ -2,10 +2,11 @@
 // features with the ANOVA of posture, Figs. 8-9 over subjects. From a study job's aggregate
 // (reachlab.study.aggregate); without one, assembled from the subjects' IOC jobs and trials.
 import { api, items, listAll } from "../api.js";
-import { href } from "../app.js";
+import { href } from "../router.js";
 import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table, tabs } from "../ui.js";
 import { drawStudyIntervals, withAssessments } from "./assessment.js";
-import { conventions, COST_COLORS, COST_SHORT, COSTS, MODEL_COLORS, modelLabel, modelOrder, renderCompare, renderIocPayload } from "./results.js";
+import { conventions, COST_COLORS, COST_SHORT, COSTS, MODEL_COLORS, modelLabel, modelOrder } from "../conventions.js";
+import { renderCompare, renderIocPayload } from "./results.js";
 
 const TABLE2 = [
   ["md", "MD (s)"],

@@ -120,7 +120,7 @@ def test_study_intervals_and_a_subjects_assessment(page) -> None:
         """async () => {
           const m = await import('/static/views/assessment.js');
           // the costs' names and order come from GET /conventions, asked once per page
-          await (await import('/static/views/results.js')).conventions();
+          await (await import('/static/conventions.js')).conventions();
           const div = document.createElement('div');
           document.getElementById('main').append(div);
           const iv = (lo, med, hi) => ({ low: lo, median: med, high: hi });
