@@ -7,7 +7,7 @@ and analysis with the format's default axis, and fitted by the fast IOC over all
 Prints JSON: the true and recovered mean contributions, their largest gap, Φ1, and what the
 analysis said about the axis.
 
-    python bench/yup_recovery.py [--trials 8] [--seed 3]
+    python bench/studies/yup_recovery.py [--trials 8] [--seed 3]
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ durations: end-point distance, largest distance between the two fingertip paths 
 times and as curves (Hausdorff, 201 points each), each cost's relative difference, and the
 contributions (hybrid).  reachlab runs with ``--energy exact`` (its default is the paper's
 tanh smoothing) and ``--multistart 2``.  Prints JSON.
-Usage: nice .venv/bin/python bench/othergen_compare.py [--models hybrid energy ...]
+Usage: nice .venv/bin/python bench/studies/othergen_compare.py [--models hybrid energy ...]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from tests.othergen.model import COSTS, POSTURES  # noqa: E402

@@ -9,12 +9,12 @@ then B bootstrap resamples two ways, in one run on this machine:
   started here: from the fit part's end to the assessment's (the resample parts and the aggregate).
 
 The figure is wall time, so the ratio service / library is the comparable number (both under the
-same load); the intervals are checked equal.  Measured (bench/results/service_bootstrap*.json, load
-7-11 from other work on the 2 cores): 3 postures x 10 trials, B = 10: service 18.8 s, library 27.1
-s (0.69); the issue's size, 5 x 20 trials, B = 50, 2 workers: service 107 s from the fit to the
-assessment (126 s the whole job, target <= 600 s), library 167 s (0.64); intervals equal.  Usage:
-    .venv/bin/python bench/service_bootstrap.py [--postures 3] [--trials 10] [--bootstrap 10]
-        [--workers 2]
+same load); the intervals are checked equal.  Measured (bench/studies/results/, load 7-11 from
+other work on the 2 cores): 3 postures x 10 trials, B = 10: service 18.8 s, library 27.1 s (0.69);
+the issue's size, 5 x 20 trials, B = 50, 2 workers: service 107 s from the fit to the assessment
+(126 s the whole job, target <= 600 s), library 167 s (0.64); intervals equal.  Usage:
+    .venv/bin/python bench/studies/service_bootstrap.py [--postures 3] [--trials 10]
+        [--bootstrap 10] [--workers 2]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 COSTS = ["angle_jerk", "angle_acceleration", "geodesic", "energy"]
