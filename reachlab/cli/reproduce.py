@@ -92,19 +92,20 @@ def _parts(doc: dict[str, Any]) -> dict[str, Any]:
 
 def _rerun_on_service(path: Path, url: str | None) -> tuple[Any, Any, dict, dict]:
     """(recorded, re-run, software then, software now) of a service job run again there."""
-    from reachlab.remote import Remote, RemoteError
+    from reachlab.cli.remote import _client  # the HTTP client, only when this runs
 
+    client = _client()
     doc = _read(path)
     prov = _job_provenance(doc)
     if prov is None:
         raise InputError(path, "not a service job's result with a provenance block naming its job")
-    remote = Remote(url or None)
+    remote = client.Remote(url or None)
     bad = []
     for entry in prov.get("inputs") or []:
         tid = entry.get("trial_id")
         try:
             trial = remote.json("GET", f"/trials/{tid}")
-        except RemoteError as exc:
+        except client.RemoteError as exc:
             if exc.status != 404:
                 raise
             bad.append(f"trial {tid} ({entry.get('file')}): not on the service any more")
