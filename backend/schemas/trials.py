@@ -14,7 +14,7 @@ from backend.schemas.common import (
     Page,
     Timestamp,
 )
-from backend.types import SafeStr
+from backend.types import NUL_FREE, SafeStr
 
 UpAxis = Literal["x", "y", "z", "-x", "-y", "-z"]
 ArmSide = Literal["left", "right"]
@@ -95,4 +95,7 @@ class TrialUpdate(BaseModel):
         default=None,
         max_length=20,
         description='role -> marker spec, e.g. {"elbow": "RLEP+RMEP@RUAR"} (null: detect)',
+        # pydantic writes the keys' pattern as patternProperties, which leaves other keys
+        # unconstrained: the key rule itself (Schemathesis sent a NUL key as schema-valid)
+        json_schema_extra={"propertyNames": {"maxLength": 100, "pattern": NUL_FREE}},
     )

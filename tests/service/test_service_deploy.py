@@ -178,13 +178,20 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
         # serve.sh's and the API's and workers' (each in its own session, named in serve.pids).
         stopped = _ctrl_c(proc, timeout=120)
         groups = [proc.pid, *_serve_pids(tmp_path / "var" / "serve.pids")]
+        # what was still there, for the message (a loaded CI run once saw serve.sh not stop)
+        still = subprocess.run(
+            ["ps", "-o", "pid,pgid,stat,wchan:20,etime,args", "-g", ",".join(map(str, groups))],
+            capture_output=True, text=True,
+        ).stdout  # fmt: skip
         with contextlib.suppress(AssertionError):
             wait_for(lambda: not any(map(_group_alive, groups)), 30, "serve.sh's processes")
         leftovers = [pid for pid in groups if _group_alive(pid)]
         for pid in leftovers:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(pid, signal.SIGKILL)
-    assert stopped, f"serve.sh did not stop within 120 s of Ctrl-C:\n{log.read_text()[-3000:]}"
+    assert stopped, (
+        f"serve.sh did not stop within 120 s of Ctrl-C:\n{still}\n{log.read_text()[-3000:]}"
+    )
     assert "reachlab stopped" in log.read_text()
     assert not leftovers, "serve.sh, the API or a worker survived Ctrl-C"
     assert not _listening(port)
