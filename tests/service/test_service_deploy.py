@@ -120,6 +120,7 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
             stdout=out,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=_terminal_signals,
         )
     url = f"http://127.0.0.1:{port}/"
     try:
@@ -195,6 +196,14 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
     assert "reachlab stopped" in log.read_text()
     assert not leftovers, "serve.sh, the API or a worker survived Ctrl-C"
     assert not _listening(port)
+
+
+def _terminal_signals() -> None:
+    """Ctrl-C and Ctrl-\\ as a terminal delivers them.  A test run started in the background
+    (``nohup .ci/run &``) ignores SIGINT and SIGQUIT, its children inherit that, and a shell
+    cannot trap a signal ignored when it started: serve.sh then slept through the Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
 
 
 def _ctrl_c(proc: subprocess.Popen, timeout: float) -> bool:
