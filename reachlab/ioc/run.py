@@ -177,7 +177,10 @@ def run_ioc(
             fixed=COST_NAMES[final_fixed],
             rescaling=None if isinstance(r, str) else np.asarray(r, dtype=float),
             starts=start_reports,
-            stability=bl.stability_report(start_reports),
+            # the starts of the search; a vertex check is one probe, not a start to agree with
+            stability=bl.stability_report(
+                [s for s in start_reports if s.get("kind") != "vertex check"]
+            ),
             failed_solves=tracker.failed_solves,
             basin_checks=tracker.basin_checks,
             basin_jumps=tracker.basin_jumps,
