@@ -1,4 +1,4 @@
-"""Optimality certificate of a collocation solution (Text S1 §2.1).
+"""Optimality certificate of a collocation or shooting solution (Text S1 §2.1).
 
 The costates are read from the multipliers λ of the collocation equations.  With the equation at
 collocation point j of interval k written as ``(Σr C[r,j] Z̃r)/h − f(Z, U)/S = 0`` (S the state
@@ -11,6 +11,11 @@ multipliers:
 - the Hamiltonian ``H = p·f + L`` is constant along the trajectory (autonomous, fixed T);
 - transversality on the bar: ``p(T)`` (at the last collocation point, which is t = T) is in the
   span of the gradients of the terminal manifold m(q), i.e. orthogonal to its tangent space.
+
+Shooting (reachlab.ocp.shooting): with the gap ``x̃_{k+1} − F̃(x̃_k, u_k) = 0`` of stage k and
+the start row ``x̃_0 − x̃_s = 0``, stationarity in x̃_{k+1} is the discrete adjoint recursion
+``p̃_k = ∂F̃ᵀ p̃_{k+1} + σ ∂Φ_k`` with ``p̃ = −λ/σ``: the costate at t_{k+1} is
+``p = −λ_gap,k / (S σ)`` (at t_0 from the start row's λ), paired with the stage's μ.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from reachlab.ocp import problem as pb
 
 if TYPE_CHECKING:
     from reachlab.ocp.collocation import Transcription
+    from reachlab.ocp.shooting import Shooting
 
 
 def costates(tr: Transcription, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -35,8 +41,14 @@ def costates(tr: Transcription, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
     return -lam / (pb.Q_SCALE.reshape(1, 1, -1) * sigma * h * quad)
 
 
+def shooting_costates(tr: Shooting, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Unscaled costates at the nodes t_0 … t_N, (N+1, 8)."""
+    lam = np.vstack([lam_g[tr.g_start], lam_g[tr.g_gap]])
+    return -lam / (pb.Q_SCALE.reshape(1, -1) * p[pb.LAYOUT.inv_scale])
+
+
 def certificate(
-    tr: Transcription,
+    tr: Transcription | Shooting,
     w: np.ndarray,
     lam_g: np.ndarray,
     p: np.ndarray,
@@ -44,15 +56,25 @@ def certificate(
     lbx: np.ndarray,
     ubx: np.ndarray,
 ) -> dict:
-    n, d = tr.nodes, tr.C.shape[0] - 1
-    costate = costates(tr, lam_g, p)
-    q_nodes = tr.states(w) / pb.Q_SCALE
-    u = tr.controls(w) / pb.U_SCALE
-    s = tr.slack_values(w)
-    k_pts = n * d
-    q_coll = np.array([q_nodes[k * d + j] for k in range(n) for j in range(1, d + 1)])
-    sl = np.zeros((k_pts, 2)) if s is None else s.reshape(-1, 2) / pb.POWER_SCALE
-    f, lagr = tr.lagrangian_map(q_coll.T, u.reshape(-1, 2).T, sl.T, p)
+    if hasattr(tr, "g_gap"):  # shooting: H at the nodes, each with its stage's μ
+        costate = shooting_costates(tr, lam_g, p)
+        x = w[tr._rows_x]
+        u = w[tr._rows_u]
+        f, lagr = tr.lagrangian_fn(x[1:].T, u.T, p)
+        f0, lagr0 = tr.lagrangian_fn(np.repeat(x[:1].T, tr.stages, 1), u.T, p)
+        f = np.hstack([np.asarray(f0)[:, :1], np.asarray(f)])
+        lagr = np.concatenate([np.asarray(lagr0).ravel()[:1], np.asarray(lagr).ravel()])
+        times, q_end, p_end = tr.edges, x[-1], costate[-1]
+    else:
+        n, d = tr.nodes, tr.C.shape[0] - 1
+        costate = costates(tr, lam_g, p)
+        q_nodes = tr.states(w) / pb.Q_SCALE
+        u = tr.controls(w) / pb.U_SCALE
+        s = tr.slack_values(w)
+        q_coll = np.array([q_nodes[k * d + j] for k in range(n) for j in range(1, d + 1)])
+        sl = np.zeros((n * d, 2)) if s is None else s.reshape(-1, 2) / pb.POWER_SCALE
+        f, lagr = tr.lagrangian_map(q_coll.T, u.reshape(-1, 2).T, sl.T, p)
+        times, q_end, p_end = tr.collocation_times(1.0).ravel(), q_nodes[-1], costate[-1, -1]
     pf = costate.reshape(-1, pb.N_STATES) * np.asarray(f).T
     lagr = np.asarray(lagr).ravel()
     ham = pf.sum(axis=1) + lagr
@@ -65,21 +87,17 @@ def certificate(
         "hamiltonian_mean": float(np.mean(ham)),
         "hamiltonian_variation": float(np.max(ham) - np.min(ham)),
         "hamiltonian_relative_variation": float((np.max(ham) - np.min(ham)) / max(scale, 1e-12)),
-        "hamiltonian_interior_relative_variation": _interior_variation(
-            ham, tr.collocation_times(1.0).ravel(), scale
-        ),
+        "hamiltonian_interior_relative_variation": _interior_variation(ham, times, scale),
         "transversality_residual": None,
     }
     if tr.manifold.tangent_dim == 1:  # the tangent space is a line: transversality a test
-        out["transversality_residual"] = transversality_residual(
-            tr, q_nodes[-1], costate[-1, -1], p
-        )
-        out["costate_end"] = costate[-1, -1].tolist()
+        out["transversality_residual"] = transversality_residual(tr, q_end, p_end, p)
+        out["costate_end"] = np.asarray(p_end).tolist()
     return out
 
 
 def transversality_residual(
-    tr: Transcription, q_end_scaled: np.ndarray, p_end: np.ndarray, p: np.ndarray
+    tr: Transcription | Shooting, q_end_scaled: np.ndarray, p_end: np.ndarray, p: np.ndarray
 ) -> float:
     """|cos| between the costate p(T) and the tangent space of the bar manifold at q(T).
 

@@ -31,8 +31,9 @@ from reachlab.ocp.solver import OcpSolution, OcpSolver
 
 def _functions(solver: OcpSolver) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The NLP's own derivative functions (built by nlpsol already: nothing to compile), from
-    the instance with every cost active: dw/dα needs each cost's gradient, weighted or not."""
-    nlp = solver._instance("cold")
+    the IPOPT instance with every cost active: dw/dα needs each cost's gradient, weighted or
+    not (the transcription's NLP, whichever backend solved it)."""
+    nlp = solver._instance("cold", backend="ipopt")
     return (
         nlp.get_function("nlp_hess_l"),
         nlp.get_function("nlp_jac_g"),
@@ -57,10 +58,13 @@ def _state_rows(tr: Transcription) -> np.ndarray:
 
 
 def _angles(tr: Transcription, w: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
-    """θ(t) (len(t), 2, ...) interpolated by the collocation polynomials; linear in w.
+    """θ(t) (len(t), 2, ...) interpolated by the collocation polynomials (shooting: its own
+    interpolant); linear in w.
 
     ``w`` may carry trailing columns (then each column is interpolated).
     """
+    if hasattr(tr, "angles"):
+        return tr.angles(w, duration, t)
     n, d = tr.nodes, DEGREE
     s = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
     edges = np.asarray(tr.edges, dtype=float)
@@ -74,7 +78,7 @@ def _angles(tr: Transcription, w: np.ndarray, duration: float, t: np.ndarray) ->
 
 
 def angles_at(solver: OcpSolver, sol: OcpSolution, duration: float, t: np.ndarray) -> np.ndarray:
-    """θ(t) of a solution at any times (s), (len(t), 2): its collocation polynomials."""
+    """θ(t) of a solution at any times (s), (len(t), 2): its transcription's interpolant."""
     return _angles(solver.tr, np.asarray(sol._w, dtype=float), duration, t)
 
 
@@ -90,7 +94,11 @@ def weight_derivative(
     tr = solver.tr
     weights = np.asarray(sol.weights, dtype=float)
     p = pb.parameter_vector(weights, subject, duration, end_point)
-    lbx, ubx = tr.bounds(pb.equilibrium_state(subject, np.asarray(theta0, dtype=float)))
+    x_start = pb.equilibrium_state(subject, np.asarray(theta0, dtype=float))
+    if solver.shooting:
+        p, (lbx, ubx) = tr.nlp_parameters(p, x_start), tr.bounds()
+    else:
+        lbx, ubx = tr.bounds(x_start)
     w, lam_g = np.asarray(sol._w, dtype=float), np.asarray(sol._lam_g, dtype=float)
     hess_fn, jac_fn, grad_fn = _functions(solver)
     triu = _scipy(hess_fn(w, p, 1.0, lam_g))

@@ -25,60 +25,12 @@ Solve strategy (deterministic):
 A failed solve is returned with ``converged=False`` and IPOPT's status; numerical failures
 never raise.
 
-Backend and options, chosen from measurements (CPU time, interleaved in one run on a shared
-2-core machine; bench/ocp_compare.py unless said otherwise; hand jerk, 20 intervals):
-
-- IPOPT + MUMPS for every use.  Before this tuning a cold solve took ~2.7 ms per iteration:
-  ~0.7 ms function evaluations (CasADi's SX virtual machine), ~1.2 ms MUMPS + BLAS, ~0.4 ms
-  IPOPT itself, ~0.2 ms malloc (perf), plus ~2 ms of Python per solve.  The KKT matrix (1559
-  rows; 4278 Jacobian and 2265 Hessian nonzeros) has no dense row (the duration is a parameter,
-  no variable couples the stages); an interval couples ~78 KKT rows (8 mesh and 16 interior
-  states, 18 of μ/θ̈/θ⃛, 36 equations).  Per iteration MUMPS factorises once and back-solves
-  twice (the adaptive μ oracle's affine and centring directions; monotone: once; residual
-  checks: +1), one analysis per solve (perf uprobes).  The per-iteration cost is mostly
-  fixed: IPOPT + MUMPS time per iteration 1.3 / 1.9 / 2.4 / 4.3 ms for 5 / 10 / 20 / 40
-  intervals (401-3131 KKT rows), and the same NLP with θ̈, θ⃛ eliminated (explicit
-  dynamics, 1091 instead of 1571 rows; bench/ocp_explicit.py) spends 1.8-2.2 against
-  2.0-2.3 ms per iteration there (two runs), at 2.6x the evaluation time: slower overall.
-- ``fast_step_computation``: -12 % per iteration, same iterations and optima.  Compiled C for
-  the evaluations (reachlab.ocp.compiled): 1.14x -> 1.34x against the old engine, used when
-  the library is cached (compile time).
-- μ strategy: adaptive cold (monotone is -15 % per iteration but +18 % iterations); monotone
-  with μ0 = 1e-6 warm (μ0 = 1e-4 halves torque and energy warm re-solves but costs the smooth
-  models 30-50 %; μ0 = 1e-5 or adaptive warm land energy in other local optima, 0.2 % cost).
-- No gain (within ±3 %): MUMPS pivtol 1e-8, mem_percent 5, pivot orders, no NLP scaling, the
-  loqo oracle, fewer quality-function section steps, glibc malloc thresholds.
-- FATROP (bench/ocp_fatrop.py; a stage = an interval: nx = 8, nu = 42, 36 stage equalities):
-  18 iterations at ~2.9 ms of its own per iteration vs IPOPT's 13 at ~2 ms: its Riccati
-  recursion pays (nx + nu)³ per stage with the collocation states as controls.
-- SQP (sqpmethod) warm re-solves: with qrqp 69 s for one (a sparse QR per active-set change);
-  osqp does not reach 1e-8.  Not usable.
-- Cold μ: the adaptive strategy ignores ``mu_init``; monotone from μ0 = 1e-2 to 1e-4 takes
-  5-30 % more iterations on the 9 models (5 postures, one run).  SPRAL, the other linear
-  solver in CasADi's IPOPT: hand jerk cold 189 ms against MUMPS' 39 ms.
-- A first-order predictor for warm starts (w + dw/dα Δα from reachlab.ocp.sensitivity, free in
-  the fast IOC, which computes dw/dα anyway): more IPOPT iterations, not fewer (the IOC's
-  warm re-solves 601 → 739 in all; primal and dual predicted 714): an interior-point warm
-  start re-centres from a shifted point as from the old optimum.  Not used.
-- A looser seed for absolute work (tol 1e-4: -5 iterations per seed) keeps hybrid's optimum but
-  moves energy to other local optima (P3: 5.673 vs 5.702): not taken.  A looser exact stage
-  (tol 1e-4: -20 % of the pipeline's iterations, same smoothed optima) would blur the
-  ``energy_smoothing`` report: not taken.
-
-Result (bench/ocp_compare.py against 8f1e37d, the 45 model x posture pairs, cold + warm, one
-interleaved run each at load ≈ 2.8): virtual machine only 5.09 -> 4.49 s CPU (1.14x), 2.73 ->
-2.39 ms per iteration; with the bench's 17 compiled libraries cached (compiled.py) 4.96 ->
-3.70 s (1.34x), 2.65 -> 1.97 ms per iteration (hand jerk cold 42 -> 28 ms, energy cold 250 ->
-191 ms, hybrid cold 124 -> 90 ms); both at the same iterations (1868 / 1876), end points
-within 1e-4 mm, costs within 3e-8 %, every solve converged cold and warm.  The remaining
-time is IPOPT + MUMPS (80-88 %), mostly a fixed cost per iteration (above): fewer iterations
-(better warm starts, e.g. a sensitivity predictor step) or a solver with less per-iteration
-overhead would be the next step, not a smaller KKT system.  Then (issue 16, one interleaved run
-at load ≈ 3, virtual machine only) the seedless start of mixed absolute work: 4.78 -> 4.10 s
-against 8f1e37d (1.16x), hybrid cold 113 -> 72 ms (28 instead of 40 iterations); with the 17
-compiled libraries cached (load ≈ 1): 5.02 -> 3.66 s (1.37x), 2.68 -> 2.02 ms per iteration,
-cold hand jerk 28 ms, smooth models 21-34 ms, hybrid 66 ms, energy 200 ms, warm 12-68 ms
-(bench/results/ocp_compare_8f1e37d_*_s5.json).
+Transcriptions and backends (``transcription=``, ``backend=``): Radau collocation
+(reachlab.ocp.collocation) with IPOPT, or multiple shooting (reachlab.ocp.shooting) with IPOPT
+or FATROP; by default shooting runs FATROP cold and IPOPT warm (it takes the dual warm start).
+A FATROP run has no wall-clock cap, only ``FATROP_MAX_ITER`` (~1 ms each); a failed FATROP run
+is repeated by IPOPT.  How these and IPOPT's options were chosen, with the measurements:
+bench/results/ocp_notes.md.
 """
 
 from __future__ import annotations
@@ -95,7 +47,7 @@ from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
 from reachlab.features import path_features
-from reachlab.ocp import compiled
+from reachlab.ocp import compiled, shooting
 from reachlab.ocp import problem as pb
 from reachlab.ocp.certificate import certificate
 from reachlab.ocp.collocation import DEGREE, Transcription, transfer
@@ -103,6 +55,13 @@ from reachlab.ocp.solution import OcpSolution
 from reachlab.ocp.terms import CostTerm
 
 DEFAULT_NODES = 20
+TRANSCRIPTIONS = ("collocation", "shooting")
+DEFAULT_TRANSCRIPTION = "collocation"
+BACKENDS = ("ipopt", "fatrop")
+# per kind of start, the backend of a shooting solve unless one is given (module doc)
+SHOOTING_BACKENDS = {"cold": "fatrop", "warm": "ipopt"}
+FATROP_MAX_ITER = 500
+_FATROP_BASE: dict[str, Any] = {"print_level": 0, "tol": 1e-8, "max_iter": FATROP_MAX_ITER}
 # Absolute work: the angle-acceleration seed only where the absolute work carries more than this
 # share of α · typical cost (module doc, strategy 2)
 SEEDLESS_SHARE = 0.5
@@ -161,7 +120,16 @@ class OcpSolver:
         ipopt_options: dict[str, Any] | None = None,
         extra_terms: tuple[CostTerm, ...] = (),
         max_wall_time: float | None = None,
+        transcription: str | None = None,
+        backend: str | None = None,
     ):
+        transcription = transcription or DEFAULT_TRANSCRIPTION
+        if transcription not in TRANSCRIPTIONS:
+            raise ParameterError(f"transcription must be one of {TRANSCRIPTIONS}, not "
+                                 f"{transcription!r}")  # fmt: skip
+        fatrop_ok = transcription == "shooting"
+        if backend not in (None, *BACKENDS) or (backend == "fatrop" and not fatrop_ok):
+            raise ParameterError(f"backend must be 'ipopt' or (shooting) 'fatrop', not {backend!r}")
         if target not in pb.TARGETS:
             raise ParameterError(f"target must be 'bar' or 'point', not {target!r}")
         if energy not in ("smooth", "exact"):
@@ -173,6 +141,7 @@ class OcpSolver:
         if not (math.isfinite(wall) and wall > 0):
             raise ParameterError(f"max_wall_time must be a positive number of seconds, not {wall}")
         self.target, self.nodes, self.energy = target, nodes, energy
+        self.transcription, self.backend = transcription, backend
         self.max_wall_time = wall
         extra_terms = tuple(extra_terms)
         names = [t.name for t in extra_terms]
@@ -181,8 +150,12 @@ class OcpSolver:
         self.extra_terms = extra_terms
         # a solution warm-starts only a solver of the same structure, user terms included
         self.structure = (target, nodes, energy) + ((extra_terms,) if extra_terms else ())
+        if transcription != "collocation":
+            self.structure += (transcription,)
         self._siblings: dict[str, OcpSolver] = {energy: self}
-        tr = Transcription(target, nodes, energy, extra_terms)
+        self.shooting = transcription == "shooting"
+        make = shooting.Shooting if self.shooting else Transcription
+        tr = make(target, nodes, energy, extra_terms)
         self.tr = tr
         self.manifold = tr.manifold
         self._user_ipopt = ipopt_options
@@ -200,33 +173,40 @@ class OcpSolver:
         unless there are user terms."""
         if energy not in self._siblings:
             self._siblings[energy] = (
-                OcpSolver(
-                    self.target,
-                    self.nodes,
-                    energy,
-                    self._user_ipopt,
-                    self.extra_terms,
-                    max_wall_time=self.max_wall_time,
-                )
-                if self.extra_terms
-                else get_solver(self.target, self.nodes, energy, max_wall_time=self.max_wall_time)
-            )
+                OcpSolver(self.target, self.nodes, energy, self._user_ipopt, self.extra_terms,
+                          self.max_wall_time, self.transcription, self.backend)
+                if self.extra_terms or self._user_ipopt
+                else get_solver(self.target, self.nodes, energy, max_wall_time=self.max_wall_time,
+                                transcription=self.transcription, backend=self.backend)
+            )  # fmt: skip
         return self._siblings[energy]
 
-    def _instance(self, kind: str, weights: np.ndarray | None = None) -> Any:
-        """The IPOPT instance for cold or warm starts and the set of costs with non-zero
+    def backend_for(self, kind: str) -> str:
+        """The backend of a cold or warm run ("fatrop" for shooting only)."""
+        if not self.shooting:
+            return "ipopt"
+        return self.backend or SHOOTING_BACKENDS[kind]
+
+    def _instance(self, kind: str, weights: np.ndarray | None = None, backend: str | None = None
+                  ) -> Any:  # fmt: skip
+        """The solver instance for cold or warm starts and the set of costs with non-zero
         weight (the weights stay parameters), created on first use (~0.2-1 s each)."""
         active = np.ones(costs.N_COSTS, dtype=bool) if weights is None else weights > 0
-        key = (kind, tuple(active.tolist()))
+        backend = backend or self.backend_for(kind)
+        key = (kind, tuple(active.tolist()), backend)
         if key not in self._instances:
-            ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
-            opts = {"print_time": False, "ipopt": ipopt}
-            name = f"ocp_{kind}_{''.join('1' if a else '0' for a in active)}"
+            name = f"ocp_{kind}_{backend}_{''.join('1' if a else '0' for a in active)}"
             if key[1] not in self._libs:  # cold and warm instances share NLP and library
                 self._libs[key[1]] = compiled.library(lambda: self._nlp(active))
             lib = self._libs[key[1]]
             source = str(lib) if lib is not None else self._nlp(active)
-            self._instances[key] = ca.nlpsol(name, "ipopt", source, opts)
+            if backend == "fatrop":
+                fatrop = {**_FATROP_BASE, **({} if kind == "cold" else {"mu_init": 1e-6})}
+                opts = {**self.tr.fatrop_options(), "print_time": False, "fatrop": fatrop}
+            else:
+                ipopt = self._ipopt if kind == "cold" else {**self._ipopt, **_IPOPT_WARM}
+                opts = {"print_time": False, "ipopt": ipopt}
+            self._instances[key] = ca.nlpsol(name, backend, source, opts)
             self.compiled[key] = lib is not None
         return self._instances[key]
 
@@ -298,7 +278,7 @@ class OcpSolver:
             if self.energy == "exact":  # nothing to make exact: solve the smooth structure
                 smooth = self._sibling("smooth")
                 first = smooth._solve_cold(weights, args, multistart)
-                w, lx, lg = transfer(smooth.tr, self.tr, first._w, first._lam_x, first._lam_g)
+                w, lx, lg = self._transfer(smooth.tr, self.tr, first._w, first._lam_x, first._lam_g)
                 sol = self._run(weights, *args, warm=_Warm(w, lx, lg))
                 sol.iterations += first.iterations
                 return sol
@@ -350,7 +330,7 @@ class OcpSolver:
         )
         ex = exact._run(weights, *args, x0=x_ex, light=self.energy != "exact")
         iters += ex.iterations
-        w, lx, lg = transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
+        w, lx, lg = self._transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
         sm = smooth._run(weights, *args, warm=_Warm(w, lx, lg))
         iters += sm.iterations
         if not sm.converged:  # polishing failed: the smoothed problem from the seed itself
@@ -388,13 +368,18 @@ class OcpSolver:
 
     def _guess(self, subject, theta0, duration, theta_end) -> np.ndarray:
         tr = self.tr
+        if self.shooting:
+            return tr.guess(subject, theta0, duration, theta_end)
         # every collocation point is a node (the last Radau point is the interval's end), so
         # one evaluation at the nodes gives both the states and the controls
         q, u = pb.guess_trajectory(subject, theta0, theta_end, duration, tr.node_times(duration))
         u = u[tr._coll_rows].reshape(tr.nodes, DEGREE, 2)
         return tr.pack_guess(q, u, subject.params_vector())
 
-    # --- one IPOPT run -------------------------------------------------------------------
+    def _transfer(self, src, dst, w, lam_x, lam_g):
+        return (shooting.transfer if self.shooting else transfer)(src, dst, w, lam_x, lam_g)
+
+    # --- one solver run -------------------------------------------------------------------
 
     def _run(
         self,
@@ -409,42 +394,42 @@ class OcpSolver:
         gain: float = costs.TANH_GAIN,
         light: bool = False,
     ) -> OcpSolution:
-        """One IPOPT run; ``light``: an intermediate result of a strategy (no certificate, no
+        """One solver run; ``light``: an intermediate result of a strategy (no certificate, no
         path features: only the NLP values, costs and path are used)."""
         tr = self.tr
         p = pb.parameter_vector(weights, subject, duration, end_point, gain)
-        lbx, ubx = tr.bounds(pb.equilibrium_state(subject, theta0))
-        args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": tr.lbg, "ubg": tr.ubg}
+        x_start = pb.equilibrium_state(subject, theta0)
+        if self.shooting:  # the start is a parameter, the bounds fix nothing
+            p_nlp, (lbx, ubx) = tr.nlp_parameters(p, x_start), tr.bounds()
+        else:
+            p_nlp, (lbx, ubx) = p, tr.bounds(x_start)
+        args = {"p": p_nlp, "lbx": lbx, "ubx": ubx, "lbg": tr.lbg, "ubg": tr.ubg}
+        kind = "cold" if warm is None else "warm"
         if warm is not None:
-            solver = self._instance("warm", weights)
             args.update(x0=warm._w, lam_x0=warm._lam_x, lam_g0=warm._lam_g)
         else:
-            solver = self._instance("cold", weights)
             if x0 is None:
                 th_end = pb.default_end_angles(subject, theta0, self.target, end_point)
                 x0 = self._guess(subject, theta0, duration, th_end)
             args["x0"] = x0
         args["x0"] = np.clip(args["x0"], lbx, ubx)
         t0 = time.perf_counter()
-        try:
-            res = solver(**args)
-            stats = solver.stats()
-            status = str(stats.get("return_status", "unknown"))
-            converged = bool(stats.get("success", False))
-            iterations = int(stats.get("iter_count", 0))
-        except RuntimeError as exc:  # CasADi raises on NaN evaluations etc.
-            status, converged, iterations = f"error: {exc}".splitlines()[0][:200], False, 0
-            res = {"x": args["x0"], "lam_x": np.zeros(tr.n_w), "lam_g": np.zeros(tr.n_g)}
+        self.last_instances = [self._instance(kind, weights)]
+        res, status, converged, iterations = _call(self.last_instances[0], args, tr)
+        if not converged and self.backend_for(kind) == "fatrop" and self.backend is None:
+            self.last_instances.append(self._instance(kind, weights, "ipopt"))
+            res, status, converged, more = _call(self.last_instances[-1], args, tr)
+            iterations += more
         elapsed = time.perf_counter() - t0
         w = np.asarray(res["x"]).ravel()
         lam_x = np.asarray(res["lam_x"]).ravel()
         lam_g = np.asarray(res["lam_g"]).ravel()
-        g_val = np.asarray(res["g"]).ravel() if "g" in res else None  # g(x*), from IPOPT
+        g_val = np.asarray(res["g"]).ravel() if "g" in res else None  # g(x*), from the solver
         return self._solution(
             w,
             lam_x,
             lam_g,
-            p,
+            p_nlp,
             lbx,
             ubx,
             weights,
@@ -458,31 +443,16 @@ class OcpSolver:
             g_val=g_val,
         )
 
-    def _solution(
-        self,
-        w,
-        lam_x,
-        lam_g,
-        p,
-        lbx,
-        ubx,
-        weights,
-        subject,
-        duration,
-        converged,
-        status,
-        iterations,
-        elapsed,
-        light: bool = False,
-        g_val: np.ndarray | None = None,
-    ) -> OcpSolution:
+    def _solution(self, w, lam_x, lam_g, p, lbx, ubx, weights, subject, duration, converged,
+                  status, iterations, elapsed, light: bool = False,
+                  g_val: np.ndarray | None = None) -> OcpSolution:  # fmt: skip
         tr = self.tr
         c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
         c = c_exact if self.energy == "exact" else c_smooth
         total = float(np.dot(weights, c))
         contrib = weights * c / total if total > 0 else np.zeros_like(c)
         t = np.linspace(0.0, duration, N_SAMPLES)
-        q, u = tr.sample(w, duration, t)
+        q, u = tr.sample(w, duration, t, p) if self.shooting else tr.sample(w, duration, t)
         th, dth = q[:, 0:2], q[:, 2:4]
         hx, hy = arm.fingertip(subject, th[:, 0], th[:, 1])
         hand = np.column_stack([hx, hy])
@@ -522,6 +492,18 @@ class OcpSolver:
         )  # fmt: skip
 
 
+def _call(solver: Any, args: dict, tr: Any) -> tuple[dict, str, bool, int]:
+    """(result, status, converged, iterations) of one nlpsol call; never raises."""
+    try:
+        res = solver(**args)
+        stats = solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        return res, status, bool(stats.get("success", False)), int(stats.get("iter_count", 0))
+    except RuntimeError as exc:  # CasADi raises on NaN evaluations etc.
+        res = {"x": args["x0"], "lam_x": np.zeros(tr.n_w), "lam_g": np.zeros(tr.n_g)}
+        return res, f"error: {exc}".splitlines()[0][:200], False, 0
+
+
 @dataclass
 class _Warm:
     """Primal/dual values to warm-start from (a solution of this structure or a transfer)."""
@@ -547,13 +529,18 @@ def get_solver(
     energy: str = "smooth",
     *,
     max_wall_time: float | None = None,
+    transcription: str | None = None,
+    backend: str | None = None,
 ) -> OcpSolver:
-    """A per-process cache of solvers, one per structure and wall-clock cap of an IPOPT run
-    (``max_wall_time`` s, default ``MAX_WALL_TIME``)."""
+    """A per-process cache of solvers, one per structure, wall-clock cap of an IPOPT run
+    (``max_wall_time`` s, default ``MAX_WALL_TIME``), transcription (default
+    ``DEFAULT_TRANSCRIPTION``) and backend (None: per kind of start)."""
     wall = MAX_WALL_TIME if max_wall_time is None else float(max_wall_time)
-    key = (target, DEFAULT_NODES if nodes is None else int(nodes), energy, wall)
+    nodes = DEFAULT_NODES if nodes is None else int(nodes)
+    key = (target, nodes, energy, wall, transcription or DEFAULT_TRANSCRIPTION, backend)
     if key not in _SOLVERS:
-        _SOLVERS[key] = OcpSolver(target, key[1], energy, max_wall_time=wall)
+        _SOLVERS[key] = OcpSolver(target, nodes, energy, max_wall_time=wall,
+                                  transcription=key[4], backend=backend)  # fmt: skip
     return _SOLVERS[key]
 
 
@@ -571,6 +558,7 @@ def simulate(
     theta0: np.ndarray | None = None,
     multistart: int = 0,
     max_wall_time: float | None = None,
+    transcription: str | None = None,
 ) -> OcpSolution:
     """Predict one movement: a named model (or weights) from a posture of Table 2.
     ``max_wall_time``: the wall-clock cap of each IPOPT run (s, default ``MAX_WALL_TIME``)."""
@@ -591,9 +579,9 @@ def simulate(
         kind, end_point = "point", (float(target[0]), float(target[1]))
     th0 = post.theta if theta0 is None else np.asarray(theta0, dtype=float)
     T = post.duration if duration is None else float(duration)
-    sol = get_solver(kind, nodes, energy, max_wall_time=max_wall_time).solve(
-        alpha, subject, th0, T, end_point=end_point, multistart=multistart
-    )
+    solver = get_solver(kind, nodes, energy, max_wall_time=max_wall_time,
+                        transcription=transcription)  # fmt: skip
+    sol = solver.solve(alpha, subject, th0, T, end_point=end_point, multistart=multistart)
     sol.model = model if weights is None else (model if model else "custom")
     sol.posture = post.name
     return sol
