@@ -42,9 +42,12 @@ def costates(tr: Transcription, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def shooting_costates(tr: Shooting, lam_g: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Unscaled costates at the nodes t_0 … t_N, (N+1, 8)."""
-    lam = np.vstack([lam_g[tr.g_start], lam_g[tr.g_gap]])
-    return -lam / (pb.Q_SCALE.reshape(1, -1) * p[pb.LAYOUT.inv_scale])
+    """Unscaled costates of (q, μ) at the nodes t_0 … t_N, (N+1, 10); μ(0) is free, so its
+    costate there is 0."""
+    start = np.zeros(tr.x_scale.size)
+    start[: tr.g_start.size] = lam_g[tr.g_start]
+    lam = np.vstack([start, lam_g[tr.g_gap]])
+    return -lam / (tr.x_scale.reshape(1, -1) * p[pb.LAYOUT.inv_scale])
 
 
 def certificate(
@@ -64,7 +67,7 @@ def certificate(
         f0, lagr0 = tr.lagrangian_fn(np.repeat(x[:1].T, tr.stages, 1), u.T, p)
         f = np.hstack([np.asarray(f0)[:, :1], np.asarray(f)])
         lagr = np.concatenate([np.asarray(lagr0).ravel()[:1], np.asarray(lagr).ravel()])
-        times, q_end, p_end = tr.edges, x[-1], costate[-1]
+        times, q_end, p_end = tr.edges, x[-1, : pb.N_STATES], costate[-1, : pb.N_STATES]
     else:
         n, d = tr.nodes, tr.C.shape[0] - 1
         costate = costates(tr, lam_g, p)
@@ -75,7 +78,7 @@ def certificate(
         sl = np.zeros((n * d, 2)) if s is None else s.reshape(-1, 2) / pb.POWER_SCALE
         f, lagr = tr.lagrangian_map(q_coll.T, u.reshape(-1, 2).T, sl.T, p)
         times, q_end, p_end = tr.collocation_times(1.0).ravel(), q_nodes[-1], costate[-1, -1]
-    pf = costate.reshape(-1, pb.N_STATES) * np.asarray(f).T
+    pf = costate.reshape(-1, costate.shape[-1]) * np.asarray(f).T
     lagr = np.asarray(lagr).ravel()
     ham = pf.sum(axis=1) + lagr
     size = np.abs(pf).sum(axis=1) + np.abs(lagr)  # magnitude of H's terms: its scale

@@ -30,6 +30,12 @@ STAGES_PER_NODE = 2
 SUBSTEPS = 1
 _RK4 = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0  # quadrature weights of the four evaluations
 _REST = (2, 3, 6, 7)  # θ̇(T) = 0, τ̇(T) = 0
+# μ is a state, linear on each stage (first-order hold), its rate v the stage control: with μ
+# constant per stage the cost is 0.3-0.7 % above the converged one at 40 stages (effort, the
+# jerks: μ's own resolution); μ's bounds then hold everywhere, at the nodes' rows.
+NX = pb.N_STATES + pb.N_CONTROLS
+X_SCALE = np.concatenate([pb.Q_SCALE, pb.U_SCALE])
+V_SCALE = 1e5  # N·m/s³, the rate of μ
 
 
 @dataclass
@@ -52,6 +58,7 @@ class Shooting:
         self.n_slack = 2 * 4 * m if self.slacks else 0
         self.nu = pb.N_CONTROLS + self.n_slack
         p = ca.SX.sym("p", lay.size + pb.N_STATES)  # LAYOUT, then the scaled start state
+        self.x_scale = X_SCALE
         self.p = p
         prm = arm.ArmParams(*ca.vertsplit(p[lay.arm]))
         duration, inv_scale, gain = p[lay.duration], p[lay.inv_scale], p[lay.gain]
@@ -63,8 +70,10 @@ class Shooting:
         self._running = running
 
         # one evaluation point of RK4: scaled rate and every integrand (explicit θ̈, θ⃛)
-        x_s, u_s = ca.SX.sym("x", pb.N_STATES), ca.SX.sym("u", pb.N_CONTROLS)
-        q, u = x_s * pb.Q_SCALE, u_s * pb.U_SCALE
+        x_s, v_s = ca.SX.sym("x", NX), ca.SX.sym("v", pb.N_CONTROLS)
+        q, u = x_s[: pb.N_STATES] * pb.Q_SCALE, x_s[pb.N_STATES :] * pb.U_SCALE
+        rate = ca.vertcat(costs.dynamics(prm, q, u), v_s * V_SCALE)
+        reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
         pt = explicit_point(prm, q, u)
         mode = "exact" if self.slacks else self.energy
         terms = [
@@ -73,39 +82,41 @@ class Shooting:
         ]
         (power,) = (c for c in costs.COSTS if c.activation == "abs")
         outs = [
-            costs.dynamics(prm, q, u) / pb.Q_SCALE,
+            rate / X_SCALE,
             ca.vertcat(*terms),
             ca.vertcat(*(c.value(pt, "exact") for c in costs.COSTS)),
             ca.vertcat(*(c.value(pt, "smooth") for c in costs.COSTS)),
             ca.vertcat(ca.SX(0), *(t.value(pt) for t in running)),
             power.residual(pt) / pb.POWER_SCALE,
+            reg,
         ]
-        point_fn = ca.Function("rk4_point", [x_s, u_s, p], outs)
-        self.rate_fn = ca.Function("rate", [x_s, u_s, p], [outs[0]])
+        point_fn = ca.Function("rk4_point", [x_s, v_s, p], outs)
+        self.rate_fn = ca.Function("rate", [x_s, v_s, p], [outs[0]])
         # the Lagrangian L(q, u) the certificate reads: the objective's integrand (exact |·|
         # where slacks realise it), unnormalised, with the regulariser and the running terms
-        reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
         lagr = ca.dot(p[lay.weights], outs[2] if self.slacks else outs[1]) + reg
         lagr += sum((t.weight * t.value(pt) for t in running), ca.SX(0))
         self.lagrangian_fn = ca.Function(
-            "lagr_point", [x_s, u_s, p], [costs.dynamics(prm, q, u), lagr]
+            "lagr_point", [x_s, v_s, p], [rate, lagr]
         ).map(n)
 
         # one stage: m RK4 steps of h = T · mesh_k / m, integrands by the same quadrature
-        x0, uu = ca.SX.sym("x0", pb.N_STATES), ca.SX.sym("uu", self.nu)
+        x0, uu = ca.SX.sym("x0", NX), ca.SX.sym("uu", self.nu)
         h = ca.SX.sym("h")
         u_ctl, s = uu[: pb.N_CONTROLS], uu[pb.N_CONTROLS :]
         acc = [ca.SX.zeros(costs.N_COSTS) for _ in range(3)] + [ca.SX.zeros(len(running) + 1)]
+        acc.append(ca.SX(0))
         rows, sl_cost = [], ca.SX(0)
         x, e = x0, 0
         for _ in range(m):
             ks, xe = [], x
             for i, c in enumerate((0.0, 0.5, 0.5, 1.0)):
                 xe = x if i == 0 else x + c * h * ks[-1]
-                f, t_obj, t_ex, t_sm, t_run, z = point_fn(xe, u_ctl, p)
+                f, t_obj, t_ex, t_sm, t_run, z, t_reg = point_fn(xe, u_ctl, p)
                 ks.append(f)
                 wq = _RK4[i] * h
-                acc = [a + wq * v for a, v in zip(acc, (t_obj, t_ex, t_sm, t_run), strict=True)]
+                acc = [a + wq * v for a, v in zip(acc, (t_obj, t_ex, t_sm, t_run, t_reg),
+                                                  strict=True)]  # fmt: skip
                 if self.slacks:
                     se = s[2 * e : 2 * e + 2]
                     rows.append(ca.vertcat(se - z, se + z))
@@ -115,27 +126,25 @@ class Shooting:
         obj_terms = acc[0]
         if self.slacks:
             obj_terms[costs.ENERGY] = sl_cost
-        h_stage = h * m
         self.stage_fn = ca.Function(
             "stage",
             [x0, uu, h, p],
-            [x, obj_terms, h_stage * reg_of(u_ctl, duration, inv_scale), acc[1], acc[2],
-             acc[3], ca.vertcat(*rows) if rows else ca.SX(0, 1)],
+            [x, obj_terms, acc[4], acc[1], acc[2], acc[3],
+             ca.vertcat(*rows) if rows else ca.SX(0, 1)],
         )  # fmt: skip
 
         # decision variables, stage-wise
-        xs = [ca.SX.sym(f"X{k}", pb.N_STATES) for k in range(n + 1)]
+        xs = [ca.SX.sym(f"X{k}", NX) for k in range(n + 1)]
         us = [ca.SX.sym(f"U{k}", self.nu) for k in range(n)]
         self.w = ca.vertcat(*[v for k in range(n) for v in (xs[k], us[k])], xs[n])
         self.n_w = self.w.numel()
-        stride = pb.N_STATES + self.nu
-        base = np.arange(n + 1)[:, None] * stride
-        self._rows_x = base + np.arange(pb.N_STATES)[None, :]  # (N+1, 8)
-        self._rows_u = base[:n] + pb.N_STATES + np.arange(pb.N_CONTROLS)[None, :]  # (N, 2)
-        self._rows_s = base[:n] + pb.N_STATES + pb.N_CONTROLS + np.arange(self.n_slack)[None, :]
+        base = np.arange(n + 1)[:, None] * (NX + self.nu)
+        self._rows_x = base + np.arange(NX)[None, :]  # (N+1, 10): q, then μ
+        self._rows_u = base[:n] + NX + np.arange(pb.N_CONTROLS)[None, :]  # (N, 2): μ̇
+        self._rows_s = base[:n] + NX + pb.N_CONTROLS + np.arange(self.n_slack)[None, :]
 
         g, lbg, ubg, ng = [], [], [], []
-        self.g_gap = np.zeros((n, pb.N_STATES), dtype=int)
+        self.g_gap = np.zeros((n, NX), dtype=int)
         obj_terms = ca.SX.zeros(costs.N_COSTS)
         obj_reg = 0
         c_exact, c_smooth, run_vals = 0, 0, ca.SX.zeros(len(running) + 1)
@@ -156,7 +165,7 @@ class Shooting:
             self.g_gap[k] = add(xs[k + 1] - xn, 0.0, 0.0)
             path = 0
             if k == 0:
-                self.g_start = add(xs[0] - p[lay.size :], 0.0, 0.0)
+                self.g_start = add(xs[0][: pb.N_STATES] - p[lay.size :], 0.0, 0.0)
                 path += pb.N_STATES
             if self.slacks:
                 path += add(srow, 0.0, np.inf).size
@@ -164,7 +173,7 @@ class Shooting:
             obj_terms += tk
             obj_reg += rk
             c_exact, c_smooth, run_vals = c_exact + ek, c_smooth + sk, run_vals + run
-        x_end = xs[n] * pb.Q_SCALE
+        x_end = xs[n][: pb.N_STATES] * pb.Q_SCALE
         self.g_term = add(self.manifold.rows(prm, x_end, p[lay.target]) / self.manifold.row_scale,
                           0.0, 0.0)  # fmt: skip
         self.g_rest = add(xs[n][list(_REST)], 0.0, 0.0)
@@ -178,7 +187,7 @@ class Shooting:
             k = int(np.clip(np.searchsorted(self.edges, t.at, side="right") - 1, 0, n - 1))
             x_at = _rk4(self.rate_fn, xs[k], us[k][: pb.N_CONTROLS], p,
                         (t.at - self.edges[k]) * duration / m, m)  # fmt: skip
-            point_values.append(t.value(Point(q=x_at * pb.Q_SCALE, prm=prm)))
+            point_values.append(t.value(Point(q=x_at[: pb.N_STATES] * pb.Q_SCALE, prm=prm)))
         obj_extra = sum((t.weight * v for t, v in zip(running, ca.vertsplit(run_vals)[1:],
                                                       strict=True)), ca.SX(0))  # fmt: skip
         pts = iter(point_values)
@@ -195,12 +204,13 @@ class Shooting:
         self._obj_terms, self._obj_reg, self._obj_extra = obj_terms, obj_reg, obj_extra
         self._weights, self._inv_scale = p[lay.weights], inv_scale
         self.costs_fn = ca.Function("costs", [self.w, p], [c_exact, c_smooth])
+        q_s = ca.SX.sym("q", pb.N_STATES)
         self.manifold_fn = ca.Function(
-            "manifold", [x_s, p],
-            [ca.mtimes(ca.jacobian(pb.manifold(self.manifold, prm, q, p[lay.target]), x_s),
-                       np.diag(1 / pb.Q_SCALE))],
+            "manifold", [q_s, p],
+            [ca.mtimes(ca.jacobian(pb.manifold(self.manifold, prm, q_s * pb.Q_SCALE,
+                                               p[lay.target]), q_s), np.diag(1 / pb.Q_SCALE))],
         )  # fmt: skip
-        self._rate_map = self.rate_fn.map(n + 1)
+        self._rate_map = self.rate_fn.map(n + 1)  # θ̈ at the nodes, for sample()
 
     # --- the NLP ---------------------------------------------------------------------------
 
@@ -223,7 +233,7 @@ class Shooting:
         return {
             "structure_detection": "manual",
             "N": n,
-            "nx": [pb.N_STATES] * (n + 1),
+            "nx": [NX] * (n + 1),
             "nu": [self.nu] * n + [0],
             "ng": list(self._ng),
             "equality": (self.lbg == self.ubg).tolist(),
@@ -236,8 +246,8 @@ class Shooting:
         """Scaled variable bounds (the start and the end's rest are rows, not bounds)."""
         if getattr(self, "_bounds", None) is None:
             lbx, ubx = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
-            lbx[self._rows_x], ubx[self._rows_x] = pb.Q_LOWER / pb.Q_SCALE, pb.Q_UPPER / pb.Q_SCALE
-            lbx[self._rows_u], ubx[self._rows_u] = pb.U_LOWER / pb.U_SCALE, pb.U_UPPER / pb.U_SCALE
+            lo, hi = np.concatenate([pb.Q_LOWER, pb.U_LOWER]), np.concatenate([pb.Q_UPPER, pb.U_UPPER])
+            lbx[self._rows_x], ubx[self._rows_x] = lo / X_SCALE, hi / X_SCALE
             lbx[self._rows_s] = 0.0
             self._bounds = (lbx, ubx)
         return self._bounds[0].copy(), self._bounds[1].copy()
@@ -248,12 +258,12 @@ class Shooting:
         return duration * self.edges
 
     def states(self, w: np.ndarray) -> np.ndarray:
-        """Unscaled states at the nodes, (N+1, 8)."""
-        return w[self._rows_x] * pb.Q_SCALE
+        """Unscaled states q at the nodes, (N+1, 8)."""
+        return w[self._rows_x[:, : pb.N_STATES]] * pb.Q_SCALE
 
     def controls(self, w: np.ndarray) -> np.ndarray:
-        """Unscaled controls of the stages, (N, 2)."""
-        return w[self._rows_u] * pb.U_SCALE
+        """Unscaled μ at the nodes, (N+1, 2) (linear in between)."""
+        return w[self._rows_x[:, pb.N_STATES :]] * pb.U_SCALE
 
     def slack_values(self, w: np.ndarray) -> np.ndarray | None:
         return w[self._rows_s] * pb.POWER_SCALE if self.slacks else None
@@ -268,16 +278,15 @@ class Shooting:
         """θ(t) (len(t), 2, ...) by the cubic Hermite interpolant of the nodes' θ and θ̇;
         linear in w, which may carry trailing columns."""
         k, dt, h = self._locate(duration, t)
-        sc = pb.Q_SCALE.reshape((-1,) + (1,) * (w.ndim - 1))
-        xn = w[self._rows_x] * sc[None]  # (N+1, 8, ...)
+        sc = X_SCALE.reshape((-1,) + (1,) * (w.ndim - 1))
+        xn = w[self._rows_x] * sc[None]  # (N+1, 10, ...)
         return _hermite(xn[k, 0:2], xn[k, 2:4], xn[k + 1, 0:2], xn[k + 1, 2:4], dt, h)
 
     def sample(
         self, w: np.ndarray, duration: float, t: np.ndarray, p: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """States and controls at ``t``: θ and θ̇ cubic Hermite (θ̈ at the nodes from the
-        dynamics at the NLP parameters ``p``; without them θ̇ is linear), τ and τ̇ exact (μ is
-        constant on a stage)."""
+        """States and μ at ``t``: θ and θ̇ cubic Hermite (θ̈ at the nodes from the dynamics at
+        the NLP parameters ``p``; without them θ̇ is linear), τ, τ̇ and μ exact."""
         k, dt, h = self._locate(duration, t)
         xn, un = self.states(w), self.controls(w)
         q = np.zeros((len(k), pb.N_STATES))
@@ -286,21 +295,22 @@ class Shooting:
             s = (dt / h)[:, None]
             q[:, 2:4] = (1 - s) * xn[k, 2:4] + s * xn[k + 1, 2:4]
         else:
-            u_node = np.vstack([un, un[-1:]]) / pb.U_SCALE  # θ̈ does not depend on μ
-            rate = np.asarray(self._rate_map(w[self._rows_x].T, u_node.T, p)).T
+            rate = np.asarray(self._rate_map(w[self._rows_x].T, 0.0, p)).T
             acc = rate[:, 2:4] * pb.Q_SCALE[2:4]
             q[:, 2:4] = _hermite(xn[k, 2:4], acc[k], xn[k + 1, 2:4], acc[k + 1], dt, h)
-        u = un[k]
-        q[:, 6:8] = xn[k, 6:8] + u * dt[:, None]
-        q[:, 4:6] = xn[k, 4:6] + xn[k, 6:8] * dt[:, None] + 0.5 * u * dt[:, None] ** 2
+        d, slope = dt[:, None], (un[k + 1] - un[k]) / h[:, None]
+        u = un[k] + slope * d
+        q[:, 6:8] = xn[k, 6:8] + un[k] * d + slope * d**2 / 2
+        q[:, 4:6] = xn[k, 4:6] + xn[k, 6:8] * d + un[k] * d**2 / 2 + slope * d**3 / 6
         return q, u
 
-    def pack_guess(self, q_nodes: np.ndarray, u_stages: np.ndarray, arm_params=None) -> np.ndarray:
-        """Scaled decision vector from node states (N+1, 8) and stage controls (N, 2); slacks
-        from the joint powers of the stage's end states."""
+    def pack_guess(self, q_nodes: np.ndarray, mu_nodes: np.ndarray, duration: float
+                   ) -> np.ndarray:  # fmt: skip
+        """Scaled decision vector from node states (N+1, 8) and μ (N+1, 2); its rates from
+        the nodes, slacks from the joint powers of the stage's end states."""
         w = np.zeros(self.n_w)
-        w[self._rows_x] = q_nodes / pb.Q_SCALE
-        w[self._rows_u] = u_stages / pb.U_SCALE
+        w[self._rows_x] = np.hstack([q_nodes, mu_nodes]) / X_SCALE
+        w[self._rows_u] = np.diff(mu_nodes, axis=0) / (self.mesh[:, None] * duration) / V_SCALE
         if self.slacks:
             z = np.abs(q_nodes[:, 2:4] * q_nodes[:, 4:6])
             zmax = np.maximum(z[:-1], z[1:]) + 1e-3  # (N, 2)
@@ -308,16 +318,10 @@ class Shooting:
         return w
 
     def guess(self, subject, theta0, duration: float, theta_end) -> np.ndarray:
-        """The default guess (problem.guess_trajectory): states at the nodes, μ at mid-stage."""
+        """The default guess (problem.guess_trajectory) at the nodes."""
         t = self.node_times(duration)
-        q, _ = pb.guess_trajectory(subject, theta0, theta_end, duration, t)
-        _, u = pb.guess_trajectory(subject, theta0, theta_end, duration, 0.5 * (t[1:] + t[:-1]))
-        return self.pack_guess(q, u)
-
-
-def reg_of(u: ca.SX, duration: ca.SX, inv_scale: ca.SX) -> ca.SX:
-    """The control regulariser's integrand (problem.CONTROL_REGULARISER), for scaled μ."""
-    return pb.CONTROL_REGULARISER * ca.sumsqr(u * pb.U_SCALE / 1000.0) / (duration * inv_scale)
+        q, u = pb.guess_trajectory(subject, theta0, theta_end, duration, t)
+        return self.pack_guess(q, u, duration)
 
 
 def _rk4(rate: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, h: ca.SX, m: int) -> ca.SX:
@@ -346,7 +350,8 @@ def transfer(
     controls and the gap, start and terminal rows are copied, slacks from the powers."""
     if src.nodes != dst.nodes or src.target != dst.target:
         raise ValueError("transfer needs the same grid and target")
-    w2 = dst.pack_guess(src.states(w), src.controls(w))
+    w2 = dst.pack_guess(src.states(w), src.controls(w), 1.0)
+    w2[dst._rows_u] = w[src._rows_u]  # the rates as they are (pack_guess's need T)
     lx2 = np.zeros(dst.n_w)
     lx2[dst._rows_x], lx2[dst._rows_u] = lam_x[src._rows_x], lam_x[src._rows_u]
     lg2 = np.zeros(dst.n_g)

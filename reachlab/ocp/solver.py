@@ -325,9 +325,10 @@ class OcpSolver:
             seed = smooth._run(costs.MODELS["angle_acceleration"], *args, light=True)
             iters += seed.iterations
             x0 = seed._w
-        x_ex = exact.tr.pack_guess(
-            smooth.tr.states(x0), smooth.tr.controls(x0), args[0].params_vector()
-        )
+        extra = args[2] if self.shooting else args[0].params_vector()  # T, or the arm
+        x_ex = exact.tr.pack_guess(smooth.tr.states(x0), smooth.tr.controls(x0), extra)
+        if self.shooting:
+            x_ex[exact.tr._rows_u] = x0[smooth.tr._rows_u]
         ex = exact._run(weights, *args, x0=x_ex, light=self.energy != "exact")
         iters += ex.iterations
         w, lx, lg = self._transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
