@@ -1,5 +1,9 @@
 """Old vs new OCP engine, side by side in one process; prints one JSON object.
 
+Variants: ``baseline`` (the engine of ``--baseline``, collocation + IPOPT), and of this tree
+``collocation``, ``shooting_ipopt``, ``shooting_fatrop`` and ``shooting`` (FATROP cold, IPOPT
+warm: the shooting default), all on the 45 model x posture pairs, interleaved solve by solve.
+
 The machine this runs on is usually loaded, so absolute times drift between runs: the figure to
 read is the *ratio* baseline/new, measured here with the two implementations interleaved solve by
 solve (same process, same moment).  The baseline is the ``reachlab`` package of a git revision
@@ -39,6 +43,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# variant -> (engine, get_solver keywords); the baseline engine takes none
+VARIANTS = {
+    "baseline": ("baseline", {}),
+    "collocation": ("new", {"transcription": "collocation"}),
+    "shooting_ipopt": ("new", {"transcription": "shooting", "backend": "ipopt"}),
+    "shooting_fatrop": ("new", {"transcription": "shooting", "backend": "fatrop"}),
+    "shooting": ("new", {"transcription": "shooting"}),
+}
 
 
 def _import_engine(path: Path | None):
@@ -72,8 +84,12 @@ class _Probe:
             c0 = time.process_time()
             out = run(self, weights, *args, warm=warm, **kw)
             probe.run += time.process_time() - c0
-            st = self._instance("warm" if warm is not None else "cold", weights).stats()
-            probe.evals += sum(v for k, v in st.items() if k.startswith("t_proc_nlp_"))
+            used = getattr(self, "last_instances", None) or [
+                self._instance("warm" if warm is not None else "cold", weights)
+            ]
+            for inst in used:
+                st = inst.stats()
+                probe.evals += sum(v for k, v in st.items() if k.startswith("t_proc_nlp_"))
             return out
 
         def _solution(self, *args, **kw):
@@ -95,6 +111,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--baseline", default="main", help="git revision of the old implementation")
     ap.add_argument("--models", default=None, help="comma-separated model names (default all)")
+    ap.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated variants")
+    ap.add_argument("--out", default=None, help="also write the JSON to this file")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="reachlab-baseline-"))
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.baseline],
@@ -102,15 +120,19 @@ def main() -> None:
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "reachlab"],
                              check=True, capture_output=True).stdout  # fmt: skip
     subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
-    engines = {"baseline": _import_engine(tmp), "new": _import_engine(None)}
+    mods = {"baseline": _import_engine(tmp), "new": _import_engine(None)}
     from bench.ocp import perturbed
 
-    probes = {k: _Probe(e[2]) for k, e in engines.items()}
-    solvers = {k: e[2].get_solver("bar") for k, e in engines.items()}
-    subjects = {k: e[0].Subject.from_anthropometry(70.0, 1.76) for k, e in engines.items()}
-    model_names = engines["new"][1].MODELS
+    variants = args.variants.split(",")
+    eng_of = {v: VARIANTS[v][0] for v in variants}
+    mod_probes = {k: _Probe(e[2]) for k, e in mods.items()}
+    probes = {v: mod_probes[eng_of[v]] for v in variants}
+    solvers = {v: mods[eng_of[v]][2].get_solver("bar", **VARIANTS[v][1]) for v in variants}
+    subjects = {v: mods[eng_of[v]][0].Subject.from_anthropometry(70.0, 1.76) for v in variants}
+    engines = {v: mods[eng_of[v]] for v in variants}
+    model_names = mods["new"][1].MODELS
     models = args.models.split(",") if args.models else list(model_names)
-    postures = list(engines["new"][0].POSTURES.values())
+    postures = list(mods["new"][0].POSTURES.values())
     for k, sv in solvers.items():  # build every IPOPT instance first: timings are solves only
         for m in models:
             w = engines[k][1].MODELS[m]
@@ -123,7 +145,9 @@ def main() -> None:
     iters = {k: 0 for k in engines}
     parts = {k: {"evals": 0.0, "ipopt": 0.0, "python": 0.0} for k in engines}
     cert = {k: 0.0 for k in engines}
-    d_end, d_cost = 0.0, 0.0
+    d_end = {k: 0.0 for k in engines}
+    d_cost = {k: 0.0 for k in engines}
+    d_path = {k: 0.0 for k in engines}
     for m in models:
         rec: dict = {k: {"cold": [], "warm": [], "it_cold": [], "it_warm": [], "ok": 0,
                          "split": [], "split_warm": []} for k in engines}  # fmt: skip
@@ -157,12 +181,13 @@ def main() -> None:
                 cert[k] = max(cert[k], *(abs(s.certificate.get("hamiltonian_interior_relative_"
                                                                 "variation", 0.0))
                                          for s in (sol, sol2)))  # fmt: skip
-                ends[k] = (sol.endpoint, sol.cost, sol2.endpoint, sol2.cost)
-            (e0, f0, e1, f1), (n0, g0, n1, g1) = ends["baseline"], ends["new"]
-            d_end = max(
-                d_end, 1000 * np.hypot(*np.subtract(e0, n0)), 1000 * np.hypot(*np.subtract(e1, n1))
-            )
-            d_cost = max(d_cost, 100 * abs(g0 / f0 - 1), 100 * abs(g1 / f1 - 1))
+                ends[k] = (sol, sol2)
+            ref = ends[variants[0]]
+            for k, pair in ends.items():
+                for a, b in zip(ref, pair, strict=True):
+                    d_end[k] = max(d_end[k], 1000 * np.hypot(*np.subtract(a.endpoint, b.endpoint)))
+                    d_cost[k] = max(d_cost[k], 100 * abs(b.cost / a.cost - 1))
+                    d_path[k] = max(d_path[k], 1000 * np.linalg.norm(a.hand - b.hand, axis=1).max())
         row = {}
         for k, r in rec.items():
             split = np.median(np.array(r["split"]), axis=0)
@@ -192,25 +217,32 @@ def main() -> None:
                 ),
                 "converged": f"{r['ok']}/{len(postures)}",
             }
-        row["ratio_cold"] = row["baseline"]["cold_cpu_ms"] / row["new"]["cold_cpu_ms"]
-        row["ratio_warm"] = row["baseline"]["warm_cpu_ms"] / row["new"]["warm_cpu_ms"]
+        base = variants[0]
+        for k in variants[1:]:
+            row[f"ratio_cold_{k}"] = row[base]["cold_cpu_ms"] / row[k]["cold_cpu_ms"]
+            row[f"ratio_warm_{k}"] = row[base]["warm_cpu_ms"] / row[k]["warm_cpu_ms"]
         out["models"][m] = row
     out["summed_cpu_s"] = total
-    out["ratio_summed"] = total["baseline"] / total["new"]
+    out["ratio_summed"] = {k: total[variants[0]] / total[k] for k in variants[1:]}
     out["summed_iterations"] = iters
     out["summed_ms_per_iteration"] = {k: 1000 * total[k] / max(iters[k], 1) for k in engines}
     out["summed_split_s"] = parts  # evals / rest of IPOPT (linear algebra, algorithm) / Python
     out["max_hamiltonian_interior_relative_variation"] = cert
-    new = solvers["new"]
-    out["new_compiled_instances"] = {
-        e: f"{sum(sib.compiled.values())}/{len(sib.compiled)}" for e, sib in new._siblings.items()
-    }
+    out["compiled_instances"] = {
+        k: {e: f"{sum(sib.compiled.values())}/{len(sib.compiled)}"
+            for e, sib in sv._siblings.items()}
+        for k, sv in solvers.items()
+    }  # fmt: skip
     out["REACHLAB_OCP_COMPILE"] = os.environ.get("REACHLAB_OCP_COMPILE", "cached")
+    out["reference"] = variants[0]  # the differences below are to this variant
     out["max_end_point_difference_mm"] = d_end
+    out["max_path_difference_mm"] = d_path
     out["max_cost_difference_pct"] = d_cost
     out["load_average_1min_end"] = os.getloadavg()[0]
-    json.dump(out, sys.stdout, indent=1)
-    sys.stdout.write("\n")
+    text = json.dumps(out, indent=1) + "\n"
+    sys.stdout.write(text)
+    if args.out:
+        Path(args.out).write_text(text)
 
 
 if __name__ == "__main__":
