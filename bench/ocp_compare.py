@@ -54,13 +54,13 @@ VARIANTS = {
 
 
 def _import_engine(path: Path | None):
-    """(arm, costs, ocp.solver) of the reachlab package under ``path`` (None: this tree)."""
+    """(arm, costs, ocp) of the reachlab package under ``path`` (None: this tree)."""
     saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k.split(".")[0] == "reachlab"}
     if path is not None:
         sys.path.insert(0, str(path))
     try:
         mods = tuple(
-            importlib.import_module(f"reachlab.{m}") for m in ("arm", "costs", "ocp.solver")
+            importlib.import_module(f"reachlab.{m}") for m in ("arm", "costs", "ocp")
         )
     finally:
         if path is not None:
@@ -150,7 +150,7 @@ def main() -> None:
     d_path = {k: 0.0 for k in engines}
     for m in models:
         rec: dict = {k: {"cold": [], "warm": [], "it_cold": [], "it_warm": [], "ok": 0,
-                         "split": [], "split_warm": []} for k in engines}  # fmt: skip
+                         "split": [], "split_warm": [], "diff": []} for k in engines}  # fmt: skip
         for p in postures:
             ends = {}
             for k, sv in solvers.items():
@@ -184,10 +184,13 @@ def main() -> None:
                 ends[k] = (sol, sol2)
             ref = ends[variants[0]]
             for k, pair in ends.items():
-                for a, b in zip(ref, pair, strict=True):
-                    d_end[k] = max(d_end[k], 1000 * np.hypot(*np.subtract(a.endpoint, b.endpoint)))
-                    d_cost[k] = max(d_cost[k], 100 * abs(b.cost / a.cost - 1))
-                    d_path[k] = max(d_path[k], 1000 * np.linalg.norm(a.hand - b.hand, axis=1).max())
+                for kind, a, b in zip(("cold", "warm"), ref, pair, strict=True):
+                    diff = (1000 * np.hypot(*np.subtract(a.endpoint, b.endpoint)),
+                            1000 * np.linalg.norm(a.hand - b.hand, axis=1).max(),
+                            100 * abs(b.cost / a.cost - 1))  # fmt: skip
+                    rec[k]["diff"].append((m, p.name, kind, *diff))
+                    d_end[k], d_path[k] = max(d_end[k], diff[0]), max(d_path[k], diff[1])
+                    d_cost[k] = max(d_cost[k], diff[2])
         row = {}
         for k, r in rec.items():
             split = np.median(np.array(r["split"]), axis=0)
@@ -216,6 +219,13 @@ def main() -> None:
                     )
                 ),
                 "converged": f"{r['ok']}/{len(postures)}",
+                # to the reference variant: end point mm, path mm, cost %, the largest pair
+                "max_difference": {
+                    q: max(r["diff"], key=lambda d, i=i: d[i])[1:]
+                    for i, q in ((3, "end_point_mm"), (4, "path_mm"), (5, "cost_pct"))
+                }
+                if r["diff"]
+                else {},
             }
         base = variants[0]
         for k in variants[1:]:

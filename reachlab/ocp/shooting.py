@@ -96,9 +96,7 @@ class Shooting:
         # where slacks realise it), unnormalised, with the regulariser and the running terms
         lagr = ca.dot(p[lay.weights], outs[2] if self.slacks else outs[1]) + reg
         lagr += sum((t.weight * t.value(pt) for t in running), ca.SX(0))
-        self.lagrangian_fn = ca.Function(
-            "lagr_point", [x_s, v_s, p], [rate, lagr]
-        ).map(n)
+        self.lagrangian_fn = ca.Function("lagr_point", [x_s, v_s, p], [rate, lagr]).map(n)
 
         # one stage: m RK4 steps of h = T · mesh_k / m, integrands by the same quadrature
         x0, uu = ca.SX.sym("x0", NX), ca.SX.sym("uu", self.nu)
@@ -246,7 +244,10 @@ class Shooting:
         """Scaled variable bounds (the start and the end's rest are rows, not bounds)."""
         if getattr(self, "_bounds", None) is None:
             lbx, ubx = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
-            lo, hi = np.concatenate([pb.Q_LOWER, pb.U_LOWER]), np.concatenate([pb.Q_UPPER, pb.U_UPPER])
+            lo, hi = (
+                np.concatenate([pb.Q_LOWER, pb.U_LOWER]),
+                np.concatenate([pb.Q_UPPER, pb.U_UPPER]),
+            )
             lbx[self._rows_x], ubx[self._rows_x] = lo / X_SCALE, hi / X_SCALE
             lbx[self._rows_s] = 0.0
             self._bounds = (lbx, ubx)

@@ -1,4 +1,4 @@
-"""Solving the OCP: one IPOPT instance per problem structure, re-used for every solve.
+"""Solving the OCP: one solver instance per problem structure, re-used for every solve.
 
 Solve strategy (deterministic):
 
@@ -22,9 +22,7 @@ Solve strategy (deterministic):
    local optima): ``multistart = m > 0`` runs the pipeline also from the default guess and from
    m − 1 guesses ending at other bar heights, keeping the converged solution of least cost.
 
-A failed solve is returned with ``converged=False`` and IPOPT's status; numerical failures
-never raise.
-
+A failed solve has ``converged=False`` and the solver's status; numerical failures never raise.
 Transcriptions and backends (``transcription=``, ``backend=``): Radau collocation
 (reachlab.ocp.collocation) with IPOPT, or multiple shooting (reachlab.ocp.shooting) with IPOPT
 or FATROP; by default shooting runs FATROP cold and IPOPT warm (it takes the dual warm start).
@@ -46,12 +44,10 @@ import numpy as np
 from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
-from reachlab.features import path_features
 from reachlab.ocp import compiled, shooting
 from reachlab.ocp import problem as pb
-from reachlab.ocp.certificate import certificate
 from reachlab.ocp.collocation import DEGREE, Transcription, transfer
-from reachlab.ocp.solution import OcpSolution
+from reachlab.ocp.solution import OcpSolution, build_solution
 from reachlab.ocp.terms import CostTerm
 
 DEFAULT_NODES = 20
@@ -65,7 +61,6 @@ _FATROP_BASE: dict[str, Any] = {"print_level": 0, "tol": 1e-8, "max_iter": FATRO
 # Absolute work: the angle-acceleration seed only where the absolute work carries more than this
 # share of α · typical cost (module doc, strategy 2)
 SEEDLESS_SHARE = 0.5
-N_SAMPLES = 201
 # s; the default wall-clock cap of one IPOPT run (native code cannot be interrupted, so this is
 # the only bound on a solve); ``get_solver(max_wall_time=...)`` sets another (the service's
 # REACHLAB_SOLVE_MAX_WALL_TIME).  A run stopped by it is a failed solve (converged=False).
@@ -125,8 +120,7 @@ class OcpSolver:
     ):
         transcription = transcription or DEFAULT_TRANSCRIPTION
         if transcription not in TRANSCRIPTIONS:
-            raise ParameterError(f"transcription must be one of {TRANSCRIPTIONS}, not "
-                                 f"{transcription!r}")  # fmt: skip
+            raise ParameterError(f"transcription {transcription!r} is none of {TRANSCRIPTIONS}")
         fatrop_ok = transcription == "shooting"
         if backend not in (None, *BACKENDS) or (backend == "fatrop" and not fatrop_ok):
             raise ParameterError(f"backend must be 'ipopt' or (shooting) 'fatrop', not {backend!r}")
@@ -171,6 +165,8 @@ class OcpSolver:
         """The solver of the same problem with the other absolute-work realisation (the
         energy pipeline moves between them) and the same wall-clock cap; the process cache
         unless there are user terms."""
+        from reachlab.ocp.api import get_solver  # the cache of solvers is built on this module
+
         if energy not in self._siblings:
             self._siblings[energy] = (
                 OcpSolver(self.target, self.nodes, energy, self._user_ipopt, self.extra_terms,
@@ -197,7 +193,9 @@ class OcpSolver:
         if key not in self._instances:
             name = f"ocp_{kind}_{backend}_{''.join('1' if a else '0' for a in active)}"
             if key[1] not in self._libs:  # cold and warm instances share NLP and library
-                self._libs[key[1]] = compiled.library(lambda: self._nlp(active))
+                # not shooting's: its inlined RK4 Hessian is ~23 MB of C (notes file)
+                self._libs[key[1]] = None if self.shooting else compiled.library(
+                    lambda: self._nlp(active))  # fmt: skip
             lib = self._libs[key[1]]
             source = str(lib) if lib is not None else self._nlp(active)
             if backend == "fatrop":
@@ -382,19 +380,9 @@ class OcpSolver:
 
     # --- one solver run -------------------------------------------------------------------
 
-    def _run(
-        self,
-        weights: np.ndarray,
-        subject: Subject,
-        theta0: np.ndarray,
-        duration: float,
-        end_point,
-        *,
-        x0: np.ndarray | None = None,
-        warm: OcpSolution | _Warm | None = None,
-        gain: float = costs.TANH_GAIN,
-        light: bool = False,
-    ) -> OcpSolution:
+    def _run(self, weights: np.ndarray, subject: Subject, theta0: np.ndarray, duration: float,
+             end_point, *, x0: np.ndarray | None = None, warm: OcpSolution | _Warm | None = None,
+             gain: float = costs.TANH_GAIN, light: bool = False) -> OcpSolution:  # fmt: skip
         """One solver run; ``light``: an intermediate result of a strategy (no certificate, no
         path features: only the NLP values, costs and path are used)."""
         tr = self.tr
@@ -426,71 +414,12 @@ class OcpSolver:
         lam_x = np.asarray(res["lam_x"]).ravel()
         lam_g = np.asarray(res["lam_g"]).ravel()
         g_val = np.asarray(res["g"]).ravel() if "g" in res else None  # g(x*), from the solver
-        return self._solution(
-            w,
-            lam_x,
-            lam_g,
-            p_nlp,
-            lbx,
-            ubx,
-            weights,
-            subject,
-            duration,
-            converged,
-            status,
-            iterations,
-            elapsed,
-            light=light,
-            g_val=g_val,
-        )
+        return self._solution(w, lam_x, lam_g, p_nlp, lbx, ubx, weights, subject, duration,
+                              converged, status, iterations, elapsed, light=light,
+                              g_val=g_val)  # fmt: skip
 
-    def _solution(self, w, lam_x, lam_g, p, lbx, ubx, weights, subject, duration, converged,
-                  status, iterations, elapsed, light: bool = False,
-                  g_val: np.ndarray | None = None) -> OcpSolution:  # fmt: skip
-        tr = self.tr
-        c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
-        c = c_exact if self.energy == "exact" else c_smooth
-        total = float(np.dot(weights, c))
-        contrib = weights * c / total if total > 0 else np.zeros_like(c)
-        t = np.linspace(0.0, duration, N_SAMPLES)
-        q, u = tr.sample(w, duration, t, p) if self.shooting else tr.sample(w, duration, t)
-        th, dth = q[:, 0:2], q[:, 2:4]
-        hx, hy = arm.fingertip(subject, th[:, 0], th[:, 1])
-        hand = np.column_stack([hx, hy])
-        if light:
-            feats, cert = None, {}
-        else:
-            # exact fingertip velocity J(θ) θ̇
-            jac = arm.fingertip_jacobian(subject, th[:, 0], th[:, 1])
-            vel = np.einsum("tij,tj->ti", jac, dth)
-            feats = path_features(
-                t,
-                hand,
-                subject.L,
-                theta=th,
-                speed=np.hypot(vel[:, 0], vel[:, 1]),
-                bar_x=self.manifold.bar_x(subject),
-            )
-            if g_val is None:
-                g_val = np.asarray(self._g_fn(w, p)).ravel()
-            try:
-                cert = certificate(tr, w, lam_g, p, g_val, lbx, ubx)
-            except Exception as exc:  # a certificate must never kill a solve
-                cert = {"error": str(exc)}
-        cert["energy_c7_exact"] = float(c_exact[costs.ENERGY])
-        cert["energy_c7_smoothed"] = float(c_smooth[costs.ENERGY])
-        if self.extra_terms:  # unweighted values of the user's terms; not part of ``cost``
-            vals = np.asarray(tr.extra_values_fn(w, p)).ravel()[1:]
-            cert["extra_terms"] = {
-                t.name: float(v) for t, v in zip(self.extra_terms, vals, strict=True)
-            }
-        return OcpSolution(
-            converged=converged, status=status, iterations=iterations, solve_time_s=elapsed,
-            weights=np.asarray(weights, dtype=float).copy(), cost=total, costs=c,
-            contributions=contrib, t=t, theta=th, dtheta=dth, tau=q[:, 4:6], dtau=q[:, 6:8],
-            mu=u, hand=hand, features=feats, certificate=cert, target=self.target,
-            energy=self.energy, _w=w, _lam_x=lam_x, _lam_g=lam_g, _structure=self.structure,
-        )  # fmt: skip
+    def _solution(self, *args, **kw) -> OcpSolution:
+        return build_solution(self, *args, **kw)
 
 
 def _call(solver: Any, args: dict, tr: Any) -> tuple[dict, str, bool, int]:
@@ -519,70 +448,3 @@ def _best(a: OcpSolution, b: OcpSolution) -> OcpSolution:
     if a.converged != b.converged:
         return a if a.converged else b
     return a if a.cost <= b.cost else b
-
-
-_SOLVERS: dict[tuple, OcpSolver] = {}
-
-
-def get_solver(
-    target: str = "bar",
-    nodes: int | None = None,
-    energy: str = "smooth",
-    *,
-    max_wall_time: float | None = None,
-    transcription: str | None = None,
-    backend: str | None = None,
-) -> OcpSolver:
-    """A per-process cache of solvers, one per structure, wall-clock cap of an IPOPT run
-    (``max_wall_time`` s, default ``MAX_WALL_TIME``), transcription (default
-    ``DEFAULT_TRANSCRIPTION``) and backend (None: per kind of start)."""
-    wall = MAX_WALL_TIME if max_wall_time is None else float(max_wall_time)
-    nodes = DEFAULT_NODES if nodes is None else int(nodes)
-    key = (target, nodes, energy, wall, transcription or DEFAULT_TRANSCRIPTION, backend)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = OcpSolver(target, nodes, energy, max_wall_time=wall,
-                                  transcription=key[4], backend=backend)  # fmt: skip
-    return _SOLVERS[key]
-
-
-def simulate(
-    model: str = "hybrid",
-    posture: str = "P1",
-    *,
-    subject: Subject | None = None,
-    duration: float | None = None,
-    weights=None,
-    target: str | tuple[float, float] = "bar",
-    nodes: int | None = None,
-    plane: str = "vertical",
-    energy: str = "smooth",
-    theta0: np.ndarray | None = None,
-    multistart: int = 0,
-    max_wall_time: float | None = None,
-    transcription: str | None = None,
-) -> OcpSolution:
-    """Predict one movement: a named model (or weights) from a posture of Table 2.
-    ``max_wall_time``: the wall-clock cap of each IPOPT run (s, default ``MAX_WALL_TIME``)."""
-    alpha = costs.weights_vector(model, weights)
-    post = arm.get_posture(posture)
-    if subject is None:
-        subject = Subject.from_anthropometry(70.0, 1.76, plane=plane)
-    elif plane != subject.plane and plane == "horizontal":
-        subject = Subject.from_anthropometry(
-            subject.mass, subject.height, upper_arm_length=subject.l1,
-            forearm_hand_length=subject.l2, plane="horizontal", viscosity=subject.viscosity,
-        )  # fmt: skip
-    if isinstance(target, str):
-        if target != "bar":
-            raise ParameterError(f"target must be 'bar' or a point (x, y), not {target!r}")
-        kind, end_point = "bar", None
-    else:
-        kind, end_point = "point", (float(target[0]), float(target[1]))
-    th0 = post.theta if theta0 is None else np.asarray(theta0, dtype=float)
-    T = post.duration if duration is None else float(duration)
-    solver = get_solver(kind, nodes, energy, max_wall_time=max_wall_time,
-                        transcription=transcription)  # fmt: skip
-    sol = solver.solve(alpha, subject, th0, T, end_point=end_point, multistart=multistart)
-    sol.model = model if weights is None else (model if model else "custom")
-    sol.posture = post.name
-    return sol
