@@ -30,9 +30,10 @@ STAGES_PER_NODE = 2
 SUBSTEPS = 1
 _RK4 = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0  # quadrature weights of the four evaluations
 _REST = (2, 3, 6, 7)  # θ̇(T) = 0, τ̇(T) = 0
-# μ is a state, linear on each stage (first-order hold), its rate v the stage control: with μ
-# constant per stage the cost is 0.3-0.7 % above the converged one at 40 stages (effort, the
-# jerks: μ's own resolution); μ's bounds then hold everywhere, at the nodes' rows.
+# μ is a state, linear on each stage (first-order hold), its rate v the stage control; μ's
+# bounds then hold everywhere.  With μ constant per stage effort costs 0.6 % more than with
+# collocation (40 stages); with μ linear but free at the nodes (two controls per stage) energy
+# lands 0.5-9 % above collocation in 3 of 5 postures at 2-3x the iterations (ocp_notes.md).
 NX = pb.N_STATES + pb.N_CONTROLS
 X_SCALE = np.concatenate([pb.Q_SCALE, pb.U_SCALE])
 V_SCALE = 1e5  # N·m/s³, the rate of μ
