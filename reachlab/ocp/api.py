@@ -1,5 +1,5 @@
-"""The per-process cache of solvers (``get_solver``) and one movement from a named model
-(``simulate``); no solver logic here (reachlab.ocp.solver)."""
+"""One movement from a named model of Table 1 and a posture of Table 2 (``simulate``), through
+the per-process cache of solvers (reachlab.ocp.solver.get_solver)."""
 
 from __future__ import annotations
 
@@ -9,30 +9,7 @@ from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
 from reachlab.ocp.solution import OcpSolution
-from reachlab.ocp.solver import DEFAULT_NODES, DEFAULT_TRANSCRIPTION, MAX_WALL_TIME, OcpSolver
-
-_SOLVERS: dict[tuple, OcpSolver] = {}
-
-
-def get_solver(
-    target: str = "bar",
-    nodes: int | None = None,
-    energy: str = "smooth",
-    *,
-    max_wall_time: float | None = None,
-    transcription: str | None = None,
-    backend: str | None = None,
-) -> OcpSolver:
-    """A per-process cache of solvers, one per structure, wall-clock cap of an IPOPT run
-    (``max_wall_time`` s, default ``MAX_WALL_TIME``), transcription (default
-    ``DEFAULT_TRANSCRIPTION``) and backend (None: per kind of start)."""
-    wall = MAX_WALL_TIME if max_wall_time is None else float(max_wall_time)
-    nodes = DEFAULT_NODES if nodes is None else int(nodes)
-    key = (target, nodes, energy, wall, transcription or DEFAULT_TRANSCRIPTION, backend)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = OcpSolver(target, nodes, energy, max_wall_time=wall,
-                                  transcription=key[4], backend=backend)  # fmt: skip
-    return _SOLVERS[key]
+from reachlab.ocp.solver import get_solver
 
 
 def simulate(

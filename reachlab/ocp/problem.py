@@ -11,11 +11,14 @@ variable bounds.  Neither needs a rebuild.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
 from reachlab import arm
 from reachlab.costs import N_COSTS, TANH_GAIN, TYPICAL_COST
+from reachlab.errors import ParameterError
 
 N_STATES = 8
 N_CONTROLS = 2
@@ -94,6 +97,29 @@ def parameter_vector(
     p[LAYOUT.inv_scale] = 1.0 / objective_scale(weights)
     p[LAYOUT.gain] = gain
     return p
+
+
+def validated_inputs(
+    manifold: TargetManifold, subject: arm.Subject, theta0, duration, end_point
+) -> tuple[np.ndarray, float, tuple[float, float] | None]:
+    """(θ0, T, end point) of one solve, checked (ParameterError otherwise); the end point is
+    None unless the target needs one."""
+    theta0 = np.asarray(theta0, dtype=float).ravel()
+    if theta0.shape != (2,) or not np.all(np.isfinite(theta0)):
+        raise ParameterError("theta0 must be two finite angles (rad)")
+    if not (Q_LOWER[0] <= theta0[0] <= Q_UPPER[0]) or not (Q_LOWER[1] <= theta0[1] <= Q_UPPER[1]):
+        raise ParameterError("theta0 is outside the joint bounds (Text S1 Eq. 3)")
+    duration = float(duration)
+    if not (math.isfinite(duration) and 0.1 <= duration <= 5.0):
+        raise ParameterError(f"duration {duration} s is outside 0.1-5 s")
+    if not manifold.needs_point:
+        return theta0, duration, None
+    if end_point is None:
+        raise ParameterError("a point target needs end_point=(x, y)")
+    end_point = (float(end_point[0]), float(end_point[1]))
+    if math.hypot(*end_point) > subject.L * 0.999:
+        raise ParameterError(f"end point {end_point} is out of the arm's reach")
+    return theta0, duration, end_point
 
 
 def equilibrium_state(subject: arm.Subject, theta: np.ndarray) -> np.ndarray:

@@ -165,8 +165,6 @@ class OcpSolver:
         """The solver of the same problem with the other absolute-work realisation (the
         energy pipeline moves between them) and the same wall-clock cap; the process cache
         unless there are user terms."""
-        from reachlab.ocp.api import get_solver  # the cache of solvers is built on this module
-
         if energy not in self._siblings:
             self._siblings[energy] = (
                 OcpSolver(self.target, self.nodes, energy, self._user_ipopt, self.extra_terms,
@@ -233,24 +231,9 @@ class OcpSolver:
         dual; ``multistart``: extra starts for non-convex costs (module doc).  Raises
         ParameterError for invalid inputs only; a failed solve has ``converged=False``."""
         weights = costs.weights_vector(weights=weights)
-        theta0 = np.asarray(theta0, dtype=float).ravel()
-        if theta0.shape != (2,) or not np.all(np.isfinite(theta0)):
-            raise ParameterError("theta0 must be two finite angles (rad)")
-        if not (pb.Q_LOWER[0] <= theta0[0] <= pb.Q_UPPER[0]) or not (
-            pb.Q_LOWER[1] <= theta0[1] <= pb.Q_UPPER[1]
-        ):
-            raise ParameterError("theta0 is outside the joint bounds (Text S1 Eq. 3)")
-        duration = float(duration)
-        if not (math.isfinite(duration) and 0.1 <= duration <= 5.0):
-            raise ParameterError(f"duration {duration} s is outside 0.1-5 s")
-        if self.manifold.needs_point:
-            if end_point is None:
-                raise ParameterError("a point target needs end_point=(x, y)")
-            end_point = (float(end_point[0]), float(end_point[1]))
-            if math.hypot(*end_point) > subject.L * 0.999:
-                raise ParameterError(f"end point {end_point} is out of the arm's reach")
-        else:
-            end_point = None
+        theta0, duration, end_point = pb.validated_inputs(
+            self.manifold, subject, theta0, duration, end_point
+        )
         if multistart < 0:
             raise ParameterError("multistart must be >= 0")
 
@@ -448,3 +431,20 @@ def _best(a: OcpSolution, b: OcpSolution) -> OcpSolution:
     if a.converged != b.converged:
         return a if a.converged else b
     return a if a.cost <= b.cost else b
+
+
+_SOLVERS: dict[tuple, OcpSolver] = {}
+
+
+def get_solver(target: str = "bar", nodes: int | None = None, energy: str = "smooth", *,
+               max_wall_time: float | None = None, transcription: str | None = None,
+               backend: str | None = None) -> OcpSolver:  # fmt: skip
+    """A per-process cache of solvers, one per structure, wall-clock cap of an IPOPT run (s),
+    transcription (default ``DEFAULT_TRANSCRIPTION``) and backend (None: per kind of start)."""
+    wall = MAX_WALL_TIME if max_wall_time is None else float(max_wall_time)
+    nodes = DEFAULT_NODES if nodes is None else int(nodes)
+    key = (target, nodes, energy, wall, transcription or DEFAULT_TRANSCRIPTION, backend)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = OcpSolver(target, nodes, energy, max_wall_time=wall,
+                                  transcription=key[4], backend=backend)  # fmt: skip
+    return _SOLVERS[key]
