@@ -109,6 +109,7 @@ def solver_options() -> dict[str, Any]:
         "ipopt_warm_start": dict(solver._IPOPT_WARM),
         "max_wall_time_s": solver.MAX_WALL_TIME,
         "default_nodes": solver.DEFAULT_NODES,
+        "default_transcription": solver.DEFAULT_TRANSCRIPTION,
     }
 
 
