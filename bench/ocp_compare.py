@@ -1,8 +1,9 @@
 """Old vs new OCP engine, side by side in one process; prints one JSON object.
 
 Variants: ``baseline`` (the engine of ``--baseline``, collocation + IPOPT), and of this tree
-``collocation``, ``shooting_ipopt``, ``shooting_fatrop`` and ``shooting`` (FATROP cold, IPOPT
-warm: the shooting default), all on the 45 model x posture pairs, interleaved solve by solve.
+``collocation``, ``shooting_ipopt``, ``shooting_fatrop`` and ``shooting`` (the shooting default:
+FATROP; in ocp_compare_shooting_vm.json still FATROP cold and IPOPT warm), all on the 45 model x
+posture pairs, interleaved solve by solve.
 
 The machine this runs on is usually loaded, so absolute times drift between runs: the figure to
 read is the *ratio* baseline/new, measured here with the two implementations interleaved solve by
@@ -59,9 +60,7 @@ def _import_engine(path: Path | None):
     if path is not None:
         sys.path.insert(0, str(path))
     try:
-        mods = tuple(
-            importlib.import_module(f"reachlab.{m}") for m in ("arm", "costs", "ocp")
-        )
+        mods = tuple(importlib.import_module(f"reachlab.{m}") for m in ("arm", "costs", "ocp"))
     finally:
         if path is not None:
             sys.path.remove(str(path))

@@ -25,7 +25,7 @@ Solve strategy (deterministic):
 A failed solve has ``converged=False`` and the solver's status; numerical failures never raise.
 Transcriptions and backends (``transcription=``, ``backend=``): Radau collocation
 (reachlab.ocp.collocation) with IPOPT, or multiple shooting (reachlab.ocp.shooting) with IPOPT
-or FATROP; by default shooting runs FATROP cold and IPOPT warm (it takes the dual warm start).
+or FATROP; shooting runs FATROP by default (the 45 solves cold + warm: 4.1 s against IPOPT's 5.4).
 A FATROP run has no wall-clock cap, only ``FATROP_MAX_ITER`` (~1 ms each); a failed FATROP run
 is repeated by IPOPT.  How these and IPOPT's options were chosen, with the measurements:
 bench/results/ocp_notes.md.
@@ -55,7 +55,7 @@ TRANSCRIPTIONS = ("collocation", "shooting")
 DEFAULT_TRANSCRIPTION = "collocation"
 BACKENDS = ("ipopt", "fatrop")
 # per kind of start, the backend of a shooting solve unless one is given (module doc)
-SHOOTING_BACKENDS = {"cold": "fatrop", "warm": "ipopt"}
+SHOOTING_BACKENDS = {"cold": "fatrop", "warm": "fatrop"}
 FATROP_MAX_ITER = 500
 _FATROP_BASE: dict[str, Any] = {"print_level": 0, "tol": 1e-8, "max_iter": FATROP_MAX_ITER}
 # Absolute work: the angle-acceleration seed only where the absolute work carries more than this

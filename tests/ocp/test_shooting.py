@@ -35,7 +35,7 @@ POST = arm.get_posture("P2")
 
 @pytest.fixture(scope="module")
 def mix_solution():
-    """The mix solved by the default shooting solver (FATROP cold), shared by two tests."""
+    """The mix solved by the default shooting solver (FATROP), shared by two tests."""
     solver = get_solver("bar", transcription="shooting")
     sol = solver.solve(MIX, SUBJECT, POST.theta, POST.duration)
     assert sol.converged
