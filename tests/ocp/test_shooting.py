@@ -118,3 +118,29 @@ def test_path_jacobian_matches_a_finite_difference(mix_solution) -> None:
     fd = (hands[0] - hands[1]) / (2 * step)
     assert np.abs(fd).max() > 1e-3  # the path does move
     assert np.abs(jac[:, :, i] - fd).max() < 1e-2 * np.abs(fd).max()
+
+
+def test_user_terms_are_realised_by_shooting_too() -> None:
+    """A via-point (a point term) and a running term through both transcriptions: the path
+    passes the point in both, and the terms' values agree (the reported via-point value is the
+    sampled path's own squared gap)."""
+    from reachlab.ocp import OcpSolver
+    from reachlab.ocp.terms import CostTerm, via_point
+
+    post, w = arm.get_posture("P1"), costs.MODELS["angle_acceleration"]
+    base = cached_simulate("angle_acceleration", "P1")
+    via = (float(base.hand[100, 0]), float(base.hand[100, 1]) + 0.05)  # 5 cm above, at T/2
+    terms = (via_point(*via, at=0.5, weight=1e6), CostTerm("speed", lambda pt: pt.q[2:4]))
+    sols = [
+        OcpSolver("bar", extra_terms=terms, transcription=t).solve(w, SUBJECT, post.theta,
+                                                                   post.duration)
+        for t in ("collocation", "shooting")
+    ]  # fmt: skip
+    for sol in sols:
+        assert sol.converged
+        gap = float(np.hypot(*(sol.hand[100] - via)))
+        assert gap < 1e-3  # the unconstrained path is 50 mm away
+        assert sol.certificate["extra_terms"][terms[0].name] == pytest.approx(gap**2, rel=1e-3)
+    a, b = (s.certificate["extra_terms"]["speed"] for s in sols)
+    assert b == pytest.approx(a, rel=COST_REL)
+    assert _path_mm(*sols) < PATH_MM
