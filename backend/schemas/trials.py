@@ -14,13 +14,13 @@ from backend.schemas.common import (
     Page,
     Timestamp,
 )
-from backend.types import SafeStr
+from backend.types import NUL_FREE, SafeStr
 
 UpAxis = Literal["x", "y", "z", "-x", "-y", "-z"]
 ArmSide = Literal["left", "right"]
 UP_DOC = "the lab's vertical axis (null: the format's convention, e.g. Y for TRC, Z for Vicon)"
 ARM_DOC = "the arm analysed (null: the side whose fingertip travels)"
-OnsetRule = Literal["paper", "ue-adl"]  # reachlab.analysis.ONSET_RULES
+OnsetRule = Literal["paper", "ue-adl"]  # reachlab.onset.ONSET_RULES
 Task = Literal["bar", "point"]
 TASK_DOC = (
     "the reaching task: bar (a vertical bar, at bar_distance or the paper's 0.85 L) or point "
@@ -95,4 +95,7 @@ class TrialUpdate(BaseModel):
         default=None,
         max_length=20,
         description='role -> marker spec, e.g. {"elbow": "RLEP+RMEP@RUAR"} (null: detect)',
+        # pydantic writes the keys' pattern as patternProperties, which leaves other keys
+        # unconstrained: the key rule itself (Schemathesis sent a NUL key as schema-valid)
+        json_schema_extra={"propertyNames": {"maxLength": 100, "pattern": NUL_FREE}},
     )
