@@ -24,7 +24,7 @@ WEB_CODE = ("fastapi", "starlette", "uvicorn")
 
 MAX_LINES = 450
 # Modules over MAX_LINES for now, each with its reason (remove an entry once it is split).
-OVERSIZE_FOLDERS = {"reachlab/ocp/": "being reshaped into one module per transcription"}
+OVERSIZE_FOLDERS: dict[str, str] = {}
 OVERSIZE = {
     "reachlab/ioc/inner.py": "the inner loop is being reworked with reachlab/ioc/measured.py",
     "reachlab/paper.py": "not split yet (population draw, Fig. 9 metrics, claims table)",

@@ -11,12 +11,10 @@ end point moves by well under 1 mm when the grid is doubled (tests/ocp/test_grid
 The NLP variables are the scaled states at the mesh points and at the interior collocation
 points; at each collocation point the scaled control μ, the joint accelerations a = θ̈ and jerks
 j = θ⃛ (implicit dynamics: tied to the state by the inverse dynamics and its time derivative, see
-``_implicit_residuals``) and, for the exact absolute work, a slack ``s ≥ |θ̇i τi|`` per joint.
+``problem.implicit_residuals``) and, for the exact absolute work, a slack ``s ≥ |θ̇i τi|`` per joint.
 Implicit dynamics cut the Hessian of the Lagrangian from ~4e5 to ~7e4 instructions (all costs
 active; ~1.8e4 for one cost) compared with θ⃛ = d/dt M⁻¹(…), at identical collocation equations.
-
-All inputs that vary between solves are in
-the parameter vector (reachlab.ocp.problem.LAYOUT).
+All inputs that vary between solves are in the parameter vector (reachlab.ocp.problem.LAYOUT).
 """
 
 from __future__ import annotations
@@ -110,7 +108,7 @@ class Transcription:
         acc = a_s * pb.A_SCALE
         jrk = j_s * pb.J_SCALE
         f_s = ca.vertcat(q[2], q[3], acc, q[6], q[7], u) / pb.Q_SCALE
-        resid = _implicit_residuals(prm, q, acc, jrk) / pb.RESIDUAL_SCALE
+        resid = pb.implicit_residuals(prm, q, acc, jrk) / pb.RESIDUAL_SCALE
         gain = p[lay.gain]
         here = Point(q=q, prm=prm, u=u, accel=acc, jerk=jrk)
         slack = ca.SX.sym("s", 2)
@@ -450,19 +448,3 @@ def transfer(
                 w2[idx] = (np.abs(z) + 1e-3) / pb.POWER_SCALE
     lg2[dst.g_term] = lam_g[src.g_term]
     return w2, lx2, lg2
-
-
-def _implicit_residuals(prm: arm.ArmParams, q: ca.SX, acc: ca.SX, jrk: ca.SX) -> ca.SX:
-    """(r, ṙ) with r = M(θ) a + C θ̇ + G + F θ̇ − τ (inverse dynamics) and ṙ its time
-    derivative along (θ̇, a, τ̇) with ȧ = j."""
-    th, dth, tau = ca.SX.sym("th", 2), ca.SX.sym("dth", 2), ca.SX.sym("tau", 2)
-    a, j, dtau = ca.SX.sym("a", 2), ca.SX.sym("j", 2), ca.SX.sym("dtau", 2)
-    r = ca.vertcat(*arm.inverse_dynamics(prm, th[0], th[1], dth[0], dth[1], a[0], a[1])) - tau
-    x = ca.vertcat(th, dth, a, tau)
-    rdot = ca.jtimes(r, x, ca.vertcat(dth, a, j, dtau))
-    out = ca.vertcat(r, rdot)
-    return ca.substitute(
-        out,
-        ca.vertcat(th, dth, tau, a, j, dtau),
-        ca.vertcat(q[0:2], q[2:4], q[4:6], acc, jrk, q[6:8]),
-    )

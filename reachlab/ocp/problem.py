@@ -122,6 +122,23 @@ def validated_inputs(
     return theta0, duration, end_point
 
 
+def implicit_residuals(prm: arm.ArmParams, q: ca.SX, acc: ca.SX, jrk: ca.SX) -> ca.SX:
+    """(r, ṙ) with r = M(θ) a + C θ̇ + G + F θ̇ − τ (inverse dynamics) and ṙ its time
+    derivative along (θ̇, a, τ̇) with ȧ = j: the dynamics in implicit form, with θ̈ = a and
+    θ⃛ = j as variables (reachlab.ocp.collocation)."""
+    th, dth, tau = ca.SX.sym("th", 2), ca.SX.sym("dth", 2), ca.SX.sym("tau", 2)
+    a, j, dtau = ca.SX.sym("a", 2), ca.SX.sym("j", 2), ca.SX.sym("dtau", 2)
+    r = ca.vertcat(*arm.inverse_dynamics(prm, th[0], th[1], dth[0], dth[1], a[0], a[1])) - tau
+    x = ca.vertcat(th, dth, a, tau)
+    rdot = ca.jtimes(r, x, ca.vertcat(dth, a, j, dtau))
+    out = ca.vertcat(r, rdot)
+    return ca.substitute(
+        out,
+        ca.vertcat(th, dth, tau, a, j, dtau),
+        ca.vertcat(q[0:2], q[2:4], q[4:6], acc, jrk, q[6:8]),
+    )
+
+
 def equilibrium_state(subject: arm.Subject, theta: np.ndarray) -> np.ndarray:
     q = np.zeros(N_STATES)
     q[0:2] = theta
