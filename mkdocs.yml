@@ -44,6 +44,7 @@ nav:
 
 theme:
   name: material
+  custom_dir: docs/overrides
   features:
     - navigation.sections
     - navigation.indexes
@@ -99,10 +100,15 @@ markdown_extensions:
 extra_javascript:
   - assets/mathjax-config.js
   - assets/vendor/mathjax/tex-svg.js
-  - assets/vendor/plotly.min.js
+
+extra_css:
+  - assets/extra.css
 
 validation:
   omitted_files: warn
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
+
+exclude_docs: |
+  overrides/
