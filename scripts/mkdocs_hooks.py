@@ -55,3 +55,26 @@ def on_files(files: Files, config) -> Files:
     else:
         log.info("node_modules/mathjax is absent (npm ci): equations stay as TeX source")
     return files
+
+
+# pages that read the real recordings beside the checkout (../shared/data): without them the
+# code is shown, not run, under a note saying why
+NEEDS_SHARED_DATA = {"tutorials/real-data.md": "ue_adl"}
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    needed = NEEDS_SHARED_DATA.get(page.file.src_uri)
+    if needed is None:
+        return markdown
+    folder = ROOT.parent / "shared" / "data" / needed
+    if folder.is_dir():
+        return markdown
+    log.info("%s: %s is absent, its code is shown without running", page.file.src_uri, folder)
+    note = (
+        '!!! warning "Not run in this build"\n'
+        f"    `../shared/data/{needed}/` is absent beside this checkout, so the code below was\n"
+        "    not executed and shows no output. Build the site where the data is to see it.\n\n"
+    )
+    body = markdown.replace(' exec="on"', "")
+    title_end = body.find("\n") + 1  # after the page's title line
+    return body[:title_end] + "\n" + note + body[title_end:]
