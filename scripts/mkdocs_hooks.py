@@ -16,6 +16,7 @@ import json
 import logging
 import os
 import sys
+import time
 from pathlib import Path
 
 from mkdocs.structure.files import File, Files
@@ -63,6 +64,7 @@ NEEDS_SHARED_DATA = {"tutorials/real-data.md": "ue_adl"}
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
+    _started[page.file.src_uri] = (time.perf_counter(), _cpu())
     needed = NEEDS_SHARED_DATA.get(page.file.src_uri)
     if needed is None:
         return markdown
@@ -78,3 +80,21 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     body = markdown.replace(' exec="on"', "")
     title_end = body.find("\n") + 1  # after the page's title line
     return body[:title_end] + "\n" + note + body[title_end:]
+
+
+# each page's build time (its examples run while its Markdown is converted): the slow ones
+# are named, with the CPU time of this process and its children
+_started: dict[str, tuple[float, float]] = {}
+
+
+def _cpu() -> float:
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def on_page_content(html: str, page, config, files) -> str:
+    wall0, cpu0 = _started.pop(page.file.src_uri, (time.perf_counter(), _cpu()))
+    wall = time.perf_counter() - wall0
+    if wall > 1.0:
+        log.info("%s: examples ran %.1f s (%.1f s CPU)", page.file.src_uri, wall, _cpu() - cpu0)
+    return html
