@@ -1,12 +1,15 @@
 """The dashboard in a real browser against a real service: create a subject, upload a UE-ADL
 reach with its static trial through the page, launch a short model comparison from the page,
 follow it to 100 % and check the Fig. 7/8/9/10 views draw one trace per model and condition, with
-no console error.  Screenshots of every view go to test-artifacts/screenshots/."""
+no console error.  Screenshots of every view go to test-artifacts/screenshots/; with
+REACHLAB_DOCS_SHOTS=1 those of the documentation's dashboard tour (``DOCS_SHOTS``) are also
+written, at the viewport's size, to docs/img/dashboard/ (the site's Getting started page)."""
 
 from __future__ import annotations
 
 import csv
 import json
+import os
 import time
 from pathlib import Path
 
@@ -15,6 +18,12 @@ import pytest
 from tests.processes import wait_for
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "screenshots"
+DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img" / "dashboard"
+# the views the documentation's tour shows (docs/getting-started.md)
+DOCS_SHOTS = {
+    "01-subjects", "02-trials", "03-trial", "03b-launch-study", "04-jobs",
+    "05-compare-fig7-paths", "08-compare-fig9", "12-ioc-result", "13-study", "11-ioc-running",
+}  # fmt: skip
 
 pytestmark = [pytest.mark.browser, pytest.mark.service, pytest.mark.slow]
 
@@ -40,6 +49,9 @@ IOC_COSTS = [  # every cost but C8 effort
 def shot(pg, name: str) -> None:
     pg.wait_for_timeout(300)  # let Plotly finish its transitions
     pg.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+    if name in DOCS_SHOTS and os.environ.get("REACHLAB_DOCS_SHOTS") == "1":
+        DOCS_IMG.mkdir(parents=True, exist_ok=True)
+        pg.screenshot(path=str(DOCS_IMG / f"{name}.png"))  # the viewport: a page's top
 
 
 def traces(pg, selector: str) -> int:
