@@ -72,7 +72,8 @@ plugins:
             docstring_options:
               warn_unknown_params: false
               warn_missing_types: false
-            show_root_heading: true
+            show_root_heading: false
+            show_root_toc_entry: false
             show_source: false
             show_submodules: false
             members_order: source
