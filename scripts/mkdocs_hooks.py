@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -77,7 +78,8 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
         f"    `../shared/data/{needed}/` is absent beside this checkout, so the code below was\n"
         "    not executed and shows no output. Build the site where the data is to see it.\n\n"
     )
-    body = markdown.replace(' exec="on"', "")
+    # the executed fences' options go: plain Python blocks, shown, not run
+    body = re.sub(r"^```python .*$", "```python", markdown, flags=re.M)
     title_end = body.find("\n") + 1  # after the page's title line
     return body[:title_end] + "\n" + note + body[title_end:]
 
