@@ -28,7 +28,6 @@ OVERSIZE_FOLDERS = {"reachlab/ocp/": "being reshaped into one module per transcr
 OVERSIZE = {
     "reachlab/ioc/inner.py": "the inner loop is being reworked with reachlab/ioc/measured.py",
     "reachlab/paper.py": "not split yet (population draw, Fig. 9 metrics, claims table)",
-    "reachlab/study.py": "not split yet (per-subject pipeline, recovery checks, study I/O)",
 }
 
 

@@ -1,6 +1,6 @@
 // Across subjects: contributions per subject (Fig. 6B), Table 3's IOC errors, Table 2's movement
 // features with the ANOVA of posture, Figs. 8-9 over subjects. From a study job's aggregate
-// (reachlab.study.aggregate); without one, assembled from the subjects' IOC jobs and trials.
+// (reachlab.aggregate.aggregate); without one, assembled from the subjects' IOC jobs and trials.
 import { api, items, listAll } from "../api.js";
 import { href } from "../router.js";
 import { clear, COLORS, errorBox, figure, fmt, h, mean, sd, table, tabs } from "../ui.js";

@@ -70,7 +70,7 @@ def study_target(study_dir: str, target: str | None) -> str:
     said on stderr when not asked for."""
     if target is not None:
         return target
-    from reachlab.study import load_manifest
+    from reachlab.manifest import load_manifest
 
     task = load_manifest(study_dir).get("task")
     chosen = task if task in ("bar", "point") else "bar"
@@ -83,8 +83,8 @@ def _provenance(args: argparse.Namespace, assessing: dict) -> dict:
     """The study's block: its manifest and every trial file hashed, the options it ran with."""
     from pathlib import Path
 
+    from reachlab.manifest import load_manifest
     from reachlab.provenance import provenance
-    from reachlab.study import load_manifest
 
     root = Path(args.study_dir)
     manifest = load_manifest(root)

@@ -7,7 +7,7 @@ immutable address.
 
 Content: subjects through the API; an IOC job and a study job inserted as rows whose payloads
 are the library's own objects (``IocResult.to_dict`` over five real OCP solves, and
-``reachlab.study.aggregate`` of three subjects built from those solves' features), so no solve
+``reachlab.aggregate.aggregate`` of three subjects built from those solves' features), so no solve
 of the IOC search runs here.  Screenshots go to the test's tmp dir."""
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ from sqlalchemy import create_engine
 from sqlalchemy.orm import Session
 
 from backend.models import Job, Result
+from reachlab.aggregate import TABLE2_FEATURES, aggregate
 from reachlab.compare import PARAMETERS
 from reachlab.costs import COST_NAMES, MODELS
 from reachlab.ioc.result import IocResult
 from reachlab.ocp import simulate
-from reachlab.study import TABLE2_FEATURES, aggregate
 
 pytestmark = [pytest.mark.browser, pytest.mark.service]
 

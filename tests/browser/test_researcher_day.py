@@ -17,10 +17,10 @@ import re
 import numpy as np
 import pytest
 
+from reachlab.aggregate import aggregate
 from reachlab.compare import PARAMETERS
 from reachlab.costs import COST_NAMES
 from reachlab.ioc.result import IocResult
-from reachlab.study import aggregate
 from tests.browser.conftest import ARTIFACTS
 from tests.browser.test_dashboard_polish import _insert, _study_subject, drawn, goto, solves
 from tests.tiny_subject import tiny_study

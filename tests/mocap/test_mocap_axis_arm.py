@@ -19,7 +19,7 @@ from reachlab.cli import main
 from reachlab.errors import InputError, ParameterError
 from reachlab.io import read_markers, write_c3d, write_trc
 from reachlab.io.vertical import c3d_up, from_z_up, normalise_axis
-from reachlab.study import load_manifest
+from reachlab.manifest import load_manifest
 
 REACH = synthetic_reach(tilt_deg=6.0, yaw_deg=0.0)  # Y forward, Z up: the Z-up lab of from_z_up
 LABELS, POS_Z = reach_markers(REACH)

@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from reachlab.aggregate import aggregate
 from reachlab.arm import Subject
 from reachlab.compare import measured_condition
 from reachlab.ioc.conditions import resample_conditions
 from reachlab.ioc.metrics import Phi1
-from reachlab.study import aggregate, ioc_conditions, run_subject
+from reachlab.study import ioc_conditions, run_subject
 from tests.tiny_subject import analysed_by_condition, tiny_study
 
 pytestmark = pytest.mark.slow

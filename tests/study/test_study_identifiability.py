@@ -4,10 +4,10 @@ known by construction (a fitted mix and a true one that differ by a chosen shift
 
 from __future__ import annotations
 
+from reachlab.aggregate import TABLE2_FEATURES, aggregate
 from reachlab.compare import PARAMETERS
 from reachlab.costs import COST_NAMES
 from reachlab.report import html_report
-from reachlab.study import TABLE2_FEATURES, aggregate
 
 FIT = {n: 0.0 for n in COST_NAMES} | {"angle_acceleration": 0.4, "energy": 0.6}
 

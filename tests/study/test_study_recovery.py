@@ -8,13 +8,14 @@ import copy
 import numpy as np
 import pytest
 
+from reachlab.aggregate import aggregate
 from reachlab.arm import Subject
 from reachlab.costs import weights_vector
 from reachlab.ioc import Condition
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.measured import Measurement
 from reachlab.ioc.metrics import Phi1
-from reachlab.study import aggregate, run_study_dir
+from reachlab.study import run_study_dir
 from reachlab.synth import write_study
 
 

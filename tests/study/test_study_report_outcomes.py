@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from html.parser import HTMLParser
 
+from reachlab.aggregate import aggregate
 from reachlab.report.html import html_report
-from reachlab.study import aggregate
 from tests.study.test_study_identifiability import _subject
 
 WIDE = {"energy": (0.44, 0.62), "angle_jerk": (0.0, 0.16)}

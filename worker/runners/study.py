@@ -91,7 +91,7 @@ def _inputs(session: Session, subject_id: int, target: str) -> tuple[Any, list[A
 
 
 def _aggregate(session: Session, job: Job) -> dict[str, Any]:
-    from reachlab.study import aggregate
+    from reachlab.aggregate import aggregate
 
     rows = session.scalars(
         select(Result).where(Result.job_id == job.id, Result.part != "aggregate")
