@@ -33,7 +33,8 @@ import numpy as np
 from reachlab import arm
 from reachlab.costs import COST_NAMES, MODELS
 from reachlab.ocp import get_solver
-from reachlab.paper import draw_population, lobes
+from reachlab.paper.population import draw_population
+from reachlab.paper.simulate import lobes
 
 POSTURES = ("P2", "P3")
 

@@ -27,7 +27,6 @@ MAX_LINES = 450
 OVERSIZE_FOLDERS = {"reachlab/ocp/": "being reshaped into one module per transcription"}
 OVERSIZE = {
     "reachlab/ioc/inner.py": "the inner loop is being reworked with reachlab/ioc/measured.py",
-    "reachlab/paper.py": "not split yet (population draw, Fig. 9 metrics, claims table)",
 }
 
 

@@ -14,8 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from reachlab import arm, paper
+from reachlab import arm
 from reachlab.features import path_features, sipc
+from reachlab.paper import figures, population
+from reachlab.paper import simulate as paper_simulate
 
 PAPER = Path(__file__).resolve().parents[1] / ".." / "shared" / "seeds" / "paper_berret2011.md"
 SOURCED = ("value", "mean", "values", "nominal_deg")
@@ -29,7 +31,7 @@ def _walk(node, trail=()):
 
 
 def test_every_value_of_the_data_file_says_where_it_comes_from_or_what_is_assumed() -> None:
-    spec = paper.population_spec()
+    spec = population.population_spec()
     checked = 0
     for trail, node in _walk(spec):
         if any(k in node for k in SOURCED):
@@ -41,7 +43,7 @@ def test_every_value_of_the_data_file_says_where_it_comes_from_or_what_is_assume
 
 
 def test_the_data_file_agrees_with_the_paper_text_and_the_arm_model() -> None:
-    spec = paper.population_spec()
+    spec = population.population_spec()
     for name, posture in arm.POSTURES.items():
         assert spec["postures"]["nominal_deg"][name] == [posture.theta1_deg, posture.theta2_deg]
         assert spec["durations_s"]["mean"][name] == posture.duration
@@ -51,7 +53,7 @@ def test_the_data_file_agrees_with_the_paper_text_and_the_arm_model() -> None:
     assert "mass 69.9 ± 8.4 kg; height 1.76 ± 0.06 m" in text
     row = re.search(r"^Movement duration \(s\)\t(.*)$", text, re.M).group(1)
     pairs = re.findall(r"([\d.]+) ± ([\d.]+)", row)
-    for posture, (mean, sd) in zip(paper.POSTURES, pairs, strict=True):
+    for posture, (mean, sd) in zip(population.POSTURES, pairs, strict=True):
         assert spec["durations_s"]["mean"][posture] == float(mean)
         assert spec["durations_s"]["sd"][posture] == float(sd)
     mv = spec["experimental_means"]["mv_deg"]["values"]
@@ -61,14 +63,14 @@ def test_the_data_file_agrees_with_the_paper_text_and_the_arm_model() -> None:
 
 def test_the_population_is_seeded_and_drawn_from_the_reported_statistics() -> None:
     a, b, c = (
-        paper.draw_population(seed=3),
-        paper.draw_population(seed=3),
-        paper.draw_population(seed=4),
+        population.draw_population(seed=3),
+        population.draw_population(seed=3),
+        population.draw_population(seed=4),
     )
     assert len(a) == 20  # the paper's twenty participants
     assert [p.to_dict() for p in a] == [p.to_dict() for p in b]
     assert [p.subject.mass for p in a] != [p.subject.mass for p in c]
-    big = paper.draw_population(1000, seed=1)
+    big = population.draw_population(1000, seed=1)
     mass = np.array([p.subject.mass for p in big])
     height = np.array([p.subject.height for p in big])
     se = 3 / math.sqrt(len(big))
@@ -99,7 +101,7 @@ def test_geodesic_minimum_jerk_keeps_the_path_and_gives_the_minimum_jerk_profile
     subject = arm.Subject.from_anthropometry()
     before = path_features(sol.t, sol.hand, subject.L)
     assert abs(before.tpv - 0.5) > 0.05  # the negative control: not minimum-jerk timed
-    out = paper.geodesic_minimum_jerk(sol, subject)
+    out = paper_simulate.geodesic_minimum_jerk(sol, subject)
     f = out["features"]
     assert f.tpv == pytest.approx(0.5, abs=0.005)
     assert f.vpeak_vmean == pytest.approx(1.875, abs=1e-3)  # 15/8, the analytic value
@@ -117,7 +119,7 @@ def test_the_ocp_geodesic_is_retimed_to_text_s1s_profile_on_the_same_path() -> N
     sol = simulate("geodesic", "P2")
     subject = arm.Subject.from_anthropometry()
     assert abs(sol.features.tpv - 0.5) > 0.1  # the OCP's own timing is not minimum jerk
-    out = paper.geodesic_minimum_jerk(sol, subject)
+    out = paper_simulate.geodesic_minimum_jerk(sol, subject)
     assert out["features"].tpv == pytest.approx(0.5, abs=0.005)
     assert out["features"].vpeak_vmean == pytest.approx(1.875, abs=1e-3)
     assert out["features"].sipc == pytest.approx(sol.features.sipc, abs=1e-3)
@@ -128,7 +130,7 @@ def test_lobes_say_which_side_of_the_chord_sipc_takes() -> None:
     x = np.linspace(0, 0.3, 300)
     for big, sign in ((0.012, 1), (0.008, -1)):  # an S: a lobe above, then one below
         y = np.where(x < 0.15, big, 0.01) * np.sin(2 * math.pi * x / 0.3)
-        concave, convex = paper.lobes(np.column_stack([x, y]))
+        concave, convex = paper_simulate.lobes(np.column_stack([x, y]))
         assert concave == pytest.approx(big / 0.3, rel=1e-3)
         assert convex == pytest.approx(0.01 / 0.3, rel=1e-3)
         assert np.sign(sipc(np.column_stack([x, y]))) == sign
@@ -139,7 +141,7 @@ def test_mv_statistics_are_the_papers_d_and_r_with_intervals() -> None:
     rng = np.random.default_rng(0)
     offsets = np.array([1.0, -2.0, 3.0, 0.0, 2.0])
     values = np.array(measured) + offsets + rng.normal(0, 1.0, (20, 5))
-    st = paper.mv_statistics(values, measured)
+    st = figures.mv_statistics(values, measured)
     means = values.mean(axis=0)
     assert st["d"] == pytest.approx(float(((means - measured) ** 2).sum()))
     assert st["rms_error_deg"] == pytest.approx(math.sqrt(st["d"] / 5))
@@ -147,7 +149,7 @@ def test_mv_statistics_are_the_papers_d_and_r_with_intervals() -> None:
     assert st["d_95"][0] < st["d"] < st["d_95"][1]
     # the true offsets' RMS (1.9°) is inside the interval; the noise is 1° per participant
     assert st["rms_error_95"][0] < math.sqrt((offsets**2).mean()) < st["rms_error_95"][1]
-    exact = paper.mv_statistics(np.tile(measured, (20, 1)), measured)
+    exact = figures.mv_statistics(np.tile(measured, (20, 1)), measured)
     assert exact["d"] == 0.0 and exact["d_95"] == [0.0, 0.0] and exact["r"] == pytest.approx(1.0)
 
 
@@ -158,6 +160,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_cli_paper_json_gives_the_claims_table() -> None:
     out = _cli("--subjects", "2", "--seed", "1", "--models", "hand_jerk,geodesic", "--json")
     assert out.returncode == 0, out.stderr
@@ -176,6 +179,7 @@ def test_cli_paper_json_gives_the_claims_table() -> None:
     ]
 
 
+@pytest.mark.slow
 def test_cli_paper_prints_the_claims_for_a_reader() -> None:
     out = _cli("--subjects", "1", "--models", "hand_jerk")
     assert out.returncode == 0, out.stderr
@@ -186,6 +190,7 @@ def test_cli_paper_prints_the_claims_for_a_reader() -> None:
     assert "hand_jerk from P5" in out.stderr  # progress goes to stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -212,7 +217,7 @@ def test_speed_features_between_the_5_percent_thresholds_as_the_paper_measured()
     speed = D * 30 * tau**2 * (1 - tau) ** 2 / T
     t = tau * T
     f = path_features(t, hand, 0.77, speed=speed)
-    row = paper._row(f.to_dict(), t, hand, speed, 0.77)
+    row = paper_simulate._row(f.to_dict(), t, hand, speed, 0.77)
     assert row["vpeak_vmean"] == pytest.approx(1.875, abs=1e-3)
     # independent: the threshold crossing τ0 solves 30 τ²(1-τ)² = 0.05 · 30/16
     tau0 = (1 - math.sqrt(1 - 4 * math.sqrt(0.05 / 16))) / 2
@@ -224,11 +229,12 @@ def test_speed_features_between_the_5_percent_thresholds_as_the_paper_measured()
 
 
 def test_without_posture_spread_the_participants_start_from_the_nominal_postures() -> None:
-    for person in paper.draw_population(3, seed=2, posture_sd_deg=0.0):
+    for person in population.draw_population(3, seed=2, posture_sd_deg=0.0):
         for name, posture in arm.POSTURES.items():
             np.testing.assert_allclose(person.theta0[name], posture.theta, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_the_sensitivity_bench_moves_each_value_the_issue_names() -> None:
     """bench/paper_sensitivity.py (docs/paper_population.md's table): mass, height, duration,
     start posture, weight ratio and energy smoothing, each moved alone; its nominal row is the
@@ -263,10 +269,10 @@ def test_sipc_distance_between_two_models_population_means() -> None:
     base = np.array([0.1, 0.02, -0.03, -0.1, 0.14])
     shift = np.array([0.0, 0.0, 0.0, 0.0, 0.12])  # all of it at P5
     rows_a = {p: [{"sipc": base[k] + rng.normal(0, 0.01)} for _ in range(20)]
-              for k, p in enumerate(paper.POSTURES)}  # fmt: skip
+              for k, p in enumerate(population.POSTURES)}  # fmt: skip
     rows_b = {p: [{"sipc": r["sipc"] - shift[k]} for r in rows_a[p]]
-              for k, p in enumerate(paper.POSTURES)}  # fmt: skip
-    dist, interval, share = paper.sipc_distance(rows_a, rows_b)
+              for k, p in enumerate(population.POSTURES)}  # fmt: skip
+    dist, interval, share = figures.sipc_distance(rows_a, rows_b)
     assert dist == pytest.approx(0.12)  # paired: the noise cancels
     assert interval[0] == pytest.approx(0.12) and interval[1] == pytest.approx(0.12)
     assert share.endswith("P5 100 %")

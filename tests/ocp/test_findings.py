@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reachlab import arm, paper
+from reachlab import arm
 from reachlab.ocp import simulate
+from reachlab.paper.population import draw_population
+from reachlab.paper.simulate import simulate_population
 
 from ._cache import cached_simulate
 
@@ -41,8 +43,8 @@ def test_hand_jerk_moves_horizontally_where_the_horizontal_meets_the_bar() -> No
 
 @pytest.fixture(scope="module")
 def population() -> tuple[list, dict]:
-    people = paper.draw_population(seed=0)
-    sim = paper.simulate_population(
+    people = draw_population(seed=0)
+    sim = simulate_population(
         people, models=["angle_acceleration", "energy", "hybrid"], postures=["P2", "P3"]
     )
     assert not sim["not_converged"], sim["not_converged"]
@@ -53,6 +55,7 @@ def _values(features: dict, model: str, posture: str, name: str) -> np.ndarray:
     return np.array([row[name] for row in features[model][posture]])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("posture", ["P2", "P3"])
 def test_from_p2_p3_the_hybrid_lies_between_its_two_extremes_for_every_participant(
     population, posture
