@@ -16,6 +16,8 @@ import pytest
 from backend.sandbox import ReaderFailure, ReadersBusy, Sandbox
 from tests.processes import wait_for
 
+pytestmark = pytest.mark.slow  # child processes, CPU and wall-clock limits
+
 
 @pytest.fixture
 def box():

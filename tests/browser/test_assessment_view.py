@@ -10,6 +10,8 @@ from tests.browser.test_dashboard import goto, shot
 from tests.processes import wait_for
 from tests.tiny_subject import tiny_study, upload_tiny
 
+pytestmark = [pytest.mark.browser, pytest.mark.service, pytest.mark.slow]
+
 COSTS = ["angle_acceleration", "energy"]
 
 

@@ -8,7 +8,7 @@ import pytest
 from reachlab.synth import write_study
 from tests.processes import wait_for
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.browser, pytest.mark.service, pytest.mark.slow]
 
 
 def goto(pg, hash_: str) -> None:

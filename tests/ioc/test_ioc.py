@@ -209,6 +209,7 @@ def test_run_with_the_sensitivity_rescaling(subject, hybrid) -> None:
     assert first["solves"] == 2 and np.isfinite(result.phi)
 
 
+@pytest.mark.slow
 def test_a_failed_inner_solve_is_penalised_and_recorded(subject, hybrid) -> None:
     with pytest.raises(ParameterError, match="max_evaluations"):
         run_ioc(subject, hybrid[0], costs=["angle_acceleration", "torque"], max_evaluations=0)

@@ -53,6 +53,7 @@ def _resimulate(plan) -> np.ndarray:
     return x
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["aa", "hybrid"])
 def test_start_and_end_equilibria_hold_under_an_independent_integrator(plans, which):
     plan = plans[which]
@@ -70,6 +71,7 @@ def test_start_and_end_equilibria_hold_under_an_independent_integrator(plans, wh
     assert np.abs(end[6:8]).max() < 1e-3  # N·m/s
 
 
+@pytest.mark.slow
 def test_refining_the_stages_moves_the_end_point_less_than_a_millimetre(plans):
     fine = Planner(ARM, 100, energy=True)
     theta0, duration = nominal("P2")
@@ -165,6 +167,7 @@ def test_reachlab_reads_a_recording_with_the_intended_axis_and_fills_its_gap(pla
     assert result["gaps"][gap["marker"]]["filled_frames"] == gap["frames"]
 
 
+@pytest.mark.slow
 def test_a_set_is_made_once_and_then_from_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("OTHERGEN_CACHE", str(tmp_path / "cache"))
     kwargs = {"postures": ("P2",), "trials": 2, "fmt": "csv", "rate_hz": 120.0, "seed": 3}
@@ -187,6 +190,7 @@ def test_a_set_is_made_once_and_then_from_the_cache(tmp_path, monkeypatch):
     assert not list(tmp_path.glob(".a-*"))  # no temporary folder left behind
 
 
+@pytest.mark.slow
 def test_weights_for_contributions_hits_the_target(tmp_path, monkeypatch):
     monkeypatch.setenv("OTHERGEN_CACHE", str(tmp_path / "cache"))
     target = {"angle_jerk": 0.4, "torque_change": 0.6}

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # each runs the CLI in a fresh interpreter
+
 
 def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(

@@ -30,6 +30,7 @@ def angle_acceleration_study(tmp_path_factory: pytest.TempPathFactory) -> tuple:
     return subject, [measured_condition(name, trials) for name, trials in grouped.items()]
 
 
+@pytest.mark.slow
 def test_the_generating_model_fits_best(angle_acceleration_study: tuple) -> None:
     subject, conditions = angle_acceleration_study
     models = ["angle_acceleration", "energy", "torque"]
@@ -54,6 +55,7 @@ def test_the_generating_model_fits_best(angle_acceleration_study: tuple) -> None
     assert set(measured["parameters_sd"]) == set(measured["parameters"])
 
 
+@pytest.mark.slow
 def test_free_end_point_optimum_sits_at_the_bottom_of_the_bar_cost_curve(
     angle_acceleration_study: tuple,
 ) -> None:

@@ -26,6 +26,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict]:
     return manifest, run_study_dir(out, models=["hybrid"])
 
 
+@pytest.mark.slow
 def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> None:
     manifest, result = study
     (name,) = result["subjects"]
