@@ -25,9 +25,7 @@ WEB_CODE = ("fastapi", "starlette", "uvicorn")
 MAX_LINES = 450
 # Modules over MAX_LINES for now, each with its reason (remove an entry once it is split).
 OVERSIZE_FOLDERS = {"reachlab/ocp/": "being reshaped into one module per transcription"}
-OVERSIZE = {
-    "reachlab/ioc/inner.py": "the inner loop is being reworked with reachlab/ioc/measured.py",
-}
+OVERSIZE: dict[str, str] = {}
 
 
 def _lint_imports(config: Path) -> subprocess.CompletedProcess:

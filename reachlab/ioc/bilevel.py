@@ -24,7 +24,8 @@ import numpy as np
 
 from reachlab.costs import COST_NAMES, N_COSTS, PAPER_RESCALING
 from reachlab.errors import ParameterError
-from reachlab.ioc.inner import InnerPool, SolveRecord
+from reachlab.ioc.inner import SolveRecord
+from reachlab.ioc.pool import InnerPool
 
 X_MAX = 50.0  # upper bound of the scaled free weights (fixed one = 1): shares down to ~1/X_MAX
 RELEASE_SHARE = 0.02  # a fixed cost below this mean share is released (paper: "set it to zero")

@@ -14,8 +14,9 @@ from reachlab.errors import ParameterError
 from reachlab.ioc import bilevel as bl
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.fast import fast_search_from
-from reachlab.ioc.inner import InnerConfig, InnerPool
+from reachlab.ioc.inner import InnerConfig
 from reachlab.ioc.metrics import make_metric
+from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.result import IocResult
 
 METHODS = ("bilevel", "fast")

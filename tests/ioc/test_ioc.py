@@ -20,8 +20,9 @@ from reachlab.costs import COST_NAMES, MODELS, TYPICAL_COST, weights_vector
 from reachlab.errors import ParameterError
 from reachlab.ioc import Condition, run_ioc
 from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
-from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.metrics import Phi1, time_normalised
+from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.synthetic import synthetic_conditions
 from reachlab.ocp import get_solver, path_jacobian
 

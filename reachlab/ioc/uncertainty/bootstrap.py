@@ -27,8 +27,8 @@ from reachlab.ioc.bilevel import Tracker
 from reachlab.ioc.conditions import Condition, resample_conditions
 from reachlab.ioc.excess import rank_quantile
 from reachlab.ioc.fast import fast_search_from
-from reachlab.ioc.inner import InnerPool
 from reachlab.ioc.metrics import make_metric
+from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.uncertainty.common import (
     SEEDED,
