@@ -30,6 +30,7 @@ from reachlab.features import (
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.measured import Measurement, predict
 from reachlab.ioc.metrics import N_SAMPLES
+from reachlab.modes import Target
 from reachlab.ocp import OcpSolution, get_solver
 
 PARAMETERS = ("rp", "mv_deg", "sipc", "joint_coupling_r2")
@@ -211,8 +212,7 @@ def compare_models(
     unknown = [m for m in models + list(bar_cost_models) if m not in MODELS]
     if unknown:
         raise ParameterError(f"unknown model(s) {unknown}; expected some of {list(MODELS)}")
-    if target not in ("bar", "point"):
-        raise ParameterError(f"target must be 'bar' or 'point', not {target!r}")
+    target = Target.of(target)
     if not conditions:
         raise ParameterError("no conditions to compare with")
     solver = get_solver(target=target, nodes=nodes, max_wall_time=max_wall_time)
@@ -259,7 +259,7 @@ def compare_models(
             report(f"{model} from {cond.name}")
             # measured as the recordings are (reachlab.ioc.measured), when they say how
             sol, _, matched = predict(
-                solver, MODELS[model], subject, cond, point_target=target == "point"
+                solver, MODELS[model], subject, cond, point_target=target is Target.POINT
             )
             done += 1
             if matched is None:

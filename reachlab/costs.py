@@ -21,6 +21,7 @@ import numpy as np
 
 from reachlab import arm
 from reachlab.errors import ParameterError
+from reachlab.modes import Energy
 
 COST_NAMES = (
     "hand_jerk",
@@ -144,11 +145,9 @@ class Point:
 def _abs(r: Any, realisation: str = "smooth", gain: Any = TANH_GAIN) -> Any:
     """Σ|ri|: "smooth" is the paper's Σ tanh(k ri) ri, "exact" the kink itself.  A
     transcription may also realise it with slacks (s ≥ ±r, Σ s), then it does not call this."""
-    if realisation == "smooth":
+    if Energy.of(realisation) is Energy.SMOOTH:
         return ca.sum1(ca.tanh(gain * r) * r)
-    if realisation == "exact":
-        return ca.sum1(ca.fabs(r))
-    raise ParameterError(f"energy mode must be 'smooth' or 'exact', not {realisation!r}")
+    return ca.sum1(ca.fabs(r))
 
 
 # activation a(r) of a residual r; the "abs" one has realisations (see _abs)

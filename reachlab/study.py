@@ -21,6 +21,7 @@ from reachlab.compare import compare_models, measured_condition
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
 from reachlab.manifest import load_manifest
+from reachlab.modes import Target
 
 
 def run_subject(
@@ -116,9 +117,9 @@ def ioc_conditions(measured: Sequence[Any], target: str = "bar") -> list[Any]:
     """The IOC conditions of ``run_subject`` from its measured conditions (``measured_condition``
     of each condition's trials): what a fit of this subject, and its assessment, compare with."""
     # the same conditions, with the end point only for the point target
+    point = Target.of(target) is Target.POINT
     return [
-        dataclasses.replace(m, end_point=m.end_point if target == "point" else None)
-        for m in measured
+        dataclasses.replace(m, end_point=m.end_point if point else None) for m in measured
     ]
 
 
@@ -149,8 +150,9 @@ def _true_contributions(
     hands = {}
     not_converged = []
     planned = {}
+    point = Target.of(target) is Target.POINT
     for m in measured:
-        sol, hand, matched = predict(solver, alpha, subject, m, point_target=target == "point")
+        sol, hand, matched = predict(solver, alpha, subject, m, point_target=point)
         contributions[m.name] = dict(zip(COST_NAMES, sol.contributions.tolist(), strict=True))
         if matched is not None:
             planned[m.name] = matched.nuisance.to_dict()

@@ -14,6 +14,7 @@ from reachlab.cli import write_json
 from reachlab.cli.analyze import add_axis_arm_arguments
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
+from reachlab.modes import Target
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -164,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
     found = group_by_posture([trials[i].theta0 for i in unlabelled])
     groups = dict(zip(unlabelled, found, strict=True))
     labels = [mapping.get(f) or groups[i] for i, f in enumerate(args.trials)]
-    conditions = conditions_from_trials(trials, labels, point_to_point=args.target == "point")
+    point = Target.of(args.target) is Target.POINT
+    conditions = conditions_from_trials(trials, labels, point_to_point=point)
     for c in conditions:
         files = [f for f, lab in zip(args.trials, labels, strict=True) if lab == c.name]
         sys.stderr.write(

@@ -9,6 +9,7 @@ from reachlab import arm
 from reachlab.cli import write_json
 from reachlab.costs import COST_NAMES, MODELS
 from reachlab.errors import ParameterError
+from reachlab.modes import Target
 
 
 def parse_weights(text: str | None) -> dict[str, float] | None:
@@ -37,9 +38,9 @@ def parse_weights(text: str | None) -> dict[str, float] | None:
     return out
 
 
-def parse_target(text: str) -> str | tuple[float, float]:
-    if text.strip().lower() == "bar":
-        return "bar"
+def parse_target(text: str) -> Target | tuple[float, float]:
+    if text.strip().lower() == Target.BAR:
+        return Target.BAR
     parts = text.split(",")
     try:
         x, y = (float(v) for v in parts)

@@ -7,6 +7,7 @@ import json
 import sys
 
 from reachlab.cli.analyze import add_axis_arm_arguments
+from reachlab.modes import Target
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -73,7 +74,7 @@ def study_target(study_dir: str, target: str | None) -> str:
     from reachlab.manifest import load_manifest
 
     task = load_manifest(study_dir).get("task")
-    chosen = task if task in ("bar", "point") else "bar"
+    chosen = Target(task) if task in tuple(Target) else Target.BAR
     why = f"the study's task ({task})" if task else "the study does not say its task"
     print(f"target: {chosen} ({why}; --target overrides)", file=sys.stderr)
     return chosen

@@ -25,13 +25,14 @@ from reachlab.arm import Subject
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.measured import Matched, Nuisance, prediction
 from reachlab.ioc.metrics import Phi1
+from reachlab.modes import Energy, Target
 
 
 @dataclass(frozen=True)
 class InnerConfig:
-    target: str = "bar"  # "bar" or "point" (then every condition needs an end point)
+    target: Target = Target.BAR  # POINT: every condition needs an end point
     nodes: int | None = None
-    energy: str = "smooth"
+    energy: Energy = Energy.SMOOTH
     # A basin check runs when |ΔΦc| > max(jump_abs, jump_rel |Φc|) between consecutive solves.
     jump_abs: float = 0.015
     jump_rel: float = 0.5
@@ -43,6 +44,10 @@ class InnerConfig:
     # set) for the whole search instead of building one per pattern of zeros.
     searched: tuple[int, ...] = ()
     max_wall_time: float | None = None  # s per IPOPT run (None: the solver's default)
+
+    def __post_init__(self) -> None:  # the words of the CLI and the API, as their types
+        object.__setattr__(self, "target", Target.of(self.target))
+        object.__setattr__(self, "energy", Energy.of(self.energy))
 
 
 @dataclass
@@ -196,7 +201,7 @@ class InnerEvaluator:
         return prediction(
             lambda rest, planned, end, w: self._ocp(alpha, rest, planned, end, w),
             lambda sol, planned, t: angles_at(self.solver, sol, planned, t),
-            self.subject, cond, point_target=self.config.target == "point",
+            self.subject, cond, point_target=self.config.target is Target.POINT,
             start=None if warm is None else warm.nuisance,
             warm=None if warm is None else warm.solution,
         )  # fmt: skip
@@ -282,7 +287,7 @@ class InnerEvaluator:
         (first order in the path; the trust region's ratio test is on the real, measured Φ)."""
         from reachlab.ocp import path_jacobian
 
-        point = self.config.target == "point"
+        point = self.config.target is Target.POINT
         if matched is None:
             end = cond.end_point if point else None
             return path_jacobian(self.solver, sol, self.subject, cond.theta0, cond.duration, end)

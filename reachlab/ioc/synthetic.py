@@ -18,6 +18,7 @@ from reachlab.arm import Subject, fingertip, fingertip_jacobian, get_posture
 from reachlab.features import min_jerk
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.metrics import N_SAMPLES
+from reachlab.modes import Target
 
 RATE_HZ = 100.0
 
@@ -76,7 +77,7 @@ def synthetic_conditions(
                 duration=post.duration,
                 paths=paths,
                 end_point=tuple(np.mean([p[-1] for p in paths], axis=0))
-                if target == "point"
+                if Target.of(target) is Target.POINT
                 else None,
             )
         )

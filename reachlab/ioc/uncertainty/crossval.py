@@ -15,6 +15,7 @@ from reachlab.errors import ParameterError
 from reachlab.ioc.conditions import Condition
 from reachlab.ioc.metrics import Phi1, time_normalised
 from reachlab.ioc.uncertainty.common import run_tasks
+from reachlab.modes import Target
 
 
 def _predict(
@@ -24,7 +25,7 @@ def _predict(
     from reachlab.ocp import get_solver
 
     solver = get_solver(target=target, nodes=nodes, energy=energy)
-    end = cond.end_point if target == "point" else None
+    end = cond.end_point if Target.of(target) is Target.POINT else None
     sol = solver.solve(np.asarray(alpha, dtype=float), subject, cond.theta0, cond.duration,
                        end_point=end)  # fmt: skip
     if not sol.converged:
