@@ -71,6 +71,7 @@ def test_from_p2_p3_the_hybrid_lies_between_its_two_extremes_for_every_participa
     assert (acc < hybrid).all() and (hybrid < energy).all()
 
 
+@pytest.mark.slow
 def test_the_hybrids_concave_paths_from_p2_p3_do_not_come_out_documented_deviation(
     population,
 ) -> None:
@@ -85,6 +86,7 @@ def test_the_hybrids_concave_paths_from_p2_p3_do_not_come_out_documented_deviati
     assert abs(p2.mean()) < 0.03  # near zero, not the energy-like concavity (> 0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("posture", ["P2", "P3"])
 def test_the_cause_the_hybrids_path_is_s_shaped_and_its_sign_follows_the_duration(
     population, posture
@@ -107,6 +109,7 @@ def test_the_cause_the_hybrids_path_is_s_shaped_and_its_sign_follows_the_duratio
     assert abs(np.corrcoef(mass, sipc)[0, 1]) < np.corrcoef(duration, sipc)[0, 1]
 
 
+@pytest.mark.slow
 def test_the_papers_4_degree_mv_error_cannot_come_from_the_nominal_postures(population) -> None:
     """The paper: the hybrid's MV error is 4° (RMS over P1-P5, Fig. 9B). The geometry-only
     angle-jerk model misses P2's experimental 25° by more than 10° from these start postures,

@@ -51,6 +51,7 @@ def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> N
     assert generating["phi"] == pytest.approx(np.mean([r.phi for r in records]), rel=1e-4)
 
 
+@pytest.mark.slow
 def test_recovery_reports_both_phis_and_the_fit_is_as_good_as_the_truth(study: tuple) -> None:
     _, result = study
     (entry,) = result["recovery"]["per_subject"].values()
@@ -59,6 +60,7 @@ def test_recovery_reports_both_phis_and_the_fit_is_as_good_as_the_truth(study: t
     assert entry["phi_fitted"] <= 1.05 * entry["phi_true"]
 
 
+@pytest.mark.slow
 def test_recovery_gaps_and_counts_on_mixes_with_known_answers(study: tuple) -> None:
     """The real subject's result twice, its true mix replaced by the fitted one (gap 0, a truth
     that fits worse) and by the fitted one with 10 % of energy's share moved to hand jerk in every
