@@ -89,6 +89,7 @@ def test_recovery_gaps_and_counts_on_mixes_with_known_answers(study: tuple) -> N
     assert (rec["missed"], rec["missed_fitting_as_well_as_truth"]) == (1, 0)
 
 
+@pytest.mark.slow
 def test_a_truth_from_solves_that_did_not_converge_is_flagged_and_not_counted(
     study: tuple,
 ) -> None:
