@@ -1,27 +1,12 @@
 """The noise in a candidate mix's excess Φ(α) − Φ*, from the bootstrap over trials.
 
-The identifiability set is the mixes a true one could be: {α : Φ(α) − Φ* ≤ g(α) + noise(α)},
-with g the processing gap (``reachlab.ioc.uncertainty.anchors``) and noise(α) how much the
-trials' sampling noise alone can raise the excess of a true α.  Write the noise-free recordings
-of the truth α_t as Φ0 (its optimum α°, Φ0(α_t) − Φ0(α°) = g(α_t)) and the recorded ones as Φ:
-
-    Φ(α_t) − min Φ = g(α_t) + {[Φ(α_t) − min Φ] − [Φ0(α_t) − min Φ0]}.
-
-The braces hold two parts: the difference of Φ between α_t and α° moves with the noise to
-first order when α_t is far from α° (the end heights a draw of trials happens to share), and
-the fit gains a little from the noise near its optimum (second order).  The bootstrap plays
-the same game with the full data as Φ0 and the resample b as Φ:
-
-    S_b(α) = [Φ_b(α) − min Φ_b] − [Φ(α) − Φ*],
-
-min Φ_b the lowest Φ_b seen (the resample's refit from α*, or α itself); noise(α) is the
-``level``-quantile of S_b(α), taken as the ⌈(B + 1)·level⌉-th smallest (``rank_quantile``).
-At α = α* it is the first floor of ``uncertainty``
-(Φ_b(α*) − min Φ_b, the gain of a refit); away from α* it grows with the spread of the
-difference, which that floor missed: a pure angle-jerk subject whose trials ended along angle
-acceleration's end heights looked 4.6 mm worse than its fit against a floor of 2.3 mm
-(``bench/redraw.py``).  Every term is a re-scoring of paths already simulated against
-resampled trials: no OCP solve.
+The identifiability set is the mixes a true one could be, {α : Φ(α) − Φ* ≤ noise(α)}, with
+noise(α) how much the trials' sampling noise alone can raise the excess of a true α.  The
+bootstrap plays that game with the full data as the truth's recordings and resample b as the
+recorded ones, S_b(α) = [Φ_b(α) − min Φ_b] − [Φ(α) − Φ*] (min Φ_b the lowest Φ_b seen), and
+noise(α) is the ``level``-quantile of S_b(α), the ⌈(B + 1)·level⌉-th smallest (``rank_quantile``);
+at α* it is the bootstrap's floor.  Every term re-scores paths already simulated: no OCP solve.
+The derivation and the case that called for it: ``bench/results/ioc_notes.md``.
 """
 
 from __future__ import annotations
