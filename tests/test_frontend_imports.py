@@ -11,7 +11,17 @@ import pytest
 
 FRONTEND = Path(__file__).resolve().parents[1] / "frontend"
 IMPORT = re.compile(r'^import\s*(?:\{([^}]*)\}\s*from\s*)?"(\.[^"]+)";', re.MULTILINE)
-EXPORT = re.compile(r"^export\s+(?:async\s+)?(?:function\*?|const|let|class)\s+(\w+)", re.MULTILINE)
+EXPORT = re.compile(
+    r"^export\s+(?:async\s+)?(?:function\*?|const|let|var|class)\s+(\w+)", re.MULTILINE
+)
+EXPORT_LIST = re.compile(r"^export\s*\{([^}]*)\}", re.MULTILINE)  # export { a, b as c }
+
+
+def exports(path: Path) -> set[str]:
+    text = path.read_text(encoding="utf-8")
+    listed = [n.split(" as ")[-1].strip() for group in EXPORT_LIST.findall(text)
+              for n in group.split(",") if n.strip()]  # fmt: skip
+    return set(EXPORT.findall(text)) | set(listed)
 
 
 def imports(path: Path) -> list[tuple[Path, list[str]]]:
@@ -46,7 +56,7 @@ def test_every_imported_name_is_exported() -> None:
     for path in FRONTEND.rglob("*.js"):
         for target, names in imports(path):
             assert target.is_file(), f"{path.name} imports {target}, which is not there"
-            exported = set(EXPORT.findall(target.read_text(encoding="utf-8")))
+            exported = exports(target)
             missing += [f"{path.relative_to(FRONTEND)}: {n} from {target.name}"
                         for n in names if n not in exported]  # fmt: skip
     assert not missing, missing
