@@ -10,7 +10,11 @@ from pathlib import Path
 import pytest
 
 FRONTEND = Path(__file__).resolve().parents[1] / "frontend"
-IMPORT = re.compile(r'^import\s*(?:\{([^}]*)\}\s*from\s*)?"(\.[^"]+)";', re.MULTILINE)
+# import { a, b as c } from "./x.js"; import * as x / import x from "./x.js"; import "./x.js";
+IMPORT = re.compile(
+    r'^import\s*(?:\{([^}]*)\}\s*from\s*|\*\s*as\s+\w+\s+from\s*|\w+\s+from\s*)?"(\.[^"]+)";',
+    re.MULTILINE,
+)
 EXPORT = re.compile(
     r"^export\s+(?:async\s+)?(?:function\*?|const|let|var|class)\s+(\w+)", re.MULTILINE
 )
