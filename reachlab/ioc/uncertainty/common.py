@@ -22,6 +22,7 @@ from reachlab.ioc.excess import ExcessNoise
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator, SolveRecord
 from reachlab.ioc.metrics import Phi1, make_metric
 from reachlab.ioc.result import IocResult
+from reachlab.modes import Energy, Target
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,9 +36,9 @@ class Setup:
     fixed: int
     rescaling: np.ndarray
     metric: str = "phi1"
-    target: str = "bar"
+    target: Target = Target.BAR
     nodes: int | None = None
-    energy: str = "smooth"
+    energy: Energy = Energy.SMOOTH
 
     @classmethod
     def from_result(
@@ -60,7 +61,8 @@ class Setup:
         return cls(
             subject=subject, conditions=tuple(conditions), alpha=alpha, searched=searched,
             fixed=fixed, rescaling=r, metric=result.metric,
-            target=str(result.extra.get("target", "bar")), nodes=nodes, energy=energy,
+            target=Target.of(str(result.extra.get("target", "bar"))), nodes=nodes,
+            energy=Energy.of(energy),
         )  # fmt: skip
 
     def search(self) -> Search:
