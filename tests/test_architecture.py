@@ -24,12 +24,7 @@ WEB_CODE = ("fastapi", "starlette", "uvicorn")
 
 MAX_LINES = 450
 # Modules over MAX_LINES for now, each with its reason (remove an entry once it is split).
-OVERSIZE_FOLDERS: dict[str, str] = {}
-OVERSIZE = {
-    "reachlab/ioc/inner.py": "the inner loop is being reworked with reachlab/ioc/measured.py",
-    "reachlab/paper.py": "not split yet (population draw, Fig. 9 metrics, claims table)",
-    "reachlab/study.py": "not split yet (per-subject pipeline, recovery checks, study I/O)",
-}
+OVERSIZE: dict[str, str] = {}
 
 
 def _lint_imports(config: Path) -> subprocess.CompletedProcess:
@@ -101,11 +96,7 @@ def test_every_module_is_at_most_450_lines() -> None:
         for package in ("reachlab", "reachlab_client", "backend", "worker")
         for p in (ROOT / package).rglob("*.py")
     }
-    over = {
-        path: n
-        for path, n in sizes.items()
-        if n > MAX_LINES and path not in OVERSIZE and not path.startswith(tuple(OVERSIZE_FOLDERS))
-    }
+    over = {path: n for path, n in sizes.items() if n > MAX_LINES and path not in OVERSIZE}
     assert not over, f"modules over {MAX_LINES} lines (split them by topic): {over}"
     # an exception that no longer applies is removed, so the list says what is left
     stale = [path for path in OVERSIZE if sizes.get(path, 0) <= MAX_LINES]

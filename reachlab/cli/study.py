@@ -7,6 +7,7 @@ import json
 import sys
 
 from reachlab.cli.analyze import add_axis_arm_arguments
+from reachlab.modes import Target
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -70,10 +71,10 @@ def study_target(study_dir: str, target: str | None) -> str:
     said on stderr when not asked for."""
     if target is not None:
         return target
-    from reachlab.study import load_manifest
+    from reachlab.manifest import load_manifest
 
     task = load_manifest(study_dir).get("task")
-    chosen = task if task in ("bar", "point") else "bar"
+    chosen = Target(task) if task in tuple(Target) else Target.BAR
     why = f"the study's task ({task})" if task else "the study does not say its task"
     print(f"target: {chosen} ({why}; --target overrides)", file=sys.stderr)
     return chosen
@@ -83,8 +84,8 @@ def _provenance(args: argparse.Namespace, assessing: dict) -> dict:
     """The study's block: its manifest and every trial file hashed, the options it ran with."""
     from pathlib import Path
 
+    from reachlab.manifest import load_manifest
     from reachlab.provenance import provenance
-    from reachlab.study import load_manifest
 
     root = Path(args.study_dir)
     manifest = load_manifest(root)

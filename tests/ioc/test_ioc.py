@@ -20,8 +20,9 @@ from reachlab.costs import COST_NAMES, MODELS, TYPICAL_COST, weights_vector
 from reachlab.errors import ParameterError
 from reachlab.ioc import Condition, run_ioc
 from reachlab.ioc.bilevel import Tracker, sensitivity_rescaling
-from reachlab.ioc.inner import InnerConfig, InnerEvaluator, InnerPool
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.metrics import Phi1, time_normalised
+from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.synthetic import synthetic_conditions
 from reachlab.ocp import get_solver, path_jacobian
 
@@ -209,6 +210,7 @@ def test_run_with_the_sensitivity_rescaling(subject, hybrid) -> None:
     assert first["solves"] == 2 and np.isfinite(result.phi)
 
 
+@pytest.mark.slow
 def test_a_failed_inner_solve_is_penalised_and_recorded(subject, hybrid) -> None:
     with pytest.raises(ParameterError, match="max_evaluations"):
         run_ioc(subject, hybrid[0], costs=["angle_acceleration", "torque"], max_evaluations=0)

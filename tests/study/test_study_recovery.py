@@ -8,13 +8,14 @@ import copy
 import numpy as np
 import pytest
 
+from reachlab.aggregate import aggregate
 from reachlab.arm import Subject
 from reachlab.costs import weights_vector
 from reachlab.ioc import Condition
 from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.measured import Measurement
 from reachlab.ioc.metrics import Phi1
-from reachlab.study import aggregate, run_study_dir
+from reachlab.study import run_study_dir
 from reachlab.synth import write_study
 
 
@@ -25,6 +26,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict]:
     return manifest, run_study_dir(out, models=["hybrid"])
 
 
+@pytest.mark.slow
 def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> None:
     manifest, result = study
     (name,) = result["subjects"]
@@ -49,6 +51,7 @@ def test_phi_of_the_generating_mix_is_the_iocs_own_evaluation(study: tuple) -> N
     assert generating["phi"] == pytest.approx(np.mean([r.phi for r in records]), rel=1e-4)
 
 
+@pytest.mark.slow
 def test_recovery_reports_both_phis_and_the_fit_is_as_good_as_the_truth(study: tuple) -> None:
     _, result = study
     (entry,) = result["recovery"]["per_subject"].values()
@@ -57,6 +60,7 @@ def test_recovery_reports_both_phis_and_the_fit_is_as_good_as_the_truth(study: t
     assert entry["phi_fitted"] <= 1.05 * entry["phi_true"]
 
 
+@pytest.mark.slow
 def test_recovery_gaps_and_counts_on_mixes_with_known_answers(study: tuple) -> None:
     """The real subject's result twice, its true mix replaced by the fitted one (gap 0, a truth
     that fits worse) and by the fitted one with 10 % of energy's share moved to hand jerk in every
@@ -85,6 +89,7 @@ def test_recovery_gaps_and_counts_on_mixes_with_known_answers(study: tuple) -> N
     assert (rec["missed"], rec["missed_fitting_as_well_as_truth"]) == (1, 0)
 
 
+@pytest.mark.slow
 def test_a_truth_from_solves_that_did_not_converge_is_flagged_and_not_counted(
     study: tuple,
 ) -> None:
