@@ -173,16 +173,24 @@ def make_set(
     noise_mm: float = 2.0,
     rate_hz: float | None = None,
     seed: int = 0,
+    starts: Mapping[str, tuple[tuple[float, float], float]] | None = None,
+    trials_per: Mapping[str, int] | None = None,
 ) -> Path:
     """Write one subject's set: ``postures`` × ``trials`` recordings of ``mix`` (SI weights) in
     ``fmt`` (trc, csv, vicon) and ``truth.json``.  Written to a temporary folder first and
-    moved into place whole, so a failure leaves no half-written set.  Returns ``out_dir``."""
+    moved into place whole, so a failure leaves no half-written set.  Returns ``out_dir``.
+
+    ``starts``: other conditions than Table 2's, name → ((θ1, θ2) degrees, mean duration s),
+    recorded in place of ``postures`` (with the same jitter); ``trials_per``: trials of a
+    condition when not ``trials`` (an experimental design's allocation)."""
     if fmt not in FORMATS:
         raise ValueError(f"fmt must be one of {', '.join(FORMATS)}, not {fmt!r}")
     unknown = set(mix) - set(COSTS)
     if unknown or not any(v > 0 for v in mix.values()):
         raise ValueError(f"a mix names costs among {', '.join(COSTS)} with a positive weight")
-    if set(postures) - set(POSTURES):
+    if starts is not None:
+        postures = tuple(starts)
+    elif set(postures) - set(POSTURES):
         raise ValueError(f"postures are among {', '.join(POSTURES)}")
     started = time.perf_counter()
     out_dir = Path(out_dir)
@@ -194,10 +202,14 @@ def make_set(
     work = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
     try:
         for pi, posture in enumerate(postures):
-            theta_nom, dur_nom = nominal(posture)
+            if starts is not None:
+                theta_nom, dur_nom = np.radians(starts[posture][0]), float(starts[posture][1])
+            else:
+                theta_nom, dur_nom = nominal(posture)
             centre = plan(mix, theta_nom, dur_nom, subject)
             contribs = []
-            for j in range(trials):
+            n_trials = trials if trials_per is None else int(trials_per.get(posture, trials))
+            for j in range(n_trials):
                 trng = np.random.default_rng([seed, 1, pi, j])
                 theta0 = theta_nom + np.radians(trng.uniform(-JITTER_DEG, JITTER_DEG, size=2))
                 duration = dur_nom * (1 + trng.uniform(-DURATION_SPREAD, DURATION_SPREAD))
