@@ -18,8 +18,9 @@ from reachlab.errors import ReachlabError
 
 # Subcommand modules, in the order `reachlab --help` lists them.
 SUBCOMMANDS = (
-    "simulate", "table", "paper", "analyze", "ioc", "synth", "study", "remote", "reproduce",
-)
+    "simulate", "table", "paper", "analyze", "ioc", "design", "synth", "study", "remote",
+    "reproduce",
+)  # fmt: skip
 
 
 def write_json(obj: Any) -> None:

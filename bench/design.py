@@ -1,0 +1,225 @@
+"""Does the recommended design identify a cost mix better than the paper's five postures?
+
+Validated by simulation on recordings reachlab did not make.  Per pair of rival mixes:
+
+1. a pilot: the second generator (``tests/othergen``: its own arm model and transcription, 2 mm
+   marker noise, soft-tissue drift, ±3° start and ±5 % duration jitter) records the truth (the
+   pair's first mix) from the paper's five postures; its residuals give the noise model
+   (``Noise.from_conditions``), as a lab would measure it on pilot data;
+2. ``reachlab.design.design`` ranks the workspace grid with that noise and recommends
+   ``--conditions`` starts for ``--budget`` trials;
+3. for each replicate seed, the generator records the truth under the recommended design and
+   under the paper's five postures with the same number of trials (budget / 5 each), both read
+   as a user's files (``bench.calibration.load_set``) and fitted with the fast IOC on the pair's
+   costs, then bootstrapped (B = ``--bootstrap``, level 0.9);
+4. per design: the 90 % interval of each searched cost's mean contribution, its width, whether
+   it covers the truth (the generator's own contributions over its planned movements of that
+   design), and the predicted width beside it.
+
+    nice .venv/bin/python bench/design.py [--pairs A,B] [--replicates 3] [--bootstrap 20]
+        [--budget 15] [--conditions 3] [--out bench/results/design_<commit>.json]
+
+Prints JSON (``--out`` also writes it after every set).  Sets go to ``--sets-dir``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.calibration import load_set  # noqa: E402
+from reachlab.costs import COST_NAMES  # noqa: E402
+from reachlab.design import Noise, design, paper_candidates, workspace_grid  # noqa: E402
+from reachlab.ioc import run_ioc  # noqa: E402
+from reachlab.ioc.uncertainty import assess  # noqa: E402
+from tests.othergen.sets import make_set  # noqa: E402
+
+# name: (rivals, the truth recorded); SI weights
+PAIRS: dict[str, tuple[dict[str, dict[str, float]], str]] = {
+    "A": (
+        {
+            "hybrid": {"angle_acceleration": 0.1, "energy": 1.0},
+            "angle_jerk+energy": {"angle_jerk": 0.0015, "energy": 1.0},
+        },
+        "hybrid",
+    ),
+    "B": (
+        {"angle_jerk": {"angle_jerk": 1.0}, "angle_acceleration": {"angle_acceleration": 1.0}},
+        "angle_jerk",
+    ),
+    "C": (
+        {
+            "angle_jerk+energy": {"angle_jerk": 0.0015, "energy": 1.0},
+            "hybrid": {"angle_acceleration": 0.1, "energy": 1.0},
+        },
+        "angle_jerk+energy",
+    ),
+}
+SUBJECT = (70.0, 1.76)
+
+
+def fit_set(folder: Path, searched: list[str], bootstrap: int, seed: int) -> dict[str, Any]:
+    """The fast IOC on the searched costs and its bootstrap intervals, against truth.json."""
+    truth, subject, conds = load_set(folder)
+    t0 = time.perf_counter()
+    fit = run_ioc(subject, conds, costs=searched)
+    fit_s = time.perf_counter() - t0
+    rep = assess(subject, conds, fit, bootstrap=bootstrap, level=0.9, seed=seed)
+    unc = rep.get("uncertainty", {})
+    shares = dict(zip(COST_NAMES, fit.mean_contributions().tolist(), strict=True))
+    per_cost = {}
+    for n in searched:
+        true = float(truth["mean_contributions"].get(n, 0.0))
+        entry: dict[str, Any] = {"truth": true, "fit": shares[n]}
+        iv = unc.get("contributions", {}).get(n)
+        if iv is not None:
+            entry.update(
+                low=iv["low"],
+                high=iv["high"],
+                width=iv["high"] - iv["low"],
+                covered=bool(iv["low"] - 1e-9 <= true <= iv["high"] + 1e-9),
+            )
+        per_cost[n] = entry
+    return {
+        "set": folder.name,
+        "conditions": {c.name: len(c.paths) for c in conds},
+        "fit": {"status": fit.status, "phi_mm": 1e3 * fit.phi, "wall_s": round(fit_s, 1)},
+        "bootstrap": {k: unc.get(k) for k in ("bootstrap", "used", "status")},
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "costs": per_cost,
+    }
+
+
+def summary(rows: list[dict[str, Any]], searched: list[str]) -> dict[str, Any]:
+    out = {}
+    for n in searched:
+        cs = [r["costs"][n] for r in rows if "width" in r["costs"][n]]
+        if not cs:
+            continue
+        out[n] = {
+            "covered": sum(c["covered"] for c in cs),
+            "n": len(cs),
+            "median_width_pp": round(100 * statistics.median(c["width"] for c in cs), 2),
+            "median_abs_error_pp": round(
+                100 * statistics.median(abs(c["fit"] - c["truth"]) for c in cs), 2
+            ),
+        }
+    return out
+
+
+def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> None:
+    rivals, truth_name = PAIRS[name]
+    mix = rivals[truth_name]
+    entry: dict[str, Any] = {"rivals": rivals, "truth": truth_name}
+    report["pairs"][name] = entry
+    trials_paper = args.budget // 5
+    sets = args.sets_dir
+    # 1. pilot: the paper's design, first seed, gives the noise
+    pilot = make_set(
+        sets / f"{name}_paper_{args.seed}", mix, subject=SUBJECT, trials=trials_paper,
+        seed=args.seed,
+    )  # fmt: skip
+    _, subject, pilot_conds = load_set(pilot)
+    noise = Noise.from_conditions(pilot_conds)
+    # 2. the design
+    t0 = time.perf_counter()
+    rep = design(
+        rivals, subject, workspace_grid(subject), budget=args.budget,
+        n_conditions=args.conditions, min_trials=args.min_trials, noise=noise,
+        compare=paper_candidates(),
+    )  # fmt: skip
+    entry["design_wall_s"] = round(time.perf_counter() - t0, 1)
+    entry["noise"] = noise.to_dict()
+    entry["searched"] = rep["searched"]
+    entry["ranking_top5"] = [
+        {k: r[k] for k in ("name", "theta0_deg", "predicted_rms_width_if_all_here")}
+        for r in rep["ranking"][:5]
+    ]
+    entry["ranking_bottom3"] = [
+        {k: r[k] for k in ("name", "theta0_deg", "predicted_rms_width_if_all_here")}
+        for r in rep["ranking"] if r["converged"]
+    ][-3:]  # fmt: skip
+    designs = {"recommended": rep["recommended"], "paper": rep["compared"]}
+    entry["predicted"] = {
+        k: {
+            "conditions": {c["name"]: c["trials"] for c in d["conditions"]},
+            "widths_pp": {
+                n: round(100 * v["predicted_width"], 2)
+                for n, v in d["predicted"][truth_name].items()
+            },
+            "rival_separation_sds": {k2: round(v["sds_apart"], 2)
+                                     for k2, v in d["rival_separation"].items()},
+        }
+        for k, d in designs.items()
+    }  # fmt: skip
+    starts = {
+        c["name"]: (tuple(c["theta0_deg"]), c["duration_s"])
+        for c in rep["recommended"]["conditions"]
+    }
+    alloc = {c["name"]: c["trials"] for c in rep["recommended"]["conditions"]}
+    entry["replicates"] = {"recommended": [], "paper": []}
+    for k in range(args.replicates):
+        seed = args.seed + k
+        folders = {
+            "paper": make_set(
+                sets / f"{name}_paper_{seed}", mix, subject=SUBJECT, trials=trials_paper,
+                seed=seed,
+            ),
+            "recommended": make_set(
+                sets / f"{name}_recommended_{seed}", mix, subject=SUBJECT, starts=starts,
+                trials_per=alloc, seed=seed,
+            ),
+        }  # fmt: skip
+        for kind, folder in folders.items():
+            row = fit_set(folder, rep["searched"], args.bootstrap, seed)
+            entry["replicates"][kind].append(row)
+            print(json.dumps({name: {kind: row}}), file=sys.stderr, flush=True)
+            entry["summary"] = {
+                kd: summary(rows, rep["searched"]) for kd, rows in entry["replicates"].items()
+            }
+            report["load_average_1min"] = os.getloadavg()[0]
+            if args.out:
+                args.out.write_text(json.dumps(report, indent=1))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", default="A,B")
+    ap.add_argument("--replicates", type=int, default=3)
+    ap.add_argument("--bootstrap", type=int, default=20)
+    ap.add_argument("--budget", type=int, default=15)
+    ap.add_argument("--conditions", type=int, default=3)
+    ap.add_argument("--min-trials", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=27)
+    ap.add_argument("--sets-dir", type=Path, default=Path("/tmp/design_sets"))
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args()
+    report: dict[str, Any] = {
+        "benchmark": "design_recommended_vs_paper",
+        "budget": args.budget,
+        "conditions": args.conditions,
+        "bootstrap": args.bootstrap,
+        "level": 0.9,
+        "pairs": {},
+    }
+    t0 = time.perf_counter()
+    for name in args.pairs.split(","):
+        run_pair(name, args, report)
+    report["wall_s"] = round(time.perf_counter() - t0, 1)
+    if args.out:
+        args.out.write_text(json.dumps(report, indent=1))
+    json.dump(report, sys.stdout, indent=1)
+    sys.stdout.write("\n")
+
+
+if __name__ == "__main__":
+    main()
