@@ -12,9 +12,13 @@ Validated by simulation on recordings reachlab did not make.  Per pair of rival 
    under the paper's five postures with the same number of trials (budget / 5 each), both read
    as a user's files (``bench.calibration.load_set``) and fitted with the fast IOC on the pair's
    costs, then bootstrapped (B = ``--bootstrap``, level 0.9);
-4. per design: the 90 % interval of each searched cost's mean contribution, its width, whether
-   it covers the truth (the generator's own contributions over its planned movements of that
-   design), and the predicted width beside it.
+4. per design, two estimands: (a) what the IOC reports, each searched cost's mean contribution
+   over the design's own conditions (its truth: the generator's contributions over its planned
+   movements of that design); (b) the one the design predicts, the same for both designs: the
+   mean contribution at the paper's five postures (Table 2 durations) of the fitted weights,
+   each bootstrap resample's weights solved there (its truth: the generator's own plans of the
+   true mix there).  Per cost: the 90 % interval, its width, whether it covers the truth, and
+   the predicted width beside it.
 
     nice .venv/bin/python bench/design.py [--pairs A,B] [--replicates 3] [--bootstrap 20]
         [--budget 15] [--conditions 3] [--out bench/results/design_<commit>.json]
@@ -33,6 +37,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -40,8 +46,13 @@ from bench.calibration import load_set  # noqa: E402
 from reachlab.costs import COST_NAMES  # noqa: E402
 from reachlab.design import Noise, design, paper_candidates, workspace_grid  # noqa: E402
 from reachlab.ioc import run_ioc  # noqa: E402
-from reachlab.ioc.uncertainty import assess  # noqa: E402
-from tests.othergen.sets import make_set  # noqa: E402
+from reachlab.ioc.uncertainty import (  # noqa: E402
+    aggregate_bootstrap,
+    bootstrap_resamples,
+    bootstrap_setup,
+)
+from reachlab.ocp import get_solver  # noqa: E402
+from tests.othergen.sets import make_set, mean_contributions  # noqa: E402
 
 # name: (rivals, the truth recorded); SI weights
 PAIRS: dict[str, tuple[dict[str, dict[str, float]], str]] = {
@@ -67,42 +78,72 @@ PAIRS: dict[str, tuple[dict[str, dict[str, float]], str]] = {
 SUBJECT = (70.0, 1.76)
 
 
-def fit_set(folder: Path, searched: list[str], bootstrap: int, seed: int) -> dict[str, Any]:
-    """The fast IOC on the searched costs and its bootstrap intervals, against truth.json."""
+def reference_contributions(subject: Any, weights: np.ndarray, warm: dict) -> np.ndarray:
+    """Mean contributions of a mix over the paper's five postures (reachlab's OCP, planned)."""
+    solver = get_solver("bar")
+    shares = []
+    for c in paper_candidates():
+        sol = solver.solve(weights, subject, np.array(c.theta0), c.duration,
+                           warm_start=warm.get(c.name))  # fmt: skip
+        if not sol.converged:
+            return np.full(len(COST_NAMES), np.nan)
+        warm[c.name] = sol
+        shares.append(sol.contributions)
+    return np.mean(shares, axis=0)
+
+
+def _entry(true: float, fit: float, low: float, high: float) -> dict[str, Any]:
+    return {
+        "truth": true, "fit": fit, "low": low, "high": high, "width": high - low,
+        "covered": bool(low - 1e-9 <= true <= high + 1e-9),
+    }  # fmt: skip
+
+
+def fit_set(
+    folder: Path, searched: list[str], bootstrap: int, seed: int, reference_truth: dict
+) -> dict[str, Any]:
+    """The fast IOC on the searched costs and its bootstrap intervals, against the truths."""
     truth, subject, conds = load_set(folder)
     t0 = time.perf_counter()
     fit = run_ioc(subject, conds, costs=searched)
     fit_s = time.perf_counter() - t0
-    rep = assess(subject, conds, fit, bootstrap=bootstrap, level=0.9, seed=seed)
-    unc = rep.get("uncertainty", {})
+    res = bootstrap_resamples(bootstrap_setup(subject, conds, fit), range(bootstrap), seed=seed)
+    unc = aggregate_bootstrap(res, level=0.9, requested=bootstrap, seed=seed)
     shares = dict(zip(COST_NAMES, fit.mean_contributions().tolist(), strict=True))
-    per_cost = {}
+    own = {}
     for n in searched:
-        true = float(truth["mean_contributions"].get(n, 0.0))
-        entry: dict[str, Any] = {"truth": true, "fit": shares[n]}
         iv = unc.get("contributions", {}).get(n)
         if iv is not None:
-            entry.update(
-                low=iv["low"],
-                high=iv["high"],
-                width=iv["high"] - iv["low"],
-                covered=bool(iv["low"] - 1e-9 <= true <= iv["high"] + 1e-9),
-            )
-        per_cost[n] = entry
+            true = float(truth["mean_contributions"].get(n, 0.0))
+            own[n] = _entry(true, shares[n], iv["low"], iv["high"])
+    # (b) the common estimand: contributions at the paper's postures of each resample's weights
+    warm: dict = {}
+    ref_fit = reference_contributions(subject, fit.weights, warm)
+    ref = np.array([reference_contributions(subject, np.array(r["weights"]), warm)
+                    for r in res if r["status"] != "failed"])  # fmt: skip
+    ref = ref[np.isfinite(ref).all(axis=1)]
+    pct = unc.get("percentile_level", 0.9)
+    common = {}
+    for n in searched:
+        i = COST_NAMES.index(n)
+        lo, hi = np.quantile(ref[:, i], [(1 - pct) / 2, (1 + pct) / 2])
+        common[n] = _entry(reference_truth[n], float(ref_fit[i]), float(lo), float(hi))
     return {
         "set": folder.name,
         "conditions": {c.name: len(c.paths) for c in conds},
         "fit": {"status": fit.status, "phi_mm": 1e3 * fit.phi, "wall_s": round(fit_s, 1)},
         "bootstrap": {k: unc.get(k) for k in ("bootstrap", "used", "status")},
+        "reference_resamples": len(ref),
         "wall_s": round(time.perf_counter() - t0, 1),
-        "costs": per_cost,
+        "own_conditions": own,
+        "paper_postures": common,
     }
 
 
-def summary(rows: list[dict[str, Any]], searched: list[str]) -> dict[str, Any]:
+def summary(rows: list[dict[str, Any]], searched: list[str], key: str) -> dict[str, Any]:
     out = {}
     for n in searched:
-        cs = [r["costs"][n] for r in rows if "width" in r["costs"][n]]
+        cs = [r[key][n] for r in rows if n in r[key]]
         if not cs:
             continue
         out[n] = {
@@ -166,6 +207,7 @@ def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> Non
         for c in rep["recommended"]["conditions"]
     }
     alloc = {c["name"]: c["trials"] for c in rep["recommended"]["conditions"]}
+    entry["reference_truth"] = mean_contributions(mix, subject=SUBJECT)
     entry["replicates"] = {"recommended": [], "paper": []}
     for k in range(args.replicates):
         seed = args.seed + k
@@ -180,12 +222,14 @@ def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> Non
             ),
         }  # fmt: skip
         for kind, folder in folders.items():
-            row = fit_set(folder, rep["searched"], args.bootstrap, seed)
+            row = fit_set(folder, rep["searched"], args.bootstrap, seed, entry["reference_truth"])
             entry["replicates"][kind].append(row)
             print(json.dumps({name: {kind: row}}), file=sys.stderr, flush=True)
             entry["summary"] = {
-                kd: summary(rows, rep["searched"]) for kd, rows in entry["replicates"].items()
-            }
+                est: {kd: summary(rows, rep["searched"], est)
+                      for kd, rows in entry["replicates"].items()}
+                for est in ("paper_postures", "own_conditions")
+            }  # fmt: skip
             report["load_average_1min"] = os.getloadavg()[0]
             if args.out:
                 args.out.write_text(json.dumps(report, indent=1))
@@ -193,7 +237,7 @@ def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> Non
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pairs", default="A,B")
+    ap.add_argument("--pairs", default="A,B,C")
     ap.add_argument("--replicates", type=int, default=3)
     ap.add_argument("--bootstrap", type=int, default=20)
     ap.add_argument("--budget", type=int, default=15)

@@ -106,10 +106,12 @@ def workspace_grid(
     elbow_deg: Sequence[float] = (15, 45, 75, 105, 135),
     durations: Sequence[float] = (0.72,),
     min_distance_m: float = 0.15,
+    min_forward_m: float = 0.0,
 ) -> list[Candidate]:
     """Start postures on a grid over the arm's workspace, each with every duration: those whose
-    fingertip is at least ``min_distance_m`` short of the bar (a reach, not a touch) and inside
-    the joint bounds (Text S1 Eq. 3).  Named ``G<θ1>_<θ2>[_<ms>]``."""
+    fingertip is at least ``min_distance_m`` short of the bar (a reach, not a touch), at least
+    ``min_forward_m`` in front of the shoulder (a hand behind the trunk is no posture a lab
+    would ask for) and inside the joint bounds (Text S1 Eq. 3).  Named ``G<θ1>_<θ2>[_<ms>]``."""
     out = []
     for t1 in shoulder_deg:
         for t2 in elbow_deg:
@@ -117,7 +119,7 @@ def workspace_grid(
                 raise ParameterError(f"start ({t1}°, {t2}°) is outside the joint bounds")
             th = (math.radians(t1), math.radians(t2))
             x, _ = fingertip(subject, th[0], th[1])
-            if x > subject.bar_x - min_distance_m:
+            if x > subject.bar_x - min_distance_m or x < min_forward_m:
                 continue
             for d in durations:
                 if not 0.1 <= d <= 5.0:
@@ -313,6 +315,7 @@ class Hypothesis:
     free: list[int]
     info: dict[str, np.ndarray] = field(default_factory=dict)
     costs: dict[str, np.ndarray] = field(default_factory=dict)
+    reference: list[str] = field(default_factory=list)  # where the contributions are taken
 
 
 def share_gradient(h: Hypothesis, names: Sequence[str], searched: Sequence[int]) -> np.ndarray:
@@ -332,13 +335,13 @@ def share_gradient(h: Hypothesis, names: Sequence[str], searched: Sequence[int])
 def share_covariance(
     h: Hypothesis, allocation: Mapping[str, int], searched: Sequence[int]
 ) -> np.ndarray:
-    """Delta-method covariance of the mean contributions of the searched costs for a design
-    (condition name → trials)."""
+    """Delta-method covariance of the searched costs' mean contributions at the hypothesis'
+    reference conditions (else at the design's own) for a design (condition name → trials)."""
     names = [c for c, n in allocation.items() if n > 0]
     f = sum(n * h.info[c] for c, n in allocation.items() if n > 0)
     p = len(h.free)
     f = np.asarray(f, dtype=float) + RIDGE * max(float(np.trace(f)) / p, 1e-300) * np.eye(p)
-    g = share_gradient(h, names, searched)
+    g = share_gradient(h, h.reference or names, searched)
     return g @ np.linalg.solve(f, g.T)
 
 
@@ -436,6 +439,7 @@ def design(
     costs: Sequence[str] | None = None,
     level: float = 0.9,
     compare: Sequence[Candidate] | None = None,
+    reference: Sequence[Candidate] | None = None,
     nodes: int | None = None,
     energy: str = "smooth",
     max_wall_time: float | None = None,
@@ -446,7 +450,11 @@ def design(
     ``costs``: the costs the IOC will search (default: every cost some rival uses); ``noise``:
     default 2 mm per coordinate (``Noise``; ``Noise.from_conditions`` measures it from a study's
     recordings); ``compare``: another design to predict alongside with the same budget split
-    evenly (default the paper's five postures, for the bar target).  Returns a JSON-ready report:
+    evenly (default the paper's five postures, for the bar target); ``reference``: where the
+    contributions whose intervals are predicted are taken (default the paper's five postures for
+    the bar, else every candidate), the same for every design: averaging in a condition whose
+    contributions hardly move with the weights would shrink the variance of a design's *own*
+    mean without any information.  Returns a JSON-ready report:
     ``ranking``, ``recommended``, ``compared``, ``figures`` (Plotly JSON)."""
     from reachlab.ocp import get_solver
 
@@ -480,6 +488,11 @@ def design(
         compare = paper_candidates() if all(c.end_point is None for c in candidates) else []
     for c in compare:
         cands.setdefault(c.name, c)
+    if reference is None:
+        reference = paper_candidates() if all(c.end_point is None for c in candidates) else []
+    reference = list(reference) or list(candidates)
+    for c in reference:
+        cands.setdefault(c.name, c)
     target = "point" if any(c.end_point is not None for c in cands.values()) else "bar"
     if target == "point" and any(c.end_point is None for c in cands.values()):
         raise ParameterError("mix bar and point candidates in separate designs")
@@ -489,6 +502,7 @@ def design(
     for name, alpha in mixes.items():
         fixed = _fixed_of(alpha, searched)
         h = Hypothesis(name, alpha, fixed, [i for i in searched if i != fixed])
+        h.reference = [c.name for c in reference]
         warm = None
         for c in cands.values():
             pred, sol = predict(solver, alpha, subject, c, searched, h.free, warm=warm)
@@ -499,6 +513,11 @@ def design(
             h.info[c.name] = information(pred, noise, c.duration)
             h.costs[c.name] = pred.costs
             paths[(name, c.name)] = pred.path
+        missing = [c for c in h.reference if c not in h.info]
+        if missing:
+            raise ParameterError(
+                f"the OCP of rival {name} did not converge at reference condition(s) {missing}"
+            )
         hyps.append(h)
 
     z = float(norm.ppf(0.5 + level / 2))
@@ -548,8 +567,10 @@ def design(
         "noise": noise.to_dict(),
         "budget": budget,
         "level": level,
-        "criterion": "A-optimality on the searched costs' mean contributions, worst over the "
-        "rivals taken as truth (delta method on the path sensitivities' Fisher information)",
+        "criterion": "A-optimality on the searched costs' mean contributions at the reference "
+        "conditions, worst over the rivals taken as truth (delta method on the path "
+        "sensitivities' Fisher information)",
+        "reference": [c.name for c in reference],
         "ranking": ranked + [r for r in rows if not r["converged"]],
         "recommended": report_design,
         "compared": compared,
@@ -585,7 +606,8 @@ def _design_report(
             continue
         sd = np.sqrt(np.clip(np.diag(share_covariance(h, alloc, searched)), 0, None))
         share = np.mean(
-            [h.alpha * h.costs[c] / float(np.dot(h.alpha, h.costs[c])) for c in names], axis=0
+            [h.alpha * h.costs[c] / float(np.dot(h.alpha, h.costs[c])) for c in h.reference],
+            axis=0,
         )
         widths[h.name] = {
             COST_NAMES[i]: {
