@@ -39,7 +39,7 @@ NAMING = {
     "pk": "pk_%(table_name)s",
 }
 
-JOB_KINDS = ("simulate", "ioc", "compare", "study")
+JOB_KINDS = ("simulate", "ioc", "compare", "study", "design")
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 TERMINAL = ("succeeded", "failed", "cancelled")
 

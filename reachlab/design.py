@@ -48,7 +48,7 @@ second generator (``tests/othergen``).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -443,6 +443,7 @@ def design(
     nodes: int | None = None,
     energy: str = "smooth",
     max_wall_time: float | None = None,
+    progress: Callable[[dict], None] | None = None,
 ) -> dict[str, Any]:
     """Rank ``candidates`` by how much they tell the ``rivals`` (name → model name or weights)
     apart, and recommend ``n_conditions`` of them with ``budget`` trials (module docstring).
@@ -499,12 +500,16 @@ def design(
     solver = get_solver(target, nodes, energy, max_wall_time=max_wall_time)
 
     hyps, paths, failed = [], {}, []
+    total, done = len(mixes) * len(cands), 0
     for name, alpha in mixes.items():
         fixed = _fixed_of(alpha, searched)
         h = Hypothesis(name, alpha, fixed, [i for i in searched if i != fixed])
         h.reference = [c.name for c in reference]
         warm = None
         for c in cands.values():
+            if progress is not None:
+                progress({"fraction": done / total, "message": f"{name} from {c.name}"})
+            done += 1
             pred, sol = predict(solver, alpha, subject, c, searched, h.free, warm=warm)
             if not pred.converged:
                 failed.append({"rival": name, "condition": c.name, "status": pred.status})

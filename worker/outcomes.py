@@ -41,6 +41,10 @@ def part_reasons(kind: str, payload: dict[str, Any]) -> list[str]:
         return [r for r in [_ioc_reason(payload)] if r]
     if kind == "compare":
         return [r for r in [_compare_reason(payload)] if r]
+    if kind == "design":
+        failed = payload.get("failed_solves") or []
+        listed = "; ".join(f"{f['rival']} from {f['condition']}" for f in failed[:20])
+        return [f"OCPs that did not converge (candidates left out): {listed}"] if failed else []
     if kind == "study" and "ioc" in payload:  # a subject part (the aggregate adds nothing)
         reasons = [_ioc_reason(payload["ioc"]), _compare_reason(payload.get("compare") or {})]
         truth = payload.get("generating") or {}

@@ -13,6 +13,7 @@ import {
   progressBar,
   table,
 } from "../ui.js";
+import { renderDesign } from "./design.js";
 import { conventions, renderCompare, renderIoc, renderSimulate } from "./results.js";
 import { renderStudy } from "./study.js";
 
@@ -100,7 +101,7 @@ export async function jobsView(ctx) {
   const names = new Map(subjects.map((s) => [String(s.id), s.name]));
   const opt = (vals, cur, all) => [h("option", { value: "" }, all), vals.map((v) => h("option", { value: v, selected: v === cur }, v))];
   const statusSel = h("select", { id: "job-status-filter" }, opt(["queued", "running", "succeeded", "failed", "cancelled"], state.status, "any status"));
-  const kindSel = h("select", { id: "job-kind-filter" }, opt(["simulate", "ioc", "compare", "study"], state.kind, "any kind"));
+  const kindSel = h("select", { id: "job-kind-filter" }, opt(["simulate", "ioc", "compare", "study", "design"], state.kind, "any kind"));
   const subjSel = h(
     "select",
     { id: "job-subject-filter" },
@@ -241,6 +242,15 @@ const checkedIn = (el) => [...el.querySelectorAll("input[type=checkbox]:checked"
 const num = (el) => (el.value === "" ? undefined : Number(el.value));
 const text = (el) => (el.value === "" ? undefined : el.value);
 const numbers = (el) => (el.value.trim() ? el.value.split(",").map(Number) : undefined);
+// a mapping typed as JSON; text that is not JSON is sent as it is, for the API to name the fault
+const jsonValue = (el) => {
+  if (!el.value.trim()) return undefined;
+  try {
+    return JSON.parse(el.value);
+  } catch {
+    return el.value;
+  }
+};
 const words = (name) => name.replaceAll("_", " ");
 // the paper numbers the costs C1..C8 in the order the schema lists them
 const optionText = (name, value, i) => (name === "costs" ? `C${i + 1} ${words(value)}` : words(value));
@@ -344,6 +354,11 @@ function paramInput(spec, { kind, subjects, subj }) {
     const n = spec.prefixItems?.length;
     const input = h("input", { id, placeholder: n === 2 ? "x, y" : "comma-separated", style: { width: "9rem" } });
     return param(spec, input, { read: numbers });
+  }
+  if (spec.type === "object") {
+    // a mapping (a design's rivals) as JSON; left empty, the server's default
+    const input = h("textarea", { id, rows: 3, cols: 60, placeholder: '{"name": "hybrid", "other": {"angle_jerk": 0.0015, "energy": 1}}' });
+    return param(spec, input, { legend: true, read: jsonValue });
   }
   return param(spec, h("input", { id, placeholder: shown, maxlength: spec.maxLength }));
 }
@@ -476,7 +491,7 @@ export async function jobView(ctx) {
           if (!result.items?.length) return true;
           body.append(h("div", { class: "notice" }, `The job ${job.status}: the results of the ${result.items.length} part(s) that finished.`));
         }
-        const render = { simulate: renderSimulate, ioc: renderIoc, compare: renderCompare, study: renderStudy }[job.kind];
+        const render = { simulate: renderSimulate, ioc: renderIoc, compare: renderCompare, study: renderStudy, design: renderDesign }[job.kind];
         await render(body, result, { job, query, id });
         body.dataset.ready = "1";
       } catch (err) {

@@ -6,11 +6,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from worker.runners import compare, ioc, simulate, study
+from worker.runners import compare, design, ioc, simulate, study
 
 KINDS: dict[str, Callable[..., dict[str, Any]]] = {
     "simulate": simulate.run,
     "ioc": ioc.run,
     "compare": compare.run,
     "study": study.run,
+    "design": design.run,
 }
