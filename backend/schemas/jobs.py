@@ -360,6 +360,20 @@ class DesignParams(BaseModel):
     )
     nodes: Nodes = None
 
+    _costs = field_validator("costs")(classmethod(lambda cls, v: _check_costs(v)))
+
+    @field_validator("rivals")
+    @classmethod
+    def _rivals(cls, v: dict[str, Any]) -> dict[str, Any]:
+        for name, mix in v.items():
+            if isinstance(mix, str):
+                _check_models([mix])
+                continue
+            _check_costs(list(mix))
+            if not any(w > 0 for w in mix.values()):
+                raise ValueError(f"rival {name!r} needs a positive weight")
+        return v
+
     @model_validator(mode="after")
     def _feasible(self) -> DesignParams:
         if self.min_trials * self.conditions > self.budget:
@@ -367,6 +381,12 @@ class DesignParams(BaseModel):
                 f"a budget of {self.budget} trials cannot give {self.conditions} conditions "
                 f"{self.min_trials} trials each"
             )
+        for name, mix in self.rivals.items():
+            outside = (
+                sorted(set(mix) - set(self.costs)) if self.costs and isinstance(mix, dict) else []
+            )
+            if outside:
+                raise ValueError(f"rival {name!r} uses {outside}, outside the searched costs")
         n = len(self.shoulder_deg) * len(self.elbow_deg) * len(self.durations)
         if n > MAX_DESIGN_CANDIDATES:
             raise ValueError(f"{n} candidates: at most {MAX_DESIGN_CANDIDATES}")

@@ -55,6 +55,8 @@ def test_design_bad_params(server) -> None:
             {**PARAMS, "budget": 3},  # 2 conditions × 2 trials do not fit
             {**PARAMS, "rivals": {"x": "no_such_model"}},
             {**PARAMS, "rivals": {"x": {"angle_jerk": -1.0}}},
+            {**PARAMS, "rivals": {"x": {"nope": 1.0}}},
+            {**PARAMS, "rivals": {"x": {"torque": 1.0}}, "costs": ["energy", "angle_jerk"]},
             # 24 × 12 candidates: over the cap
             {**PARAMS, "shoulder_deg": list(range(-180, 180, 15)),
              "elbow_deg": list(range(0, 180, 15))},
