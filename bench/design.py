@@ -4,8 +4,9 @@ Validated by simulation on recordings reachlab did not make.  Per pair of rival 
 
 1. a pilot: the second generator (``tests/othergen``: its own arm model and transcription, 2 mm
    marker noise, soft-tissue drift, ±3° start and ±5 % duration jitter) records the truth (the
-   pair's first mix) from the paper's five postures; its residuals give the noise model
-   (``Noise.from_conditions``), as a lab would measure it on pilot data;
+   pair's first mix) from the paper's five postures; its residuals give the noise model, and a
+   fast IOC of it the model-error floor (``Noise.from_fit``), as a lab would measure them on
+   pilot data;
 2. ``reachlab.design.design`` ranks the workspace grid with that noise and recommends
    ``--conditions`` starts for ``--budget`` trials;
 3. for each replicate seed, the generator records the truth under the recommended design and
@@ -46,6 +47,7 @@ from bench.calibration import load_set  # noqa: E402
 from reachlab.costs import COST_NAMES  # noqa: E402
 from reachlab.design import Noise, design, paper_candidates, workspace_grid  # noqa: E402
 from reachlab.ioc import run_ioc  # noqa: E402
+from reachlab.ioc.measured import predict as measured_prediction  # noqa: E402
 from reachlab.ioc.uncertainty import (  # noqa: E402
     aggregate_bootstrap,
     bootstrap_resamples,
@@ -76,6 +78,11 @@ PAIRS: dict[str, tuple[dict[str, dict[str, float]], str]] = {
     ),
 }
 SUBJECT = (70.0, 1.76)
+
+
+def searched_of(rivals: dict[str, dict[str, float]]) -> list[str]:
+    """The costs some rival uses, as ``reachlab.design`` searches them."""
+    return [c for c in COST_NAMES if any(m.get(c, 0) > 0 for m in rivals.values())]
 
 
 def reference_contributions(subject: Any, weights: np.ndarray, warm: dict) -> np.ndarray:
@@ -171,6 +178,14 @@ def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> Non
     )  # fmt: skip
     _, subject, pilot_conds = load_set(pilot)
     noise = Noise.from_conditions(pilot_conds)
+    if args.floor:
+        pilot_fit = run_ioc(subject, pilot_conds, costs=searched_of(rivals))
+        solver = get_solver("bar")
+        predicted = {
+            c.name: measured_prediction(solver, pilot_fit.weights, subject, c)[1]
+            for c in pilot_conds
+        }
+        noise = Noise.from_fit(pilot_conds, predicted)
     # 2. the design
     t0 = time.perf_counter()
     rep = design(
@@ -241,7 +256,11 @@ def main() -> None:
     ap.add_argument("--replicates", type=int, default=3)
     ap.add_argument("--bootstrap", type=int, default=20)
     ap.add_argument("--budget", type=int, default=15)
-    ap.add_argument("--conditions", type=int, default=3)
+    ap.add_argument("--conditions", type=int, default=5)
+    ap.add_argument(
+        "--no-floor", dest="floor", action="store_false",
+        help="noise only (no model-error floor from a pilot fit)",
+    )  # fmt: skip
     ap.add_argument("--min-trials", type=int, default=3)
     ap.add_argument("--seed", type=int, default=27)
     ap.add_argument("--sets-dir", type=Path, default=Path("/tmp/design_sets"))
@@ -251,6 +270,8 @@ def main() -> None:
         "benchmark": "design_recommended_vs_paper",
         "budget": args.budget,
         "conditions": args.conditions,
+        "min_trials": args.min_trials,
+        "floor": args.floor,
         "bootstrap": args.bootstrap,
         "level": 0.9,
         "pairs": {},

@@ -14,7 +14,12 @@ independent samples (a path low-passed at f_c over T seconds has 2·f_c·T degre
 coordinate, Nyquist–Shannon; measured from recordings, the participation ratio of the residuals'
 covariance, ``Noise.from_conditions``).  Only the path's *normal* component carries information:
 Φ1's E_Cart is the orthogonal distance to the recorded path, and the tangential component (the
-timing along the path) is what onset/offset trimming and duration jitter blur most.
+timing along the path) is what onset/offset trimming and duration jitter blur most.  Beside the
+noise, a *model-error floor* b: what separates the model's best prediction from a condition's
+mean path however many trials are averaged (another arm, another transcription, the trimming;
+measured from a pilot fit, ``Noise.from_fit``).  The mean of n trials is then off by
+σ²/n + b² per sample: trials beyond σ²/b² at one condition add little, and distinct conditions
+are what the data need.
 
 **The criterion: A-optimality on the contributions, minimax over the rival hypotheses.**  Per
 trial, condition c adds ``F_c = (K_c / n) Σ_k a_kᵀ a_k / σ²`` to the Fisher information of the
@@ -47,6 +52,7 @@ second generator (``tests/othergen``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -106,7 +112,7 @@ def workspace_grid(
     elbow_deg: Sequence[float] = (15, 45, 75, 105, 135),
     durations: Sequence[float] = (0.72,),
     min_distance_m: float = 0.15,
-    min_forward_m: float = 0.0,
+    min_forward_m: float = 0.1,
 ) -> list[Candidate]:
     """Start postures on a grid over the arm's workspace, each with every duration: those whose
     fingertip is at least ``min_distance_m`` short of the bar (a reach, not a touch), at least
@@ -134,18 +140,26 @@ def workspace_grid(
 @dataclass(frozen=True)
 class Noise:
     """Noise of a recorded path about its condition's optimal one: ``sd_m`` per coordinate,
-    ``samples`` effective independent samples per path (None: 2 · cutoff · duration)."""
+    ``samples`` effective independent samples per path (None: 2 · cutoff · duration),
+    ``floor_m`` the model-error floor per sample that averaging trials does not remove."""
 
     sd_m: float = DEFAULT_NOISE_M
     samples: float | None = None
     cutoff_hz: float = DEFAULT_CUTOFF_HZ
     source: str = "stated: 2 mm per coordinate, 2·f_c·T independent samples"
+    floor_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sd_m) and self.sd_m > 0):
             raise ParameterError(f"noise sd {self.sd_m} m is not a positive number")
         if self.samples is not None and not (math.isfinite(self.samples) and self.samples >= 1):
             raise ParameterError(f"effective samples {self.samples} is not >= 1")
+        if not (math.isfinite(self.floor_m) and self.floor_m >= 0):
+            raise ParameterError(f"model-error floor {self.floor_m} m is not >= 0")
+
+    def trials_worth(self, n: int) -> float:
+        """How many noise-only trials n trials at one condition are worth: n σ² / (σ² + n b²)."""
+        return n * self.sd_m**2 / (self.sd_m**2 + n * self.floor_m**2)
 
     def samples_for(self, duration: float) -> float:
         if self.samples is not None:
@@ -187,11 +201,34 @@ class Noise:
             source=f"measured: residuals of {n} trials in {len(conditions)} conditions",
         )
 
+    @classmethod
+    def from_fit(cls, conditions: Sequence[Any], predicted: Mapping[str, np.ndarray]) -> Noise:
+        """``from_conditions`` plus the model-error floor of a pilot fit: ``predicted`` holds
+        each condition's prediction at the fitted weights (measured as its recordings, e.g.
+        ``reachlab.ioc.measured.predict``); b² = mean over conditions of the squared RMS
+        orthogonal distance of the mean path from the prediction, less σ²/n (≥ 0)."""
+        import shapely
+
+        base = cls.from_conditions(conditions)
+        excess = []
+        for c in conditions:
+            if c.name not in predicted:
+                continue
+            mean = np.mean([np.asarray(p, dtype=float) for p in c.paths], axis=0)
+            d = shapely.distance(shapely.points(mean), shapely.LineString(predicted[c.name]))
+            excess.append(float(np.mean(d**2)) - base.sd_m**2 / len(c.paths))
+        if not excess:
+            raise ParameterError("the pilot fit predicts none of the conditions")
+        floor = math.sqrt(max(0.0, float(np.mean(excess))))
+        source = f"{base.source}; model-error floor from a fit of {len(excess)} conditions"
+        return dataclasses.replace(base, floor_m=floor, source=source)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "sd_m": self.sd_m,
             "samples": self.samples,
             "cutoff_hz": self.cutoff_hz,
+            "floor_m": self.floor_m,
             "source": self.source,
         }
 
@@ -316,6 +353,7 @@ class Hypothesis:
     info: dict[str, np.ndarray] = field(default_factory=dict)
     costs: dict[str, np.ndarray] = field(default_factory=dict)
     reference: list[str] = field(default_factory=list)  # where the contributions are taken
+    noise: Noise = field(default_factory=Noise)
 
 
 def share_gradient(h: Hypothesis, names: Sequence[str], searched: Sequence[int]) -> np.ndarray:
@@ -338,7 +376,7 @@ def share_covariance(
     """Delta-method covariance of the searched costs' mean contributions at the hypothesis'
     reference conditions (else at the design's own) for a design (condition name → trials)."""
     names = [c for c, n in allocation.items() if n > 0]
-    f = sum(n * h.info[c] for c, n in allocation.items() if n > 0)
+    f = sum(h.noise.trials_worth(n) * h.info[c] for c, n in allocation.items() if n > 0)
     p = len(h.free)
     f = np.asarray(f, dtype=float) + RIDGE * max(float(np.trace(f)) / p, 1e-300) * np.eye(p)
     g = share_gradient(h, h.reference or names, searched)
@@ -505,6 +543,7 @@ def design(
         fixed = _fixed_of(alpha, searched)
         h = Hypothesis(name, alpha, fixed, [i for i in searched if i != fixed])
         h.reference = [c.name for c in reference]
+        h.noise = noise
         warm = None
         for c in cands.values():
             if progress is not None:
@@ -626,7 +665,7 @@ def _design_report(
     gaps = {}
     for a, b in pairs:
         lam = sum(
-            alloc[c]
+            noise.trials_worth(alloc[c])
             * rival_gap(paths[(a, c)], paths[(b, c)], noise, cands[c].duration)["lambda_per_trial"]
             for c in names
             if (a, c) in paths and (b, c) in paths
