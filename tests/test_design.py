@@ -121,3 +121,28 @@ def test_bad_input_is_refused() -> None:
                reference=cands)  # fmt: skip
     with pytest.raises(ParameterError, match="noise"):
         Noise(sd_m=-1.0)
+
+
+def test_noise_and_floor_recovered_from_known_residuals() -> None:
+    """Paths = a prediction + a fixed per-condition offset b along the normal (model error) +
+    per-trial offsets of sd σ (start jitter, the smooth mode that dominates real residuals):
+    ``Noise.from_fit`` must return σ, one effective sample, and b."""
+    rng = np.random.default_rng(3)
+    s = np.linspace(0, 1, 200)
+    sigma, floor, n = 0.004, 0.003, 40
+    conds, predicted = [], {}
+    for k in range(4):
+        base = np.column_stack([0.3 + 0.3 * s, -0.2 + 0.1 * k + 0.1 * np.sin(np.pi * s)])
+        normal = np.column_stack([-np.gradient(base[:, 1]), np.gradient(base[:, 0])])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        bias = floor * rng.choice([-1.0, 1.0])
+        paths = [base + (bias + sigma * rng.normal()) * normal for _ in range(n)]
+        conds.append(Condition(f"c{k}", np.zeros(2), 0.7, paths))
+        predicted[f"c{k}"] = base
+    noise = Noise.from_fit(conds, predicted)
+    assert noise.sd_m == pytest.approx(sigma, rel=0.15)
+    assert noise.samples == pytest.approx(1.0, abs=0.2)
+    assert noise.floor_m == pytest.approx(floor, rel=0.25)
+    # what the floor means: trials at one condition saturate at σ²/b² noise-only trials
+    assert noise.trials_worth(10**6) == pytest.approx((noise.sd_m / noise.floor_m) ** 2, rel=1e-3)
+    assert Noise.from_fit(conds, {c.name: c.mean_path for c in conds}).floor_m == 0.0

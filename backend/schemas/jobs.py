@@ -358,6 +358,10 @@ class DesignParams(BaseModel):
         description="path noise per coordinate, mm (default: measured from the subject's "
         "trials when a condition has two, else 2 mm)",
     )
+    floor_mm: Annotated[float, Field(ge=0.0, le=50.0), JsonNumber] = Field(
+        default=0.0,
+        description="model-error floor per path sample that averaging trials does not remove, mm",
+    )
     nodes: Nodes = None
 
     _costs = field_validator("costs")(classmethod(lambda cls, v: _check_costs(v)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -48,6 +49,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--recordings", nargs="+", metavar="FILE",
         help="pilot recordings: the noise is measured from their residuals about each start "
         "posture's mean path",
+    )  # fmt: skip
+    p.add_argument(
+        "--floor-mm", type=float, default=0.0,
+        help="model-error floor per sample that averaging trials does not remove, mm (0)",
     )  # fmt: skip
     p.add_argument("--nodes", type=int, help="collocation intervals of the OCP")
     p.add_argument("--figures", type=Path, metavar="DIR", help="write the Plotly JSON figures")
@@ -115,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
         noise = Noise(sd_m=args.noise_mm / 1000.0, source=f"stated: {args.noise_mm:g} mm")
     else:
         noise = Noise()
+    if args.floor_mm:
+        noise = dataclasses.replace(noise, floor_m=args.floor_mm / 1000.0)
     costs = None if args.costs is None else [c.strip() for c in args.costs.split(",") if c.strip()]
     report = design(
         rivals, subject, candidates, budget=args.budget, n_conditions=args.conditions,
@@ -124,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         command=getattr(args, "argv", None), files=args.recordings or (),
         options={k: getattr(args, k) for k in (
             "rival", "costs", "mass", "height", "shoulder", "elbow", "durations", "budget",
-            "conditions", "min_trials", "level", "noise_mm", "nodes")},
+            "conditions", "min_trials", "level", "noise_mm", "floor_mm", "nodes")},
     )  # fmt: skip
     if args.figures:
         args.figures.mkdir(parents=True, exist_ok=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -46,6 +47,8 @@ def run(
         if any(len(c.paths) >= 2 for c in conds):
             noise = Noise.from_conditions(conds)
     release(session)
+    if p.get("floor_mm"):
+        noise = dataclasses.replace(noise or Noise(), floor_m=p["floor_mm"] / 1000.0)
     candidates = workspace_grid(
         subject, shoulder_deg=p["shoulder_deg"], elbow_deg=p["elbow_deg"],
         durations=p["durations"],
