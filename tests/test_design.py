@@ -146,3 +146,12 @@ def test_noise_and_floor_recovered_from_known_residuals() -> None:
     # what the floor means: trials at one condition saturate at σ²/b² noise-only trials
     assert noise.trials_worth(10**6) == pytest.approx((noise.sd_m / noise.floor_m) ** 2, rel=1e-3)
     assert Noise.from_fit(conds, {c.name: c.mean_path for c in conds}).floor_m == 0.0
+
+
+def test_cli_refuses_bad_rivals(capsys) -> None:
+    from reachlab.cli import main
+
+    assert main(["design", "--rival", "nonsense"]) == 2
+    assert "--rival 'nonsense': not a model" in capsys.readouterr().err
+    assert main(["design", "--rival", "hybrid", "--rival", "x:angle_jerk=abc"]) == 2
+    assert "angle_jerk value 'abc' is not a number" in capsys.readouterr().err
