@@ -711,7 +711,7 @@ def figures(
                 "colorscale": "Viridis",
                 "reversescale": True,
                 "showscale": True,
-                "colorbar": {"title": "RMS interval<br>width (pp)"},
+                "colorbar": {"title": {"text": "RMS interval<br>width (pp)"}},
             },
         },
     ]
@@ -734,9 +734,9 @@ def figures(
                 }
             )
     layout = {
-        "title": "Candidate starts by information",
-        "xaxis": {"title": "x (m)"},
-        "yaxis": {"title": "y (m)", "scaleanchor": "x"},
+        "title": {"text": "Candidate starts by information"},
+        "xaxis": {"title": {"text": "x (m)"}},
+        "yaxis": {"title": {"text": "y (m)"}, "scaleanchor": "x"},
     }
     out: dict[str, Any] = {"workspace": {"data": traces, "layout": layout}}
     if ranked:
@@ -759,9 +759,9 @@ def figures(
         out["paths"] = {
             "data": lines,
             "layout": {
-                "title": f"Rivals' predicted paths: best ({best}) and worst ({worst})",
-                "xaxis": {"title": "x (m)"},
-                "yaxis": {"title": "y (m)", "scaleanchor": "x"},
+                "title": {"text": f"Rivals' predicted paths: best ({best}) and worst ({worst})"},
+                "xaxis": {"title": {"text": "x (m)"}},
+                "yaxis": {"title": {"text": "y (m)"}, "scaleanchor": "x"},
             },
         }
     return out

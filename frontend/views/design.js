@@ -51,7 +51,7 @@ export async function renderDesign(body, result) {
   body.append(grid);
   for (const [key, id] of [["workspace", "fig-design-workspace"], ["paths", "fig-design-paths"]]) {
     const f = r.figures?.[key];
-    if (f) figure(grid, { id, title: f.layout?.title || key, traces: f.data, layout: { ...f.layout, title: undefined }, height: 480 });
+    if (f) figure(grid, { id, title: f.layout?.title?.text || key, traces: f.data, layout: { ...f.layout, title: undefined }, height: 480 });
   }
   const ranked = (r.ranking || []).map((c) => ({ ...c, gap: Object.values(c.gaps || {}).map((g) => fmt(g.sds_apart_per_trial, 2)).join(", ") }));
   body.append(
