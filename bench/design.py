@@ -225,7 +225,7 @@ def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> Non
     entry["reference_truth"] = mean_contributions(mix, subject=SUBJECT)
     entry["replicates"] = {"recommended": [], "paper": []}
     for k in range(args.replicates):
-        seed = args.seed + k
+        seed = args.seed + args.first_replicate + k
         folders = {
             "paper": make_set(
                 sets / f"{name}_paper_{seed}", mix, subject=SUBJECT, trials=trials_paper,
@@ -250,10 +250,46 @@ def run_pair(name: str, args: argparse.Namespace, report: dict[str, Any]) -> Non
                 args.out.write_text(json.dumps(report, indent=1))
 
 
+def pool(paths: list[Path]) -> dict[str, Any]:
+    """The replicates of several runs of the same pairs, summarised together (with the
+    predicted widths of the first run's design, and whether the runs' designs agree)."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    out: dict[str, Any] = {"benchmark": "design_pooled", "runs": [str(p) for p in paths]}
+    for name in runs[0]["pairs"]:
+        entries = [r["pairs"][name] for r in runs if name in r["pairs"]]
+        reps = {
+            k: [row for e in entries for row in e["replicates"][k]]
+            for k in ("recommended", "paper")
+        }
+        designs = [e["predicted"]["recommended"]["conditions"] for e in entries]
+        out[name] = {
+            "truth": entries[0]["truth"],
+            "predicted": entries[0]["predicted"],
+            "same_design_in_every_run": all(d == designs[0] for d in designs),
+            "replicates": {k: len(v) for k, v in reps.items()},
+            "summary": {
+                est: {k: summary(rows, entries[0]["searched"], est) for k, rows in reps.items()}
+                for est in ("paper_postures", "own_conditions")
+            },
+        }  # fmt: skip
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--pool",
+        nargs="+",
+        type=Path,
+        metavar="RESULT",
+        help="summarise the replicates of these result files together; run nothing",
+    )
     ap.add_argument("--pairs", default="A,B,C")
     ap.add_argument("--replicates", type=int, default=3)
+    ap.add_argument(
+        "--first-replicate", type=int, default=0,
+        help="replicate seeds from --seed + this (more replicates of the same pilot's design)",
+    )  # fmt: skip
     ap.add_argument("--bootstrap", type=int, default=20)
     ap.add_argument("--budget", type=int, default=15)
     ap.add_argument("--conditions", type=int, default=5)
@@ -266,12 +302,17 @@ def main() -> None:
     ap.add_argument("--sets-dir", type=Path, default=Path("/tmp/design_sets"))
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
+    if args.pool:
+        json.dump(pool(args.pool), sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return
     report: dict[str, Any] = {
         "benchmark": "design_recommended_vs_paper",
         "budget": args.budget,
         "conditions": args.conditions,
         "min_trials": args.min_trials,
         "floor": args.floor,
+        "replicate_seeds": [args.seed + args.first_replicate + k for k in range(args.replicates)],
         "bootstrap": args.bootstrap,
         "level": 0.9,
         "pairs": {},
