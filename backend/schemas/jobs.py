@@ -345,10 +345,10 @@ class DesignParams(BaseModel):
         default=15, description="trials to record"
     )
     conditions: Annotated[int, Field(ge=1, le=10), JsonNumber] = Field(
-        default=3, description="conditions to recommend"
+        default=5, description="conditions to recommend (5, as many as the paper: bench/design.py)"
     )
     min_trials: Annotated[int, Field(ge=1, le=100), JsonNumber] = Field(
-        default=2, description="least trials per recommended condition"
+        default=3, description="least trials per recommended condition"
     )
     level: Annotated[float, Field(ge=0.5, le=0.99), JsonNumber] = Field(
         default=0.9, description="level of the predicted intervals"

@@ -38,8 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--elbow", default="15,45,75,105,135", help="grid θ2, degrees")
     p.add_argument("--durations", default="0.72", help="candidate durations, s (0.72)")
     p.add_argument("--budget", type=int, default=15, help="trials to record (15)")
-    p.add_argument("--conditions", type=int, default=3, help="conditions to recommend (3)")
-    p.add_argument("--min-trials", type=int, default=2, help="least trials per condition (2)")
+    p.add_argument("--conditions", type=int, default=5, help="conditions to recommend (5)")
+    p.add_argument("--min-trials", type=int, default=3, help="least trials per condition (3)")
     p.add_argument("--level", type=float, default=0.9, help="interval level (0.9)")
     noise = p.add_mutually_exclusive_group()
     noise.add_argument(

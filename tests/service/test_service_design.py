@@ -14,6 +14,7 @@ PARAMS = {
     "elbow_deg": [105.0, 135.0],
     "budget": 6,
     "conditions": 2,
+    "min_trials": 2,
     "noise_mm": 2.0,
 }
 
