@@ -339,6 +339,7 @@ PARAMS = {
     "ioc": "IocParams",
     "compare": "CompareParams",
     "study": "StudyParams",
+    "design": "DesignParams",
 }
 # how sure are we (reachlab.ioc.uncertainty): after each fit's own parameters
 ASSESSMENT = ["bootstrap", "level", "profile", "cross_validate", "seed"]
@@ -373,6 +374,10 @@ def test_openapi_documents_every_job_kind(client) -> None:
         "StudyParams": [
             "subject_ids", "ioc_method", "metric", "target", "models", "max_evaluations",
             "costs", *ASSESSMENT,
+        ],
+        "DesignParams": [
+            "rivals", "costs", "shoulder_deg", "elbow_deg", "durations", "budget", "conditions",
+            "min_trials", "level", "noise_mm", "floor_mm", "nodes",
         ],
     }  # fmt: skip
     for name, names in fields.items():
