@@ -158,7 +158,8 @@ def _print(report: dict[str, Any]) -> None:
             continue
         gaps = ", ".join(f"{v['sds_apart_per_trial']:.2g}" for v in r["gaps"].values())
         width = 100 * r["predicted_rms_width_if_all_here"]
-        print(f"  {r['rank']:3d} {r['name']:>14s}  width {width:7.2f} pp   rivals {gaps} sd "
+        shown = f"{width:7.2f}" if width <= 100 else "  > 100"  # first order: not identifiable
+        print(f"  {r['rank']:3d} {r['name']:>14s}  width {shown} pp   rivals {gaps} sd "
               "apart per trial")  # fmt: skip
     for key in ("recommended", "compared"):
         d = report.get(key)
