@@ -64,3 +64,32 @@ def test_design_bad_params(server) -> None:
         ]  # fmt: skip
         for params in bad:
             problem_ok(client.post("/jobs", json={"kind": "design", "params": params}), 422)
+
+
+def test_design_noise_from_the_subjects_trials(server, running_worker, tmp_path) -> None:
+    """Without noise_mm, the job measures the noise from its subject's grouped trials (the
+    library's Noise.from_conditions on the same recordings, read as the CLI reads them)."""
+    from reachlab.analysis import load_trial
+    from reachlab.arm import Subject
+    from reachlab.design import Noise
+    from reachlab.ioc import conditions_from_trials
+    from tests.tiny_subject import tiny_study, upload_tiny
+
+    tiny = tiny_study(tmp_path)
+    params = {k: v for k, v in PARAMS.items() if k != "noise_mm"}
+    with server.client() as client:
+        subject_id = upload_tiny(client, tiny)
+        r = client.post(
+            "/jobs", json={"kind": "design", "subject_id": subject_id, "params": params}
+        )
+        job = poll_job(client, r.json()["id"])
+        assert job["status"] == "succeeded", job
+        payload = client.get(f"/jobs/{job['id']}/result").json()["items"][0]["payload"]
+    noise = payload["noise"]
+    assert noise["source"] == "measured: residuals of 6 trials in 2 conditions"
+    rec = tiny["record"]
+    arm = Subject.from_anthropometry(rec["mass"], rec["height"])
+    trials = [load_trial(p, subject=arm) for p, _ in tiny["files"]]
+    direct = Noise.from_conditions(conditions_from_trials(trials, [c for _, c in tiny["files"]]))
+    assert noise["sd_m"] == pytest.approx(direct.sd_m, rel=1e-3)
+    assert noise["samples"] == pytest.approx(direct.samples, rel=1e-3)
