@@ -299,10 +299,7 @@ def prediction(
 
 
 def predict(
-    solver: Any,
-    weights: np.ndarray,
-    subject: Subject,
-    condition: Any,
+    solver: Any, weights: np.ndarray, subject: Subject, condition: Any,
     *,
     point_target: bool = False,
 ) -> tuple[Any, np.ndarray, Matched | None]:
