@@ -48,7 +48,7 @@ from reachlab.costs import COST_NAMES  # noqa: E402
 from reachlab.design import Noise, design, paper_candidates, workspace_grid  # noqa: E402
 from reachlab.ioc import run_ioc  # noqa: E402
 from reachlab.ioc.measured import predict as measured_prediction  # noqa: E402
-from reachlab.ioc.uncertainty import (  # noqa: E402
+from reachlab.ioc.uncertainty.bootstrap import (  # noqa: E402
     aggregate_bootstrap,
     bootstrap_resamples,
     bootstrap_setup,

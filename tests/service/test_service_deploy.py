@@ -120,6 +120,7 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
             stdout=out,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=_terminal_signals,
         )
     url = f"http://127.0.0.1:{port}/"
     try:
@@ -178,16 +179,31 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
         # serve.sh's and the API's and workers' (each in its own session, named in serve.pids).
         stopped = _ctrl_c(proc, timeout=120)
         groups = [proc.pid, *_serve_pids(tmp_path / "var" / "serve.pids")]
+        # what was still there, for the message (a loaded CI run once saw serve.sh not stop)
+        still = subprocess.run(
+            ["ps", "-o", "pid,pgid,stat,wchan:20,etime,args", "-g", ",".join(map(str, groups))],
+            capture_output=True, text=True,
+        ).stdout  # fmt: skip
         with contextlib.suppress(AssertionError):
             wait_for(lambda: not any(map(_group_alive, groups)), 30, "serve.sh's processes")
         leftovers = [pid for pid in groups if _group_alive(pid)]
         for pid in leftovers:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(pid, signal.SIGKILL)
-    assert stopped, f"serve.sh did not stop within 120 s of Ctrl-C:\n{log.read_text()[-3000:]}"
+    assert stopped, (
+        f"serve.sh did not stop within 120 s of Ctrl-C:\n{still}\n{log.read_text()[-3000:]}"
+    )
     assert "reachlab stopped" in log.read_text()
     assert not leftovers, "serve.sh, the API or a worker survived Ctrl-C"
     assert not _listening(port)
+
+
+def _terminal_signals() -> None:
+    """Ctrl-C and Ctrl-\\ as a terminal delivers them.  A test run started in the background
+    (``nohup .ci/run &``) ignores SIGINT and SIGQUIT, its children inherit that, and a shell
+    cannot trap a signal ignored when it started: serve.sh then slept through the Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
 
 
 def _ctrl_c(proc: subprocess.Popen, timeout: float) -> bool:
