@@ -14,12 +14,14 @@ from backend.schemas.common import (
     Real,
     Timestamp,
 )
+from backend.schemas.design import DesignParams
 from backend.schemas.health import (
     Health,
 )
 from backend.schemas.jobs import (
     CompareJob,
     CompareParams,
+    DesignJob,
     Evaluations,
     IocJob,
     IocMethod,
@@ -91,6 +93,8 @@ __all__ = [
     "CompareJob",
     "CompareParams",
     "CostName",
+    "DesignJob",
+    "DesignParams",
     "Evaluations",
     "GeneratingMix",
     "Health",

@@ -41,6 +41,10 @@ def _json_number(v: Any) -> Any:
 JsonNumber = BeforeValidator(_json_number)
 Real = Annotated[Finite, JsonNumber]
 Id = Annotated[int, Field(ge=1, le=MAX_ID), JsonNumber]
+Nodes = Annotated[
+    Annotated[int, Field(ge=10, le=400), JsonNumber] | None,
+    Field(description="collocation nodes of each OCP (default: the library's)"),
+]
 
 
 class Problem(BaseModel):
