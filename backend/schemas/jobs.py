@@ -23,6 +23,7 @@ from backend.schemas.common import (
     Id,
     JsonNumber,
     ModelName,
+    Nodes,
     Page,
     PostureName,
     Real,
@@ -32,8 +33,9 @@ from backend.schemas.common import (
     _cost_names,
     _posture_names,
 )
+from backend.schemas.design import DesignParams
 
-JobKind = Literal["simulate", "ioc", "compare", "study"]
+JobKind = Literal["simulate", "ioc", "compare", "study", "design"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 # A request is one model per kind (``POST /jobs`` takes their union, told apart by ``kind``), so
@@ -59,10 +61,6 @@ IocMethod = Annotated[
         description="bilevel: the paper's bi-level search (each evaluation one OCP per "
         "condition); fast: a trust region on the inner solutions' first-order model"
     ),
-]
-Nodes = Annotated[
-    Annotated[int, Field(ge=10, le=400), JsonNumber] | None,
-    Field(description="collocation nodes of each OCP (default: the library's)"),
 ]
 TrialIds = list[Id]
 
@@ -327,7 +325,10 @@ SimulateJob = _job("simulate", SimulateParams)
 IocJob = _job("ioc", IocParams)
 CompareJob = _job("compare", CompareParams)
 StudyJob = _job("study", StudyParams)
-JobCreate = Annotated[SimulateJob | IocJob | CompareJob | StudyJob, Field(discriminator="kind")]
+DesignJob = _job("design", DesignParams)
+JobCreate = Annotated[
+    SimulateJob | IocJob | CompareJob | StudyJob | DesignJob, Field(discriminator="kind")
+]
 
 
 class Progress(BaseModel):
