@@ -17,6 +17,7 @@ nav:
       - IOC on a synthetic subject: tutorials/ioc-synthetic.md
       - A synthetic study: tutorials/synthetic-study.md
       - Real reaches (UE-ADL): tutorials/real-data.md
+      - Which experiment would tell?: design.md
   - How-to:
       - File formats: howto/formats.md
       - Markers, static trials, arms, axes: howto/markers.md
