@@ -8,6 +8,7 @@ import numpy as np
 from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
+from reachlab.modes import Target
 from reachlab.ocp.solution import OcpSolution
 from reachlab.ocp.solver import get_solver
 
@@ -40,11 +41,11 @@ def simulate(
             forearm_hand_length=subject.l2, plane="horizontal", viscosity=subject.viscosity,
         )  # fmt: skip
     if isinstance(target, str):
-        if target != "bar":
+        if target != Target.BAR:
             raise ParameterError(f"target must be 'bar' or a point (x, y), not {target!r}")
-        kind, end_point = "bar", None
+        kind, end_point = Target.BAR, None
     else:
-        kind, end_point = "point", (float(target[0]), float(target[1]))
+        kind, end_point = Target.POINT, (float(target[0]), float(target[1]))
     th0 = post.theta if theta0 is None else np.asarray(theta0, dtype=float)
     T = post.duration if duration is None else float(duration)
     solver = get_solver(kind, nodes, energy, max_wall_time=max_wall_time,

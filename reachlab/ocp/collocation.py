@@ -25,16 +25,16 @@ import casadi as ca
 import numpy as np
 
 from reachlab import arm, costs
+from reachlab.modes import Energy
 from reachlab.ocp import problem as pb
 from reachlab.ocp.terms import CostTerm, Point, explicit_point
 
 DEGREE = 3
-# Mesh grading: interval boundaries at t/T = (1 − β) s + β (1 − cos π s) / 2, s uniform.  The
-# optimal μ has short bang arcs at both ends (the equilibrium conditions force θ⃛ = 0 there, and
-# |μ| ≤ 5000 limits how fast the jerk can build up).  Measured end-point change N = 20 -> 40
-# (mean participant, 5 postures): uniform mesh up to 4.2 mm (angle jerk); β = 0.5 up to 1.9 mm;
-# β = 1 (Chebyshev-like, end intervals ~0.6 % of T) ≤ 0.42 mm for every model except minimum
-# torque (≤ 1.8 mm, it rides the velocity bounds) and absolute work (≤ 3.2 mm).
+# Mesh grading: interval boundaries at t/T = (1 − β) s + β (1 − cos π s) / 2, s uniform: the
+# optimal μ has short bang arcs at both ends (θ⃛ = 0 there, |μ| ≤ 5000).  End-point change
+# N = 20 -> 40 (mean participant, 5 postures): uniform mesh up to 4.2 mm (angle jerk); β = 0.5 up
+# to 1.9 mm; β = 1 (end intervals ~0.6 % of T) ≤ 0.42 mm for every model except minimum torque
+# (≤ 1.8 mm, it rides the velocity bounds) and absolute work (≤ 3.2 mm).
 MESH_GRADING = 1.0
 
 
@@ -81,7 +81,7 @@ class Transcription:
         n, d = self.nodes, DEGREE
         self.manifold = pb.target_manifold(self.target)
         self.tau, self.C, self.D, self.B = _radau_matrices(d)
-        self.slacks = self.energy == "exact"
+        self.slacks = self.energy == Energy.EXACT
         # the one |·|-activated cost, the absolute work: two slacks per collocation point
         (power,) = (c for c in costs.COSTS if c.activation == "abs")
         lay = pb.LAYOUT
@@ -122,8 +122,8 @@ class Transcription:
             else c.value(here, self.energy, gain)
             for c in costs.COSTS
         ]
-        terms_exact = [c.value(here, "exact") for c in costs.COSTS]
-        terms_smooth = [c.value(here, "smooth") for c in costs.COSTS]
+        terms_exact = [c.value(here, Energy.EXACT) for c in costs.COSTS]
+        terms_smooth = [c.value(here, Energy.SMOOTH) for c in costs.COSTS]
         reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
         running = [t for t in self.extra_terms if t.at is None]
         extra = sum((t.weight * t.value(here) for t in running), ca.SX(0))
@@ -141,7 +141,7 @@ class Transcription:
             ],
         )
         # Explicit forms, evaluated numerically only (certificate, initial guesses).
-        terms_expl = costs.integrands(prm, q, u, "exact" if self.slacks else self.energy, gain)
+        terms_expl = costs.integrands(prm, q, u, Energy.EXACT if self.slacks else self.energy, gain)
         lagr = ca.dot(weights, ca.vertcat(*terms_expl)) + reg
         if running:  # the Hamiltonian check sees the user's running terms too
             pt = explicit_point(prm, q, u)

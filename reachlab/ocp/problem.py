@@ -19,6 +19,7 @@ import numpy as np
 from reachlab import arm
 from reachlab.costs import N_COSTS, TANH_GAIN, TYPICAL_COST
 from reachlab.errors import ParameterError
+from reachlab.modes import Target
 
 N_STATES = 8
 N_CONTROLS = 2
@@ -181,7 +182,7 @@ class TargetManifold:
 class Bar(TargetManifold):
     """The vertical bar x(T) = 0.85 L at a free height (Text S1 Eq. 6)."""
 
-    name = "bar"
+    name = Target.BAR
     row_scale = np.array([0.1, 10.0, 10.0])
     tangent_dim = 1  # 7 conditions in R^8
 
@@ -201,7 +202,7 @@ class Bar(TargetManifold):
 class Point(TargetManifold):
     """A given fingertip point (x, y): both coordinates fixed."""
 
-    name = "point"
+    name = Target.POINT
     row_scale = np.array([0.1, 0.1, 10.0, 10.0])
     needs_point = True
 

@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from reachlab import arm, costs
+from reachlab.modes import Energy
 from reachlab.ocp import problem as pb
 from reachlab.ocp.collocation import mesh_fractions
 from reachlab.ocp.terms import CostTerm, Point, explicit_point
@@ -55,7 +56,7 @@ class Shooting:
         m = self.substeps
         lay = pb.LAYOUT
         self.manifold = pb.target_manifold(self.target)
-        self.slacks = self.energy == "exact"
+        self.slacks = self.energy == Energy.EXACT
         self.n_slack = 2 * 4 * m if self.slacks else 0
         self.nu = pb.N_CONTROLS + self.n_slack
         p = ca.SX.sym("p", lay.size + pb.N_STATES)  # LAYOUT, then the scaled start state
@@ -76,7 +77,7 @@ class Shooting:
         rate = ca.vertcat(costs.dynamics(prm, q, u), v_s * V_SCALE)
         reg = pb.CONTROL_REGULARISER * ca.sumsqr(u / 1000.0) / (duration * inv_scale)
         pt = explicit_point(prm, q, u)
-        mode = "exact" if self.slacks else self.energy
+        mode = Energy.EXACT if self.slacks else self.energy
         terms = [
             ca.SX(0) if self.slacks and c.activation == "abs" else c.value(pt, mode, gain)
             for c in costs.COSTS
@@ -85,8 +86,8 @@ class Shooting:
         outs = [
             rate / X_SCALE,
             ca.vertcat(*terms),
-            ca.vertcat(*(c.value(pt, "exact") for c in costs.COSTS)),
-            ca.vertcat(*(c.value(pt, "smooth") for c in costs.COSTS)),
+            ca.vertcat(*(c.value(pt, Energy.EXACT) for c in costs.COSTS)),
+            ca.vertcat(*(c.value(pt, Energy.SMOOTH) for c in costs.COSTS)),
             ca.vertcat(ca.SX(0), *(t.value(pt) for t in running)),
             power.residual(pt) / pb.POWER_SCALE,
             reg,

@@ -15,6 +15,7 @@ import numpy as np
 from reachlab import arm, costs
 from reachlab.features import PathFeatures, path_features
 from reachlab.jsonsafe import json_safe
+from reachlab.modes import Energy
 from reachlab.ocp.certificate import certificate
 
 N_SAMPLES = 201
@@ -105,7 +106,7 @@ def build_solution(solver, w, lam_x, lam_g, p, lbx, ubx, weights, subject, durat
     ``light``: no certificate and no path features."""
     tr = solver.tr
     c_exact, c_smooth = (np.asarray(v).ravel() for v in tr.costs_fn(w, p))
-    c = c_exact if solver.energy == "exact" else c_smooth
+    c = c_exact if solver.energy == Energy.EXACT else c_smooth
     total = float(np.dot(weights, c))
     contrib = weights * c / total if total > 0 else np.zeros_like(c)
     t = np.linspace(0.0, duration, N_SAMPLES)

@@ -44,6 +44,7 @@ import numpy as np
 from reachlab import arm, costs
 from reachlab.arm import Subject
 from reachlab.errors import ParameterError
+from reachlab.modes import Energy, Target
 from reachlab.ocp import compiled, shooting
 from reachlab.ocp import problem as pb
 from reachlab.ocp.collocation import DEGREE, Transcription, transfer
@@ -124,10 +125,7 @@ class OcpSolver:
         fatrop_ok = transcription == "shooting"
         if backend not in (None, *BACKENDS) or (backend == "fatrop" and not fatrop_ok):
             raise ParameterError(f"backend must be 'ipopt' or (shooting) 'fatrop', not {backend!r}")
-        if target not in pb.TARGETS:
-            raise ParameterError(f"target must be 'bar' or 'point', not {target!r}")
-        if energy not in ("smooth", "exact"):
-            raise ParameterError(f"energy must be 'smooth' or 'exact', not {energy!r}")
+        target, energy = Target.of(target), Energy.of(energy)
         nodes = DEFAULT_NODES if nodes is None else int(nodes)
         if not 4 <= nodes <= 400:
             raise ParameterError(f"nodes must be between 4 and 400, not {nodes}")
@@ -256,8 +254,8 @@ class OcpSolver:
 
     def _solve_cold(self, weights, args, multistart: int) -> OcpSolution:
         if weights[costs.ENERGY] == 0:
-            if self.energy == "exact":  # nothing to make exact: solve the smooth structure
-                smooth = self._sibling("smooth")
+            if self.energy == Energy.EXACT:  # nothing to make exact: solve the smooth structure
+                smooth = self._sibling(Energy.SMOOTH)
                 first = smooth._solve_cold(weights, args, multistart)
                 w, lx, lg = self._transfer(smooth.tr, self.tr, first._w, first._lam_x, first._lam_g)
                 sol = self._run(weights, *args, warm=_Warm(w, lx, lg))
@@ -299,8 +297,8 @@ class OcpSolver:
 
     def _energy_pipeline(self, weights, args, x0: np.ndarray | None) -> OcpSolution:
         """Seed (or ``x0``, smooth layout) -> exact problem -> smoothed polish."""
-        smooth = self._sibling("smooth")
-        exact = self._sibling("exact")
+        smooth = self._sibling(Energy.SMOOTH)
+        exact = self._sibling(Energy.EXACT)
         iters = 0
         if x0 is None:
             seed = smooth._run(costs.MODELS["angle_acceleration"], *args, light=True)
@@ -310,7 +308,7 @@ class OcpSolver:
         x_ex = exact.tr.pack_guess(smooth.tr.states(x0), smooth.tr.controls(x0), extra)
         if self.shooting:
             x_ex[exact.tr._rows_u] = x0[smooth.tr._rows_u]
-        ex = exact._run(weights, *args, x0=x_ex, light=self.energy != "exact")
+        ex = exact._run(weights, *args, x0=x_ex, light=self.energy != Energy.EXACT)
         iters += ex.iterations
         w, lx, lg = self._transfer(exact.tr, smooth.tr, ex._w, ex._lam_x, ex._lam_g)
         sm = smooth._run(weights, *args, warm=_Warm(w, lx, lg))
@@ -319,7 +317,7 @@ class OcpSolver:
             retry = smooth._run(weights, *args, x0=x0)
             iters += retry.iterations
             sm = _best(sm, retry)
-        sol = sm if self.energy == "smooth" else ex
+        sol = sm if self.energy == Energy.SMOOTH else ex
         d_end = float(np.hypot(*(ex.hand[-1] - sm.hand[-1])))
         sol.certificate["energy_smoothing"] = {
             "exact_converged": ex.converged,
