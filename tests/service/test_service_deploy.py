@@ -180,7 +180,7 @@ def test_serve_sh_embedded(tmp_path: Path) -> None:
         stopped = _ctrl_c(proc, timeout=120)
         groups = [proc.pid, *_serve_pids(tmp_path / "var" / "serve.pids")]
         # what was still there, for the message (a loaded CI run once saw serve.sh not stop)
-        still = subprocess.run(
+        still = "" if stopped else subprocess.run(
             ["ps", "-o", "pid,pgid,stat,wchan:20,etime,args", "-g", ",".join(map(str, groups))],
             capture_output=True, text=True,
         ).stdout  # fmt: skip

@@ -145,13 +145,16 @@ def test_redis_restart_loses_no_job(own_broker, logs, pg_url) -> None:
         api.stop()
 
 
-def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url) -> None:
+def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url, tmp_path) -> None:
     """A part that outlives the hard time limit is killed and the job fails at once, with the
     reason, instead of waiting for the sweeper."""
     worker.stop()
     short = worker_factory("wlimit")
     short.env = {
         **worker.env,
+        # an empty cache of compiled OCPs: one an earlier run left on disk loads in well
+        # under the limit (the job then succeeded on a quiet machine)
+        "REACHLAB_CACHE_DIR": str(tmp_path / "ocp-cache"),
         "REACHLAB_TASK_TIME_LIMIT": "2",
         "REACHLAB_VISIBILITY_TIMEOUT": "60",
         "REACHLAB_STALE_AFTER": "120",
@@ -159,8 +162,9 @@ def test_hard_time_limit_fails_the_job(server, worker, worker_factory, pg_url) -
     short.start()
     try:
         with server.client() as client:
-            # A structure no process has built yet: the NLP build alone outlasts 2 s.
-            params = {"models": ["hybrid"], "conditions": ["P3"], "nodes": 90}
+            # A structure no process has built yet, at the largest mesh: its build and solve
+            # outlast 2 s (at 90 nodes they took under 2 s on a quiet machine)
+            params = {"models": ["hybrid"], "conditions": ["P3"], "nodes": 400}
             job = client.post("/jobs", json={"kind": "simulate", "params": params}).json()
             done = poll_job(client, job["id"], timeout=60)
         assert done["status"] == "failed", done

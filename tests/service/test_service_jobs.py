@@ -89,7 +89,9 @@ def test_ioc_job(server, running_worker, shared_data) -> None:
             "method": "bilevel",
             "target": "point",
             "costs": ["angle_acceleration", "energy"],
-            "max_evaluations": 6,
+            # long enough to be seen running: the worker writes progress at most every 0.5 s,
+            # and 6 evaluations of one condition ran in under that on a quiet machine
+            "max_evaluations": 20,
         }
         r = client.post(
             "/jobs", json={"kind": "ioc", "subject_id": subject["id"], "params": params}
