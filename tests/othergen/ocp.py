@@ -1,9 +1,10 @@
 """Direct multiple shooting of the reaching OCP (explicit RK4, piecewise-constant μ = τ̈).
 
-A transcription deliberately unlike reachlab's (Radau collocation on a graded mesh): uniform
-stages, RK4 substeps, Simpson quadrature of the costs on each stage (start, middle, end: the
-middle is the end of the first of two substeps), and the absolute work |P| = p⁺ + p⁻ exactly
-through positive/negative power slacks at those same quadrature points.
+A transcription deliberately unlike reachlab's (Radau collocation on a graded mesh): stages
+graded towards both ends by a sine map (``stage_times``), RK4 substeps, Simpson quadrature of
+the costs on each stage (start, middle, end: the middle is the end of the first of two
+substeps), and the absolute work |P| = p⁺ + p⁻ exactly through positive/negative power slacks
+at those same quadrature points.
 """
 
 from __future__ import annotations
@@ -25,9 +26,18 @@ P_SCALE = 10.0  # joint power, W
 GEODESIC_EPS = 1e-3  # sqrt(v + ε²) − ε; ε in sqrt(kg)·m/s: at most ε·T = 0.0008 below sqrt(v)
 
 
+def stage_times(duration: float, stages: int, grading: float = 0.0) -> np.ndarray:
+    """The stages' node times: s = k/N − g sin(2πk/N) / 2π, times T·s.  g = 0 is uniform; g → 1
+    shrinks the end stages to (1 − g) T/N and widens the middle ones to (1 + g) T/N.  The rest
+    conditions (θ̈ = θ⃛ = 0 at both ends) make boundary layers where μ sits at its bound for a few
+    ms: 50 uniform stages put pure angle jerk's end point 4 mm from the refined plan."""
+    s = np.arange(stages + 1) / stages
+    return duration * (s - grading * np.sin(2 * np.pi * s) / (2 * np.pi))
+
+
 @dataclass
 class Plan:
-    """One solved movement: nodes ``x`` (N+1, 8) at t = k T / N and controls ``u`` (N, 2)."""
+    """One solved movement: nodes ``x`` (N+1, 8) at ``times`` and controls ``u`` (N, 2)."""
 
     mass: float
     height: float
@@ -44,6 +54,11 @@ class Plan:
     costs: dict[str, float] = field(default_factory=dict)
     contributions: dict[str, float] = field(default_factory=dict)
     slack_energy: float | None = None
+    grading: float = 0.0  # of the mesh (``stage_times``)
+
+    @property
+    def times(self) -> np.ndarray:
+        return stage_times(self.duration, self.stages, self.grading)
 
     @property
     def arm(self) -> Arm:
@@ -78,10 +93,13 @@ def contributions(weights: dict[str, float], costs: dict[str, float]) -> dict[st
 class Planner:
     """One NLP per (arm, stages, energy or not), re-solved with new weights, θ0 and T."""
 
-    def __init__(self, arm: Arm, stages: int = 50, *, energy: bool, substeps: int = 2) -> None:
+    def __init__(
+        self, arm: Arm, stages: int = 50, *, energy: bool, substeps: int = 2, grading: float = 0.0
+    ) -> None:
         if substeps != 2:
             raise ValueError("Simpson's middle point is the end of the first of two substeps")
-        self.arm, self.stages, self.energy = arm, stages, energy
+        self.arm, self.stages, self.energy, self.grading = arm, stages, energy, grading
+        frac = np.diff(stage_times(1.0, stages, grading))  # stage lengths / T
         sym = symbols_for(arm)
         self.sym = sym
         n = stages
@@ -92,7 +110,6 @@ class Planner:
         norm = opti.parameter()
         th0 = opti.parameter(2)
         dur = opti.parameter()
-        h = dur / n
         sx, su = ca.DM(X_SCALE), U_SCALE
         X = ca.diag(sx) @ xs  # physical units
         U = su * us
@@ -103,6 +120,7 @@ class Planner:
             opti.subject_to(ca.vec(pp) >= 0)
             opti.subject_to(ca.vec(pm) >= 0)
         for k in range(n):
+            h = dur * frac[k]
             xk, uk = X[:, k], U[:, k]
             xm = sym.rk4(xk, uk, h / 2)
             xe = sym.rk4(xm, uk, h / 2)
@@ -160,9 +178,9 @@ class Planner:
             self.pp, self.pm = pp, pm
         # every cost exactly (|P| by fabs) at a solution, for the report
         xv, uv, tv = ca.MX.sym("x", 8, n + 1), ca.MX.sym("u", 2, n), ca.MX.sym("T")
-        hv = tv / n
         vals = {k: 0 for k in COSTS}
         for k in range(n):
+            hv = tv * frac[k]
             xk, uk = xv[:, k], uv[:, k]
             xm = sym.rk4(xk, uk, hv / 2)
             for name, fn in sym.smooth.items():
@@ -192,7 +210,9 @@ class Planner:
             raise ValueError("this planner has no energy slacks")
         theta0 = np.asarray(theta0, dtype=float)
         x0, u0 = (
-            guess if guess is not None else initial_guess(self.arm, theta0, duration, self.stages)
+            guess
+            if guess is not None
+            else initial_guess(self.arm, theta0, duration, self.stages, self.grading)
         )
         wv = np.array([float(weights.get(k, 0.0)) for k in COSTS])
         ref = float(wv @ np.array(list(self.evaluate(x0, u0, duration).values())))
@@ -204,7 +224,7 @@ class Planner:
         opti.set_initial(self.xs, (x0 / X_SCALE).T)
         opti.set_initial(self.us, (u0 / U_SCALE).T)
         if self.energy:
-            p = power_points(self.sym, x0, u0, duration) / P_SCALE
+            p = power_points(self.sym, x0, u0, duration, self.grading) / P_SCALE
             opti.set_initial(self.pp, np.maximum(p, 0.0))
             opti.set_initial(self.pm, np.maximum(-p, 0.0))
         start = time.perf_counter()
@@ -225,9 +245,8 @@ class Planner:
         slack_energy = None
         if slack is not None:
             s = P_SCALE * np.asarray(slack).sum(axis=0).reshape(-1, 3)
-            slack_energy = float(
-                (duration / self.stages / 6 * (s[:, 0] + 4 * s[:, 1] + s[:, 2])).sum()
-            )
+            h = np.diff(stage_times(duration, self.stages, self.grading))
+            slack_energy = float((h / 6 * (s[:, 0] + 4 * s[:, 1] + s[:, 2])).sum())
         return Plan(
             mass=self.arm.mass,
             height=self.arm.height,
@@ -244,23 +263,26 @@ class Planner:
             costs=costs,
             contributions=contributions(weights, costs),
             slack_energy=slack_energy,
+            grading=self.grading,
         )
 
 
-def power_points(sym: Symbols, x: np.ndarray, u: np.ndarray, duration: float) -> np.ndarray:
+def power_points(
+    sym: Symbols, x: np.ndarray, u: np.ndarray, duration: float, grading: float = 0.0
+) -> np.ndarray:
     """Joint powers (2, 3N) at each stage's start, middle and end (the slacks' points)."""
     n = len(u)
-    h = duration / n
+    h = np.diff(stage_times(duration, n, grading))
     out = np.zeros((2, 3 * n))
     for k in range(n):
-        xm = sym.rk4(x[k], u[k], h / 2)
+        xm = sym.rk4(x[k], u[k], h[k] / 2)
         for j, pt in enumerate((x[k], xm, x[k + 1])):
             out[:, 3 * k + j] = np.asarray(sym.power(pt)).ravel()
     return out
 
 
 def initial_guess(
-    arm: Arm, theta0: np.ndarray, duration: float, stages: int
+    arm: Arm, theta0: np.ndarray, duration: float, stages: int, grading: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """A minimum-jerk joint-space path to the bar point at the start's height (clipped to the
     reachable part), with the torques of inverse dynamics; consistent enough to start IPOPT."""
@@ -268,7 +290,7 @@ def initial_guess(
     tip0 = np.asarray(sym.tip(theta0)).ravel()
     reach = arm.length * np.sqrt(1 - 0.85**2)
     thf = arm.inverse_kinematics(arm.bar_x, float(np.clip(tip0[1], -0.8 * reach, 0.8 * reach)))
-    t = np.linspace(0.0, duration, stages + 1)
+    t = stage_times(duration, stages, grading)
     s = t / duration
     pos = 10 * s**3 - 15 * s**4 + 6 * s**5
     vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
@@ -286,7 +308,7 @@ def initial_guess(
         tau[i] = mm @ al[i] + bias
     dtau = np.gradient(tau, t, axis=0)
     dtau[0] = dtau[-1] = 0.0
-    mu = np.diff(dtau, axis=0) / (duration / stages)
+    mu = np.diff(dtau, axis=0) / np.diff(t)[:, None]
     x = np.hstack([th, om, tau, dtau])
     return x, mu
 
@@ -295,7 +317,7 @@ def sample(plan: Plan, times: np.ndarray) -> np.ndarray:
     """States (len(times), 8) at times in [0, T] (clipped): each from its stage's node,
     integrated with 16 RK4 steps under that stage's constant μ (all times in one call)."""
     times = np.clip(np.asarray(times, dtype=float), 0.0, plan.duration)
-    h = plan.duration / plan.stages
-    k = np.minimum((times // h).astype(int), plan.stages - 1)
+    nodes = plan.times
+    k = np.clip(np.searchsorted(nodes, times, side="right") - 1, 0, plan.stages - 1)
     flow = symbols_for(plan.arm).flow.map(len(times))
-    return np.asarray(flow(plan.x[k].T, plan.u[k].T, times - k * h)).T
+    return np.asarray(flow(plan.x[k].T, plan.u[k].T, times - nodes[k])).T

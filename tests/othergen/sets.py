@@ -21,8 +21,9 @@ from .model import COSTS, POSTURES, Arm
 from .ocp import Plan, Planner
 from .recordings import FORMATS, UP, Placement, record, write
 
-STAGES = 50
-VERSION = 1  # bump when the transcription changes: old cached plans are then ignored
+STAGES = 60
+GRADING = 0.9  # end stages 0.1 T/N, middle ones 1.9 T/N (``ocp.stage_times``)
+VERSION = 2  # bump when the transcription changes: old cached plans are then ignored
 JITTER_DEG = 3.0  # rest posture: uniform ± this per joint around the nominal
 DURATION_SPREAD = 0.05  # planned duration: Table 2's mean × U(1 − 5 %, 1 + 5 %)
 
@@ -37,8 +38,10 @@ def cache_dir() -> Path:
 
 
 @lru_cache(maxsize=8)
-def planner(mass: float, height: float, energy: bool, stages: int = STAGES) -> Planner:
-    return Planner(Arm(mass, height), stages, energy=energy)
+def planner(
+    mass: float, height: float, energy: bool, stages: int = STAGES, grading: float = GRADING
+) -> Planner:
+    return Planner(Arm(mass, height), stages, energy=energy, grading=grading)
 
 
 def _key(*parts: object) -> str:
@@ -53,6 +56,7 @@ def plan(
     subject: tuple[float, float] = (70.0, 1.76),
     *,
     stages: int = STAGES,
+    grading: float = GRADING,
     guess: Plan | None = None,
 ) -> Plan:
     """A converged plan of ``mix`` (SI weights) from rest at ``theta0`` (rad) over ``duration``;
@@ -60,12 +64,12 @@ def plan(
     mix = {k: float(v) for k, v in mix.items() if v}
     theta0 = [round(float(a), 12) for a in theta0]
     duration = round(float(duration), 12)
-    key = _key(subject, mix, theta0, duration, stages)
+    key = _key(subject, mix, theta0, duration, stages, grading)
     path = cache_dir() / f"plan-{key}.json"
     if path.exists():
         return Plan.from_dict(json.loads(path.read_text()))
     energy = mix.get("energy", 0.0) > 0
-    solver = planner(*subject, energy, stages)
+    solver = planner(*subject, energy, stages, grading)
     result = None
     if guess is not None:
         result = solver.solve(mix, np.array(theta0), duration, guess=(guess.x, guess.u))
@@ -74,7 +78,14 @@ def plan(
         start = (
             None
             if pure_aa
-            else plan({"angle_acceleration": 1.0}, theta0, duration, subject, stages=stages)
+            else plan(
+                {"angle_acceleration": 1.0},
+                theta0,
+                duration,
+                subject,
+                stages=stages,
+                grading=grading,
+            )
         )
         result = solver.solve(
             mix, np.array(theta0), duration, guess=None if start is None else (start.x, start.u)
@@ -235,7 +246,7 @@ def make_set(
             per_posture[posture] = {k: float(np.mean([c[k] for c in contribs])) for k in COSTS}
         truth = {
             "generator": "tests.othergen (multiple shooting, RK4, "
-            f"{STAGES} uniform stages; not reachlab's OCP)",
+            f"{STAGES} stages graded {GRADING} towards the ends; not reachlab's OCP)",
             "mix": {k: float(v) for k, v in mix.items() if v},
             "subject": {"mass_kg": subject[0], "height_m": subject[1]},
             "format": fmt,

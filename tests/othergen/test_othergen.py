@@ -15,9 +15,9 @@ from scipy.integrate import simpson, solve_ivp
 from reachlab.analysis import load_trial
 
 from .model import POSTURES, Arm
-from .ocp import Planner, sample, symbols_for
+from .ocp import Planner, sample, stage_times, symbols_for
 from .recordings import LABELS, UP, Placement, record, write
-from .sets import make_set, nominal, weights_for_contributions
+from .sets import GRADING, STAGES, make_set, nominal, weights_for_contributions
 from .sets import plan as cached_plan
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,7 +28,8 @@ HYBRID = {"angle_acceleration": 0.1, "energy": 1.0}
 @pytest.fixture(scope="module")
 def plans() -> dict[str, object]:
     """Angle acceleration and the hybrid from P2, solved here (not from the cache)."""
-    smooth, slack = Planner(ARM, 50, energy=False), Planner(ARM, 50, energy=True)
+    smooth = Planner(ARM, STAGES, energy=False, grading=GRADING)
+    slack = Planner(ARM, STAGES, energy=True, grading=GRADING)
     theta0, duration = nominal("P2")
     aa = smooth.solve({"angle_acceleration": 1.0}, theta0, duration)
     hybrid = slack.solve(HYBRID, theta0, duration, guess=(aa.x, aa.u))
@@ -39,9 +40,8 @@ def plans() -> dict[str, object]:
 def _resimulate(plan) -> np.ndarray:
     """The plan's piecewise-constant μ integrated by scipy's adaptive RK45 (not our RK4)."""
     sym = symbols_for(plan.arm)
-    h = plan.duration / plan.stages
     x = plan.x[0].copy()
-    for k in range(plan.stages):
+    for k, h in enumerate(np.diff(plan.times)):
         sol = solve_ivp(
             lambda _t, y, k=k: np.asarray(sym.f(y, plan.u[k])).ravel(),
             (0.0, h),
@@ -73,10 +73,10 @@ def test_start_and_end_equilibria_hold_under_an_independent_integrator(plans, wh
 
 @pytest.mark.slow
 def test_refining_the_stages_moves_the_end_point_less_than_a_millimetre(plans):
-    fine = Planner(ARM, 100, energy=True)
+    fine = Planner(ARM, 2 * STAGES, energy=True, grading=GRADING)
     theta0, duration = nominal("P2")
     base = plans["hybrid"]
-    refined = fine.solve(HYBRID, theta0, duration, guess=_refine(base, 100))
+    refined = fine.solve(HYBRID, theta0, duration, guess=_refine(base, 2 * STAGES))
     assert refined.converged
     assert np.linalg.norm(refined.end_point() - base.end_point()) < 1e-3
     for name, value in base.contributions.items():
@@ -84,10 +84,29 @@ def test_refining_the_stages_moves_the_end_point_less_than_a_millimetre(plans):
 
 
 def _refine(plan, stages: int) -> tuple[np.ndarray, np.ndarray]:
-    t_new = np.linspace(0, plan.duration, stages + 1)
-    x = sample(plan, t_new)
-    u = np.repeat(plan.u, stages // plan.stages, axis=0)
-    return x, u
+    t_new = stage_times(plan.duration, stages, plan.grading)
+    k = np.clip(np.searchsorted(plan.times, t_new[:-1], side="right") - 1, 0, plan.stages - 1)
+    return sample(plan, t_new), plan.u[k]
+
+
+@pytest.mark.slow
+def test_the_graded_mesh_resolves_angle_jerks_boundary_layers():
+    """Pure angle jerk keeps μ at its bound for a few ms at both ends (the rest conditions
+    θ̈ = θ⃛ = 0).  On the graded mesh its end point on the bar moves < 0.3 mm when the stages
+    are doubled; on 50 uniform stages (this generator's first mesh) it was > 3 mm away."""
+    theta0, duration = nominal("P1")
+    ends = {}
+    for stages, grading in ((STAGES, GRADING), (2 * STAGES, GRADING), (50, 0.0)):
+        p = Planner(ARM, stages, energy=False, grading=grading).solve(
+            {"angle_jerk": 1.0}, theta0, duration
+        )
+        assert p.converged, p.status
+        ends[stages, grading] = p.end_point()
+        if grading:
+            assert np.abs(p.u).max() > 0.999 * 5000  # the bound is reached: a boundary layer
+    graded, finer, uniform = ends.values()
+    assert np.linalg.norm(finer - graded) < 3e-4
+    assert np.linalg.norm(uniform - graded) > 3e-3
 
 
 def test_feasible_perturbations_do_not_lower_the_angle_acceleration_cost(plans):
@@ -126,8 +145,8 @@ def test_feasible_perturbations_do_not_lower_the_angle_acceleration_cost(plans):
         om_s, al_s = derivatives(retime)
         gains.append(cost(al_s * rate[:, None] ** 2 + om_s * rate2[:, None]) - base)
     # Not stationary to first order in the timing: re-timings of ±0.02 lower the cost by up to
-    # 0.2 % (the rest conditions θ̈ = θ⃛ = 0 at both ends make boundary layers that 50 stages
-    # resolve only to a stage's length); at ±0.05 the second-order rise dominates.
+    # 0.2 % (the rest conditions θ̈ = θ⃛ = 0 at both ends make boundary layers that the mesh
+    # resolves only to a stage's length); at ±0.05 the second-order rise dominates.
     assert min(gains) > 0
 
 
