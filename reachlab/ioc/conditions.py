@@ -25,6 +25,9 @@ class Condition:
     task (used with the "point" target; ``run_ioc``'s "auto" picks it when every condition has
     one).  ``theta`` ((n_trials, 200, 2), rad) and ``speed`` ((n_trials, 200), m/s), the trials'
     joint angles and fingertip speeds on the same times, when known (Figs. 9 r² and 10).
+    ``starts`` ((n_trials, 2), rad) and ``durations`` ((n_trials,), s), each trial's start
+    posture and duration, when known: a bootstrap resample then moves the condition's mean
+    start and duration (the planned movement's boundary conditions) with its trials.
     """
 
     name: str
@@ -35,6 +38,8 @@ class Condition:
     theta: np.ndarray | None = field(default=None, kw_only=True)
     speed: np.ndarray | None = field(default=None, kw_only=True)
     measurement: Measurement | None = field(default=None, kw_only=True)
+    starts: np.ndarray | None = field(default=None, kw_only=True)
+    durations: np.ndarray | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
         self.theta0 = np.asarray(self.theta0, dtype=float).reshape(2)
@@ -63,6 +68,15 @@ class Condition:
             self.theta = np.asarray(self.theta, dtype=float)
         if self.speed is not None:
             self.speed = np.asarray(self.speed, dtype=float)
+        for name, shape in (("starts", (len(paths), 2)), ("durations", (len(paths),))):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.asarray(value, dtype=float)
+                if value.shape != shape or not np.isfinite(value).all():
+                    raise ParameterError(
+                        f"condition {self.name!r}: {name} must be finite, of shape {shape}"
+                    )
+                setattr(self, name, value)
 
     @property
     def mean_path(self) -> np.ndarray:
@@ -149,17 +163,19 @@ def conditions_from_trials(
     out = []
     for name, group in groups.items():
         paths = [np.asarray(tr.hand, dtype=float) for tr in group]
-        theta0 = np.mean([np.asarray(tr.theta0, dtype=float) for tr in group], axis=0)
-        duration = float(np.mean([tr.features.md for tr in group]))
+        starts = np.array([np.asarray(tr.theta0, dtype=float) for tr in group])
+        durations = np.array([float(tr.features.md) for tr in group])
         end = np.mean([p[-1] for p in paths], axis=0) if point_to_point else None
         out.append(
             Condition(
                 name=name,
-                theta0=theta0,
-                duration=duration,
+                theta0=starts.mean(axis=0),
+                duration=float(durations.mean()),
                 paths=paths,
                 end_point=None if end is None else (float(end[0]), float(end[1])),
                 measurement=Measurement.of_trials(group),
+                starts=starts,
+                durations=durations,
             )
         )
     return out
@@ -167,10 +183,27 @@ def conditions_from_trials(
 
 def resample_conditions(conditions: Sequence[Condition], seed: int, index: int) -> list[Condition]:
     """Resample ``index`` of the trials of every condition (with replacement, same counts): the
-    bootstrap's resample k of ``seed`` (``reachlab.ioc.uncertainty``), the same in any process."""
+    bootstrap's resample k of ``seed`` (``reachlab.ioc.uncertainty``), the same in any process.
+    Where the condition knows its trials' starts and durations, its mean start and duration are
+    those of the resampled trials, and a measured end point (the mean of the paths' ends) too:
+    the planned movement's boundary conditions vary with the trials as the recordings do."""
     rng = np.random.default_rng([int(seed), int(index)])
     out = []
     for c in conditions:
         pick = rng.integers(0, len(c.paths), len(c.paths))
-        out.append(replace(c, paths=[c.paths[i] for i in pick]))
+        paths = [c.paths[i] for i in pick]
+        changes: dict[str, Any] = {"paths": paths}
+        for name in ("theta", "speed", "starts", "durations"):
+            value = getattr(c, name)
+            if value is not None and len(value) == len(c.paths):
+                changes[name] = value[pick]
+        if c.starts is not None and c.durations is not None:
+            changes["theta0"] = changes["starts"].mean(axis=0)
+            changes["duration"] = float(changes["durations"].mean())
+            if c.end_point is not None and np.allclose(
+                c.end_point, np.mean([p[-1] for p in c.paths], axis=0), atol=1e-12
+            ):
+                end = np.mean([p[-1] for p in paths], axis=0)
+                changes["end_point"] = (float(end[0]), float(end[1]))
+        out.append(replace(c, **changes))
     return out

@@ -149,14 +149,22 @@ class InnerEvaluator:
         conditions: Sequence[Condition],
         metrics: Sequence[Phi1],
         archive: dict[str, list[Archived]] | None = None,
+        *,
+        same_ocps: bool = True,
     ) -> None:
-        """Compare with other recordings of the same OCPs (e.g. a bootstrap resample of the
-        trials): the OCPs (start posture, duration, end point) must be those of the current
-        conditions, so the solutions and warm starts stay valid.  The warm-start archive
-        (``archive``, by default the current one) is re-scored against the new metrics, so the
-        basin check compares Φ of one recording set with Φ of the same set."""
+        """Compare with other recordings of the same conditions (e.g. a bootstrap resample of
+        the trials), in order.  With ``same_ocps`` their OCPs (start posture, duration, end
+        point) must be the current ones, so earlier solutions stay valid; otherwise the
+        archive's solves are only warm starts.  The warm-start archive (``archive``, by default
+        the current one) is re-scored against the new metrics, so the basin check compares Φ of
+        one recording set with Φ of the same set."""
         if [c.name for c in conditions] != [c.name for c in self.conditions]:
-            raise ValueError("use_recordings: the conditions must be the same OCPs, in order")
+            raise ValueError("use_recordings: the conditions must be the same ones, in order")
+        if same_ocps and any(
+            not np.array_equal(a.theta0, b.theta0) or a.duration != b.duration
+            for a, b in zip(conditions, self.conditions, strict=True)
+        ):
+            raise ValueError("use_recordings: the conditions' OCPs changed (same_ocps=False)")
         self.conditions, self.metrics = list(conditions), list(metrics)
         source = self.warm if archive is None else archive
         by_name = {c.name: m for c, m in zip(self.conditions, self.metrics, strict=True)}

@@ -1,14 +1,16 @@
 """The bootstrap over trials: confidence intervals of the recovered mix and the Φ noise floor.
 
 The trials of every condition are resampled with replacement (resample k seeded by ``(seed, k)``)
-and the fast IOC is re-run on each from the full-data optimum α*; the OCPs' boundary conditions
-stay those of the full data, so the solves at α* are shared by every resample (solved once per
-process) and re-scored against its trials.  Reported per cost: the median and the expanded
-percentile interval of the mean contribution, of the normalised weight and of each condition's
-contribution.  The floor is the ``level``-quantile (the ⌈(B + 1)·level⌉-th smallest,
-``excess.rank_quantile``) of Δ_b = Φ_b(α*) − min_α Φ_b(α): how much worse than the best fit a
-true mix looks from sampling noise alone.  ``bootstrap_resample`` and ``aggregate_bootstrap``
-are the units of work a service's job parts run; ``bootstrap`` runs the same pair.
+and the fast IOC is re-run on each from the full-data optimum α*.  A resample's conditions start
+and last as its own trials do (their mean start posture and duration): the movement to predict
+varies with the trials, not only the paths it is compared with.  α* is solved again for them,
+warm-started from the full data's solves (solved once per process).  Reported per cost: the
+median and the expanded percentile interval of the mean contribution, of the normalised weight
+and of each condition's contribution.  The floor is the ``level``-quantile (the
+⌈(B + 1)·level⌉-th smallest, ``excess.rank_quantile``) of Δ_b = Φ_b(α*) − min_α Φ_b(α): how
+much worse than the best fit a true mix looks from sampling noise alone.
+``bootstrap_resample`` and ``aggregate_bootstrap`` are the units of work a service's job parts
+run; ``bootstrap`` runs the same pair.
 """
 
 from __future__ import annotations
@@ -79,8 +81,14 @@ def _refit(
     metrics = [make_metric(setup.metric, c.paths) for c in conds]
     # the same warm-start archive for every refit: a result does not depend on which
     # process ran which resamples before it
-    ev.use_recordings(conds, metrics, warm)
-    seeded = rescored(seed_records, metrics)
+    ev.use_recordings(conds, metrics, warm, same_ocps=False)
+    if _same_ocps(setup.conditions, conds):
+        seeded = rescored(seed_records, metrics)
+    else:  # the resample moved the mean start or duration: α*'s OCPs are other movements
+        solved = ev.solve_all(setup.alpha, None, sensitivity=True)
+        if solved is None:
+            raise ParameterError("the OCPs of the mix could not be solved")
+        seeded = solved
     pool = InnerPool(setup.subject, conds, metrics, setup.config(), local=ev,
                      seed=(setup.alpha, seeded))  # fmt: skip
     tracker = Tracker(pool, setup.metric)
@@ -107,6 +115,15 @@ def _refit(
         "n_solves": pool.n_solves,
         "notes": notes,
     }
+
+
+def _same_ocps(a: Sequence[Condition], b: Sequence[Condition]) -> bool:
+    return all(
+        np.array_equal(x.theta0, y.theta0)
+        and x.duration == y.duration
+        and x.end_point == y.end_point
+        for x, y in zip(a, b, strict=True)
+    )
 
 
 def bootstrap_resamples(

@@ -1,0 +1,50 @@
+"""A bootstrap resample predicts the movement its own trials make: their mean start posture and
+duration, not the full data's (recordings of the second generator, ``tests/data``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reachlab.analysis import load_trial
+from reachlab.arm import Subject
+from reachlab.ioc import conditions_from_trials, run_ioc
+from reachlab.ioc.conditions import resample_conditions
+from reachlab.ioc.inner import InnerEvaluator
+from reachlab.ioc.metrics import Phi1
+from reachlab.ioc.uncertainty.bootstrap import bootstrap_resample, bootstrap_setup
+from reachlab.ioc.uncertainty.common import optimum_solves, rescored
+
+pytestmark = pytest.mark.slow
+SET = Path(__file__).resolve().parents[1] / "data" / "othergen_angle_jerk"
+
+
+def test_a_resample_is_scored_on_the_movement_its_trials_make() -> None:
+    truth = json.loads((SET / "truth.json").read_text())
+    subject = Subject.from_anthropometry(truth["subject"]["mass_kg"], truth["subject"]["height_m"])
+    trials = [load_trial(SET / t["file"], subject=subject) for t in truth["trials"]]
+    conds = conditions_from_trials(trials, [t["posture"] for t in truth["trials"]])
+    resampled = resample_conditions(conds, 0, 0)
+    for r in resampled:  # the resample's trials themselves, found by their paths
+        picked = [next(t for t in trials if np.array_equal(t.hand, p)) for p in r.paths]
+        assert r.duration == pytest.approx(np.mean([t.features.md for t in picked]), abs=1e-12)
+        np.testing.assert_allclose(r.theta0, np.mean([t.theta0 for t in picked], axis=0))
+    moved = max(abs(c.duration - r.duration) for c, r in zip(conds, resampled, strict=True))
+    assert moved > 0.01  # s: this resample's trials last otherwise than the full data's
+
+    fit = run_ioc(subject, conds, costs=["angle_jerk", "angle_acceleration"])
+    setup = bootstrap_setup(subject, conds, fit)
+    res = bootstrap_resample(setup, 0, seed=0)
+    metrics = [Phi1(c.paths) for c in resampled]
+    # α*'s prediction for the resample, solved from scratch on its own start and duration
+    direct = InnerEvaluator(subject, resampled, metrics, setup.config()).solve_all(setup.alpha)
+    fresh = float(np.mean([r.phi for r in direct]))
+    assert res["phi_at_full_optimum"] == pytest.approx(fresh, rel=5e-3)
+    # the full data's movements scored against the resample's paths are another number (what
+    # the bootstrap compared before): 10 % above here
+    _, full, _ = optimum_solves("full-data", setup)
+    stale = float(np.mean([r.phi for r in rescored(full, metrics)]))
+    assert stale > fresh * 1.05
