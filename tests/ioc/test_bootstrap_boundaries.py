@@ -1,5 +1,6 @@
-"""A bootstrap resample predicts the movement its own trials make: their mean start posture and
-duration, not the full data's (recordings of the second generator, ``tests/data``)."""
+"""A bootstrap resample predicts the movement its own trials make (their mean start posture and
+duration, not the full data's), and its refit is checked at the simplex corner it nears
+(recordings of the second generator, ``tests/data``)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,10 @@ import pytest
 
 from reachlab.analysis import load_trial
 from reachlab.arm import Subject
+from reachlab.costs import COST_NAMES, weights_vector
 from reachlab.ioc import conditions_from_trials, run_ioc
 from reachlab.ioc.conditions import resample_conditions
-from reachlab.ioc.inner import InnerEvaluator
+from reachlab.ioc.inner import InnerConfig, InnerEvaluator
 from reachlab.ioc.metrics import Phi1
 from reachlab.ioc.uncertainty.bootstrap import bootstrap_resample, bootstrap_setup
 from reachlab.ioc.uncertainty.common import optimum_solves, rescored
@@ -48,3 +50,24 @@ def test_a_resample_is_scored_on_the_movement_its_trials_make() -> None:
     _, full, _ = optimum_solves("full-data", setup)
     stale = float(np.mean([r.phi for r in rescored(full, metrics)]))
     assert stale > fresh * 1.05
+
+
+def test_a_resample_that_stops_short_of_a_pure_cost_is_checked_at_its_vertex() -> None:
+    """Fitted without the vertex check, this pure angle-jerk set stops at 72/28 with angle
+    acceleration; a resample's refit from there would too, and no percentile interval of such
+    refits could reach the truth's 100 %."""
+    truth = json.loads((SET / "truth.json").read_text())
+    subject = Subject.from_anthropometry(truth["subject"]["mass_kg"], truth["subject"]["height_m"])
+    trials = [load_trial(SET / t["file"], subject=subject) for t in truth["trials"]]
+    conds = conditions_from_trials(trials, [t["posture"] for t in truth["trials"]])
+    fit = run_ioc(subject, conds, vertex_check=False)
+    assert 0.5 < fit.mean_contributions()[COST_NAMES.index("angle_jerk")] < 0.9
+    res = bootstrap_resample(bootstrap_setup(subject, conds, fit), 0, seed=0)
+    assert res["mean_contributions"][COST_NAMES.index("angle_jerk")] == pytest.approx(1.0)
+    assert "angle_jerk alone fitted better" in res["notes"][-1]
+    # and it is the better fit of that resample: pure angle jerk solved from scratch on it
+    resampled = resample_conditions(conds, 0, 0)
+    metrics = [Phi1(c.paths) for c in resampled]
+    pure = weights_vector(weights={"angle_jerk": 1.0})
+    direct = InnerEvaluator(subject, resampled, metrics, InnerConfig()).solve_all(pure)
+    assert res["phi"] == pytest.approx(float(np.mean([r.phi for r in direct])), rel=5e-3)

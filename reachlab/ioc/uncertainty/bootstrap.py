@@ -25,7 +25,7 @@ import numpy as np
 from reachlab.arm import Subject
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
-from reachlab.ioc.bilevel import Tracker
+from reachlab.ioc.bilevel import Search, Tracker
 from reachlab.ioc.conditions import Condition, resample_conditions
 from reachlab.ioc.excess import rank_quantile
 from reachlab.ioc.fast import fast_search_from
@@ -76,7 +76,8 @@ def _refit(
     start: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The fast search from α* (or from ``start``, in the same parametrisation; α* still
-    counts as a point seen) against other recordings ``conds`` of the same OCPs."""
+    counts as a point seen) against other recordings ``conds`` of the same conditions, then
+    the vertex probe."""
     ev, seed_records, warm = optimum_solves(token, setup)
     metrics = [make_metric(setup.metric, c.paths) for c in conds]
     # the same warm-start archive for every refit: a result does not depend on which
@@ -97,6 +98,9 @@ def _refit(
         tracker, search, metrics, search.x_of(setup.alpha if start is None else start),
         max_iterations=max_iterations, radius=radius, min_radius=2e-3, auto_fixed=True,
     )  # fmt: skip
+    vertex = _vertex_probe(tracker, setup)
+    if vertex:
+        notes.append(vertex)
     best = tracker.best
     assert best is not None  # the seeded evaluation always counts
     phi_at_full = mean_phi(seeded)
@@ -115,6 +119,27 @@ def _refit(
         "n_solves": pool.n_solves,
         "notes": notes,
     }
+
+
+def _vertex_probe(tracker: Tracker, setup: Setup) -> str | None:
+    """The refit's dominant cost alone, scored once (the fit's vertex check, without its second
+    search): the trust region stops short of a simplex corner by its kinks, so without this a
+    pure cost's resamples end at 97-99 % and its percentile interval cannot reach 100 %.  The
+    tracker keeps whichever fits better.  A note when the vertex won, else None."""
+    from reachlab.ioc.run import VERTEX_SHARE
+
+    best = tracker.best
+    if best is None or best.failed or len(setup.searched) < 2:
+        return None
+    shares = mean_contributions(best.records)
+    dom = int(np.argmax(shares))
+    if shares[dom] < VERTEX_SHARE or shares[dom] > 0.999 or dom not in setup.searched:
+        return None
+    search = Search(list(setup.searched), dom, setup.rescaling)
+    vertex = tracker(search.alpha(np.zeros(len(search.free))), sensitivity=False)
+    if tracker.best is vertex:
+        return f"{COST_NAMES[dom]} alone fitted better than the refit's end"
+    return None
 
 
 def _same_ocps(a: Sequence[Condition], b: Sequence[Condition]) -> bool:
