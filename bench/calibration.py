@@ -40,6 +40,7 @@ from reachlab.analysis import load_trial  # noqa: E402
 from reachlab.arm import Subject  # noqa: E402
 from reachlab.costs import COST_NAMES  # noqa: E402
 from reachlab.ioc import conditions_from_trials, group_by_posture, run_ioc  # noqa: E402
+from reachlab.ioc.uncertainty.anchors import NOT_IDENTIFIABLE_SPAN  # noqa: E402
 from reachlab.ioc.uncertainty.assess import assess  # noqa: E402
 
 USED_SHARE = 0.05  # a cost the truth uses
@@ -115,14 +116,25 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def identifiable(cost: dict[str, Any]) -> bool | None:
+    """What the identifiability analysis (``--profile``) says of a cost: its range spans less
+    than NOT_IDENTIFIABLE_SPAN (None without the analysis)."""
+    r = cost.get("identifiability")
+    return None if r is None else bool(r[1] - r[0] < NOT_IDENTIFIABLE_SPAN)
+
+
 def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for kind in ("used", "absent"):
+    # the issue's target: used costs that the identifiability analysis calls identifiable
+    for kind in ("used", "absent", "used_identifiable"):
         rows: dict[str, list[dict]] = {}
         for r in results:
             for n, c in r["costs"].items():
-                if "covered" in c and c["used"] == (kind == "used"):
-                    rows.setdefault(n, []).append(c)
+                if "covered" not in c or c["used"] != (kind != "absent"):
+                    continue
+                if kind == "used_identifiable" and identifiable(c) is not True:
+                    continue
+                rows.setdefault(n, []).append(c)
         out[kind] = {
             n: {
                 "covered": sum(c["covered"] for c in cs),
@@ -152,7 +164,29 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path)
+    ap.add_argument(
+        "--pool", type=Path, nargs="+", metavar="JSON",
+        help="no runs: merge these outputs' sets (the later run of a set wins) and pool them",
+    )  # fmt: skip
     args = ap.parse_args()
+    if args.pool:
+        merged = {r["set"]: r for f in args.pool for r in json.loads(f.read_text())["sets"]}
+        runs = [json.loads(f.read_text()) for f in args.pool]
+        out = {
+            "benchmark": "calibration_othergen",
+            "merged_from": [str(f) for f in args.pool],
+            "load_average_1min": [r["load_average_1min"] for r in runs],
+            "level": runs[0]["level"], "bootstrap": runs[0]["bootstrap"],
+            "profile": [r["profile"] for r in runs],
+            "wall_s": sum(r["wall_s"] for r in runs),
+            "pooled": pooled(list(merged.values())),
+            "sets": list(merged.values()),
+        }  # fmt: skip
+        text = json.dumps(out, indent=1)
+        if args.out:
+            args.out.write_text(text)
+        print(text)
+        return
     names = args.sets.split(",") if args.sets else sorted(
         p.name for p in args.sets_dir.iterdir() if (p / "truth.json").exists()
     )  # fmt: skip
