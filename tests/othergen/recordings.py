@@ -67,8 +67,10 @@ def record(
     rate: float,
     noise_mm: float,
     gap_probability: float = 0.4,
+    drift: bool = True,
 ) -> Recording:
-    """Sample ``plan`` at ``rate`` with 0.2–0.8 s of rest before and after, and mark it up."""
+    """Sample ``plan`` at ``rate`` with 0.2–0.8 s of rest before and after, and mark it up.
+    ``drift`` False leaves the soft-tissue drift out (the same random draws otherwise)."""
     arm: Arm = plan.arm
     sym = symbols_for(arm)
     before, after = rng.uniform(0.2, 0.8, size=2)
@@ -87,10 +89,9 @@ def record(
     span = np.abs(excursion).max(axis=0) + 1e-9
     for m in range(4):
         b = rng.normal(size=(3, 2)) / span
-        drift = excursion @ b.T
-        lab[:, m] += drift * (
-            rng.uniform(2.0, 5.0) * 1e-3 / (np.linalg.norm(drift, axis=1).max() + 1e-12)
-        )
+        slide = excursion @ b.T
+        size = rng.uniform(2.0, 5.0) * 1e-3 if drift else 0.0
+        lab[:, m] += slide * (size / (np.linalg.norm(slide, axis=1).max() + 1e-12))
     lab += rng.normal(scale=noise_mm * 1e-3, size=lab.shape)
     gaps = []
     if rng.uniform() < gap_probability:

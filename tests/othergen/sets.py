@@ -186,6 +186,8 @@ def make_set(
     seed: int = 0,
     starts: Mapping[str, tuple[tuple[float, float], float]] | None = None,
     trials_per: Mapping[str, int] | None = None,
+    drift: bool = True,
+    jitter: bool = True,
 ) -> Path:
     """Write one subject's set: ``postures`` × ``trials`` recordings of ``mix`` (SI weights) in
     ``fmt`` (trc, csv, vicon) and ``truth.json``.  Written to a temporary folder first and
@@ -193,7 +195,10 @@ def make_set(
 
     ``starts``: other conditions than Table 2's, name → ((θ1, θ2) degrees, mean duration s),
     recorded in place of ``postures`` (with the same jitter); ``trials_per``: trials of a
-    condition when not ``trials`` (an experimental design's allocation)."""
+    condition when not ``trials`` (an experimental design's allocation).  ``drift`` and
+    ``jitter`` False leave out the soft-tissue drift and the trials' spread of rest posture and
+    duration (every trial then the nominal plan), with the same random draws otherwise: what
+    each part of the recording model does to a fit."""
     if fmt not in FORMATS:
         raise ValueError(f"fmt must be one of {', '.join(FORMATS)}, not {fmt!r}")
     unknown = set(mix) - set(COSTS)
@@ -222,10 +227,12 @@ def make_set(
             n_trials = trials if trials_per is None else int(trials_per.get(posture, trials))
             for j in range(n_trials):
                 trng = np.random.default_rng([seed, 1, pi, j])
-                theta0 = theta_nom + np.radians(trng.uniform(-JITTER_DEG, JITTER_DEG, size=2))
-                duration = dur_nom * (1 + trng.uniform(-DURATION_SPREAD, DURATION_SPREAD))
+                spread = float(jitter)
+                d_theta = np.radians(trng.uniform(-JITTER_DEG, JITTER_DEG, size=2))
+                theta0 = theta_nom + spread * d_theta
+                duration = dur_nom * (1 + spread * trng.uniform(-DURATION_SPREAD, DURATION_SPREAD))
                 p = plan(mix, theta0, duration, subject, guess=centre)
-                rec = record(p, fmt, trng, placement, rate=rate, noise_mm=noise_mm)
+                rec = record(p, fmt, trng, placement, rate=rate, noise_mm=noise_mm, drift=drift)
                 name = f"{posture}_trial{j + 1:02d}{FORMATS[fmt]}"
                 write(rec, work / name, fmt)
                 contribs.append(p.contributions)
@@ -253,6 +260,8 @@ def make_set(
             "up": UP[fmt],
             "rate_hz": rate,
             "noise_mm": noise_mm,
+            "drift": drift,
+            "jitter": jitter,
             "seed": seed,
             "placement": {
                 "shoulder_z_up_m": placement.shoulder.tolist(),
