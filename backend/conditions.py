@@ -67,36 +67,3 @@ def condition_trials(trials: Iterable[Trial]) -> dict[str, list[int]]:
     for t in trials:
         out.setdefault(t.condition_used or "", []).append(t.id)
     return out
-
-
-def resolve_target(
-    explicit: str | None, tasks: Iterable[tuple[int, str | None]]
-) -> tuple[str, str]:
-    """The target of a job on these trials ((id, task) pairs) and why, or a ValueError naming
-    the trials when it cannot be chosen.  Never a bar for trials recorded with point targets;
-    trials that do not say their task keep the paper's bar, and the reason says so."""
-    by_task: dict[str | None, list[int]] = {}
-    for tid, task in tasks:
-        by_task.setdefault(task, []).append(tid)
-    point, bar = by_task.get("point", []), by_task.get("bar", [])
-    if explicit == "bar" and point:
-        raise ValueError(
-            f"trials {point} were recorded with point targets: target 'bar' would fit a bar they "
-            "never had; give target 'point' or leave it out"
-        )
-    if explicit is not None:
-        return explicit, "asked for"
-    if point and bar:
-        raise ValueError(
-            f"the trials mix tasks (bar: {bar}, point: {point}): choose trial_ids of one task, "
-            "or give target"
-        )
-    if point:
-        return "point", "the trials' task: point targets (each condition's measured end point)"
-    if bar and not by_task.get(None):
-        return "bar", "the trials' task: a bar"
-    unsaid = by_task.get(None, [])
-    return "bar", (
-        f"trials {unsaid} do not say their task: the paper's bar (set their task to 'point' "
-        "for point targets)"
-    )

@@ -82,8 +82,9 @@ def _load_ue_adl(session: Session, folder: Path, participants: tuple[str, ...]) 
         static_path = folder / name / f"{name}_static.csv"
         static = (static_path.read_bytes(), static_path.name) if static_path.is_file() else None
         for path in sorted((folder / name).glob(f"{name}FR[0-9].csv")):
+            # the fingertip touches a target on the table: point targets, no bar
             trial: Trial = build_trial(
-                subject, path.read_bytes(), path.name, static=static, condition="FR"
+                subject, path.read_bytes(), path.name, static=static, condition="FR", task="point"
             )
             session.add(trial)
             loaded["trials"] += 1
@@ -118,9 +119,10 @@ def _load_synthetic(session: Session, folder: Path, n_subjects: int, trials: int
         for trial in manifest["trials"]:
             if trial["subject"] == record["name"]:
                 path = folder / trial["file"]
-                session.add(
-                    build_trial(subject, path.read_bytes(), path.name, condition=trial["condition"])
+                row = build_trial(  # reachlab.synth plans every reach to the paper's bar
+                    subject, path.read_bytes(), path.name, condition=trial["condition"], task="bar"
                 )
+                session.add(row)
                 loaded["trials"] += 1
         loaded["subjects"] += 1
     session.commit()

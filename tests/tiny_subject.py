@@ -45,3 +45,36 @@ def upload_tiny(
         )
         assert r.status_code == 201, r.text
     return subject["id"]
+
+
+def point_reaches(
+    folder: Path, record: dict[str, Any], ends: dict[str, tuple[float, float]], trials: int = 2
+) -> list[tuple[Path, str]]:
+    """Reaches of the tiny subject to point targets, no bar: from each condition's start
+    posture (P1, P2, ...) to its end point (shoulder frame, m), a minimum-jerk course in joint
+    angles drawn as ``reachlab.synth`` draws its markers (TRC files).  [(path, condition)]."""
+    import numpy as np
+
+    from reachlab.arm import POSTURES, Subject, inverse_kinematics
+    from reachlab.features import min_jerk
+    from reachlab.io import write_trc
+    from reachlab.synth import MARKERS, RATE_HZ, REST_S, markers_from_angles
+
+    subject = Subject.from_anthropometry(record["mass"], record["height"])
+    rng = np.random.default_rng(24)
+    out = []
+    for condition, end in ends.items():
+        start, stop = POSTURES[condition].theta, np.array(inverse_kinematics(subject, *end))
+        for k in range(trials):
+            s = min_jerk(np.linspace(0.0, 1.0, round(0.7 * RATE_HZ) + 1))[:, None]
+            theta = start + s * (stop - start)
+            rest = round(REST_S * RATE_HZ)
+            theta = np.vstack(
+                [np.repeat(theta[:1], rest, 0), theta, np.repeat(theta[-1:], rest, 0)]
+            )
+            path = folder / f"point_{condition}_{k + 1}.trc"
+            write_trc(
+                path, list(MARKERS), markers_from_angles(subject, theta, rng, up="y") / 1e3, RATE_HZ
+            )
+            out.append((path, condition))
+    return out

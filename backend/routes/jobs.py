@@ -19,7 +19,6 @@ from starlette.concurrency import run_in_threadpool
 
 from backend.auth import audit
 from backend.cache import cached_json
-from backend.conditions import resolve_target
 from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, mark_sent, plan_parts
@@ -44,6 +43,7 @@ from backend.schemas import (
 )
 from backend.science import subject_model
 from backend.security import report_policy
+from backend.targets import TrialFacts, resolve_target, trial_facts
 from reachlab.tables import csv_records
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -61,25 +61,24 @@ def _check_trials(session: Session, body: IocJob | CompareJob) -> str:
     if body.subject_id is None:
         raise _unprocessable(f"a {body.kind} job needs subject_id")
     ids = body.params.trial_ids
-    query = select(Trial.id, Trial.subject_id, Trial.condition, Trial.task).where(
-        Trial.subject_id == body.subject_id
-    )
-    rows = session.execute(query.where(Trial.id.in_(ids)) if ids else query).all()
+    where = [Trial.subject_id == body.subject_id, *([Trial.id.in_(ids)] if ids else [])]
+    facts, bar_x = trial_facts(session, where)
     if ids:
-        missing = sorted(set(ids) - {r.id for r in rows})
+        missing = sorted(set(ids) - {f.id for f in facts})
         if missing:
             raise _unprocessable(f"trials {missing} do not exist or belong to another subject")
-    elif not rows:
+    elif not facts:
         raise _unprocessable(f"subject {body.subject_id} has no trial to fit")
-    return _choose_target(body, [(r.id, r.task) for r in rows])
+    return _choose_target(body, facts, bar_x)
 
 
 def _choose_target(
-    body: IocJob | CompareJob | StudyJob, tasks: list[tuple[int, str | None]]
+    body: IocJob | CompareJob | StudyJob, facts: list[TrialFacts], bar_x: dict[int, float]
 ) -> str:
-    """The job's target from what the trials say of their task; the reason, stored with it."""
+    """The job's target from what was asked, the trials' task or their end points; the reason,
+    stored with it."""
     try:
-        body.params.target, reason = resolve_target(body.params.target, tasks)
+        body.params.target, reason = resolve_target(body.params.target, facts, bar_x)
     except ValueError as exc:
         raise _unprocessable(str(exc)) from None
     return reason
@@ -97,10 +96,8 @@ def _check_study(session: Session, body: StudyJob) -> str:
     if missing:
         raise _unprocessable(f"subjects {missing} do not exist or have no trials")
     body.params.subject_ids = list(dict.fromkeys(ids))
-    tasks = session.execute(
-        select(Trial.id, Trial.task).where(Trial.subject_id.in_(body.params.subject_ids))
-    ).all()
-    reason = _choose_target(body, [(r.id, r.task) for r in tasks])
+    facts, bar_x = trial_facts(session, [Trial.subject_id.in_(body.params.subject_ids)])
+    reason = _choose_target(body, facts, bar_x)
     resamples = len(body.params.subject_ids) * body.params.bootstrap
     if resamples > MAX_STUDY_RESAMPLES:
         raise _unprocessable(

@@ -47,9 +47,11 @@ Evaluations = Annotated[int, Field(ge=1, le=100_000), JsonNumber]
 Target = Literal["bar", "point"]
 TARGET_DOC = (
     "bar: the bar (free height); point: each condition's measured end point; null (the "
-    "default): from the trials' task (backend.conditions.resolve_target): point when they were "
-    "recorded with point targets, the bar when they say bar or do not say; the stored params "
-    "name the target chosen and why (target_reason)"
+    "default): from the trials' task (backend.targets.resolve_target): point when they were "
+    "recorded with point targets, the bar when they say bar; trials that do not say get the bar "
+    "only when their conditions' end points show one (one forward distance, the model's 0.85 L, "
+    "within 3 cm; heights 10 cm apart or more), else point; the stored params name the target "
+    "chosen and why (target_reason)"
 )
 Metric = Annotated[
     Literal["phi1", "phi2"],

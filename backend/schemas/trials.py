@@ -25,7 +25,7 @@ Task = Literal["bar", "point"]
 TASK_DOC = (
     "the reaching task: bar (a vertical bar, at bar_distance or the paper's 0.85 L) or point "
     "(point targets: jobs fit each condition's measured end point); null: not said (a "
-    "bar_distance given says bar)"
+    "bar_distance given says bar; jobs then read the task from the end points)"
 )
 ONSET_DOC = (
     "how movement onset and offset are found: paper (the default) or ue-adl, as the UE-ADL "

@@ -541,7 +541,7 @@ export async function trialView(ctx) {
     h("dt", {}, "subject"), h("dd", {}, subject ? h("a", { href: href("/trials", { subject_id: subject.id }) }, `${subject.name} (#${subject.id})`) : trial.subject_id),
     subject && Object.keys(subject.attributes || {}).length ? [h("dt", {}, "subject attributes"), h("dd", {}, attributesText(subject.attributes))] : null,
     h("dt", {}, "condition"), h("dd", { id: "trial-condition" }, trial.condition ? trial.condition : trial.condition_used ? `${trial.condition_used} (start-posture group; no label given)` : "–"),
-    h("dt", {}, "task"), h("dd", { id: "trial-task" }, { bar: "a vertical bar", point: "point targets (jobs fit the measured end point)" }[trial.task] || "not said (jobs use the paper's bar unless told otherwise)"),
+    h("dt", {}, "task"), h("dd", { id: "trial-task" }, { bar: "a vertical bar", point: "point targets (jobs fit the measured end point)" }[trial.task] || "not said (a job takes the bar only when the trials' end points show one, else their measured end points)"),
     h("dt", {}, "file"), h("dd", {}, h("a", { href: `/trials/${id}/file` }, trial.filename || trial.file_name || "original file")),
     h("dt", {}, "format / rate"), h("dd", {}, `${fmt(trial.fmt)} · ${fmt(trial.rate)} Hz · ${fmt(trial.n_frames)} frames`),
     trial.static_filename ? [h("dt", {}, "static trial"), h("dd", {}, trial.static_filename)] : null,

@@ -469,15 +469,15 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
         },
         "ioc": {
             "trial_ids": None, "metric": "phi1", "method": "fast", "costs": None,
-            "fixed": "auto", "starts": 1, "target": "bar", "max_evaluations": None,
+            "fixed": "auto", "starts": 1, "target": "point", "max_evaluations": None,
             "nodes": None, **NO_ASSESSMENT,
         },
         "compare": {
-            "models": None, "trial_ids": None, "target": "bar", "nodes": None,
+            "models": None, "trial_ids": None, "target": "point", "nodes": None,
             "bar_cost_models": None, "bar_step": 0.03,
         },
         "study": {
-            "ioc_method": "fast", "metric": "phi1", "target": "bar", "models": None,
+            "ioc_method": "fast", "metric": "phi1", "target": "point", "models": None,
             "max_evaluations": None, "costs": None, **NO_ASSESSMENT,
         },
     }  # fmt: skip
@@ -497,8 +497,10 @@ def test_omitted_params_store_the_defaults(client, request, shared_data: Path) -
                     subjects = params.pop("subject_ids")
                     assert subject["id"] in subjects
                     parts = len(subjects) + 1
-                if kind != "simulate":  # the target chosen from the trials' task, and why
-                    assert "do not say their task" in params.pop("target_reason"), kind
+                if kind != "simulate":  # one UE-ADL reach, its task not said: never a bar
+                    reason = params.pop("target_reason")
+                    assert "do not say their task" in reason, kind
+                    assert "one condition (FR), and one end point cannot show a bar" in reason
                 assert params == defaults, kind
                 assert job["parts_total"] == parts
     finally:
