@@ -11,8 +11,9 @@ Each view is opened in headless chromium, alternately on either server, ``--repe
 cold (a new browser context, empty cache) and warm (a reload in the same context).  A view's
 paint time is from navigation start to the first animation frame at which its content is in
 the page: the table rows of a list, the figures of a trial or a job that stand in the first
-screen (1400 x 900).  ``done`` is when the view said it had drawn itself
-(``#main[data-rendered]``) and every figure of the page is drawn.
+screen (1400 x 900), drawn by Plotly or as their still preview (frontend/preview.js);
+``interactive`` is when Plotly has drawn those figures.  ``done`` is when the view said it had
+drawn itself (``#main[data-rendered]``) and every figure of the page is drawn.
 Also reported per view: requests and bytes over the wire, the slowest resources.
 
 Usage: .venv/bin/python bench/dashboard.py [--repeats 5] [--before 8f1e37d] [--nodes N]
@@ -48,14 +49,18 @@ VIEWPORT = {"width": 1400, "height": 900}
 REDIS_DB = 11  # this benchmark's own Redis database (service.py uses 12, the tests 13-15)
 
 # In the page before any of its scripts: each animation frame, is the view's content there?
+# __paint: the first frame with the view's content; __interactive: with Plotly's figures (the
+# same frame for a list, and where no still preview came first).
 PROBE = """
 (cond) => {
   window.__paint = null;
-  const test = new Function(`return (${cond})()`);
+  window.__interactive = null;
+  const check = new Function(`return (${cond})`)();
+  const test = (sel) => { try { return !!check(sel); } catch (e) { return false; } };
   const tick = () => {
-    let ok = false;
-    try { ok = !!test(); } catch (e) { ok = false; }
-    if (ok) window.__paint = performance.now();
+    const now = performance.now();
+    if (window.__paint === null && test('.main-svg, .plot-preview')) window.__paint = now;
+    if (test('.main-svg')) window.__interactive = now;
     else requestAnimationFrame(tick);
   };
   requestAnimationFrame(tick);
@@ -63,11 +68,12 @@ PROBE = """
 """
 # A list: rows with a link (not "Loading…", not the empty row).
 LIST = "() => document.querySelectorAll('#main table.data tbody tr a').length > 0"
-# Figures: at least one drawn, and every figure card in the first screen drawn.
-FIGURES = """() => {
+# Figures: at least one drawn, and every figure card in the first screen drawn (``sel``: by
+# Plotly, or also as the still preview of frontend/preview.js).
+FIGURES = """(sel) => {
   const plots = [...document.querySelectorAll('#main .plot')];
   const inView = plots.filter((p) => p.getBoundingClientRect().top < innerHeight);
-  return inView.length > 0 && inView.every((p) => p.querySelector('.main-svg'));
+  return inView.length > 0 && inView.every((p) => p.querySelector(sel));
 }"""
 DONE = """(h) => document.getElementById('main').dataset.rendered === h
   && [...document.querySelectorAll('#main .plot')].every((p) => p.querySelector('.main-svg'))
@@ -182,7 +188,7 @@ def measure(browser, url: str, hash_: str, cond: str) -> dict:
                 page.goto(f"/{hash_}")
             else:
                 page.reload()
-            page.wait_for_function("() => window.__paint !== null", polling=50)
+            page.wait_for_function("() => window.__interactive !== null", polling=50)
             page.wait_for_function(DONE, arg=hash_, polling=50)
             timing = page.evaluate(
                 """() => {
@@ -190,6 +196,7 @@ def measure(browser, url: str, hash_: str, cond: str) -> dict:
                 const nav = performance.getEntriesByType('navigation')[0];
                 return {
                   paint: window.__paint,
+                  interactive: window.__interactive,
                   done: performance.now(),
                   requests: res.length + 1,
                   kB: (nav.transferSize + res.reduce((a, r) => a + r.transferSize, 0)) / 1024,
@@ -211,6 +218,7 @@ def summarise(runs: list[dict]) -> dict:
 
     return {
         "paint_ms": med("cold", "paint"),
+        "interactive_ms": med("cold", "interactive"),
         "done_ms": med("cold", "done"),
         "warm_paint_ms": med("warm", "paint"),
         "warm_done_ms": med("warm", "done"),
@@ -260,9 +268,14 @@ def main() -> None:
         if (ROOT / rel).is_file():
             (after / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, after / rel)
-    # the npm packages (Plotly's partial bundle) are not in git: the after tree uses this one's
+    # the npm packages (Plotly's partial bundle) are not in git: the after tree uses this one's,
+    # and so does the before tree when it pins the same packages (else it would be measured
+    # with the full 4.8 MB bundle, the fallback, and seem slower than its code is)
     if (ROOT / "node_modules").is_dir():
         (after / "node_modules").symlink_to(ROOT / "node_modules")
+        lock = "package-lock.json"
+        if (before / lock).is_file() and (before / lock).read_bytes() == (ROOT / lock).read_bytes():
+            (before / "node_modules").symlink_to(ROOT / "node_modules")
     result: dict = {"machine": {"cpus": os.cpu_count(), "loadavg_1m": os.getloadavg()[0]}}
     procs = []
     try:

@@ -10,20 +10,20 @@
 //   #/study?job=ID           across subjects (a study job, or assembled from IOC jobs)
 import { api } from "./api.js";
 import { parseHash } from "./router.js";
-import { clear, errorBox, h, loadPlotly } from "./ui.js";
+import { clear, errorBox, h } from "./ui.js";
 import { subjectsView, trialsView, trialView } from "./views/data.js";
 import { jobsView, jobView } from "./views/jobs.js";
 import { studyView } from "./views/study.js";
 
-// [path, nav entry, view, draws figures (Plotly starts loading beside the view's requests)]
+// [path, nav entry, view] (boot.js knows which draw figures: it preloads Plotly for those)
 const ROUTES = [
-  [/^\/?$/, "subjects", () => subjectsView, false],
-  [/^\/subjects$/, "subjects", () => subjectsView, false],
-  [/^\/trials$/, "trials", () => trialsView, false],
-  [/^\/trials\/(\d+)$/, "trials", () => trialView, true],
-  [/^\/jobs$/, "jobs", () => jobsView, false],
-  [/^\/jobs\/(\d+)$/, "jobs", () => jobView, true],
-  [/^\/study$/, "study", () => studyView, true],
+  [/^\/?$/, "subjects", () => subjectsView],
+  [/^\/subjects$/, "subjects", () => subjectsView],
+  [/^\/trials$/, "trials", () => trialsView],
+  [/^\/trials\/(\d+)$/, "trials", () => trialView],
+  [/^\/jobs$/, "jobs", () => jobsView],
+  [/^\/jobs\/(\d+)$/, "jobs", () => jobView],
+  [/^\/study$/, "study", () => studyView],
 ];
 
 let cleanup = null;
@@ -53,7 +53,6 @@ async function render() {
     return;
   }
   const params = path.match(route[0]).slice(1);
-  if (route[3]) loadPlotly().catch(() => {}); // (a failure is shown where a figure would be)
   clear(main, h("p", { class: "muted" }, "Loading…"));
   const view = route[2]();
   const ctx = {

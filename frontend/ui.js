@@ -1,5 +1,7 @@
 // Small DOM, table, figure and CSV helpers shared by the views.
 
+import { preview } from "./preview.js";
+
 export function h(tag, attrs = {}, ...children) {
   const el = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs || {})) {
@@ -131,14 +133,11 @@ export function loadPlotly() {
   if (window.Plotly) return Promise.resolve(window.Plotly);
   if (!plotlyLoading) {
     plotlyLoading = new Promise((resolve, reject) => {
-      // the one boot.js started for a page opened on a view with figures, else a new one
-      let s = document.getElementById("plotly-js");
-      if (!s) {
-        s = document.createElement("script");
-        s.id = "plotly-js";
-        s.src = document.documentElement.dataset.plotly || "/static/plotly.min.js";
-        document.head.append(s);
-      }
+      // from the copy boot.js preloaded for a page opened on a view with figures, if any
+      const s = document.createElement("script");
+      s.id = "plotly-js";
+      s.src = document.documentElement.dataset.plotly || "/static/plotly.min.js";
+      document.head.append(s);
       s.addEventListener("load", () => resolve(window.Plotly));
       s.addEventListener("error", () => {
         plotlyLoading = null; // tried again by the next figure
@@ -150,7 +149,7 @@ export function loadPlotly() {
   return plotlyLoading;
 }
 
-const waiting = []; // figures to draw: {gd, draw, tries}
+const waiting = []; // figures to draw: {gd, draw, sketch, tries}
 const drawing = new Map(); // gd -> promise of its drawing
 let pumping = false;
 const frame = () => new Promise((r) => requestAnimationFrame(() => setTimeout(r, 0)));
@@ -164,8 +163,13 @@ async function pump() {
   if (pumping) return;
   pumping = true;
   try {
+    // every waiting figure's still preview on the screen first, then Plotly's start-up
+    await frame();
+    for (const w of waiting) w.sketch();
+    await frame();
     await loadPlotly();
     while (waiting.length) {
+      for (const w of waiting) w.sketch(); // figures added to the page since
       // on the screen first, then the rest of the page, then those not (yet) in it
       let i = waiting.findIndex((w) => w.gd.isConnected && onScreen(w.gd));
       if (i < 0) i = Math.max(0, waiting.findIndex((w) => w.gd.isConnected));
@@ -232,9 +236,23 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
   parent.append(card);
   let done;
   gd.drawn = new Promise((r) => (done = r));
+  const lay = () => baseLayout(layout);
+  let sketched = null;
+  // a still SVG of the figure until Plotly has drawn it (preview.js); once, when in the page
+  const sketch = () => {
+    if (sketched || gd.data || !gd.isConnected || !gd.clientWidth) return;
+    try {
+      sketched = preview(resolved, lay(), gd.clientWidth, gd.clientHeight);
+      gd.append(sketched);
+    } catch (err) {
+      console.warn("no preview:", err); // the figure itself still comes
+      sketched = true;
+    }
+  };
+  let resolved = null;
   async function plot() {
     const Plotly = window.Plotly;
-    await Plotly.newPlot(gd, await traces, baseLayout(layout), {
+    await Plotly.newPlot(gd, await traces, lay(), {
       ...CONFIG,
       toImageButtonOptions: { format: "png", filename: fname, width: 1000, height },
       // the modebar's camera gives PNG; this one gives SVG
@@ -242,6 +260,7 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
         { name: "Download plot as SVG", icon: Plotly.Icons.disk, click: () => img("svg") },
       ],
     });
+    if (sketched instanceof Node) sketched.remove();
     done(gd);
     // Plotly sizes a figure once; the grid around it may still change as later cards arrive.
     let pending = false;
@@ -264,13 +283,15 @@ export function figure(parent, { id, title, caption, traces, layout, height = 42
     drawing.set(gd, p);
     return p;
   };
-  const enqueue = () => {
-    waiting.push({ gd, draw, tries: 0 });
+  const enqueue = (value) => {
+    resolved = value;
+    waiting.push({ gd, draw, sketch, tries: 0 });
+    requestAnimationFrame(sketch); // before this frame's paint: the view is in the page by then
     pump();
   };
   if (traces && typeof traces.then === "function") {
     traces.then(enqueue, (err) => gd.replaceChildren(errorBox(err)));
-  } else enqueue();
+  } else enqueue(traces);
   return gd;
 }
 

@@ -64,3 +64,24 @@ def test_every_imported_name_is_exported() -> None:
             missing += [f"{path.relative_to(FRONTEND)}: {n} from {target.name}"
                         for n in names if n not in exported]  # fmt: skip
     assert not missing, missing
+
+
+def reachable(g: dict[Path, set[Path]], start: Path) -> set[Path]:
+    seen, todo = set(), [start]
+    while todo:
+        for t in g[todo.pop()] - seen:
+            seen.add(t)
+            todo.append(t)
+    return seen
+
+
+def test_index_preloads_exactly_the_modules_app_js_imports() -> None:
+    """index.html fetches app.js's whole import tree at once (<link rel="modulepreload">): a
+    module missing from the list is found three round trips late, one listed but no longer
+    imported is downloaded for nothing."""
+    html = (FRONTEND / "index.html").read_text(encoding="utf-8")
+    listed = {(FRONTEND / href).resolve() for href in re.findall(
+        r'<link rel="modulepreload" href="/static/([^"]+)">', html)}  # fmt: skip
+    needed = reachable(graph(), (FRONTEND / "app.js").resolve())
+    assert FRONTEND / "views" / "results.js" in needed  # imported through jobs.js, not app.js
+    assert listed == needed, {"not preloaded": needed - listed, "not imported": listed - needed}
