@@ -52,10 +52,9 @@ REDIS_DB = 11  # this benchmark's own Redis database (service.py uses 12, the te
 # __paint: the first frame with the view's content; __interactive: with Plotly's figures (the
 # same frame for a list, and where no still preview came first).
 PROBE = """
-(cond) => {
+(check) => {
   window.__paint = null;
   window.__interactive = null;
-  const check = new Function(`return (${cond})`)();
   const test = (sel) => { try { return !!check(sel); } catch (e) { return false; } };
   const tick = () => {
     const now = performance.now();
@@ -78,6 +77,12 @@ FIGURES = """(sel) => {
 DONE = """(h) => document.getElementById('main').dataset.rendered === h
   && [...document.querySelectorAll('#main .plot')].every((p) => p.querySelector('.main-svg'))
   && !document.querySelector('#job-result:not([data-ready])')"""
+# The study report (GET /jobs/{id}/report.html, a page of its own): its first figure drawn by
+# Plotly, or as its still preview; done when every figure is.
+REPORT = """(sel) => { const f = document.querySelector('.figure');
+  return !!f && !!f.querySelector(sel); }"""
+REPORT_DONE = """() => [...document.querySelectorAll('.figure')].every((f) =>
+  f.querySelector('.main-svg'))"""
 
 
 def start_api_in(tree: Path, env: dict, log: Path) -> tuple[service.Proc, str]:
@@ -172,6 +177,7 @@ def views(content: dict) -> dict[str, tuple[str, str]]:
         "job_study": (f"#/jobs/{jobs['study']}", FIGURES),
         "job_simulate": (f"#/jobs/{jobs['simulate']}", FIGURES),
         "study": (f"#/study?job={jobs['study']}", FIGURES),
+        "report": (f"jobs/{jobs['study']}/report.html", REPORT),
     }
 
 
@@ -180,7 +186,7 @@ def measure(browser, url: str, hash_: str, cond: str) -> dict:
     ctx = browser.new_context(viewport=VIEWPORT, base_url=url)
     page = ctx.new_page()
     page.set_default_timeout(120_000)
-    page.add_init_script(f"({PROBE})({json.dumps(cond)})")
+    page.add_init_script(f"({PROBE})({cond})")  # code, not a string: no eval under a CSP
     out = {}
     try:
         for phase in ("cold", "warm"):
@@ -189,7 +195,8 @@ def measure(browser, url: str, hash_: str, cond: str) -> dict:
             else:
                 page.reload()
             page.wait_for_function("() => window.__interactive !== null", polling=50)
-            page.wait_for_function(DONE, arg=hash_, polling=50)
+            done = REPORT_DONE if cond == REPORT else DONE
+            page.wait_for_function(done, arg=hash_, polling=50)
             timing = page.evaluate(
                 """() => {
                 const res = performance.getEntriesByType('resource');

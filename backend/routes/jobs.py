@@ -23,6 +23,7 @@ from backend.db import run_in_session
 from backend.deps import CallerDep, WriteAccess
 from backend.dispatch import enqueue, initial_parts, mark_sent, plan_parts
 from backend.models import TERMINAL, Job, JobPart, Result, Subject, Trial, utcnow
+from backend.plotlyjs import plotly_bundle
 from backend.problems import ApiProblem, not_found
 from backend.responses import json_bytes, json_response
 from backend.rows import lock, locked
@@ -384,7 +385,11 @@ async def get_study_report(job_id: JobId) -> Response:
     job, result = await run_in_session(lambda session: _study_aggregate(session, job_id))
     nonce = secrets.token_urlsafe(16)
     html = await run_in_threadpool(
-        html_report, result, title=f"reachlab study (job {job.id})", nonce=nonce
+        html_report,
+        result,
+        title=f"reachlab study (job {job.id})",
+        nonce=nonce,
+        plotlyjs=plotly_bundle()[1].decode(),  # the dashboard's: the partial bundle when there
     )
     return Response(
         html,

@@ -299,20 +299,33 @@ def _icon() -> str:
     return "data:image/svg+xml;base64," + base64.b64encode(svg).decode()
 
 
+def _bundle(plotlyjs: str | None) -> str:
+    from plotly.offline import get_plotlyjs
+
+    js = get_plotlyjs() if plotlyjs is None else plotlyjs
+    if "</script" in js.lower():  # it is inlined in a <script> element: it must not end it
+        raise ValueError("the plotly.js bundle contains '</script': it cannot be inlined")
+    return js
+
+
 def html_report(
-    result: Mapping[str, Any], title: str = "reachlab study", nonce: str | None = None
+    result: Mapping[str, Any],
+    title: str = "reachlab study",
+    nonce: str | None = None,
+    plotlyjs: str | None = None,
 ) -> str:
     """One self-contained HTML page: the study's figures (Plotly, inlined) and tables.
 
     Every value (subject names come from users) goes through Jinja2's autoescape; the figures'
     JSON sits in non-executable ``application/json`` scripts, escaped for that context.
     ``nonce`` marks the page's two scripts for a Content-Security-Policy that allows no other.
+    ``plotlyjs``: the plotly.js bundle to inline (None: the plotly package's full one, 4.6 MB);
+    the figures are bar charts, so a partial bundle with bars does (the service's: 1.2 MB).
     """
     from jinja2 import Environment, FileSystemLoader
     from jinja2.utils import htmlsafe_json_dumps
     from markupsafe import Markup
     from plotly.io.json import to_json_plotly
-    from plotly.offline import get_plotlyjs
 
     contrib = result["contributions"]
     dp = result["delta_paths_cm2"]
@@ -367,7 +380,7 @@ def html_report(
         conditions=", ".join(result.get("conditions") or []),
         icon=_icon(),
         # Trusted: plotly's own bundle (it contains no "</script"), and the attribute text.
-        plotlyjs=Markup(get_plotlyjs()),
+        plotlyjs=Markup(_bundle(plotlyjs)),
         nonce_attr=Markup(f' nonce="{nonce}"') if nonce else "",
         figures=[htmlsafe_json_dumps(f, dumps=to_json_plotly) for f in _figures(result)],
         figure_width=FIGURE_WIDTH,
