@@ -118,14 +118,17 @@ async function showKey(btn) {
   }
 }
 
-async function keyButton() {
-  const btn = document.getElementById("token-button");
-  // A token kept by an earlier version of this page moves to the cookie, then leaves storage.
+// A token kept by an earlier version of this page moves to the cookie, then leaves storage.
+async function moveOldKey() {
   const old = localStorage.getItem("reachlab.token");
   if (old) {
     localStorage.removeItem("reachlab.token");
     await api("/session", { method: "POST", key: old }).catch((err) => console.warn(err));
   }
+}
+
+function keyButton() {
+  const btn = document.getElementById("token-button");
   btn.addEventListener("click", async () => {
     const value = prompt("API key (empty to forget the one in use):", "");
     if (value === null) return;
@@ -138,10 +141,15 @@ async function keyButton() {
     await showKey(btn);
     render();
   });
-  await showKey(btn);
+  return showKey(btn);
 }
 
 window.addEventListener("hashchange", render);
-keyButton().then(render);
+// The view's requests do not wait for the key button's: the cookie goes with them anyway (on a
+// loaded server GET /session took 50-230 ms before the first data request could leave).
+moveOldKey().then(() => {
+  render();
+  keyButton();
+});
 health();
 setInterval(health, 30000);

@@ -189,7 +189,10 @@ def test_dashboard_sends_the_key_it_was_given(browser, keyed_service: Service, s
         pg.set_default_timeout(90_000)
         goto(pg, "#/subjects")
         assert "API key" in pg.inner_text("#main")  # the 401, with what to do about it
-        assert pg.inner_text("#token-button") == "API key needed"
+        # the button asks GET /session beside the view's requests: its answer may come later
+        pg.wait_for_function(
+            "() => document.getElementById('token-button').textContent === 'API key needed'"
+        )
 
         pg.once("dialog", lambda d: d.accept(secret))
         pg.click("#token-button")
