@@ -9,20 +9,17 @@ import re
 
 import pytest
 
-from tests.tiny_subject import tiny_study, upload_tiny
+from tests.browser.test_assessment_view import tiny
+from tests.tiny_subject import upload_tiny
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return tiny_study(tmp_path_factory.mktemp("tiny-preview"))
+__all__ = ["tiny"]  # the module fixture, shared with the assessment test
 
 
 def test_trial_figures_are_previewed_then_drawn_by_plotly(page, service, tiny) -> None:
+    subject = upload_tiny(service.client(), tiny, "tiny-preview")
     pg, console = page
     api = service.client()
-    subject = upload_tiny(api, tiny, "tiny-preview")
     trial = api.get("/trials", params={"subject_id": subject, "limit": 1}).json()["items"][0]
     hand = api.get(f"/trials/{trial['id']}").json()["analysis"]["trajectory"]["hand"]
 
