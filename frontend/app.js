@@ -10,20 +10,20 @@
 //   #/study?job=ID           across subjects (a study job, or assembled from IOC jobs)
 import { api } from "./api.js";
 import { parseHash } from "./router.js";
-import { clear, errorBox, h, loadPlotly } from "./ui.js";
+import { clear, errorBox, h } from "./ui.js";
 import { subjectsView, trialsView, trialView } from "./views/data.js";
 import { jobsView, jobView } from "./views/jobs.js";
 import { studyView } from "./views/study.js";
 
-// [path, nav entry, view, draws figures (Plotly starts loading beside the view's requests)]
+// [path, nav entry, view] (boot.js knows which draw figures: it preloads Plotly for those)
 const ROUTES = [
-  [/^\/?$/, "subjects", () => subjectsView, false],
-  [/^\/subjects$/, "subjects", () => subjectsView, false],
-  [/^\/trials$/, "trials", () => trialsView, false],
-  [/^\/trials\/(\d+)$/, "trials", () => trialView, true],
-  [/^\/jobs$/, "jobs", () => jobsView, false],
-  [/^\/jobs\/(\d+)$/, "jobs", () => jobView, true],
-  [/^\/study$/, "study", () => studyView, true],
+  [/^\/?$/, "subjects", () => subjectsView],
+  [/^\/subjects$/, "subjects", () => subjectsView],
+  [/^\/trials$/, "trials", () => trialsView],
+  [/^\/trials\/(\d+)$/, "trials", () => trialView],
+  [/^\/jobs$/, "jobs", () => jobsView],
+  [/^\/jobs\/(\d+)$/, "jobs", () => jobView],
+  [/^\/study$/, "study", () => studyView],
 ];
 
 let cleanup = null;
@@ -53,7 +53,6 @@ async function render() {
     return;
   }
   const params = path.match(route[0]).slice(1);
-  if (route[3]) loadPlotly().catch(() => {}); // (a failure is shown where a figure would be)
   clear(main, h("p", { class: "muted" }, "Loading…"));
   const view = route[2]();
   const ctx = {
@@ -119,14 +118,17 @@ async function showKey(btn) {
   }
 }
 
-async function keyButton() {
-  const btn = document.getElementById("token-button");
-  // A token kept by an earlier version of this page moves to the cookie, then leaves storage.
+// A token kept by an earlier version of this page moves to the cookie, then leaves storage.
+async function moveOldKey() {
   const old = localStorage.getItem("reachlab.token");
   if (old) {
     localStorage.removeItem("reachlab.token");
     await api("/session", { method: "POST", key: old }).catch((err) => console.warn(err));
   }
+}
+
+function keyButton() {
+  const btn = document.getElementById("token-button");
   btn.addEventListener("click", async () => {
     const value = prompt("API key (empty to forget the one in use):", "");
     if (value === null) return;
@@ -139,10 +141,15 @@ async function keyButton() {
     await showKey(btn);
     render();
   });
-  await showKey(btn);
+  return showKey(btn);
 }
 
 window.addEventListener("hashchange", render);
-keyButton().then(render);
+// The view's requests do not wait for the key button's: the cookie goes with them anyway (on a
+// loaded server GET /session took 50-230 ms before the first data request could leave).
+moveOldKey().then(() => {
+  render();
+  keyButton();
+});
 health();
 setInterval(health, 30000);
