@@ -170,8 +170,8 @@ def main() -> None:
     )  # fmt: skip
     args = ap.parse_args()
     if args.pool:
-        merged = {r["set"]: r for f in args.pool for r in json.loads(f.read_text())["sets"]}
         runs = [json.loads(f.read_text()) for f in args.pool]
+        merged = {r["set"]: r for run in runs for r in run["sets"]}
         out = {
             "benchmark": "calibration_othergen",
             "merged_from": [str(f) for f in args.pool],
@@ -182,10 +182,9 @@ def main() -> None:
             "pooled": pooled(list(merged.values())),
             "sets": list(merged.values()),
         }  # fmt: skip
-        text = json.dumps(out, indent=1)
         if args.out:
-            args.out.write_text(text)
-        print(text)
+            args.out.write_text(json.dumps(out, indent=1))
+        _print(out)
         return
     names = args.sets.split(",") if args.sets else sorted(
         p.name for p in args.sets_dir.iterdir() if (p / "truth.json").exists()
@@ -206,6 +205,10 @@ def main() -> None:
         }
         if args.out:
             args.out.write_text(json.dumps(out, indent=1))
+    _print(out)
+
+
+def _print(out: dict[str, Any]) -> None:
     json.dump(out, sys.stdout, indent=1)
     sys.stdout.write("\n")
 

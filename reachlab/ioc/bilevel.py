@@ -176,6 +176,23 @@ def _mean_shares(ev: Evaluation) -> np.ndarray:
     return np.mean([r.contributions for r in ev.records], axis=0)
 
 
+# A fit this close to one cost is checked against that cost alone (run._vertex_check, and the
+# bootstrap's refits).
+VERTEX_SHARE = 0.5
+
+
+def dominant_vertex(best: Evaluation, searched: Sequence[int], r: np.ndarray) -> Search | None:
+    """The search fixed at ``best``'s dominant cost, whose x = 0 is that cost alone, when that
+    cost holds VERTEX_SHARE to 99.9 % of the fit; None otherwise (or with one searched cost)."""
+    shares = _mean_shares(best)
+    dom = int(np.argmax(shares))
+    if shares[dom] < VERTEX_SHARE or shares[dom] > 0.999 or len(searched) < 2:
+        return None
+    if dom not in searched:
+        return None
+    return Search(list(searched), dom, r)
+
+
 def _bobyqa(
     tracker: Tracker,
     search: Search,

@@ -181,6 +181,17 @@ def conditions_from_trials(
     return out
 
 
+def plan_alike(a: Sequence[Condition], b: Sequence[Condition]) -> bool:
+    """Whether two lists of conditions plan the same movements: start posture, duration and
+    end point alike, in order (then one's solutions are the other's)."""
+    return len(a) == len(b) and all(
+        np.array_equal(x.theta0, y.theta0)
+        and x.duration == y.duration
+        and x.end_point == y.end_point
+        for x, y in zip(a, b, strict=True)
+    )
+
+
 def resample_conditions(conditions: Sequence[Condition], seed: int, index: int) -> list[Condition]:
     """Resample ``index`` of the trials of every condition (with replacement, same counts): the
     bootstrap's resample k of ``seed`` (``reachlab.ioc.uncertainty``), the same in any process.

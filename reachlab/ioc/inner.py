@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from reachlab.arm import Subject
-from reachlab.ioc.conditions import Condition
+from reachlab.ioc.conditions import Condition, plan_alike
 from reachlab.ioc.measured import Matched, Nuisance, prediction
 from reachlab.ioc.metrics import Phi1
 from reachlab.modes import Energy, Target
@@ -160,10 +160,7 @@ class InnerEvaluator:
         one recording set with Φ of the same set."""
         if [c.name for c in conditions] != [c.name for c in self.conditions]:
             raise ValueError("use_recordings: the conditions must be the same ones, in order")
-        if same_ocps and any(
-            not np.array_equal(a.theta0, b.theta0) or a.duration != b.duration
-            for a, b in zip(conditions, self.conditions, strict=True)
-        ):
+        if same_ocps and not plan_alike(conditions, self.conditions):
             raise ValueError("use_recordings: the conditions' OCPs changed (same_ocps=False)")
         self.conditions, self.metrics = list(conditions), list(metrics)
         source = self.warm if archive is None else archive

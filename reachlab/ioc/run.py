@@ -224,10 +224,6 @@ def run_ioc(
     return result
 
 
-# A fit this close to one cost is checked against that cost alone (see _vertex_check).
-VERTEX_SHARE = 0.5
-
-
 def _vertex_check(
     tracker: Any,
     searched: list[int],
@@ -247,11 +243,10 @@ def _vertex_check(
     (bench/results/calibration_notes.md).  One OCP round at the dominant cost's vertex tells;
     a fit it does not beat is kept.  Returns the fixed cost of the best search."""
     best = tracker.best
-    shares = bl._mean_shares(best)
-    dom = int(np.argmax(shares))
-    if shares[dom] < VERTEX_SHARE or shares[dom] > 0.999 or len(searched) < 2:
+    search = bl.dominant_vertex(best, searched, r)
+    if search is None:
         return fixed
-    search = bl.Search(searched, dom, r)
+    dom = search.fixed
     x0 = np.zeros(len(search.free))
     tracker.label = f"vertex check ({COST_NAMES[dom]})"
     tracker.start_best = None

@@ -25,8 +25,8 @@ import numpy as np
 from reachlab.arm import Subject
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
-from reachlab.ioc.bilevel import Search, Tracker
-from reachlab.ioc.conditions import Condition, resample_conditions
+from reachlab.ioc.bilevel import Tracker, dominant_vertex
+from reachlab.ioc.conditions import Condition, plan_alike, resample_conditions
 from reachlab.ioc.excess import rank_quantile
 from reachlab.ioc.fast import fast_search_from
 from reachlab.ioc.metrics import make_metric
@@ -83,7 +83,7 @@ def _refit(
     # the same warm-start archive for every refit: a result does not depend on which
     # process ran which resamples before it
     ev.use_recordings(conds, metrics, warm, same_ocps=False)
-    if _same_ocps(setup.conditions, conds):
+    if plan_alike(setup.conditions, conds):
         seeded = rescored(seed_records, metrics)
     else:  # the resample moved the mean start or duration: α*'s OCPs are other movements
         solved = ev.solve_all(setup.alpha, None, sensitivity=True)
@@ -126,29 +126,16 @@ def _vertex_probe(tracker: Tracker, setup: Setup) -> str | None:
     search): the trust region stops short of a simplex corner by its kinks, so without this a
     pure cost's resamples end at 97-99 % and its percentile interval cannot reach 100 %.  The
     tracker keeps whichever fits better.  A note when the vertex won, else None."""
-    from reachlab.ioc.run import VERTEX_SHARE
-
     best = tracker.best
-    if best is None or best.failed or len(setup.searched) < 2:
+    if best is None or best.failed:
         return None
-    shares = mean_contributions(best.records)
-    dom = int(np.argmax(shares))
-    if shares[dom] < VERTEX_SHARE or shares[dom] > 0.999 or dom not in setup.searched:
+    search = dominant_vertex(best, setup.searched, setup.rescaling)
+    if search is None:
         return None
-    search = Search(list(setup.searched), dom, setup.rescaling)
     vertex = tracker(search.alpha(np.zeros(len(search.free))), sensitivity=False)
     if tracker.best is vertex:
-        return f"{COST_NAMES[dom]} alone fitted better than the refit's end"
+        return f"{COST_NAMES[search.fixed]} alone fitted better than the refit's end"
     return None
-
-
-def _same_ocps(a: Sequence[Condition], b: Sequence[Condition]) -> bool:
-    return all(
-        np.array_equal(x.theta0, y.theta0)
-        and x.duration == y.duration
-        and x.end_point == y.end_point
-        for x, y in zip(a, b, strict=True)
-    )
 
 
 def bootstrap_resamples(
