@@ -33,6 +33,7 @@ from reachlab.onset import (
     bounds_notes,
     lowpass,
     movement_bounds,
+    white_noise_sd,
 )
 from reachlab.planar import (
     NOTE_TILT_DEG,
@@ -86,6 +87,9 @@ class TrialAnalysis:
     )
     onset_rule: str = "paper"
     bounds_speed: np.ndarray | None = None  # (n,) the speed onset and offset were found on, m/s
+    # sd of the white noise on each landmark (m, per coordinate), from the low-pass's residual:
+    # what the IOC adds to its predictions to measure them as the recordings were
+    marker_noise_m: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able: lists and floats, None for what is unknown (never NaN)."""
@@ -119,6 +123,7 @@ class TrialAnalysis:
                 "vertical": self.vertical,
                 "arm": self.arm,
                 "onset_rule": self.onset_rule,
+                "marker_noise_m": self.marker_noise_m,
             }
         )
 
@@ -177,6 +182,7 @@ def analyse_landmarks(
     smooth = {
         role: lowpass(np.asarray(p, dtype=float), rate, cutoff_hz) for role, p in landmarks.items()
     }
+    marker_noise = {role: white_noise_sd(p, rate, cutoff_hz) for role, p in landmarks.items()}
     try:
         arm = planar_arm(smooth["shoulder"], smooth["elbow"], smooth["finger"], up)
     except InputError as exc:
@@ -301,6 +307,7 @@ def analyse_landmarks(
         vertical=vertical,
         onset_rule=onset_rule,
         bounds_speed=bounds_speed,
+        marker_noise_m=marker_noise,
     )
     return result, arm
 

@@ -9,7 +9,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy.signal import butter, find_peaks, sosfiltfilt
+from scipy.signal import butter, find_peaks, sosfiltfilt, sosfreqz
 
 FILTER_ORDER = 5
 
@@ -34,6 +34,30 @@ PLATEAU_BAND, PLATEAU_S = 1.25, 0.05  # as does a speed within level/1.25..level
 def lowpass(x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (filtfilt doubles the order's roll-off)."""
     return sosfiltfilt(_butter(order, cutoff_hz, rate), x, axis=0)
+
+
+def white_noise_sd(
+    x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER
+) -> float:
+    """The sd (per coordinate, x's units) of a white noise on ``x`` (frames × coordinates): the
+    residual of the analysis' low-pass, whose variance is a known fraction of the noise's (the
+    reach itself has next to nothing above the cut-off).  A median absolute deviation pooled over
+    the coordinates, so that gap-filled frames and the filter's end effects do not count."""
+    x = np.asarray(x, dtype=float)
+    edge = min(len(x) // 4, int(np.ceil(3 * rate / cutoff_hz)))
+    resid = (x - lowpass(x, rate, cutoff_hz, order))[edge : len(x) - edge]
+    if resid.size == 0:
+        return 0.0
+    mad = float(np.median(np.abs(resid - np.median(resid, axis=0))))
+    return 1.4826 * mad / np.sqrt(_residual_share(order, cutoff_hz, rate))
+
+
+@lru_cache(maxsize=32)
+def _residual_share(order: int, cutoff_hz: float, rate: float) -> float:
+    """Variance of white noise left by x - filtfilt(x), as a fraction of its own: the mean of
+    (1 - |H(f)|^2)^2 over [0, rate/2] (filtfilt's gain is |H|^2)."""
+    _, h = sosfreqz(_butter(order, cutoff_hz, rate), worN=4096, fs=rate)
+    return float(np.mean((1.0 - np.abs(h) ** 2) ** 2))
 
 
 @lru_cache(maxsize=32)

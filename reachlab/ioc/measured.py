@@ -19,6 +19,7 @@ import numpy as np
 
 from reachlab.arm import Subject, elbow, fingertip
 from reachlab.errors import InputError, ParameterError
+from reachlab.features import path_features
 
 REST_S = 0.4  # still frames before and after, so that onset and offset are found
 SHOULDER_LAB_M = np.array([0.25, 0.0, 1.25])  # any lab placement: the analysis is planar
@@ -27,33 +28,53 @@ MAX_STRETCH = 2.0  # planned over measured duration at most (minimum jerk: 1.13)
 TOL_DEG = 0.05  # matching tolerances: crossings are interpolated, so the match is continuous
 TOL_S = 0.002
 TOL_M = 0.0002
+ROLES = ("shoulder", "elbow", "finger")
+# A prediction is recorded NOISE_DRAWS times with the recordings' marker noise, the same draws
+# for every mix (common random numbers: Φ stays a deterministic function of the weights), and
+# the draws' measurements averaged, as a condition's recordings are.
+NOISE_DRAWS = 16
+NOISE_SEED = 20110929
 
 
 @dataclass(frozen=True)
 class Measurement:
-    """How a condition's recordings were processed (``reachlab.analysis.analyse_landmarks``)."""
+    """How a condition's recordings were processed (``reachlab.analysis.analyse_landmarks``),
+    and the white noise on their shoulder, elbow and fingertip markers (m, per coordinate)."""
 
     rate: float = 100.0
     cutoff_hz: float = 10.0
     threshold: float = 0.05
     onset_rule: str = "paper"
+    noise_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:  # from JSON, a list
+        object.__setattr__(self, "noise_m", tuple(float(v) for v in self.noise_m))
 
     @classmethod
     def of_trials(cls, trials: Any) -> Measurement:
         """The processing of analysed trials (``TrialAnalysis``)."""
-        return cls.of_settings((t.rate, t.cutoff_hz, t.threshold, t.onset_rule) for t in trials)
+        return cls.of_settings(
+            (t.rate, t.cutoff_hz, t.threshold, t.onset_rule, t.marker_noise_m) for t in trials
+        )
 
     @classmethod
     def of_settings(cls, rows: Any) -> Measurement:
-        """From (rate, cutoff, threshold, onset rule) per trial: their median rate (the
-        interpolated crossings make the analysis nearly rate-free) and their shared settings."""
+        """From (rate, cutoff, threshold, onset rule[, marker noise by role]) per trial: their
+        median rate (the interpolated crossings make the analysis nearly rate-free), their
+        shared settings and the median noise of each marker."""
         rows = list(rows)
-        settings = {(float(c), float(th), str(rule)) for _, c, th, rule in rows}
+        settings = {(float(r[1]), float(r[2]), str(r[3])) for r in rows}
         if len(settings) != 1:
             raise ParameterError("the trials of a condition were analysed with different settings")
         cutoff, threshold, rule = settings.pop()
         rate = float(np.median([r[0] for r in rows]))
-        return cls(rate=rate, cutoff_hz=cutoff, threshold=threshold, onset_rule=rule)
+        noises = [r[4] for r in rows if len(r) > 4 and r[4]]
+        noise = tuple(
+            float(np.median([n.get(role, 0.0) for n in noises])) if noises else 0.0
+            for role in ROLES
+        )
+        return cls(rate=rate, cutoff_hz=cutoff, threshold=threshold, onset_rule=rule,
+                   noise_m=noise)  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -61,6 +82,7 @@ class Measurement:
             "cutoff_hz": self.cutoff_hz,
             "threshold": self.threshold,
             "onset_rule": self.onset_rule,
+            "noise_m": list(self.noise_m),
         }
 
 
@@ -113,7 +135,8 @@ def measure(
     bar_distance: float | None = None,
 ) -> Measured:
     """The motion analysis of a planned movement lasting ``t`` seconds, whose joint angles at
-    any times are ``theta(times)`` ((n, 2), rad): rest, sampling, filter, onset/offset, spline."""
+    any times are ``theta(times)`` ((n, 2), rad): rest, sampling, the recordings' marker noise,
+    filter, onset/offset, spline; with noise, the mean of NOISE_DRAWS measurements."""
     from reachlab.analysis import analyse_landmarks
 
     rate = measurement.rate
@@ -133,17 +156,55 @@ def measure(
     landmarks = {
         role: SHOULDER_LAB_M + np.column_stack([zeros, px, py]) for role, (px, py) in planar.items()
     }
-    a, _ = analyse_landmarks(
-        landmarks, rate, subject=subject, up="z", cutoff_hz=measurement.cutoff_hz,
-        threshold=measurement.threshold, onset_rule=measurement.onset_rule,
-        bar_distance=bar_distance,
+    sd = dict(zip(ROLES, measurement.noise_m, strict=True))
+    noisy = any(v > 0 for v in sd.values())
+    out: list[Measured] = []
+    for k in range(NOISE_DRAWS if noisy else 1):
+        # a stream per draw and marker, frames counted from the first: the same noise at the
+        # same time whatever the planned duration (a stream's first n values do not depend on
+        # how many are drawn)
+        marked = {
+            role: p
+            + sd[role] * np.random.default_rng([NOISE_SEED, k, i]).normal(size=p.shape)
+            if noisy else p
+            for i, (role, p) in enumerate(landmarks.items())
+        }  # fmt: skip
+        try:
+            a, _ = analyse_landmarks(
+                marked, rate, subject=subject, up="z", cutoff_hz=measurement.cutoff_hz,
+                threshold=measurement.threshold, onset_rule=measurement.onset_rule,
+                bar_distance=bar_distance,
+            )  # fmt: skip
+        except InputError:
+            if not noisy:
+                raise
+            continue  # a draw whose noise hides the movement; the others say what it records
+        hand = np.asarray(a.hand, dtype=float)
+        one = Measured(
+            path=hand, theta=np.asarray(a.theta, dtype=float),
+            speed=np.asarray(a.speed, dtype=float), theta0=np.asarray(a.theta0, dtype=float),
+            duration=float(a.features.md), end=hand[-1],
+            onset_s=float(a.onset_s) - rest / rate, offset_s=float(a.offset_s) - rest / rate,
+            features=a.features,
+        )  # fmt: skip
+        out.append(one)
+    if len(out) * 2 < (NOISE_DRAWS if noisy else 1):
+        raise InputError("<prediction>", "most noise draws of the prediction show no movement")
+    if len(out) == 1:
+        return out[0]
+    path = np.mean([m.path for m in out], axis=0)
+    mean_theta = np.mean([m.theta for m in out], axis=0)
+    speed = np.mean([m.speed for m in out], axis=0)
+    duration = float(np.mean([m.duration for m in out]))
+    features = path_features(
+        np.linspace(0.0, duration, len(path)), path, subject.L, theta=mean_theta, speed=speed,
+        bar_x=bar_distance,
     )  # fmt: skip
-    hand = np.asarray(a.hand, dtype=float)
     return Measured(
-        path=hand, theta=np.asarray(a.theta, dtype=float), speed=np.asarray(a.speed, dtype=float),
-        theta0=np.asarray(a.theta0, dtype=float), duration=float(a.features.md), end=hand[-1],
-        onset_s=float(a.onset_s) - rest / rate, offset_s=float(a.offset_s) - rest / rate,
-        features=a.features,
+        path=path, theta=mean_theta, speed=speed,
+        theta0=np.mean([m.theta0 for m in out], axis=0), duration=duration, end=path[-1],
+        onset_s=float(np.mean([m.onset_s for m in out])),
+        offset_s=float(np.mean([m.offset_s for m in out])), features=features,
     )  # fmt: skip
 
 
