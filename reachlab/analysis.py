@@ -143,6 +143,7 @@ def analyse_landmarks(
     onset_from: str = "lab",
     up_why: str = CALLER_WHY,
     onset_rule: str = "paper",
+    estimate_noise: bool = True,
 ) -> tuple[TrialAnalysis, PlanarArm]:
     """The analysis proper, from shoulder/elbow/finger trajectories (n, 3) in metres.
 
@@ -155,6 +156,7 @@ def analyse_landmarks(
     ``onset_rule="ue-adl"`` finds them as the UE-ADL database's processed files do (see
     ONSET_RULES): on the lab-frame fingertip speed low-passed at 2.24 Hz (4th order), whole
     frames at or above ``threshold`` × its peak; the analysed trajectory keeps ``cutoff_hz``.
+    ``estimate_noise`` False skips ``marker_noise_m`` (a prediction measured with known noise).
     """
     if onset_from not in ("lab", "shoulder"):
         raise ParameterError(f"onset_from must be 'lab' or 'shoulder', not {onset_from!r}")
@@ -182,7 +184,11 @@ def analyse_landmarks(
     smooth = {
         role: lowpass(np.asarray(p, dtype=float), rate, cutoff_hz) for role, p in landmarks.items()
     }
-    marker_noise = {role: white_noise_sd(p, rate, cutoff_hz) for role, p in landmarks.items()}
+    marker_noise = (
+        {role: white_noise_sd(p, rate, cutoff_hz) for role, p in landmarks.items()}
+        if estimate_noise
+        else {}
+    )
     try:
         arm = planar_arm(smooth["shoulder"], smooth["elbow"], smooth["finger"], up)
     except InputError as exc:

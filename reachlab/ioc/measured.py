@@ -34,6 +34,9 @@ ROLES = ("shoulder", "elbow", "finger")
 # the draws' measurements averaged, as a condition's recordings are.
 NOISE_DRAWS = 16
 NOISE_SEED = 20110929
+# Below 0.1 mm the 10 Hz-filtered speed's noise is ~2 mm/s, a tenth of 5 % of a slow reach's
+# peak: such a noise (or a generator's interpolation ripple) moves no crossing, so none is drawn.
+NOISE_FLOOR_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -157,7 +160,7 @@ def measure(
         role: SHOULDER_LAB_M + np.column_stack([zeros, px, py]) for role, (px, py) in planar.items()
     }
     sd = dict(zip(ROLES, measurement.noise_m, strict=True))
-    noisy = any(v > 0 for v in sd.values())
+    noisy = max(sd.values()) >= NOISE_FLOOR_M
     out: list[Measured] = []
     for k in range(NOISE_DRAWS if noisy else 1):
         # a stream per draw and marker, frames counted from the first: the same noise at the
@@ -173,7 +176,7 @@ def measure(
             a, _ = analyse_landmarks(
                 marked, rate, subject=subject, up="z", cutoff_hz=measurement.cutoff_hz,
                 threshold=measurement.threshold, onset_rule=measurement.onset_rule,
-                bar_distance=bar_distance,
+                bar_distance=bar_distance, estimate_noise=False,
             )  # fmt: skip
         except InputError:
             if not noisy:

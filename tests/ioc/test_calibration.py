@@ -66,7 +66,11 @@ def test_the_measured_prediction_finds_the_planned_start_and_duration(subject) -
     weights = weights_vector(weights=HYBRID)
     post = POSTURES["P4"]
     (cond,) = _recorded_conditions(subject, weights, ("P4",), 1, seed=0, **EXACT)
-    assert cond.measurement == Measurement(rate=RATE_HZ)
+    # the synthetic markers' 0.5 mm white jitter is the noise the analysis finds (their slow
+    # soft-tissue part lies below the 10 Hz cut-off), and the forward model draws it
+    noise = cond.measurement.noise_m
+    assert cond.measurement == Measurement(rate=RATE_HZ, noise_m=noise)
+    assert noise == pytest.approx((5e-4, 5e-4, 5e-4), rel=0.25)
     assert cond.duration < post.duration - 0.03  # the 5 % rule trims the ends
     ev = InnerEvaluator(subject, [cond], [Phi1(cond.paths)], InnerConfig(nodes=NODES))
     sol, path, matched = ev.solve_condition(weights, cond)
@@ -146,3 +150,52 @@ def test_the_fit_and_its_confidence_interval_hold_the_truth(subject) -> None:
         t = true_mean[COST_NAMES.index(n)]
         assert iv["low"] <= t <= iv["high"], (n, iv, t)
         assert iv["high"] - iv["low"] < 0.25  # informative: its width counts
+
+
+def test_a_prediction_is_measured_with_the_recordings_white_noise(subject) -> None:
+    # 40 recordings of one planned movement, each with its own 2 mm white noise on every
+    # marker coordinate, through the analysis: their mean measured duration and start are
+    # what the noise-aware measurement of the plan predicts (its 16 draws are not theirs);
+    # measured without noise, the plan is shorter and starts later than any such average
+    from reachlab.arm import elbow, fingertip
+    from reachlab.ioc.measured import REST_S, SHOULDER_LAB_M, measure
+
+    solver = get_solver(nodes=NODES)
+    post = POSTURES["P4"]
+    sol = solver.solve(weights_vector(weights=HYBRID), subject, post.theta, post.duration)
+    assert sol.converged
+
+    def angles(t):
+        return angles_at(solver, sol, post.duration, t)
+
+    rate, sd = 100.0, 2e-3
+    s = np.arange(int(post.duration * rate) + 1) / rate
+    th = angles(s)
+    rest = round(REST_S * rate)
+    th = np.vstack([np.repeat(th[:1], rest, 0), th, np.repeat(th[-1:], rest, 0)])
+    zeros = np.zeros(len(th))
+    planar = {
+        "shoulder": (zeros, zeros),
+        "elbow": elbow(subject, th[:, 0]),
+        "finger": fingertip(subject, th[:, 0], th[:, 1]),
+    }
+    rng = np.random.default_rng(7)
+    durations, starts = [], []
+    for _ in range(40):
+        landmarks = {
+            role: SHOULDER_LAB_M
+            + np.column_stack([zeros, px, py])
+            + rng.normal(scale=sd, size=(len(th), 3))
+            for role, (px, py) in planar.items()
+        }
+        a = analyse_landmarks(landmarks, rate, subject=subject, up="z")[0]
+        assert a.marker_noise_m["finger"] == pytest.approx(sd, rel=0.2)
+        durations.append(a.features.md)
+        starts.append(np.degrees(a.theta0))
+    se = np.std(durations) / np.sqrt(len(durations))
+    noisy = measure(post.duration, angles, subject, Measurement(rate=rate, noise_m=(sd,) * 3))
+    clean = measure(post.duration, angles, subject, Measurement(rate=rate))
+    assert abs(noisy.duration - np.mean(durations)) < 3 * se + 0.002
+    assert np.mean(durations) - clean.duration > 4 * se  # 16 ms here, se 3 ms
+    start_se = np.std(starts, axis=0) / np.sqrt(len(starts))
+    assert np.all(np.abs(np.degrees(noisy.theta0) - np.mean(starts, axis=0)) < 3 * start_se + 0.05)

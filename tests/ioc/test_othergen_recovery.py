@@ -5,9 +5,12 @@ their truth.json restricted to them:
 
 - ``tests/data/othergen_hybrid``: the paper's hybrid (0.1 angle acceleration + energy, SI
   weights), OpenSim TRC files;
-- ``tests/data/othergen_angle_jerk``: pure angle jerk, plain CSV (``# up: z``), 120 Hz.  The
-  trust region stopped at 72/28 angle jerk / angle acceleration on it, with a Φ above pure
-  angle jerk's (the vertex check of ``run_ioc`` finds it)."""
+- ``tests/data/othergen2_angle_jerk``: pure angle jerk from version 2 of the generator (its
+  graded mesh), all 5 postures × 5 trials, plain CSV (``# up: z``), 120 Hz.  Its 2 mm white
+  noise lengthens every measured duration; predictions measured without it came back 84 %
+  angle jerk (13 % angle acceleration), measured with it (``reachlab.ioc.measured``) 100 %.
+  (``tests/data/othergen_angle_jerk``, a 3 × 3 extract of version 1, whose plans missed the
+  boundary layers of angle jerk by 4 mm, serves the bootstrap's tests only.)"""
 
 from __future__ import annotations
 
@@ -53,19 +56,22 @@ def test_the_default_ioc_converges_and_recovers_another_solvers_hybrid() -> None
         assert abs(shares[cost] - true.get(cost, 0.0)) < 0.10, (cost, shares, true)
 
 
-def test_the_default_ioc_finds_pure_angle_jerk_where_the_search_stopped_short() -> None:
-    folder = SET.with_name("othergen_angle_jerk")
+def test_the_default_ioc_finds_pure_angle_jerk_in_noisy_recordings() -> None:
+    folder = SET.with_name("othergen2_angle_jerk")
     truth = json.loads((folder / "truth.json").read_text())
     subject = Subject.from_anthropometry(truth["subject"]["mass_kg"], truth["subject"]["height_m"])
     trials = [load_trial(folder / t["file"], subject=subject) for t in truth["trials"]]
     assert {t.vertical["axis"] for t in trials} == {"+z"}  # the files' "# up: z"
+    # the white noise the analysis finds is the generator's (2 mm on every coordinate)
+    finger = [t.marker_noise_m["finger"] for t in trials]
+    assert np.median(finger) == pytest.approx(truth["noise_mm"] * 1e-3, rel=0.1)
     conds = conditions_from_trials(trials, [t["posture"] for t in truth["trials"]])
     fit = run_ioc(subject, conds, processes=2)
     assert fit.status == "converged", fit.status_detail
     shares = dict(zip(COST_NAMES, fit.mean_contributions(), strict=True))
-    assert shares["angle_jerk"] >= 0.9, shares
-    # the reported mix fits the recordings as well as the generating one does, to what the
-    # measured match's tolerances move Φ (0.05°, 2 ms: ~0.3 % here); it was 3.6 % worse
+    assert shares["angle_jerk"] >= 0.97, shares
+    # the reported mix fits the recordings at least as well as the generating one does, to
+    # what the measured match's tolerances move Φ (0.05°, 2 ms: ~0.3 % here)
     truth_phi = InnerEvaluator(
         subject, conds, [Phi1(c.paths) for c in conds], InnerConfig()
     ).solve_all(weights_vector(weights={"angle_jerk": 1.0}))

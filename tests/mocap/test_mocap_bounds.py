@@ -13,7 +13,7 @@ from scipy.signal import butter, filtfilt
 from reachlab.analysis import analyse_landmarks
 from reachlab.arm import Subject, elbow, inverse_kinematics
 from reachlab.errors import ParameterError
-from reachlab.onset import bounds_notes, movement_bounds
+from reachlab.onset import bounds_notes, movement_bounds, white_noise_sd
 
 RATE = 100.0
 SUBJECT = Subject.from_anthropometry(70.0, 1.75, upper_arm_length=0.31, forearm_hand_length=0.44)
@@ -145,3 +145,16 @@ def test_ambiguous_bounds_on_constructed_speeds():
     assert note.startswith("ambiguous onset: the speed stays within 25 % of the 5 % level")
     span = 1 - 0.15 * math.sqrt(math.log(16)) - 0.5
     assert float(note.split(" for ")[1].split(" s ")[0]) == pytest.approx(span, abs=0.015)
+
+
+@pytest.mark.parametrize("rate", [100.0, 200.0])
+@pytest.mark.parametrize("sd", [0.0005, 0.002])
+def test_the_white_noise_on_a_marker_is_read_from_the_low_pass_residual(rate, sd) -> None:
+    # a min-jerk reach (nothing above the cut-off) plus white noise of a known sd: the residual
+    # of the 10 Hz filtfilt, scaled by its share of a white spectrum, gives the sd back; the
+    # noise-free reach gives next to nothing
+    t = np.arange(round(1.6 * rate)) / rate
+    path = np.outer(min_jerk((t - 0.4) / 0.7), [0.0, 0.30, 0.25]) + np.array([0.1, 0.2, 1.0])
+    noisy = path + np.random.default_rng(3).normal(scale=sd, size=path.shape)
+    assert white_noise_sd(noisy, rate, 10.0) == pytest.approx(sd, rel=0.12)
+    assert white_noise_sd(path, rate, 10.0) < 1e-6
