@@ -74,14 +74,17 @@ def measured_condition(name: str, trials: Sequence[Mapping[str, Any]]) -> Condit
 
 
 def _measurement(trials: Sequence[Mapping[str, Any]]) -> Measurement | None:
-    """How stored analyses were processed (their rate, filter, onset rule), or None for
-    trajectories that say nothing of it (compared as planned movements)."""
+    """How stored analyses were processed (their rate, filter, onset rule) and the marker noise
+    they found (none in an analysis stored before it was), or None for trajectories that say
+    nothing of it (compared as planned movements)."""
     keys = ("rate", "cutoff_hz", "threshold")
     if not all(all(t.get(k) is not None for k in keys) for t in trials):
         return None
     return Measurement.of_settings(
-        (t["rate"], t["cutoff_hz"], t["threshold"], t.get("onset_rule", "paper")) for t in trials
-    )
+        (t["rate"], t["cutoff_hz"], t["threshold"], t.get("onset_rule", "paper"),
+         t.get("marker_noise_m") or {})
+        for t in trials
+    )  # fmt: skip
 
 
 def parameter_stats(

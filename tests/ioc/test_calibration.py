@@ -199,3 +199,28 @@ def test_a_prediction_is_measured_with_the_recordings_white_noise(subject) -> No
     assert np.mean(durations) - clean.duration > 4 * se  # 16 ms here, se 3 ms
     start_se = np.std(starts, axis=0) / np.sqrt(len(starts))
     assert np.all(np.abs(np.degrees(noisy.theta0) - np.mean(starts, axis=0)) < 3 * start_se + 0.05)
+
+
+def test_a_stored_analysis_carries_its_marker_noise_to_the_comparison(subject) -> None:
+    # the model comparison builds its conditions from stored analyses (to_dict): the same
+    # measurement, noise included, as the IOC's from the analyses themselves; an analysis
+    # stored before the noise was read says nothing of it, and none is drawn
+    from reachlab.compare import measured_condition
+
+    solver = get_solver(nodes=NODES)
+    post = POSTURES["P4"]
+    nominal = solver.solve(weights_vector(weights=HYBRID), subject, post.theta, post.duration)
+    rng = np.random.default_rng(5)
+    analyses = []
+    for _ in range(2):
+        _, theta = trial_angles(nominal, subject, rng, endpoint_sd=0.015)
+        mm = markers_from_angles(subject, theta, rng, noise_mm=2.0)
+        roles = {"shoulder": 0, "elbow": 1, "finger": 3}
+        landmarks = {role: mm[:, k] / 1e3 for role, k in roles.items()}
+        analyses.append(analyse_landmarks(landmarks, RATE_HZ, subject=subject)[0])
+    stored = [a.to_dict() for a in analyses]
+    ours = Measurement.of_trials(analyses)
+    assert measured_condition("P4", stored).measurement == ours
+    assert min(ours.noise_m) > 3e-4
+    old = [{k: v for k, v in d.items() if k != "marker_noise_m"} for d in stored]
+    assert measured_condition("P4", old).measurement.noise_m == (0.0, 0.0, 0.0)
