@@ -33,6 +33,7 @@ from reachlab.onset import (
     bounds_notes,
     lowpass,
     movement_bounds,
+    noise_notes,
     white_noise_sd,
 )
 from reachlab.planar import (
@@ -52,7 +53,6 @@ MIN_FRAMES = 32  # a 5th-order filtfilt needs a few times its order of samples, 
 # around 0.02-0.05 m/s and 1-2 cm (the right arm during the UE-ADL left reaches).
 MIN_PEAK_SPEED = 0.10  # m/s
 MIN_PATH = 0.05  # m
-NOISY_MARKER_M = 1e-3  # white noise this large puts the filtered speed at rest near 5 % of a peak
 
 
 @dataclass
@@ -185,11 +185,9 @@ def analyse_landmarks(
     smooth = {
         role: lowpass(np.asarray(p, dtype=float), rate, cutoff_hz) for role, p in landmarks.items()
     }
-    marker_noise = (
-        {role: float(white_noise_sd(p, rate, cutoff_hz)) for role, p in landmarks.items()}
-        if estimate_noise
-        else {}
-    )
+    marker_noise = {
+        role: float(white_noise_sd(p, rate, cutoff_hz)) for role, p in landmarks.items()
+    } if estimate_noise else {}  # fmt: skip
     try:
         arm = planar_arm(smooth["shoulder"], smooth["elbow"], smooth["finger"], up)
     except InputError as exc:
@@ -271,14 +269,7 @@ def analyse_landmarks(
             )
             if note.startswith("ambiguous")
         ]
-    finger_noise = marker_noise.get("finger", 0.0)
-    if finger_noise >= NOISY_MARKER_M:
-        notes.append(
-            f"white marker noise of {1e3 * finger_noise:.1f} mm on the fingertip (the "
-            f"{cutoff_hz:g} Hz low-pass's residual), enough to move the {100 * threshold:g} % "
-            "onset and offset from trial to trial; the IOC measures its predictions with the "
-            "same noise"
-        )
+    notes += noise_notes(marker_noise.get("finger", 0.0), cutoff_hz, threshold)
     if arm.theta2_clipped:
         notes.append(f"planar elbow angle below 0 in {arm.theta2_clipped} frames, set to 0")
     if arm.plane.horizontal:
@@ -325,8 +316,6 @@ def analyse_landmarks(
         marker_noise_m=marker_noise,
     )
     return result, arm
-
-
 
 
 def _as_input_error(load: Callable[..., TrialAnalysis]) -> Callable[..., TrialAnalysis]:

@@ -29,6 +29,7 @@ UE_ADL_ORDER = 4
 SUBMOVEMENT_PROMINENCE = 0.1  # a speed peak rising 10 % of the main peak above its dips
 UE_ADL_AMBIGUITY_S = 0.25  # returns to the level this close to a bound make it ambiguous
 PLATEAU_BAND, PLATEAU_S = 1.25, 0.05  # as does a speed within level/1.25..level*1.25 for 50 ms
+NOISY_MARKER_M = 1e-3  # white noise this large puts the filtered speed at rest near 5 % of a peak
 
 
 def lowpass(x: np.ndarray, rate: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
@@ -50,6 +51,17 @@ def white_noise_sd(
         return 0.0
     mad = float(np.median(np.abs(resid - np.median(resid, axis=0))))
     return 1.4826 * mad / np.sqrt(_residual_share(order, cutoff_hz, rate))
+
+
+def noise_notes(finger_sd: float, cutoff_hz: float, threshold: float) -> list[str]:
+    """The analysis note on a fingertip whose white noise (m) can move the bounds."""
+    if finger_sd < NOISY_MARKER_M:
+        return []
+    return [
+        f"white marker noise of {1e3 * finger_sd:.1f} mm on the fingertip (the {cutoff_hz:g} Hz "
+        f"low-pass's residual), enough to move the {100 * threshold:g} % onset and offset from "
+        "trial to trial; the IOC measures its predictions with the same noise"
+    ]
 
 
 @lru_cache(maxsize=32)
