@@ -1,6 +1,7 @@
 """A bootstrap resample predicts the movement its own trials make (their mean start posture and
 duration, not the full data's), and its refit is checked at the simplex corner it nears
-(recordings of the second generator, ``tests/data``)."""
+(recordings of the second generator, ``tests/data``: a 3 × 3 extract of its version 1 and the
+full pure angle-jerk set of version 2)."""
 
 from __future__ import annotations
 
@@ -53,21 +54,25 @@ def test_a_resample_is_scored_on_the_movement_its_trials_make() -> None:
 
 
 def test_a_resample_that_stops_short_of_a_pure_cost_is_checked_at_its_vertex() -> None:
-    """Fitted without the vertex check, this pure angle-jerk set stops at 72/28 with angle
-    acceleration; a resample's refit from there would too, and no percentile interval of such
-    refits could reach the truth's 100 %."""
-    truth = json.loads((SET / "truth.json").read_text())
+    """Fitted without the vertex check, the v2 pure angle-jerk set stops at 84/16 with angle
+    acceleration; refits from there stop short too (resamples 0 and 1: 87 %, 83 %), and no
+    percentile interval of such refits could reach the truth's 100 %.  Resample 2's refit
+    also stops short, but angle jerk alone fits it better: the probe must find that."""
+    folder = SET.with_name("othergen2_angle_jerk")
+    truth = json.loads((folder / "truth.json").read_text())
     subject = Subject.from_anthropometry(truth["subject"]["mass_kg"], truth["subject"]["height_m"])
-    trials = [load_trial(SET / t["file"], subject=subject) for t in truth["trials"]]
+    trials = [load_trial(folder / t["file"], subject=subject) for t in truth["trials"]]
     conds = conditions_from_trials(trials, [t["posture"] for t in truth["trials"]])
     fit = run_ioc(subject, conds, vertex_check=False)
     assert 0.5 < fit.mean_contributions()[COST_NAMES.index("angle_jerk")] < 0.9
-    res = bootstrap_resample(bootstrap_setup(subject, conds, fit), 0, seed=0)
+    res = bootstrap_resample(bootstrap_setup(subject, conds, fit), 2, seed=0)
     assert res["mean_contributions"][COST_NAMES.index("angle_jerk")] == pytest.approx(1.0)
     assert "angle_jerk alone fitted better" in res["notes"][-1]
-    # and it is the better fit of that resample: pure angle jerk solved from scratch on it
-    resampled = resample_conditions(conds, 0, 0)
+    # and it is pure angle jerk's fit of that resample, as solved from scratch on it (to 2 %:
+    # the probe's OCPs and measured matches start from the refit's, which end within the
+    # match's tolerances elsewhere; 1.3 % here)
+    resampled = resample_conditions(conds, 0, 2)
     metrics = [Phi1(c.paths) for c in resampled]
     pure = weights_vector(weights={"angle_jerk": 1.0})
     direct = InnerEvaluator(subject, resampled, metrics, InnerConfig()).solve_all(pure)
-    assert res["phi"] == pytest.approx(float(np.mean([r.phi for r in direct])), rel=5e-3)
+    assert res["phi"] == pytest.approx(float(np.mean([r.phi for r in direct])), rel=2e-2)
