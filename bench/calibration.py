@@ -63,6 +63,27 @@ def load_set(folder: Path) -> tuple[dict[str, Any], Subject, list[Any]]:
     return truth, subject, conditions_from_trials(trials, labels)
 
 
+def fit_against_truth(folder: Path) -> dict[str, Any]:
+    """The default fit of a set beside its truth: status, times, Φ1 of the fit and of the
+    generating mix (m), the largest error (fraction) and both mean contributions by cost."""
+    from reachlab.costs import weights_vector
+    from reachlab.ioc.inner import InnerConfig, InnerEvaluator
+    from reachlab.ioc.metrics import Phi1
+
+    truth, subject, conds = load_set(folder)
+    ev = InnerEvaluator(subject, conds, [Phi1(c.paths) for c in conds], InnerConfig())
+    truth_phi = float(np.mean([r.phi for r in ev.solve_all(weights_vector(weights=truth["mix"]))]))
+    t0 = time.perf_counter()
+    fit = run_ioc(subject, conds, processes=2)
+    shares = dict(zip(COST_NAMES, fit.mean_contributions().tolist(), strict=True))
+    true = {n: float(truth["mean_contributions"].get(n, 0.0)) for n in COST_NAMES}
+    return {
+        "status": fit.status, "fit_s": time.perf_counter() - t0, "fit_phi": fit.phi,
+        "truth_phi": truth_phi, "max_error": max(abs(shares[n] - true[n]) for n in COST_NAMES),
+        "fit": shares, "truth": true,
+    }  # fmt: skip
+
+
 def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
     truth, subject, conds = load_set(folder)
     t0 = time.perf_counter()

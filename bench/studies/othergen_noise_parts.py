@@ -14,22 +14,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from calibration import load_set  # noqa: E402
+from calibration import fit_against_truth  # noqa: E402
 from othergen_sets import FORMATS, MIXES  # noqa: E402
 
-from reachlab.costs import COST_NAMES, weights_vector  # noqa: E402
-from reachlab.ioc import run_ioc  # noqa: E402
-from reachlab.ioc.inner import InnerConfig, InnerEvaluator  # noqa: E402
-from reachlab.ioc.metrics import Phi1  # noqa: E402
 from tests.othergen.sets import make_set, weights_for_contributions  # noqa: E402
 
 VARIANTS = {
@@ -40,22 +33,15 @@ VARIANTS = {
 
 
 def run(folder: Path) -> dict:
-    truth, subject, conds = load_set(folder)
-    weights = weights_vector(weights=truth["mix"])
-    ev = InnerEvaluator(subject, conds, [Phi1(c.paths) for c in conds], InnerConfig())
-    truth_phi = float(np.mean([r.phi for r in ev.solve_all(weights)]))
-    t0 = time.perf_counter()
-    fit = run_ioc(subject, conds, processes=2)
-    shares = dict(zip(COST_NAMES, fit.mean_contributions().tolist(), strict=True))
-    true = {n: float(truth["mean_contributions"].get(n, 0.0)) for n in COST_NAMES}
+    r = fit_against_truth(folder)
     return {
-        "status": fit.status,
-        "fit_s": round(time.perf_counter() - t0, 1),
-        "fit_phi_mm": 1e3 * fit.phi,
-        "truth_phi_mm": 1e3 * truth_phi,
-        "max_error_pp": 100 * max(abs(shares[n] - true[n]) for n in COST_NAMES),
-        "fit": {n: round(v, 4) for n, v in shares.items() if v >= 1e-3},
-        "truth": {n: round(v, 4) for n, v in true.items() if v >= 1e-3},
+        "status": r["status"],
+        "fit_s": round(r["fit_s"], 1),
+        "fit_phi_mm": 1e3 * r["fit_phi"],
+        "truth_phi_mm": 1e3 * r["truth_phi"],
+        "max_error_pp": 100 * r["max_error"],
+        "fit": {n: round(v, 4) for n, v in r["fit"].items() if v >= 1e-3},
+        "truth": {n: round(v, 4) for n, v in r["truth"].items() if v >= 1e-3},
     }
 
 
