@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+DOMINANT = 0.2  # a share of the truth that makes a cost one of its dominant ones
 sys.path.insert(0, str(ROOT))
 
 from reachlab.analysis import load_trial  # noqa: E402
@@ -144,6 +145,14 @@ def identifiable(cost: dict[str, Any]) -> bool | None:
     return None if r is None else bool(r[1] - r[0] < NOT_IDENTIFIABLE_SPAN)
 
 
+def dominant_set_right(costs: dict[str, dict[str, Any]]) -> bool:
+    """The costs carrying ≥ DOMINANT of the truth are the fit's largest as many (a 50/50 mix
+    has a dominant pair, and which of its two the fit puts first is a coin's toss)."""
+    truth = {n: c["truth"] for n, c in costs.items() if c["truth"] >= DOMINANT}
+    largest = sorted(costs, key=lambda n: costs[n]["fit"], reverse=True)[: len(truth)]
+    return set(largest) == set(truth)
+
+
 def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     # the issue's target: used costs that the identifiability analysis calls identifiable
@@ -168,6 +177,7 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
     out["within_10pp"] = sum(r["max_error_pp"] <= 10 for r in results)
     out["within_5pp"] = sum(r["max_error_pp"] <= 5 for r in results)
     out["dominant_right"] = sum(r["dominant_right"] for r in results)
+    out["dominant_set_right"] = sum(dominant_set_right(r["costs"]) for r in results)
     out["negative_controls_excluded"] = sum(
         bool(r["negative_control"].get("excluded_by_interval")) for r in results
     )
