@@ -236,26 +236,33 @@ def _vertex_check(
     notes: list[str],
     fixed: int,
 ) -> int:
-    """The dominant cost alone, scored once; a search from there when it fits better.
+    """Every searched cost alone, scored once; a search from the best of them when it fits
+    better than the search's end.
 
-    The trust region stops where Φ's kinks stop it: a pure angle-jerk set recorded with 2 mm
-    of noise came back 70/30 angle jerk / angle acceleration with a Φ above the truth's
-    (bench/results/calibration_notes.md).  One OCP round at the dominant cost's vertex tells;
-    a fit it does not beat is kept.  Returns the fixed cost of the best search."""
+    The trust region is local and stops where Φ's kinks stop it: a pure angle-jerk set recorded
+    with 2 mm of noise came back 70/30 angle jerk / angle acceleration with a Φ above the
+    truth's, and a pure energy draw stalled, "converged", at Φ = 125 mm (its r-start at 139 mm)
+    where energy alone scores 6 mm (bench/results/calibration_notes.md).  One OCP round per
+    vertex makes sure a fit is never worse than a pure cost; a fit none beats is kept.
+    Returns the fixed cost of the best search."""
     best = tracker.best
-    search = bl.dominant_vertex(best, searched, r)
-    if search is None:
+    if len(searched) < 2 or best is None:
         return fixed
-    dom = search.fixed
+    tried = []
+    for dom in searched:
+        search = bl.Search(list(searched), dom, r)
+        tracker.label = f"vertex check ({COST_NAMES[dom]})"
+        tracker.start_best = None
+        used = tracker.evaluations
+        vertex = tracker(search.alpha(np.zeros(len(search.free))))
+        if not vertex.failed:
+            tried.append((vertex.phi, dom, search, used))
+    if not tried or min(tried, key=lambda v: v[0])[0] >= best.phi:
+        return fixed
+    phi, dom, search, used = min(tried, key=lambda v: v[0])
     x0 = np.zeros(len(search.free))
     tracker.label = f"vertex check ({COST_NAMES[dom]})"
     tracker.start_best = None
-    used = tracker.evaluations
-    vertex = tracker(search.alpha(x0), sensitivity=True)
-    if vertex.failed or vertex.phi >= best.phi:
-        reports.append(_start_report(len(reports), x0, search, vertex, "not better", tracker, used))
-        reports[-1].update(kind="vertex check", fixed=COST_NAMES[dom])
-        return fixed
     _, _, st, _ = fast_search_from(
         tracker, search, metrics, x0, max_iterations=max_evaluations, radius=rhobeg,
         min_radius=rhoend, auto_fixed=False,
@@ -263,7 +270,7 @@ def _vertex_check(
     reports.append(_start_report(len(reports), x0, search, tracker.start_best, st, tracker, used))
     reports[-1].update(kind="vertex check", fixed=COST_NAMES[dom])
     notes.append(
-        f"{COST_NAMES[dom]} alone fitted better than the search's end (Φ {vertex.phi:.4g} < "
+        f"{COST_NAMES[dom]} alone fitted better than the search's end (Φ {phi:.4g} < "
         f"{best.phi:.4g}): searched again from it"
     )
     return dom if tracker.best is not best else fixed

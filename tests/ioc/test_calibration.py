@@ -224,3 +224,21 @@ def test_a_stored_analysis_carries_its_marker_noise_to_the_comparison(subject) -
     assert min(ours.noise_m) > 3e-4
     old = [{k: v for k, v in d.items() if k != "marker_noise_m"} for d in stored]
     assert measured_condition("P4", old).measurement.noise_m == (0.0, 0.0, 0.0)
+
+
+def test_a_search_that_stalls_is_never_reported_worse_than_a_cost_alone(subject) -> None:
+    # a search cut to one trust-region step ends near its start; every cost alone is then
+    # scored and the search resumed from the best: the fit ends at least as good as each pure
+    # cost solved from scratch (a pure energy draw of the second generator had stalled,
+    # "converged", at Φ = 125 mm with energy alone at 6 mm)
+    conds = _recorded_conditions(
+        subject, weights_vector(weights={"energy": 1.0}), ("P2", "P4"), 2, seed=3
+    )
+    fit = run_ioc(subject, conds, nodes=NODES, max_evaluations=1, costs=COST_NAMES)
+    ev = InnerEvaluator(subject, conds, [Phi1(c.paths) for c in conds], InnerConfig(nodes=NODES))
+    alone = {
+        name: float(np.mean([r.phi for r in ev.solve_all(weights_vector(weights={name: 1.0}))]))
+        for name in COST_NAMES
+    }
+    assert fit.phi <= min(alone.values()) * 1.01, (fit.phi, alone)
+    assert any("alone fitted better than the search's end" in n for n in fit.notes), fit.notes
