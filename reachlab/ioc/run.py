@@ -152,7 +152,7 @@ def run_ioc(
             if vertex_check and method == "fast" and tracker.best is not None:
                 final_fixed = _vertex_check(
                     tracker, searched, r_full, metrics, max_evaluations, rhobeg, rhoend,
-                    start_reports, notes, final_fixed,
+                    start_reports, notes, final_fixed, pool.reset,
                 )  # fmt: skip
         except bl.Stopped:
             status = "stopped"
@@ -235,8 +235,11 @@ def _vertex_check(
     reports: list[dict[str, Any]],
     notes: list[str],
     fixed: int,
+    reset: Callable[[], None],
 ) -> int:
-    """Every searched cost alone, scored once; a search from the best of them when it fits
+    """Every searched cost alone, scored once from the standard inner starts (``reset``: a warm
+    start from the search's far-off mixes can leave energy in a worse local optimum, 7.7 mm
+    against 6.0 mm cold on one draw); a search from the best of them when it fits
     better than the search's end.
 
     The trust region is local and stops where Φ's kinks stop it: a pure angle-jerk set recorded
@@ -254,6 +257,7 @@ def _vertex_check(
         tracker.label = f"vertex check ({COST_NAMES[dom]})"
         tracker.start_best = None
         used = tracker.evaluations
+        reset()
         vertex = tracker(search.alpha(np.zeros(len(search.free))))
         if not vertex.failed:
             tried.append((vertex.phi, dom, search, used))
