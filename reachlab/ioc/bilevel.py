@@ -176,8 +176,8 @@ def _mean_shares(ev: Evaluation) -> np.ndarray:
     return np.mean([r.contributions for r in ev.records], axis=0)
 
 
-# A fit this close to one cost is checked against that cost alone (run._vertex_check, and the
-# bootstrap's refits).
+# A bootstrap refit this close to one cost is checked against that cost alone (the fit itself is
+# checked against every cost alone, run._vertex_check: one OCP round each; a refit gets one).
 VERTEX_SHARE = 0.5
 
 
