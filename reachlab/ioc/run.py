@@ -224,6 +224,9 @@ def run_ioc(
     return result
 
 
+COLD_RETRY = 1.5  # the best vertex is solved again cold when its warm Φ is within this of the fit
+
+
 def _vertex_check(
     tracker: Any,
     searched: list[int],
@@ -237,16 +240,17 @@ def _vertex_check(
     fixed: int,
     reset: Callable[[], None],
 ) -> int:
-    """Every searched cost alone, scored once from the standard inner starts (``reset``: a warm
-    start from the search's far-off mixes can leave energy in a worse local optimum, 7.7 mm
-    against 6.0 mm cold on one draw); a search from the best of them when it fits
+    """Every searched cost alone, scored once; a search from the best of them when it fits
     better than the search's end.
 
     The trust region is local and stops where Φ's kinks stop it: a pure angle-jerk set recorded
     with 2 mm of noise came back 70/30 angle jerk / angle acceleration with a Φ above the
     truth's, and a pure energy draw stalled, "converged", at Φ = 125 mm (its r-start at 139 mm)
     where energy alone scores 6 mm (bench/results/calibration_notes.md).  One OCP round per
-    vertex makes sure a fit is never worse than a pure cost; a fit none beats is kept.
+    vertex, warm-started, makes sure a fit is never worse than a pure cost; the best vertex is
+    scored again from the standard inner starts (``reset``), as a warm start from the search's
+    far-off mixes can leave energy in a worse local optimum (7.7 mm against 6.0 mm cold on
+    that draw).  A fit no vertex beats is kept.
     Returns the fixed cost of the best search."""
     best = tracker.best
     if len(searched) < 2 or best is None:
@@ -257,13 +261,19 @@ def _vertex_check(
         tracker.label = f"vertex check ({COST_NAMES[dom]})"
         tracker.start_best = None
         used = tracker.evaluations
-        reset()
         vertex = tracker(search.alpha(np.zeros(len(search.free))))
         if not vertex.failed:
             tried.append((vertex.phi, dom, search, used))
-    if not tried or min(tried, key=lambda v: v[0])[0] >= best.phi:
+    if not tried:
         return fixed
     phi, dom, search, used = min(tried, key=lambda v: v[0])
+    if phi < COLD_RETRY * best.phi:  # within reach: its cold solves may fit better still
+        tracker.label = f"vertex check ({COST_NAMES[dom]}, cold)"
+        reset()
+        cold = tracker(search.alpha(np.zeros(len(search.free))))
+        phi = min(phi, np.inf if cold.failed else cold.phi)
+    if phi >= best.phi:
+        return fixed
     x0 = np.zeros(len(search.free))
     tracker.label = f"vertex check ({COST_NAMES[dom]})"
     tracker.start_best = None
