@@ -263,18 +263,21 @@ def _vertex_check(
         used = tracker.evaluations
         vertex = tracker(search.alpha(np.zeros(len(search.free))))
         if not vertex.failed:
-            tried.append((vertex.phi, dom, search, used))
+            tried.append((vertex.phi, dom, search, used, vertex))
     if not tried:
         return fixed
-    phi, dom, search, used = min(tried, key=lambda v: v[0])
+    phi, dom, search, used, vertex = min(tried, key=lambda v: v[0])
+    x0 = np.zeros(len(search.free))
     if phi < COLD_RETRY * best.phi:  # within reach: its cold solves may fit better still
         tracker.label = f"vertex check ({COST_NAMES[dom]}, cold)"
         reset()
-        cold = tracker(search.alpha(np.zeros(len(search.free))))
-        phi = min(phi, np.inf if cold.failed else cold.phi)
+        cold = tracker(search.alpha(x0))
+        if not cold.failed and cold.phi < phi:
+            phi, vertex = cold.phi, cold
     if phi >= best.phi:
+        reports.append(_start_report(len(reports), x0, search, vertex, "not better", tracker, used))
+        reports[-1].update(kind="vertex check", fixed=COST_NAMES[dom])
         return fixed
-    x0 = np.zeros(len(search.free))
     tracker.label = f"vertex check ({COST_NAMES[dom]})"
     tracker.start_best = None
     _, _, st, _ = fast_search_from(
