@@ -161,8 +161,9 @@ def measure(
     }
     sd = dict(zip(ROLES, measurement.noise_m, strict=True))
     noisy = max(sd.values()) >= NOISE_FLOOR_M
+    draws = NOISE_DRAWS if noisy else 1
     out: list[Measured] = []
-    for k in range(NOISE_DRAWS if noisy else 1):
+    for k in range(draws):
         # a stream per draw and marker, frames counted from the first: the same noise at the
         # same time whatever the planned duration (a stream's first n values do not depend on
         # how many are drawn)
@@ -191,7 +192,7 @@ def measure(
             features=a.features,
         )  # fmt: skip
         out.append(one)
-    if len(out) * 2 < (NOISE_DRAWS if noisy else 1):
+    if len(out) * 2 < draws:
         raise InputError("<prediction>", "most noise draws of the prediction show no movement")
     if len(out) == 1:
         return out[0]
