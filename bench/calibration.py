@@ -105,7 +105,7 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
         entry: dict[str, Any] = {"truth": true[n], "fit": shares[n], "used": true[n] >= USED_SHARE}
         if iv is not None:
             entry.update(
-                low=iv["low"], high=iv["high"], width=iv["high"] - iv["low"],
+                low=iv["low"], high=iv["high"], median=iv["median"], width=iv["high"] - iv["low"],
                 covered=bool(iv["low"] - 1e-9 <= true[n] <= iv["high"] + 1e-9),
             )  # fmt: skip
         if ident is not None and isinstance(ident.get(n), dict) and ident[n].get("searched"):
@@ -133,8 +133,19 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
         "dominant_right": max(true, key=true.__getitem__) == max(shares, key=shares.__getitem__),
         "assess_wall_s": assess_s,
         "bootstrap": {k: unc.get(k) for k in ("bootstrap", "used", "status", "level")},
+        # each refit's end, to see how far the refits travel from the fit and whether they stop
+        "resamples": [_resample_row(r) for r in unc.get("resamples", [])],
         "costs": per_cost,
         "negative_control": control,
+    }
+
+
+def _resample_row(r: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "status": r["status"],
+        "iterations": r["iterations"],
+        "phi_mm": 1e3 * r["phi"],
+        "contributions": dict(zip(COST_NAMES, r["mean_contributions"], strict=True)),
     }
 
 

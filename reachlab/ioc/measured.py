@@ -25,9 +25,18 @@ REST_S = 0.4  # still frames before and after, so that onset and offset are foun
 SHOULDER_LAB_M = np.array([0.25, 0.0, 1.25])  # any lab placement: the analysis is planar
 S5 = 0.0593  # minimum jerk's time fraction below 5 % of peak speed at each end (first guess)
 MAX_STRETCH = 2.0  # planned over measured duration at most (minimum jerk: 1.13)
-TOL_DEG = 0.05  # matching tolerances: crossings are interpolated, so the match is continuous
-TOL_S = 0.002
-TOL_M = 0.0002
+# Matching tolerances (crossings are interpolated, so the match is continuous).  Tight, because
+# the slack is a free parameter per condition that the outer search exploits: an energy mix's
+# path moves 3-5 mm on average for 10 ms of planned duration, and at 2 ms / 0.05° pure energy
+# fitted 94.5 % at a Φ1 1.9 mm *below* the generating mix's, 99.4 % at these
+# (bench/results/calibration_notes.md, "Eleventh session").
+TOL_DEG = 0.005
+TOL_S = 0.0002
+TOL_M = 0.00002
+# The noise draws' crossings make the measured duration jump by fractions of a ms as the plan
+# changes, so some targets are out of the iteration's reach: the closest attempt is kept, and
+# reported as matched within 10x the tolerances (the 0.05° and 2 ms these were before).
+MATCHED_FACTOR = 10.0
 ROLES = ("shoulder", "elbow", "finger")
 # A prediction is recorded NOISE_DRAWS times with the recordings' marker noise, the same draws
 # for every mix (common random numbers: Φ stays a deterministic function of the weights), and
@@ -230,7 +239,7 @@ def match(
     """The planned movement whose measurement starts at ``theta0``, lasts ``duration`` (and ends
     at ``end_point``): a fixed-point iteration on the nuisance from ``start`` (a neighbour's, or
     the first guess).  ``solve(nuisance, warm)`` solves the OCP; ``measure_solution`` measures
-    it.  None when no OCP converged; ``matched`` False when the tolerances were not met (the
+    it.  None when no OCP converged; ``matched`` False when 10x the tolerances were not met (the
     closest attempt is returned)."""
     theta0 = np.asarray(theta0, dtype=float)
     nu = start if start is not None else first_guess(theta0, duration, end_point)
@@ -267,14 +276,10 @@ def match(
             + mismatch["duration_s"] / TOL_S
             + mismatch["end_m"] / TOL_M
         )
-        ok = (
-            mismatch["start_deg"] <= TOL_DEG
-            and mismatch["duration_s"] <= TOL_S
-            and mismatch["end_m"] <= TOL_M
-        )
+        ok = _within(mismatch, 1.0)
         if score < best_score:
             best_score = score
-            best = Matched(sol, m, nu, ok, solves, mismatch)
+            best = Matched(sol, m, nu, _within(mismatch, MATCHED_FACTOR), solves, mismatch)
         if ok:
             break
         tried.append((nu.planned, m.duration))
@@ -288,6 +293,14 @@ def match(
     if best is not None:
         best.solves = solves
     return best
+
+
+def _within(mismatch: dict[str, float], factor: float) -> bool:
+    return (
+        mismatch["start_deg"] <= factor * TOL_DEG
+        and mismatch["duration_s"] <= factor * TOL_S
+        and mismatch["end_m"] <= factor * TOL_M
+    )
 
 
 def _next_planned(tried: list[tuple[float, float]], duration: float) -> float | None:

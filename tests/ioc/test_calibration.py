@@ -242,3 +242,22 @@ def test_a_search_that_stalls_is_never_reported_worse_than_a_cost_alone(subject)
     }
     assert fit.phi <= min(alone.values()) * 1.01, (fit.phi, alone)
     assert any("alone fitted better than the search's end" in n for n in fit.notes), fit.notes
+
+
+def test_the_measured_fit_of_a_mix_does_not_depend_on_the_way_there(subject) -> None:
+    # Φ(α) must be a function of α: reached cold, or warm from a mix with 0.7x or 1.4x the
+    # energy weight, the measured match may leave a slack in the planned duration, which moves an
+    # energy mix's path (3-5 mm per 10 ms).  At 2 ms of slack Φ moved by up to 2.9 % here, a free
+    # play per condition the outer search exploited; at 0.2 ms by under 0.3 %.
+    weights = weights_vector(weights={"angle_jerk": 1.0, "energy": 600.0})
+    conds = _recorded_conditions(subject, weights, ("P2", "P3"), 3, seed=1, noise_mm=2.0)
+
+    metrics = [Phi1(c.paths) for c in conds]
+    energy = np.arange(len(COST_NAMES)) == COST_NAMES.index("energy")
+    cold = InnerEvaluator(subject, conds, metrics, InnerConfig(nodes=NODES)).solve_all(weights)
+    for factor in (0.7, 1.4):
+        ev = InnerEvaluator(subject, conds, metrics, InnerConfig(nodes=NODES))
+        ev.solve_all(np.where(energy, factor, 1.0) * weights)
+        warm = ev.solve_all(weights)
+        for a, b in zip(cold, warm, strict=True):
+            assert b.phi == pytest.approx(a.phi, rel=0.01), (factor, a.name, a.phi, b.phi)

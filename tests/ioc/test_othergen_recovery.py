@@ -71,7 +71,7 @@ def test_the_default_ioc_finds_pure_angle_jerk_in_noisy_recordings() -> None:
     shares = dict(zip(COST_NAMES, fit.mean_contributions(), strict=True))
     assert shares["angle_jerk"] >= 0.97, shares
     # the reported mix fits the recordings at least as well as the generating one does, to
-    # what the measured match's tolerances move Φ (0.05°, 2 ms: ~0.3 % here)
+    # what the measured match's tolerances move Φ (0.005°, 0.2 ms)
     truth_phi = InnerEvaluator(
         subject, conds, [Phi1(c.paths) for c in conds], InnerConfig()
     ).solve_all(weights_vector(weights={"angle_jerk": 1.0}))
