@@ -247,7 +247,6 @@ def match(
     best: Matched | None = None
     best_score = np.inf
     solves = 0
-    stalled = 0  # consecutive tries that did not halve the best mismatch
     tried: list[tuple[float, float]] = []  # (planned, measured) durations
     for _ in range(iterations):
         try:
@@ -278,11 +277,10 @@ def match(
             + mismatch["end_m"] / TOL_M
         )
         ok = _within(mismatch, 1.0)
-        stalled = 0 if score < 0.5 * best_score else stalled + 1
         if score < best_score:
             best_score = score
             best = Matched(sol, m, nu, _within(mismatch, MATCHED_FACTOR), solves, mismatch)
-        if ok or stalled >= 2:  # stalled: the target sits in a jump of the measured duration
+        if ok:
             break
         tried.append((nu.planned, m.duration))
         planned = _next_planned(tried, duration)
