@@ -179,6 +179,7 @@ def _mean_shares(ev: Evaluation) -> np.ndarray:
 # A bootstrap refit this close to one cost is checked against that cost alone (the fit itself is
 # checked against every cost alone, run._vertex_check: one OCP round each; a refit gets one).
 VERTEX_SHARE = 0.5
+COLD_RETRY = 1.5  # a vertex is solved again cold when its warm Φ is within this of the fit
 
 
 def dominant_vertex(best: Evaluation, searched: Sequence[int], r: np.ndarray) -> Search | None:

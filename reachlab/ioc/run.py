@@ -224,9 +224,6 @@ def run_ioc(
     return result
 
 
-COLD_RETRY = 1.5  # the best vertex is solved again cold when its warm Φ is within this of the fit
-
-
 def _vertex_check(
     tracker: Any,
     searched: list[int],
@@ -268,7 +265,7 @@ def _vertex_check(
         return fixed
     phi, dom, search, used, vertex = min(tried, key=lambda v: v[0])
     x0 = np.zeros(len(search.free))
-    if phi < COLD_RETRY * best.phi:  # within reach: its cold solves may fit better still
+    if phi < bl.COLD_RETRY * best.phi:  # within reach: its cold solves may fit better still
         tracker.label = f"vertex check ({COST_NAMES[dom]}, cold)"
         reset()
         cold = tracker(search.alpha(x0))

@@ -68,11 +68,14 @@ def test_a_resample_that_stops_short_of_a_pure_cost_is_checked_at_its_vertex() -
     res = bootstrap_resample(bootstrap_setup(subject, conds, fit), 2, seed=0)
     assert res["mean_contributions"][COST_NAMES.index("angle_jerk")] == pytest.approx(1.0)
     assert "angle_jerk alone fitted better" in res["notes"][-1]
-    # and it is pure angle jerk's fit of that resample, as solved from scratch on it (to 2 %:
-    # the probe's OCPs and measured matches start from the refit's, which end within the
-    # match's tolerances elsewhere; 1.3 % here)
+    # and it is pure angle jerk's fit of that resample, as solved from scratch on it: the probe
+    # solves its vertex again cold, as the fit's vertex check does, and keeps the better of
+    # that and its warm solve (0.1 % better here; warm only, it was 1.3 % worse on another
+    # machine), so it is never worse than the vertex solved afresh
     resampled = resample_conditions(conds, 0, 2)
     metrics = [Phi1(c.paths) for c in resampled]
     pure = weights_vector(weights={"angle_jerk": 1.0})
     direct = InnerEvaluator(subject, resampled, metrics, InnerConfig()).solve_all(pure)
-    assert res["phi"] == pytest.approx(float(np.mean([r.phi for r in direct])), rel=2e-2)
+    fresh = float(np.mean([r.phi for r in direct]))
+    assert res["phi"] <= fresh * (1 + 1e-9)
+    assert res["phi"] == pytest.approx(fresh, rel=2e-2)

@@ -25,7 +25,7 @@ import numpy as np
 from reachlab.arm import Subject
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
-from reachlab.ioc.bilevel import Tracker, dominant_vertex
+from reachlab.ioc.bilevel import COLD_RETRY, Tracker, dominant_vertex
 from reachlab.ioc.conditions import Condition, plan_alike, resample_conditions
 from reachlab.ioc.excess import rank_quantile
 from reachlab.ioc.fast import fast_search_from
@@ -124,16 +124,29 @@ def _refit(
 def _vertex_probe(tracker: Tracker, setup: Setup) -> str | None:
     """The refit's dominant cost alone, scored once (the fit's vertex check, without its second
     search): the trust region stops short of a simplex corner by its kinks, so without this a
-    pure cost's resamples end at 97-99 % and its percentile interval cannot reach 100 %.  The
-    tracker keeps whichever fits better.  A note when the vertex won, else None."""
+    pure cost's resamples end at 97-99 % and its percentile interval cannot reach 100 %.  As in
+    the fit's check, a vertex within reach is solved again cold (from the standard inner starts,
+    and not from the full-data seed): warm from the refit's mixes, pure energy can stay in a
+    worse local optimum, and the fit's own vertex was scored cold.  The tracker keeps whichever
+    fits better.  A note when the vertex won, else None."""
     best = tracker.best
     if best is None or best.failed:
         return None
     search = dominant_vertex(best, setup.searched, setup.rescaling)
     if search is None:
         return None
-    vertex = tracker(search.alpha(np.zeros(len(search.free))), sensitivity=False)
-    if tracker.best is vertex:
+    alpha = search.alpha(np.zeros(len(search.free)))
+    vertex = tracker(alpha, sensitivity=False)
+    if not vertex.failed and vertex.phi < COLD_RETRY * best.phi:
+        pool = tracker.pool
+        seed, pool.seed = pool.seed, None
+        # the refit's last use of these warm starts: the next refit restores the archive
+        pool.reset()
+        try:
+            tracker(alpha, sensitivity=False)
+        finally:
+            pool.seed = seed
+    if tracker.best is not best:
         return f"{COST_NAMES[search.fixed]} alone fitted better than the refit's end"
     return None
 
