@@ -70,7 +70,7 @@ def test_a_resample_that_stops_short_of_a_pure_cost_is_checked_at_its_vertex() -
     assert "angle_jerk alone fitted better" in res["notes"][-1]
     # and it is pure angle jerk's fit of that resample, as solved from scratch on it: the probe
     # solves its vertex again cold, as the fit's vertex check does, and keeps the better of
-    # that and its warm solve (0.1 % better here; warm only, it was 1.3 % worse on another
+    # that and its warm solve (0.1 % better here; the warm solve was 1.3 % off on another
     # machine), so it is never worse than the vertex solved afresh
     resampled = resample_conditions(conds, 0, 2)
     metrics = [Phi1(c.paths) for c in resampled]
