@@ -66,7 +66,7 @@ export function drawContributionIntervals(parent, r, prefix = "") {
   }
   const u = r.uncertainty || {};
   const captionBits = [
-    unc ? `Black: median and ${Math.round(100 * (u.level ?? 0.9))} % confidence interval (bootstrap percentile) over ${u.used ?? "?"} of ${u.bootstrap ?? "?"} bootstrap resamples of the trials (${u.status ?? "?"}).` : null,
+    unc ? `Black: median and ${Math.round(100 * (u.level ?? 0.9))} % confidence interval (bootstrap percentile) over ${u.used ?? "?"} of ${u.bootstrap ?? "?"} bootstrap resamples of the trials (${u.status ?? "?"}${u.not_converged ? `; ${u.not_converged} refits did not converge and count at the best point they reached` : ""}).` : null,
     ident?.phi_floor != null ? `Red: the identifiability range, not a confidence interval: the range over the mixes whose Φ is within the floor ${mm(ident.phi_floor)} of the optimum (the data cannot tell them apart)${floorParts(ident)}.` : null,
   ];
   figure(parent, {

@@ -292,6 +292,8 @@ def _print_assessment(out: dict[str, Any]) -> None:
             if iv["high"] > 1e-4:
                 print(f"  {name:20s} {100 * iv['median']:5.1f} % "
                       f"[{100 * iv['low']:5.1f}, {100 * iv['high']:5.1f}]")  # fmt: skip
+        for note in unc.get("notes", []):
+            print(f"  note: {note}")
     elif unc:
         print(f"bootstrap: {unc['status']} ({unc['used']} usable resamples)")
     if ident and "phi_floor" in ident:

@@ -63,3 +63,24 @@ def test_the_expanded_percentile_level_against_its_closed_form() -> None:
     assert expanded_level(0.9, 5) > expanded_level(0.9, 10) > expanded_level(0.9, 40) > 0.9
     assert expanded_level(0.9, 10_000) == pytest.approx(0.9, abs=1e-3)
     assert expanded_level(0.9, None) == 0.9
+
+
+def test_refits_stopped_by_their_cap_are_counted_and_said() -> None:
+    """A refit that hits its iteration cap ends at the best point it reached, not an optimum:
+    the report counts such refits and says so, instead of treating every refit as converged."""
+    subject = Subject.from_anthropometry(70.0, 1.76)
+    truth = weights_vector(weights={"angle_acceleration": 0.1, "energy": 1.0})
+    conds, _ = synthetic_conditions(subject, truth, ("P1", "P2"), trials=3, seed=4, nodes=NODES)
+    # started away from the truth, so that a one-iteration refit cannot have converged
+    fit = run_ioc(subject, conds, method="fast", costs=["angle_acceleration", "energy"],
+                  nodes=NODES, max_evaluations=2)  # fmt: skip
+    setup = bootstrap_setup(subject, conds, fit, nodes=NODES)
+    parts = [bootstrap_resample(setup, k, seed=3, max_iterations=1) for k in range(4)]
+    capped = sum(p["status"] == "max_evaluations" for p in parts)
+    assert capped > 0
+    agg = aggregate_bootstrap(parts, requested=4, seed=3)
+    unfinished = sum(p["status"] not in ("converged", "failed") for p in parts)
+    assert agg["not_converged"] == unfinished
+    assert any(f"{capped} stopped at the iteration cap" in n for n in agg["notes"])
+    # all four still give the interval: a capped refit's end is a point it reached
+    assert agg["used"] == 4 and agg["status"] == "complete"

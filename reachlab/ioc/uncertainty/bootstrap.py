@@ -255,8 +255,24 @@ def summarise_bootstrap(
             f"the resamples improve on the full-data optimum by a median {np.median(gains):.3g} "
             f"(Φ at it {phi_star:.3g}): the full-data fit is likely not at the optimum"
         )
+    # a refit stopped by its iteration cap (or a failed step) ends at the best point it
+    # reached, not at an optimum: counted and said, not shown as a converged refit
+    unfinished: dict[str, int] = {}
+    for r in ok:
+        if r["status"] != "converged":
+            unfinished[r["status"]] = unfinished.get(r["status"], 0) + 1
+    out["not_converged"] = sum(unfinished.values())
+    if unfinished:
+        why = ", ".join(f"{n} {_REFIT_STOPS.get(s, s)}" for s, n in sorted(unfinished.items()))
+        out["notes"].append(
+            f"{out['not_converged']} of the {len(ok)} refits did not converge ({why}): the "
+            "intervals include their ends, the best points they reached"
+        )
     out["n_solves"] = int(sum(r["n_solves"] for r in resamples))
     return out
+
+
+_REFIT_STOPS = {"max_evaluations": "stopped at the iteration cap"}
 
 
 def bootstrap(
