@@ -90,6 +90,9 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     assert "90 % confidence interval" in caption
     assert "identifiability range, not a confidence interval" in caption
     assert "processing" not in caption  # predictions are measured as recordings: no such gap
+    # refits stopped at their cap are said, as the API counts them (none when all converged)
+    unfinished = out["uncertainty"]["not_converged"]
+    assert (f"{unfinished} refits did not converge" in caption) == (unfinished > 0)
     noise = float(caption.split("noise ")[1].split()[0])
     assert noise == pytest.approx(1000 * ident["phi_floor_noise"], abs=5e-3)  # mm, 2 decimals
     if ident.get("noise_per_mix") and ident["phi_threshold_max"] > ident["phi_threshold"]:
