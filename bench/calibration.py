@@ -146,7 +146,6 @@ def _resample_row(r: dict[str, Any]) -> dict[str, Any]:
         "iterations": r["iterations"],
         "phi_mm": 1e3 * r["phi"],
         "contributions": dict(zip(COST_NAMES, r["mean_contributions"], strict=True)),
-        "wall_s": r.get("wall_time_s"),  # one refit, in its process (processes run side by side)
     }
 
 

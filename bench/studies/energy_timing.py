@@ -2,9 +2,9 @@
 and what the motion analysis measures of each plan.
 
 For one set of the second generator (default: its pure-energy set) and each posture, the mix
-(default: energy alone) is planned from the fit's rest posture over a grid of planned durations,
-warm-started along the grid as the measured match does, and each plan is measured as the
-recordings are (``reachlab.ioc.measured.measure``, the condition's noise draws).  Per posture:
+(default: energy alone) is planned from the posture's measured start over a grid of planned
+durations, warm-started along the grid as the measured match does, and each plan is measured as
+the recordings are (``reachlab.ioc.measured.measure``, the condition's noise draws).  Per posture:
 the OCP cost J over the grid (its relative spread), the measured duration (its range against the
 recordings' mean) and Φ1 of the measured path against the recordings.  Prints JSON.
 
@@ -35,17 +35,16 @@ def scan(ev: InnerEvaluator, alpha: np.ndarray, cond, grid: np.ndarray) -> dict:
     rest = first_guess(cond.theta0, cond.duration, None).rest
     metric = Phi1(cond.paths)
     rows, warm = [], None
-    for planned in grid:
-        sol = ev.solve_ocp(alpha, rest, float(planned), warm)
+    for planned in map(float, grid):
+        sol = ev.solve_ocp(alpha, rest, planned, warm)
         if not sol.converged:
-            rows.append({"planned_s": float(planned), "converged": False})
+            rows.append({"planned_s": planned, "converged": False})
             continue
         warm = sol
-        p = float(planned)
-        m = measure(p, lambda t, s=sol, p=p: angles_at(ev.solver, s, p, t), ev.subject,
-                    cond.measurement)  # fmt: skip
+        m = measure(planned, lambda t, s=sol, p=planned: angles_at(ev.solver, s, p, t),
+                    ev.subject, cond.measurement)  # fmt: skip
         rows.append({
-            "planned_s": float(planned), "converged": True, "J": float(sol.cost),
+            "planned_s": planned, "converged": True, "J": float(sol.cost),
             "measured_s": m.duration, "phi1_mm": 1e3 * metric.errors(m.path).phi,
         })  # fmt: skip
     ok = [r for r in rows if r["converged"]]

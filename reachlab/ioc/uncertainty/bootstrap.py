@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -47,6 +48,7 @@ FLOOR_RULE = (
     "resamples b of Φ_b(α*) − min_α Φ_b(α): how much "
     "worse than its best fit the full-data optimum looks on resampled trials"
 )
+REFIT_STOPS = {"max_evaluations": "stopped at the iteration cap"}  # a refit's status, in words
 
 
 def _resample_task(job: tuple) -> dict[str, Any]:
@@ -257,22 +259,16 @@ def summarise_bootstrap(
         )
     # a refit stopped by its iteration cap (or a failed step) ends at the best point it
     # reached, not at an optimum: counted and said, not shown as a converged refit
-    unfinished: dict[str, int] = {}
-    for r in ok:
-        if r["status"] != "converged":
-            unfinished[r["status"]] = unfinished.get(r["status"], 0) + 1
-    out["not_converged"] = sum(unfinished.values())
+    unfinished = Counter(r["status"] for r in ok if r["status"] != "converged")
+    out["not_converged"] = unfinished.total()
     if unfinished:
-        why = ", ".join(f"{n} {_REFIT_STOPS.get(s, s)}" for s, n in sorted(unfinished.items()))
+        why = ", ".join(f"{n} {REFIT_STOPS.get(s, s)}" for s, n in sorted(unfinished.items()))
         out["notes"].append(
             f"{out['not_converged']} of the {len(ok)} refits did not converge ({why}): the "
             "intervals include their ends, the best points they reached"
         )
     out["n_solves"] = int(sum(r["n_solves"] for r in resamples))
     return out
-
-
-_REFIT_STOPS = {"max_evaluations": "stopped at the iteration cap"}
 
 
 def bootstrap(
