@@ -49,6 +49,10 @@ FLOOR_RULE = (
     "worse than its best fit the full-data optimum looks on resampled trials"
 )
 REFIT_STOPS = {"max_evaluations": "stopped at the iteration cap"}  # a refit's status, in words
+# A refit's search iterations at most.  At 10, 3-12 of 20 refits stopped there on three
+# calibration sets, short of their optimum; at 30 all 60 converged, the intervals moved by 0.2
+# points at most, and B = 20 took -7 to +9 % as long (bench/results/refit_cap_ab38f18.json).
+REFIT_MAX_ITERATIONS = 30
 
 
 def _resample_task(job: tuple) -> dict[str, Any]:
@@ -159,7 +163,7 @@ def bootstrap_resamples(
     *,
     seed: int = 0,
     processes: int = 1,
-    max_iterations: int = 10,
+    max_iterations: int = REFIT_MAX_ITERATIONS,
     radius: float = 0.5,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
@@ -282,7 +286,7 @@ def bootstrap(
     processes: int = 1,
     nodes: int | None = None,
     energy: str = "smooth",
-    max_iterations: int = 10,
+    max_iterations: int = REFIT_MAX_ITERATIONS,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
@@ -324,7 +328,7 @@ def bootstrap_resample(
     index: int,
     *,
     seed: int = 0,
-    max_iterations: int = 10,
+    max_iterations: int = REFIT_MAX_ITERATIONS,
     radius: float = 0.5,
     token: str | None = None,
 ) -> dict[str, Any]:
