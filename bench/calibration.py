@@ -94,9 +94,10 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
     t1 = time.perf_counter()
     rep = assess(
         subject, conds, fit, bootstrap=args.bootstrap, level=args.level, profile=args.profile,
-        processes=args.processes, seed=args.seed,
+        processes=args.processes, seed=args.seed, bias=args.bias,
     )  # fmt: skip
     assess_s = time.perf_counter() - t1
+    bias = rep.get("bias", {})
     unc, ident = rep.get("uncertainty", {}), rep.get("identifiability")
     true = {n: float(truth["mean_contributions"].get(n, 0.0)) for n in COST_NAMES}
     per_cost = {}
@@ -107,6 +108,13 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
             entry.update(
                 low=iv["low"], high=iv["high"], median=iv["median"], width=iv["high"] - iv["low"],
                 covered=bool(iv["low"] - 1e-9 <= true[n] <= iv["high"] + 1e-9),
+            )  # fmt: skip
+        bc = bias.get("intervals", {}).get(n)
+        if bc is not None:  # corrected for the fit's bias (reachlab.ioc.uncertainty.bias)
+            entry.update(
+                bias=bias["estimate"][n], corrected=bc["estimate"], corrected_low=bc["low"],
+                corrected_high=bc["high"], corrected_width=bc["high"] - bc["low"],
+                corrected_covered=bool(bc["low"] - 1e-9 <= true[n] <= bc["high"] + 1e-9),
             )  # fmt: skip
         if ident is not None and isinstance(ident.get(n), dict) and ident[n].get("searched"):
             entry["identifiability"] = [ident[n]["min"], ident[n]["max"]]
@@ -133,10 +141,23 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
         "dominant_right": max(true, key=true.__getitem__) == max(shares, key=shares.__getitem__),
         "assess_wall_s": assess_s,
         "bootstrap": {k: unc.get(k) for k in ("bootstrap", "used", "status", "level")},
+        "bias": {k: bias.get(k) for k in ("simulations", "used", "status", "notes")}
+        | {"fits": [_bias_row(f) for f in bias.get("fits", [])]},
+        "corrected_max_error_pp": 100 * max(abs(bias["corrected"][n] - true[n]) for n in COST_NAMES)
+        if "corrected" in bias
+        else None,
         # each refit's end, to see how far the refits travel from the fit and whether they stop
         "resamples": [_resample_row(r) for r in unc.get("resamples", [])],
         "costs": per_cost,
         "negative_control": control,
+    }
+
+
+def _bias_row(f: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "status": f["status"],
+        "phi_mm": 1e3 * f["phi"],
+        "contributions": dict(zip(COST_NAMES, f["mean_contributions"], strict=True)),
     }
 
 
@@ -182,11 +203,24 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
                 "n": len(cs),
                 "median_width_pp": 100 * statistics.median(c["width"] for c in cs),
             }
+            | (
+                {
+                    "corrected_covered": sum(c["corrected_covered"] for c in cs),
+                    "corrected_median_width_pp": 100
+                    * statistics.median(c["corrected_width"] for c in cs),
+                }
+                if all("corrected_covered" in c for c in cs)
+                else {}
+            )
             for n, cs in rows.items()
         }
     out["fits_converged"] = sum(r["fit"]["status"] == "converged" for r in results)
     out["within_10pp"] = sum(r["max_error_pp"] <= 10 for r in results)
     out["within_5pp"] = sum(r["max_error_pp"] <= 5 for r in results)
+    corrected = [e for r in results if (e := r.get("corrected_max_error_pp")) is not None]
+    if corrected:
+        out["corrected_within_10pp"] = sum(e <= 10 for e in corrected)
+        out["corrected_within_5pp"] = sum(e <= 5 for e in corrected)
     out["dominant_right"] = sum(r["dominant_right"] for r in results)
     out["dominant_set_right"] = sum(dominant_set_right(r["costs"]) for r in results)
     out["negative_controls_excluded"] = sum(
@@ -205,6 +239,7 @@ def main() -> None:
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--bias", type=int, default=0, help="simulations of the bias check (0: none)")
     ap.add_argument("--out", type=Path)
     ap.add_argument(
         "--pool", type=Path, nargs="+", metavar="JSON",

@@ -89,6 +89,11 @@ def add_uncertainty_arguments(p: argparse.ArgumentParser) -> None:
         "--cross-validate", action="store_true",
         help="leave each posture out, fit the rest, compare Φ1 on it with the single-cost models",
     )  # fmt: skip
+    g.add_argument(
+        "--bias", type=int, default=0, metavar="N",
+        help="N recordings simulated at the fit (its plans, fresh marker noise) and fitted from "
+        "scratch: the fit's bias, and the intervals corrected for it",
+    )  # fmt: skip
     g.add_argument("--seed", type=int, default=0, help="seed of the bootstrap resamples (0)")
 
 
@@ -96,13 +101,15 @@ def uncertainty_options(args: argparse.Namespace) -> dict[str, Any]:
     """The ``uncertainty.assess.assess`` options the arguments ask for ({} for none)."""
     if args.bootstrap < 0 or (args.bootstrap == 1):
         raise ParameterError(f"--bootstrap needs at least 2 resamples, got {args.bootstrap}")
+    if args.bias < 0 or args.bias == 1:
+        raise ParameterError(f"--bias needs at least 2 simulations, got {args.bias}")
     if not 0 < args.level < 1:
         raise ParameterError(f"--level must be between 0 and 1, got {args.level}")
-    if not (args.bootstrap or args.profile or args.cross_validate):
+    if not (args.bootstrap or args.profile or args.cross_validate or args.bias):
         return {}
     return {
         "bootstrap": args.bootstrap, "level": args.level, "profile": args.profile,
-        "cross_validate": args.cross_validate, "seed": args.seed,
+        "cross_validate": args.cross_validate, "bias": args.bias, "seed": args.seed,
     }  # fmt: skip
 
 
@@ -276,6 +283,7 @@ def _provenance(args: argparse.Namespace, labels: list[str], costs: list[str]) -
             "rescaling": args.rescaling, "target": args.target, "nodes": args.nodes,
             "max_evaluations": args.max_evaluations, "bootstrap": args.bootstrap,
             "level": args.level, "profile": args.profile, "cross_validate": args.cross_validate,
+            "bias": args.bias,
         },
     )  # fmt: skip
 
@@ -313,6 +321,23 @@ def _print_assessment(out: dict[str, Any]) -> None:
                 print(f"  {name:20s} {100 * r['min']:5.1f} – {100 * r['max']:5.1f} %{extra}")
         for line in identifiability_words(ident):
             print(f"  {line}")
+    bias = out.get("bias")
+    if bias and "corrected" in bias:
+        print(f"bias of the fit ({bias['used']}/{bias['simulations']} simulated recordings at the "
+              "fit, fitted from scratch; corrected = fit − bias):")  # fmt: skip
+        rows = bias.get("intervals", {})
+        for name in COST_NAMES:
+            fit, b, c = bias["fitted"][name], bias["estimate"][name], bias["corrected"][name]
+            if max(fit, c) < 1e-3:
+                continue
+            iv = rows.get(name)
+            extra = "" if iv is None else f"  [{100 * iv['low']:5.1f}, {100 * iv['high']:5.1f}]"
+            print(f"  {name:20s} fit {100 * fit:5.1f} %  bias {100 * b:+5.1f}  "
+                  f"corrected {100 * c:5.1f} %{extra}")  # fmt: skip
+        for note in bias.get("notes", []):
+            print(f"  note: {note}")
+    elif bias:
+        print(f"bias check: {bias['status']} ({'; '.join(bias.get('notes', []))})")
     if cv:
         print("cross-validation (left-out posture: Φ1 of the fit vs the best single cost, cm)")
         for name, f in cv.items():

@@ -11,7 +11,7 @@ starts where, lasts as long as (and ends where) the condition's recordings do.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -145,10 +145,14 @@ def measure(
     subject: Subject,
     measurement: Measurement,
     bar_distance: float | None = None,
+    *,
+    draws: int = NOISE_DRAWS,
+    noise_seed: Sequence[int] = (NOISE_SEED,),
 ) -> Measured:
     """The motion analysis of a planned movement lasting ``t`` seconds, whose joint angles at
     any times are ``theta(times)`` ((n, 2), rad): rest, sampling, the recordings' marker noise,
-    filter, onset/offset, spline; with noise, the mean of NOISE_DRAWS measurements."""
+    filter, onset/offset, spline; with noise, the mean of ``draws`` measurements (one: a single
+    recording, as ``reachlab.ioc.uncertainty.bias`` simulates them, each with its own seed)."""
     from reachlab.analysis import analyse_landmarks
 
     rate = measurement.rate
@@ -170,7 +174,7 @@ def measure(
     }
     sd = dict(zip(ROLES, measurement.noise_m, strict=True))
     noisy = max(sd.values()) >= NOISE_FLOOR_M
-    draws = NOISE_DRAWS if noisy else 1
+    draws = draws if noisy else 1
     out: list[Measured] = []
     for k in range(draws):
         # a stream per draw and marker, frames counted from the first: the same noise at the
@@ -178,7 +182,7 @@ def measure(
         # how many are drawn)
         marked = {
             role: p
-            + sd[role] * np.random.default_rng([NOISE_SEED, k, i]).normal(size=p.shape)
+            + sd[role] * np.random.default_rng([*noise_seed, k, i]).normal(size=p.shape)
             if noisy else p
             for i, (role, p) in enumerate(landmarks.items())
         }  # fmt: skip

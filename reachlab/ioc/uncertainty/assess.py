@@ -14,6 +14,7 @@ from reachlab.ioc.conditions import Condition
 from reachlab.ioc.excess import EXCESS_RULE, ExcessNoise
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.uncertainty.anchors import ANCHOR_RULE, not_identifiable, vertex_anchors
+from reachlab.ioc.uncertainty.bias import bias_report
 from reachlab.ioc.uncertainty.bootstrap import FLOOR_RULE
 from reachlab.ioc.uncertainty.bootstrap import bootstrap as _bootstrap
 from reachlab.ioc.uncertainty.crossval import cross_validate as _cross_validate
@@ -111,15 +112,18 @@ def assess(
     level: float = 0.9,
     profile: bool = False,
     cross_validate: bool = False,
+    bias: int = 0,
     seed: int = 0,
     processes: int = 1,
     ioc_options: dict[str, Any] | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
-    """``{"uncertainty", "identifiability", "cross_validation"}`` as asked (a profile without a
-    bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor): confidence intervals
-    and identifiability ranges, each under its own name (``reported_intervals``)."""
+    """``{"uncertainty", "identifiability", "cross_validation", "bias"}`` as asked (a profile
+    without a bootstrap runs ``DEFAULT_PROFILE_BOOTSTRAP`` resamples for its floor): confidence
+    intervals and identifiability ranges, each under its own name (``reported_intervals``);
+    with ``bias`` that many simulations at the fit estimate its bias, and the bootstrap's
+    intervals are given again corrected for it (``reachlab.ioc.uncertainty.bias``)."""
     opts = dict(ioc_options or {})
     nodes, energy = opts.get("nodes"), opts.get("energy", "smooth")
     out: dict[str, Any] = {}
@@ -147,4 +151,10 @@ def assess(
         )  # fmt: skip
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)
+    if bias:
+        out["bias"] = bias_report(
+            subject, conditions, result, int(bias), out.get("uncertainty"), level=level,
+            seed=seed, processes=processes, ioc_options=opts, progress=progress,
+            should_stop=should_stop,
+        )  # fmt: skip
     return out
