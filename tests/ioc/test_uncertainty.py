@@ -141,6 +141,8 @@ def test_cli_checks_the_uncertainty_options_before_reading_any_file(capsys) -> N
     base = ["ioc", "--trials", "missing.trc", "--height", "1.8", "--mass", "70"]
     assert main([*base, "--bootstrap", "1"]) == 2
     assert "--bootstrap needs at least 2" in capsys.readouterr().err
+    assert main([*base, "--bias", "1"]) == 2
+    assert "--bias needs at least 2 simulations, got 1" in capsys.readouterr().err
     assert main([*base, "--profile", "--metric", "phi2"]) == 2
     assert "--profile is defined on Φ1" in capsys.readouterr().err
     assert main([*base, "--bootstrap", "5", "--level", "1.5"]) == 2
