@@ -34,10 +34,11 @@ RUN_PART = "reachlab.run_part"
 BATCH_KINDS = frozenset({"study", "bootstrap"})
 
 
-# The parts that assess a fit (reachlab.ioc.uncertainty): "<fit>/bootstrap/<k>" needs the fit,
-# "<fit>/cross_validation" nothing (it refits per fold), "<fit>/assessment" all of them.  <fit> is
-# "ioc" for an ioc job, "subject/<id>" for a study's subject.
-ASSESSING = ("/bootstrap/", "/cross_validation", "/assessment")
+# The parts that assess a fit (reachlab.ioc.uncertainty): "<fit>/bootstrap/<k>" and
+# "<fit>/bias/<k>" need the fit, "<fit>/cross_validation" nothing (it refits per fold),
+# "<fit>/assessment" all of them.  <fit> is "ioc" for an ioc job, "subject/<id>" for a study's
+# subject.
+ASSESSING = ("/bootstrap/", "/bias/", "/cross_validation", "/assessment")
 
 
 def lane(kind: str, part: str = "") -> str:
@@ -48,6 +49,7 @@ def lane(kind: str, part: str = "") -> str:
 def assessment_parts(fit: str, params: dict[str, Any]) -> list[str]:
     """The parts that assess the fit part ``fit`` as ``params`` ask (none by default)."""
     parts = [f"{fit}/bootstrap/{k}" for k in range(int(params.get("bootstrap") or 0))]
+    parts += [f"{fit}/bias/{k}" for k in range(int(params.get("bias") or 0))]
     if params.get("cross_validate"):
         parts.append(f"{fit}/cross_validation")
     return [*parts, f"{fit}/assessment"] if parts else []
@@ -72,9 +74,10 @@ def prerequisites(part: str, parts: Iterable[str]) -> list[str]:
     """The parts that must be done before ``part`` runs (among the job's ``parts``)."""
     if part == "aggregate":
         return [p for p in parts if p != "aggregate"]
-    fit, sep, _ = part.rpartition("/bootstrap/")
-    if sep:
-        return [fit]
+    for each in ("/bootstrap/", "/bias/"):
+        fit, sep, _ = part.rpartition(each)
+        if sep:
+            return [fit]
     if part.endswith("/assessment"):
         fit = part.removesuffix("/assessment")
         return [p for p in parts if p == fit or (p.startswith(fit + "/") and p != part)]

@@ -156,8 +156,8 @@ def calibrate_set(folder: Path, args: argparse.Namespace) -> dict[str, Any]:
 def _bias_row(f: dict[str, Any]) -> dict[str, Any]:
     return {
         "status": f["status"],
-        "phi_mm": 1e3 * f["phi"],
-        "contributions": dict(zip(COST_NAMES, f["mean_contributions"], strict=True)),
+        "phi_mm": None if f["phi"] is None else 1e3 * f["phi"],
+        "contributions": dict(zip(COST_NAMES, f["mean_contributions"] or [], strict=False)),
     }
 
 

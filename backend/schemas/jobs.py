@@ -76,6 +76,7 @@ ModelList = Annotated[
 # "How sure are we?" (reachlab.ioc.uncertainty): B bootstrap resamples, each one job part.
 MAX_BOOTSTRAP = 200  # resamples per fit (a study: per subject); B = 50 is ~2 min on 2 workers
 PROFILE_BOOTSTRAP = 20  # resamples run for the profile's Φ floor when bootstrap is 0 (the CLI's)
+MAX_BIAS = 20  # simulations of the bias check per fit; each is a fit from scratch (~20-45 s)
 
 
 class AssessmentParams(BaseModel):
@@ -100,6 +101,12 @@ class AssessmentParams(BaseModel):
         description="leave each condition out, fit the rest, predict it: Φ1 of the fit against "
         "each single-cost model and the hybrid (needs two conditions)",
     )
+    bias: Annotated[int, Field(ge=0, le=MAX_BIAS), JsonNumber] = Field(
+        default=0,
+        description="recordings simulated at the fit (its planned movements, fresh marker "
+        "noise) and fitted from scratch, each one job part on the batch lane: the fit's bias, "
+        f"and the bootstrap's intervals corrected for it (0: none; at least 2, at most {MAX_BIAS})",
+    )
     seed: Annotated[int, Field(ge=0, le=MAX_ID), JsonNumber] = Field(
         default=0, description="seed of the bootstrap resamples (resample k: (seed, k))"
     )
@@ -108,6 +115,8 @@ class AssessmentParams(BaseModel):
     def _assessable(self) -> AssessmentParams:
         if self.bootstrap == 1:
             raise ValueError("bootstrap needs at least 2 resamples (or 0 for none)")
+        if self.bias == 1:
+            raise ValueError("bias needs at least 2 simulations (or 0 for none)")
         if self.profile and getattr(self, "metric", "phi1") != "phi1":
             raise ValueError("profile is defined on Φ1 (E_Cart + E_Curv): use metric phi1")
         if self.profile and self.bootstrap == 0:

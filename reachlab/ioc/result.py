@@ -112,7 +112,8 @@ class IocResult:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> IocResult:
         """Back from ``to_dict()`` (a stored result), enough to assess the fit again: weights,
-        Φ, contributions, what was searched and fixed, the rescaling and the target."""
+        Φ, contributions, the fitted movements (their planned rest and duration: the bias
+        check records them again), what was searched and fixed, the rescaling and the target."""
         names = tuple(d["weights"])
 
         def vec(named: dict[str, Any]) -> np.ndarray:
@@ -131,6 +132,7 @@ class IocResult:
             outer_iterations=int(d.get("outer_iterations", 0)),
             status_detail=d.get("status_detail", ""),
             contributions={c: vec(v) for c, v in (d.get("contributions") or {}).items()},
+            fitted=dict(d.get("fitted") or {}),
             searched=tuple(d.get("searched") or ()),
             fixed=d.get("fixed", ""),
             rescaling=None if d.get("rescaling") is None else vec(d["rescaling"]),

@@ -87,6 +87,43 @@ def test_bootstrap_fans_out_and_equals_the_library(server, running_worker, pg_ur
     assert workers[0][0] == 6
 
 
+def test_the_bias_check_fans_out_and_equals_the_library(
+    server, running_worker, pg_url, tiny
+) -> None:
+    from reachlab.analysis import load_trial
+    from reachlab.arm import Subject
+    from reachlab.ioc import conditions_from_trials
+    from reachlab.ioc.result import IocResult
+    from reachlab.ioc.uncertainty.bias import bias_check, corrected_intervals
+
+    with server.client() as client:
+        subject_id = upload_tiny(client, tiny)
+        params = {**FIT, "bootstrap": 2, "bias": 2, "seed": 5}
+        job = client.post("/jobs", json={"kind": "ioc", "subject_id": subject_id,
+                                         "params": params}).json()  # fmt: skip
+        assert job["parts_total"] == 1 + 2 + 2 + 1
+        done = poll_job(client, job["id"], timeout=300)
+        assert done["status"] == "succeeded", done
+        result = client.get(f"/jobs/{job['id']}/result").json()
+    items = {i["part"]: i["payload"] for i in result["items"]}
+    assert {"ioc/bias/0", "ioc/bias/1"} <= set(items)
+    bias = items["ioc/assessment"]["bias"]
+    assert bias["status"] == "complete" and bias["used"] == 2, (bias["notes"], items["ioc/bias/0"])
+    # the same simulations and fits through the library alone, from the fit the service stored
+    rec = tiny["record"]
+    subject = Subject.from_anthropometry(rec["mass"], rec["height"])
+    trials = [
+        load_trial(p.read_bytes(), filename=p.name, subject=subject) for p, _ in tiny["files"]
+    ]
+    conds = conditions_from_trials(trials, [c for _, c in tiny["files"]])
+    fit = IocResult.from_dict(items["ioc"])
+    reference = bias_check(subject, conds, fit, 2, seed=5, ioc_options={"nodes": NODES})
+    for key in ("estimate", "corrected", "sd"):
+        assert _flat(bias[key]) == pytest.approx(_flat(reference[key]), rel=1e-6, abs=1e-9), key
+    ref_iv = corrected_intervals(items["ioc/assessment"]["uncertainty"], reference)
+    assert _flat(bias["intervals"]) == pytest.approx(_flat(ref_iv), rel=1e-6, abs=1e-9)
+
+
 def test_cancel_keeps_the_finished_resamples(server, running_worker, pg_url, tiny) -> None:
     with server.client() as client:
         subject_id = upload_tiny(client, tiny)
@@ -126,6 +163,8 @@ def test_cancel_keeps_the_finished_resamples(server, running_worker, pg_url, tin
         ({"profile": "yes"}, "profile"),
         ({"profile": True, "metric": "phi2"}, "params"),
         ({"cross_validate": 1}, "cross_validate"),
+        ({"bias": 1}, "params"),
+        ({"bias": 21}, "bias"),
     ],
 )
 def test_bad_assessment_values_are_a_422(server, params: dict, field: str) -> None:

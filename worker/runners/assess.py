@@ -1,9 +1,12 @@
 """The parts that assess a fit (``reachlab.ioc.uncertainty``): one bootstrap resample per part,
-the cross-validation, and the assessment that aggregates them (with the profile when asked).
+one simulation of the bias check per part, the cross-validation, and the assessment that
+aggregates them (with the profile when asked).
 
 ``<fit>/bootstrap/<k>`` re-fits resample k from the fit part's stored optimum, seeded by
-``(seed, k)``: the same numbers as ``reachlab ioc --bootstrap`` for that seed.  The inputs (subject,
-conditions) are loaded by the calling runner, exactly as for the fit.
+``(seed, k)``: the same numbers as ``reachlab ioc --bootstrap`` for that seed.
+``<fit>/bias/<k>`` fits simulation k of the fit's recordings from scratch, as ``reachlab ioc
+--bias`` does.  The inputs (subject, conditions) are loaded by the calling runner, exactly as for
+the fit.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def run_assessment_part(
     from reachlab.costs import COST_NAMES
     from reachlab.ioc.result import IocResult
     from reachlab.ioc.uncertainty.assess import after_bootstrap
+    from reachlab.ioc.uncertainty.bias import bias_fit, corrected_intervals, summarise_bias
     from reachlab.ioc.uncertainty.bootstrap import (
         aggregate_bootstrap,
         bootstrap_resample,
@@ -87,8 +91,20 @@ def run_assessment_part(
         progress({"fraction": 0.0, "message": f"bootstrap resample {index}"})
         # one token per fit: a worker process running several of its resamples solves α* once
         return bootstrap_resample(setup, index, seed=p["seed"], token=f"job{job.id}/{fit_part}")
+    if what.startswith("bias/"):
+        subject, conditions = _shared_inputs(job.id, fit_part, inputs)
+        release(session)
+        index = int(what.removeprefix("bias/"))
+        progress({"fraction": 0.0, "message": f"bias check: simulation {index}"})
+        options = {"nodes": nodes, "max_evaluations": p.get("max_evaluations")}
+        return bias_fit(subject, conditions, fit, index, seed=p["seed"], ioc_options=options)
     if what != "assessment":
         raise JobFailed(f"unknown part {fit_part}/{what}")
+    simulated = session.scalars(
+        select(Result.payload).where(
+            Result.job_id == job.id, Result.part.like(f"{fit_part}/bias/%")
+        )
+    ).all()
     rows = session.scalars(
         select(Result.payload).where(
             Result.job_id == job.id, Result.part.like(f"{fit_part}/bootstrap/%")
@@ -120,6 +136,13 @@ def run_assessment_part(
             threshold = generating_threshold(judged, conditions, generating)
             if threshold is not None:
                 out["identifiability"]["generating_phi_threshold"] = threshold
+    if p.get("bias"):  # as the CLI's assess: the bias, and the intervals corrected for it
+        bias = summarise_bias(
+            sorted(simulated, key=lambda r: r["index"]), fit.mean_contributions(), p["level"],
+            requested=p["bias"],
+        )  # fmt: skip
+        bias["intervals"] = corrected_intervals(out.get("uncertainty", {}), bias)
+        out["bias"] = bias
     if cv is not None:
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)

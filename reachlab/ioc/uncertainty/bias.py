@@ -111,6 +111,42 @@ def simulated_conditions(
     return out
 
 
+def bias_fit(
+    subject: Subject,
+    conditions: Sequence[Condition],
+    result: IocResult,
+    index: int,
+    *,
+    seed: int = 0,
+    processes: int = 1,
+    ioc_options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Simulation ``index`` fitted from scratch with the fit's search (its costs, metric and
+    target, ``ioc_options``): one row of the bias check (a service's job part runs one)."""
+    from reachlab.ioc.run import run_ioc
+
+    opts = dict(ioc_options or {})
+    nodes, energy = opts.get("nodes"), opts.get("energy", "smooth")
+    try:
+        sims = simulated_conditions(
+            subject, conditions, result, index, seed=seed, nodes=nodes, energy=energy
+        )
+    except ParameterError as e:  # a recorded outcome: the check says why it has no estimate
+        return {"index": int(index), "status": "failed", "phi": None,
+                "mean_contributions": None, "reason": str(e)}  # fmt: skip
+    fit = run_ioc(
+        subject, sims, costs=list(result.searched), metric=result.metric,
+        target=str(result.extra.get("target", "bar")), nodes=nodes, energy=energy,
+        max_evaluations=opts.get("max_evaluations"), processes=processes,
+    )  # fmt: skip
+    return {
+        "index": int(index),
+        "status": fit.status,
+        "phi": fit.phi,
+        "mean_contributions": fit.mean_contributions().tolist(),
+    }
+
+
 def bias_check(
     subject: Subject,
     conditions: Sequence[Condition],
@@ -124,34 +160,18 @@ def bias_check(
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
-    """``simulations`` recordings at the fit, each fitted from scratch with the fit's search
-    (its costs, metric and target, ``ioc_options``): the ``"bias"`` report."""
-    from reachlab.ioc.run import run_ioc
-
+    """``simulations`` recordings at the fit, each fitted from scratch (``bias_fit``): the
+    ``"bias"`` report."""
     if simulations < 2:
         raise ParameterError("the bias check needs at least 2 simulations")
-    opts = dict(ioc_options or {})
-    nodes, energy = opts.get("nodes"), opts.get("energy", "smooth")
     fits = []
     for k in range(simulations):
         if should_stop is not None and should_stop():
             break
-        sims = simulated_conditions(
-            subject, conditions, result, k, seed=seed, nodes=nodes, energy=energy
+        row = bias_fit(
+            subject, conditions, result, k, seed=seed, processes=processes, ioc_options=ioc_options
         )
-        fit = run_ioc(
-            subject, sims, costs=list(result.searched), metric=result.metric,
-            target=str(result.extra.get("target", "bar")), nodes=nodes, energy=energy,
-            max_evaluations=opts.get("max_evaluations"), processes=processes,
-        )  # fmt: skip
-        fits.append(
-            {
-                "index": k,
-                "status": fit.status,
-                "phi": fit.phi,
-                "mean_contributions": fit.mean_contributions().tolist(),
-            }
-        )
+        fits.append(row)
         if progress is not None:
             progress({"fraction": (k + 1) / simulations, "message": f"simulation {k + 1}"})
     return summarise_bias(fits, result.mean_contributions(), level, requested=simulations)
@@ -177,7 +197,10 @@ def summarise_bias(
     }
     if len(used) < 2:
         out["status"] = "failed"
-        out["notes"].append("fewer than 2 simulated fits: no bias estimate")
+        reasons = sorted({f["reason"] for f in fits if f.get("reason")})
+        out["notes"].append(
+            "fewer than 2 simulated fits: no bias estimate" + "".join(f"; {r}" for r in reasons)
+        )
         return out
     c = np.array([f["mean_contributions"] for f in used])
     fitted = np.asarray(fitted, dtype=float)
