@@ -4,8 +4,9 @@
 import { figure, fmt, h, table } from "../ui.js";
 import { COST_COLORS, COST_SHORT, COSTS, modelLabel } from "../conventions.js";
 
-const BOOT_DX = -0.15; // x offsets of the two interval kinds beside each cost's bar
+const BOOT_DX = -0.15; // x offsets of the interval kinds beside each cost's bar
 const RANGE_DX = 0.15;
+const BIAS_DX = -0.3;
 const pct = (v) => (v == null ? null : 100 * v);
 
 // An interval as a scatter trace: marker at the median (or the fit), error bars to low / high.
@@ -58,6 +59,12 @@ export function drawContributionIntervals(parent, r, prefix = "") {
     const get = (k) => COSTS.map((c) => pct(unc[c]?.[k]));
     traces.push(intervalTrace(`bootstrap ${Math.round(100 * (r.uncertainty.level ?? 0.9))} % interval`, idx.map((i) => i + BOOT_DX), get("median"), get("low"), get("high")));
   }
+  // the bias check (reachlab.ioc.uncertainty.bias): the interval moved by the fit's bias
+  const bias = r.bias?.intervals && Object.keys(r.bias.intervals).length ? r.bias : null;
+  if (bias) {
+    const get = (k) => COSTS.map((c) => pct(bias.intervals[c]?.[k]));
+    traces.push(intervalTrace("corrected for the fit's bias", idx.map((i) => i + BIAS_DX), get("estimate"), get("low"), get("high"), { color: "#2ca02c", symbol: "square" }));
+  }
   if (ident) {
     const lo = COSTS.map((c) => pct(ident[c]?.min));
     const hi = COSTS.map((c) => pct(ident[c]?.max));
@@ -67,6 +74,8 @@ export function drawContributionIntervals(parent, r, prefix = "") {
   const u = r.uncertainty || {};
   const captionBits = [
     unc ? `Black: median and ${Math.round(100 * (u.level ?? 0.9))} % confidence interval (bootstrap percentile) over ${u.used ?? "?"} of ${u.bootstrap ?? "?"} bootstrap resamples of the trials (${u.status ?? "?"}${u.not_converged ? `; ${u.not_converged} refits did not converge and count at the best point they reached` : ""}).` : null,
+    bias ? `Green: the same interval corrected for the fit's bias, estimated from ${bias.used} of ${bias.simulations} recordings simulated at the fit and fitted from scratch (${bias.status}${bias.notes?.length ? `; ${bias.notes.join("; ")}` : ""}).` : null,
+    r.bias && !bias ? `No bias correction: ${r.bias.status}${r.bias.notes?.length ? ` (${r.bias.notes.join("; ")})` : ""}.` : null,
     ident?.phi_floor != null ? `Red: the identifiability range, not a confidence interval: the range over the mixes whose Φ is within the floor ${mm(ident.phi_floor)} of the optimum (the data cannot tell them apart)${floorParts(ident)}.` : null,
   ];
   figure(parent, {
@@ -75,7 +84,7 @@ export function drawContributionIntervals(parent, r, prefix = "") {
     caption: captionBits.filter(Boolean).join(" "),
     traces,
     layout: { xaxis: { tickvals: idx, ticktext: COSTS.map((c) => COST_SHORT[c]), range: [-0.6, COSTS.length - 0.4] }, yaxis: { title: { text: "contribution (%)" }, rangemode: "tozero" }, barmode: "overlay" },
-    csv: () => [["cost", "fit", "boot_median", "boot_low", "boot_high", "ident_min", "ident_max", "trades_with"], COSTS.map((c) => [c, r.mean_contributions?.[c], unc?.[c]?.median, unc?.[c]?.low, unc?.[c]?.high, ident?.[c]?.min, ident?.[c]?.max, ident?.[c]?.max_trades_with ?? ident?.[c]?.min_trades_with ?? ""])],
+    csv: () => [["cost", "fit", "boot_median", "boot_low", "boot_high", "bias", "corrected", "corrected_low", "corrected_high", "ident_min", "ident_max", "trades_with"], COSTS.map((c) => [c, r.mean_contributions?.[c], unc?.[c]?.median, unc?.[c]?.low, unc?.[c]?.high, r.bias?.estimate?.[c], bias?.intervals?.[c]?.estimate, bias?.intervals?.[c]?.low, bias?.intervals?.[c]?.high, ident?.[c]?.min, ident?.[c]?.max, ident?.[c]?.max_trades_with ?? ident?.[c]?.min_trades_with ?? ""])],
     height: 380,
   });
   const vague = ident?.not_identifiable || [];

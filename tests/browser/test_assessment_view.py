@@ -34,6 +34,7 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     pg.fill("#form-ioc [data-param=nodes] input", "10")
     pg.fill("#form-ioc [data-param=bootstrap] input", "3")
     pg.fill("#form-ioc [data-param=seed] input", "5")
+    pg.fill("#form-ioc [data-param=bias] input", "2")
     assert not pg.is_checked("#ioc-profile") and not pg.is_checked("#ioc-cross-validate")
     pg.check("#ioc-cross-validate")
     pg.check("#ioc-profile")
@@ -42,7 +43,8 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     job_id = int(pg.get_attribute("#launched-link", "href").rsplit("/", 1)[-1])
     job = api.get(f"/jobs/{job_id}").json()
     assert job["params"]["bootstrap"] == 3 and job["params"]["cross_validate"] is True
-    assert job["params"]["profile"] is True and job["parts_total"] == 6
+    assert job["params"]["profile"] is True and job["params"]["bias"] == 2
+    assert job["parts_total"] == 8  # the fit, 3 resamples, the folds, 2 simulations, the assessment
 
     def finished() -> bool:
         return api.get(f"/jobs/{job_id}").json()["status"] not in ("queued", "running")
@@ -68,6 +70,13 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
         )
         for name in ("bootstrap", "identifiability")
     )
+    corrected = pg.evaluate(
+        """() => {
+      const t = document.getElementById('fig-contribution-intervals').data
+        .find((d) => d.name.startsWith('corrected'));
+      return t && { y: t.y, plus: t.error_y.array, minus: t.error_y.arrayminus };
+    }"""
+    )
     costs = [c for c in out["weights"]]  # the API's cost order, the chart's too
     assert len(drawn["ticks"]) == len(costs)
     for i, cost in enumerate(costs):
@@ -76,6 +85,14 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
         assert drawn["y"][i] + drawn["plus"][i] == pytest.approx(100 * iv["high"], abs=1e-9)
         assert drawn["y"][i] - drawn["minus"][i] == pytest.approx(100 * iv["low"], abs=1e-9)
     assert unc["energy"]["high"] > unc["energy"]["low"]  # a real interval is drawn
+    # beside them, the same interval corrected for the fit's bias, as the API's bias check has it
+    bias = out["bias"]
+    assert bias["used"] == 2 and corrected is not None
+    for i, cost in enumerate(costs):
+        iv = bias["intervals"][cost]
+        assert corrected["y"][i] == pytest.approx(100 * iv["estimate"], abs=1e-9)
+        assert corrected["y"][i] + corrected["plus"][i] == pytest.approx(100 * iv["high"], abs=1e-9)
+        assert corrected["y"][i] - corrected["minus"][i] == pytest.approx(100 * iv["low"], abs=1e-9)
     # beside them, the identifiability ranges: min-max over the mixes within the Φ floor
     ident = out["identifiability"]
     for i, cost in enumerate(costs):
@@ -90,6 +107,7 @@ def test_interval_bars_and_cross_validation_table(page, service, tiny) -> None:
     assert "90 % confidence interval" in caption
     assert "identifiability range, not a confidence interval" in caption
     assert "processing" not in caption  # predictions are measured as recordings: no such gap
+    assert "estimated from 2 of 2 recordings simulated at the fit" in caption
     # refits stopped at their cap are said, as the API counts them (none when all converged)
     unfinished = out["uncertainty"]["not_converged"]
     assert (f"{unfinished} refits did not converge" in caption) == (unfinished > 0)
