@@ -342,8 +342,10 @@ PARAMS = {
     "design": "DesignParams",
 }
 # how sure are we (reachlab.ioc.uncertainty): after each fit's own parameters
-ASSESSMENT = ["bootstrap", "level", "profile", "cross_validate", "seed"]
-NO_ASSESSMENT = {"bootstrap": 0, "level": 0.9, "profile": False, "cross_validate": False, "seed": 0}
+ASSESSMENT = ["bootstrap", "level", "profile", "cross_validate", "bias", "seed"]
+NO_ASSESSMENT = {
+    "bootstrap": 0, "level": 0.9, "profile": False, "cross_validate": False, "bias": 0, "seed": 0
+}  # fmt: skip
 
 
 def test_openapi_documents_every_job_kind(client) -> None:
