@@ -61,8 +61,11 @@ def test_the_bias_and_the_corrected_interval_follow_their_rule() -> None:
         _shares(angle_jerk=0.34, torque=0.06, energy=0.60),
         _shares(angle_jerk=0.32, torque=0.09, energy=0.59),
     ]
-    fits = [{"status": "converged", "phi": 0.004, "mean_contributions": c} for c in ends]
-    fits.append({"status": "failed", "phi": float("nan"), "mean_contributions": _shares()})
+    fits = [
+        {"index": k, "status": "converged", "phi": 0.004, "mean_contributions": c}
+        for k, c in enumerate(ends)
+    ]
+    fits.append({"index": 3, "status": "failed", "phi": None, "mean_contributions": None})
     bias = summarise_bias(fits, fitted, level=0.9, requested=4)
     assert bias["used"] == 3 and bias["status"] == "complete"
     aj = COST_NAMES.index("angle_jerk")

@@ -61,7 +61,7 @@ def run_assessment_part(
     from reachlab.costs import COST_NAMES
     from reachlab.ioc.result import IocResult
     from reachlab.ioc.uncertainty.assess import after_bootstrap
-    from reachlab.ioc.uncertainty.bias import bias_fit, corrected_intervals, summarise_bias
+    from reachlab.ioc.uncertainty.bias import bias_fit, summarise_bias
     from reachlab.ioc.uncertainty.bootstrap import (
         aggregate_bootstrap,
         bootstrap_resample,
@@ -137,12 +137,10 @@ def run_assessment_part(
             if threshold is not None:
                 out["identifiability"]["generating_phi_threshold"] = threshold
     if p.get("bias"):  # as the CLI's assess: the bias, and the intervals corrected for it
-        bias = summarise_bias(
-            sorted(simulated, key=lambda r: r["index"]), fit.mean_contributions(), p["level"],
-            requested=p["bias"],
+        out["bias"] = summarise_bias(
+            list(simulated), fit.mean_contributions(), p["level"], requested=p["bias"],
+            uncertainty=out.get("uncertainty", {}),
         )  # fmt: skip
-        bias["intervals"] = corrected_intervals(out.get("uncertainty", {}), bias)
-        out["bias"] = bias
     if cv is not None:
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)

@@ -14,7 +14,7 @@ from reachlab.ioc.conditions import Condition
 from reachlab.ioc.excess import EXCESS_RULE, ExcessNoise
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.uncertainty.anchors import ANCHOR_RULE, not_identifiable, vertex_anchors
-from reachlab.ioc.uncertainty.bias import bias_report
+from reachlab.ioc.uncertainty.bias import bias_check
 from reachlab.ioc.uncertainty.bootstrap import FLOOR_RULE
 from reachlab.ioc.uncertainty.bootstrap import bootstrap as _bootstrap
 from reachlab.ioc.uncertainty.crossval import cross_validate as _cross_validate
@@ -152,9 +152,9 @@ def assess(
         out["cross_validation"] = cv
         out["cross_validation_summary"] = cross_validation_summary(cv)
     if bias:
-        out["bias"] = bias_report(
-            subject, conditions, result, int(bias), out.get("uncertainty"), level=level,
-            seed=seed, processes=processes, ioc_options=opts, progress=progress,
-            should_stop=should_stop,
+        out["bias"] = bias_check(
+            subject, conditions, result, int(bias), level=level, seed=seed,
+            processes=processes, ioc_options=opts, uncertainty=out.get("uncertainty"),
+            progress=progress, should_stop=should_stop,
         )  # fmt: skip
     return out

@@ -157,11 +157,12 @@ def bias_check(
     seed: int = 0,
     processes: int = 1,
     ioc_options: dict[str, Any] | None = None,
+    uncertainty: dict[str, Any] | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """``simulations`` recordings at the fit, each fitted from scratch (``bias_fit``): the
-    ``"bias"`` report."""
+    ``"bias"`` report (with a bootstrap report, its intervals corrected)."""
     if simulations < 2:
         raise ParameterError("the bias check needs at least 2 simulations")
     fits = []
@@ -174,7 +175,9 @@ def bias_check(
         fits.append(row)
         if progress is not None:
             progress({"fraction": (k + 1) / simulations, "message": f"simulation {k + 1}"})
-    return summarise_bias(fits, result.mean_contributions(), level, requested=simulations)
+    return summarise_bias(
+        fits, result.mean_contributions(), level, requested=simulations, uncertainty=uncertainty
+    )
 
 
 def summarise_bias(
@@ -182,8 +185,11 @@ def summarise_bias(
     fitted: np.ndarray,
     level: float = 0.9,
     requested: int | None = None,
+    uncertainty: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The bias, its error and the corrected contributions from the simulated fits."""
+    """The bias, its error and the corrected contributions from the simulated fits (any order,
+    from any parts); with the bootstrap's report ``uncertainty``, its corrected intervals."""
+    fits = sorted(fits, key=lambda f: f["index"])
     used = [f for f in fits if f["status"] != "failed"]
     out: dict[str, Any] = {
         "simulations": len(fits) if requested is None else int(requested),
@@ -201,6 +207,8 @@ def summarise_bias(
         out["notes"].append(
             "fewer than 2 simulated fits: no bias estimate" + "".join(f"; {r}" for r in reasons)
         )
+        if uncertainty is not None:
+            out["intervals"] = {}
         return out
     c = np.array([f["mean_contributions"] for f in used])
     fitted = np.asarray(fitted, dtype=float)
@@ -219,6 +227,8 @@ def summarise_bias(
             f"{unfinished.total()} of the {len(used)} simulated fits did not converge: the bias "
             "includes their ends"
         )
+    if uncertainty is not None:
+        out["intervals"] = corrected_intervals(uncertainty, out)
     return out
 
 
@@ -246,17 +256,3 @@ def corrected_intervals(uncertainty: dict[str, Any], bias: dict[str, Any]) -> di
         }
     return out
 
-
-def bias_report(
-    subject: Subject,
-    conditions: Sequence[Condition],
-    result: IocResult,
-    simulations: int,
-    uncertainty: dict[str, Any] | None = None,
-    **kwargs: Any,
-) -> dict[str, Any]:
-    """``bias_check`` with the corrected intervals when a bootstrap report is given."""
-    out = bias_check(subject, conditions, result, simulations, **kwargs)
-    if uncertainty is not None:
-        out["intervals"] = corrected_intervals(uncertainty, out)
-    return out
