@@ -67,6 +67,13 @@ class IocResult:
             return float("nan")
         return float(np.mean([0.5 * (self.e_cart[c] + self.e_curv[c]) for c in self.e_cart]))
 
+    @property
+    def phi_lowest(self) -> float:
+        """The lowest Φ the search saw: Φ itself, or the best mix's when the parsimony rule
+        reported a pure cost instead (``reachlab.ioc.parsimony``); the reference of Φ excesses."""
+        mix = (self.extra.get("parsimony") or {}).get("best_mix") or {}
+        return min(self.phi, float(mix.get("phi", self.phi)))
+
     def mean_contributions(self) -> np.ndarray:
         if not self.contributions:
             return np.zeros(len(self.cost_names))
@@ -136,5 +143,5 @@ class IocResult:
             searched=tuple(d.get("searched") or ()),
             fixed=d.get("fixed", ""),
             rescaling=None if d.get("rescaling") is None else vec(d["rescaling"]),
-            extra={"target": d["target"]} if "target" in d else {},
+            extra={k: d[k] for k in ("target", "parsimony") if k in d},
         )

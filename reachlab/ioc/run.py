@@ -16,6 +16,7 @@ from reachlab.ioc.conditions import Condition
 from reachlab.ioc.fast import fast_search_from
 from reachlab.ioc.inner import InnerConfig
 from reachlab.ioc.metrics import make_metric
+from reachlab.ioc.parsimony import PARSIMONY_RULE, paired_test
 from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.result import IocResult
 
@@ -46,6 +47,7 @@ def run_ioc(
     basin_check: bool = True,
     max_wall_time: float | None = None,
     vertex_check: bool = True,
+    parsimony: bool = True,
 ) -> IocResult:
     """Find the weights α of ``costs`` whose optimal movements best reproduce ``conditions``.
 
@@ -58,8 +60,10 @@ def run_ioc(
     (every condition needs an end point) or "auto" (point when all conditions have one).
     ``max_wall_time``: the wall-clock cap of each inner IPOPT run (s; a capped run is a failed
     inner solve).  ``vertex_check`` (fast method): a fit dominated by one cost is scored
-    against that cost alone and searched again from there when that fits better.  The
-    result's ``status`` says what happened (``IocResult``).
+    against that cost alone and searched again from there when that fits better.
+    ``parsimony`` (with the vertex check, Φ1): the best pure cost is reported instead of the
+    best mix when the trials cannot tell them apart (``reachlab.ioc.parsimony``); the result's
+    ``parsimony`` entry keeps both.  The result's ``status`` says what happened (``IocResult``).
     """
     t0 = time.perf_counter()
     if method not in METHODS:
@@ -108,6 +112,7 @@ def run_ioc(
         status = "converged"
         final_fixed = fixed_idx
         start_reports: list[dict[str, Any]] = []
+        pure: tuple[int, bl.Evaluation] | None = None
         try:
             if isinstance(r, str):  # sensitivity re-scaling at the paper's r-start
                 tracker.label = "sensitivity"
@@ -150,13 +155,26 @@ def run_ioc(
                 if k == 0:
                     status = st
             if vertex_check and method == "fast" and tracker.best is not None:
-                final_fixed = _vertex_check(
+                final_fixed, pure = _vertex_check(
                     tracker, searched, r_full, metrics, max_evaluations, rhobeg, rhoend,
                     start_reports, notes, final_fixed, pool.reset,
                 )  # fmt: skip
         except bl.Stopped:
             status = "stopped"
         best = tracker.best
+        simpler: dict[str, Any] | None = None
+        if parsimony and metric == "phi1" and status != "stopped" and pure is not None:
+            simpler = _parsimony(best, pure, conditions)
+            if simpler["reported"] == "pure":
+                best, final_fixed = pure[1], pure[0]
+                notes.append(
+                    f"{COST_NAMES[pure[0]]} alone is reported: the trials cannot tell it from "
+                    f"the best mix ({_shares_text(simpler['best_mix']['mean_contributions'])}: "
+                    f"Φ1 {1e3 * simpler['best_mix']['phi']:.2f} mm, alone "
+                    f"{1e3 * best.phi:.2f} mm; alone fits at least as well on "
+                    f"{simpler['test']['not_worse']:.0%} of {simpler['test']['resamples']} "
+                    "trial resamples)"
+                )
         if pool.note:
             notes.append(pool.note)
         status, detail = _outcome(status, best, len(conditions), max_evaluations)
@@ -191,6 +209,7 @@ def run_ioc(
                 "target": target,
                 "failures_by_condition": dict(tracker.failures),
                 "best_has_failed_conditions": bool(best is not None and best.failed),
+                **({} if simpler is None else {"parsimony": simpler}),
             },
         )
         if best is not None:
@@ -236,7 +255,7 @@ def _vertex_check(
     notes: list[str],
     fixed: int,
     reset: Callable[[], None],
-) -> int:
+) -> tuple[int, tuple[int, bl.Evaluation] | None]:
     """Every searched cost alone, scored once; a search from the best of them when it fits
     better than the search's end.
 
@@ -248,10 +267,10 @@ def _vertex_check(
     scored again from the standard inner starts (``reset``), as a warm start from the search's
     far-off mixes can leave energy in a worse local optimum (7.7 mm against 6.0 mm cold on
     that draw).  A fit no vertex beats is kept.
-    Returns the fixed cost of the best search."""
+    Returns the fixed cost of the best search, and the best cost alone with its evaluation."""
     best = tracker.best
     if len(searched) < 2 or best is None:
-        return fixed
+        return fixed, None
     tried = []
     for dom in searched:
         search = bl.Search(list(searched), dom, r)
@@ -262,7 +281,7 @@ def _vertex_check(
         if not vertex.failed:
             tried.append((vertex.phi, dom, search, used, vertex))
     if not tried:
-        return fixed
+        return fixed, None
     phi, dom, search, used, vertex = min(tried, key=lambda v: v[0])
     x0 = np.zeros(len(search.free))
     if phi < bl.COLD_RETRY * best.phi:  # within reach: its cold solves may fit better still
@@ -274,7 +293,7 @@ def _vertex_check(
     if phi >= best.phi:
         reports.append(_start_report(len(reports), x0, search, vertex, "not better", tracker, used))
         reports[-1].update(kind="vertex check", fixed=COST_NAMES[dom])
-        return fixed
+        return fixed, (dom, vertex)
     tracker.label = f"vertex check ({COST_NAMES[dom]})"
     tracker.start_best = None
     _, _, st, _ = fast_search_from(
@@ -287,7 +306,44 @@ def _vertex_check(
         f"{COST_NAMES[dom]} alone fitted better than the search's end (Φ {phi:.4g} < "
         f"{best.phi:.4g}): searched again from it"
     )
-    return dom if tracker.best is not best else fixed
+    return (dom if tracker.best is not best else fixed), (dom, vertex)
+
+
+def _parsimony(
+    best: bl.Evaluation, pure: tuple[int, bl.Evaluation], conditions: list[Condition]
+) -> dict[str, Any]:
+    """The parsimony report: the best mix, the best cost alone, the paired test between them
+    (``reachlab.ioc.parsimony``) and which was reported.  The mix is kept when it is that cost
+    alone already, or when either candidate has a failed condition."""
+    dom, vertex = pure
+    mix_shares = np.mean([r.contributions for r in best.records], axis=0)
+    out: dict[str, Any] = {
+        "rule": PARSIMONY_RULE,
+        "pure_cost": COST_NAMES[dom],
+        "pure_phi": vertex.phi,
+        "best_mix": {
+            "phi": best.phi,
+            "weights": dict(zip(COST_NAMES, best.alpha.tolist(), strict=True)),
+            "mean_contributions": dict(zip(COST_NAMES, mix_shares.tolist(), strict=True)),
+        },
+        "reported": "mix",
+    }
+    if best is vertex or best.failed or vertex.failed or mix_shares[dom] >= 0.9995:
+        return out
+    by_name = {r.name: r.hand for r in best.records}
+    pure_by_name = {r.name: r.hand for r in vertex.records}
+    names = [c.name for c in conditions]
+    out["test"] = paired_test(
+        conditions, [by_name[n] for n in names], [pure_by_name[n] for n in names]
+    )
+    if out["test"]["simpler"]:
+        out["reported"] = "pure"
+    return out
+
+
+def _shares_text(shares: dict[str, float]) -> str:
+    big = sorted(((v, n) for n, v in shares.items() if v >= 0.005), reverse=True)
+    return ", ".join(f"{100 * v:.1f} % {n.replace('_', ' ')}" for v, n in big)
 
 
 def _outcome(raw: str, best: Any, n_conditions: int, cap: int) -> tuple[str, str]:

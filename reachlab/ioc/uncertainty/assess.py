@@ -77,7 +77,7 @@ def after_bootstrap(
             out["identifiability"] = {"status": "failed", "reason": "no bootstrap resample"}
         else:
             # each mix's own noise term (reachlab.ioc.excess); at α* it is ``floor``
-            noise = ExcessNoise.from_uncertainty(unc, result.phi)
+            noise = ExcessNoise.from_uncertainty(unc, result.phi_lowest)
             anchors: list[dict[str, Any]] = []
             if vertices:
                 if progress is not None:

@@ -26,11 +26,12 @@ import numpy as np
 from reachlab.arm import Subject
 from reachlab.costs import COST_NAMES
 from reachlab.errors import ParameterError
-from reachlab.ioc.bilevel import COLD_RETRY, Tracker, dominant_vertex
+from reachlab.ioc.bilevel import COLD_RETRY, Evaluation, Tracker, dominant_vertex
 from reachlab.ioc.conditions import Condition, plan_alike, resample_conditions
 from reachlab.ioc.excess import rank_quantile
 from reachlab.ioc.fast import fast_search_from
 from reachlab.ioc.metrics import make_metric
+from reachlab.ioc.parsimony import paired_test
 from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.uncertainty.common import (
@@ -104,19 +105,20 @@ def _refit(
         tracker, search, metrics, search.x_of(setup.alpha if start is None else start),
         max_iterations=max_iterations, radius=radius, min_radius=2e-3, auto_fixed=True,
     )  # fmt: skip
-    vertex = _vertex_probe(tracker, setup)
+    vertex, best = _vertex_probe(tracker, setup, conds)
     if vertex:
         notes.append(vertex)
-    best = tracker.best
-    assert best is not None  # the seeded evaluation always counts
+    lowest = tracker.best  # the floor and the excess noise need the lowest Φ_b seen
+    assert best is not None and lowest is not None  # the seeded evaluation always counts
     phi_at_full = mean_phi(seeded)
     w = best.alpha / max(float(best.alpha.sum()), 1e-300)
     return {
         "status": "failed" if best.failed else status,
-        "phi": best.phi,
+        "phi": lowest.phi,
+        "phi_reported": best.phi,
         "phi_at_full_optimum": phi_at_full,
         # ≥ 0 by construction: the search starts at α* and keeps its best point
-        "phi_gain": max(0.0, phi_at_full - best.phi),
+        "phi_gain": max(0.0, phi_at_full - lowest.phi),
         "weights": best.alpha.tolist(),
         "weights_normalised": w.tolist(),
         "mean_contributions": mean_contributions(best.records).tolist(),
@@ -127,20 +129,24 @@ def _refit(
     }
 
 
-def _vertex_probe(tracker: Tracker, setup: Setup) -> str | None:
+def _vertex_probe(
+    tracker: Tracker, setup: Setup, conds: Sequence[Condition]
+) -> tuple[str | None, Evaluation | None]:
     """The refit's dominant cost alone, scored once (the fit's vertex check, without its second
     search): the trust region stops short of a simplex corner by its kinks, so without this a
     pure cost's resamples end at 97-99 % and its percentile interval cannot reach 100 %.  As in
     the fit's check, a vertex within reach is solved again cold (from the standard inner starts,
     and not from the full-data seed): warm from the refit's mixes, pure energy can stay in a
     worse local optimum, and the fit's own vertex was scored cold.  The tracker keeps whichever
-    fits better.  A note when the vertex won, else None."""
+    fits better; the fit's parsimony rule then decides between it and the refit's best mix, on
+    the resample's trials, as it did on the full data.  A note when the vertex was reported
+    (else None), and the evaluation to report."""
     best = tracker.best
     if best is None or best.failed:
-        return None
+        return None, best
     search = dominant_vertex(best, setup.searched, setup.rescaling)
     if search is None:
-        return None
+        return None, best
     alpha = search.alpha(np.zeros(len(search.free)))
     vertex = tracker(alpha, sensitivity=False)
     if not vertex.failed and vertex.phi < COLD_RETRY * best.phi:
@@ -149,12 +155,22 @@ def _vertex_probe(tracker: Tracker, setup: Setup) -> str | None:
         # the refit's last use of these warm starts: the next refit restores the archive
         pool.reset()
         try:
-            tracker(alpha, sensitivity=False)
+            cold = tracker(alpha, sensitivity=False)
         finally:
             pool.seed = seed
+        if not cold.failed and cold.phi < vertex.phi:
+            vertex = cold
+    name = COST_NAMES[search.fixed]
     if tracker.best is not best:
-        return f"{COST_NAMES[search.fixed]} alone fitted better than the refit's end"
-    return None
+        return f"{name} alone fitted better than the refit's end", tracker.best
+    if setup.metric == "phi1" and not vertex.failed:
+        names = [c.name for c in conds]
+        hands = {r.name: r.hand for r in best.records}
+        pure = {r.name: r.hand for r in vertex.records}
+        test = paired_test(conds, [hands[n] for n in names], [pure[n] for n in names])
+        if test["simpler"]:
+            return f"{name} alone reported: the resample cannot tell it from the mix", vertex
+    return None, best
 
 
 def bootstrap_resamples(

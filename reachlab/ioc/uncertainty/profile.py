@@ -206,7 +206,7 @@ def profile(
     t0 = time.perf_counter()
     setup = Setup.from_result(subject, conditions, result, nodes=nodes, energy=energy)
     token = f"{id(setup)}-{time.time_ns()}"
-    shared = float(result.phi) + phi_floor
+    shared = result.phi_lowest + phi_floor
     at_optimum = 0.0 if noise is None else noise.at_optimum
     threshold = shared + at_optimum  # at α*
     jobs = [
@@ -263,7 +263,7 @@ def profile(
                 )
         out[name] = entry
     out["phi_floor"] = float(phi_floor) + at_optimum  # at α*
-    out["phi_optimum"] = float(result.phi)
+    out["phi_optimum"] = result.phi_lowest
     out["phi_threshold"] = threshold
     out["phi_floor_rule"] = FLOOR_RULE if noise is None else EXCESS_RULE
     if noise is not None:
