@@ -61,6 +61,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--bar-distance", type=float, help="bar distance from the shoulder, m")
     p.add_argument(
+        "--no-parsimony",
+        action="store_true",
+        help="report the best mix even where the trials cannot tell it from the best pure cost",
+    )
+    p.add_argument(
         "--anthropometric",
         action="store_true",
         help="segment lengths from the height (default: measured, when the trials give them)",
@@ -202,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         max_evaluations=args.max_evaluations,
         nodes=args.nodes,
         progress=_progress,
+        parsimony=not args.no_parsimony,
     )
     out = result.to_dict()
     if assessing:
@@ -283,7 +289,7 @@ def _provenance(args: argparse.Namespace, labels: list[str], costs: list[str]) -
             "rescaling": args.rescaling, "target": args.target, "nodes": args.nodes,
             "max_evaluations": args.max_evaluations, "bootstrap": args.bootstrap,
             "level": args.level, "profile": args.profile, "cross_validate": args.cross_validate,
-            "bias": args.bias,
+            "bias": args.bias, "parsimony": not args.no_parsimony,
         },
     )  # fmt: skip
 
