@@ -187,13 +187,15 @@ def generating_threshold(
     hands = generating.get("hands") or {}
     if not ident.get("noise_per_mix"):
         return None
-    noise = ExcessNoise.from_uncertainty(ioc.get("uncertainty") or {}, float(ioc["phi"]))
+    # Φ*: the profile's own, the lowest Φ seen (the best mix's when a pure cost was reported)
+    phi_star = float(ident.get("phi_optimum", ioc["phi"]))
+    noise = ExcessNoise.from_uncertainty(ioc.get("uncertainty") or {}, phi_star)
     if noise is None:
         return None
     if any(c.name not in hands for c in conditions):
         return None
     own = noise.scorer(conditions)([np.asarray(hands[c.name]) for c in conditions])
-    return float(ioc["phi"]) + own
+    return phi_star + own
 
 
 def _analyse_file(

@@ -43,13 +43,16 @@ def test_the_generating_mix_gets_its_own_threshold(tmp_path) -> None:
         return float(np.mean([Phi1(c.paths).errors(h).phi for c, h in zip(cs, hands, strict=True)]))
 
     assert phi(conds) == pytest.approx(gen["phi"], rel=1e-12)
+    # Φ*: the lowest Φ the fit saw (the best mix's, should the parsimony rule report a pure cost)
+    phi_star = min(ioc["phi"], (ioc.get("parsimony") or {}).get("best_mix", {}).get("phi", 1.0))
+    assert ident["phi_optimum"] == pytest.approx(phi_star, rel=1e-12)
     s = []
     for r in unc["resamples"]:
         pb = phi(resample_conditions(conds, seed, r["index"]))
-        s.append(pb - min(r["phi"], pb) - (gen["phi"] - ioc["phi"]))
+        s.append(pb - min(r["phi"], pb) - (gen["phi"] - phi_star))
     k = math.ceil((len(s) + 1) * unc["level"])  # 4 of 3: the largest
     noise = max(0.0, sorted(s)[min(k, len(s)) - 1])
-    expected = ioc["phi"] + noise
+    expected = phi_star + noise
     assert ident["generating_phi_threshold"] == pytest.approx(expected, rel=1e-9)
     # and the recovery check compares the truth's Φ with it
     per = aggregate({"tiny": out})["recovery"]["per_subject"]["tiny"]
