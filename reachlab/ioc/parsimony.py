@@ -14,12 +14,15 @@ the report.  No OCP solve: every term re-scores paths already simulated.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from reachlab.ioc.conditions import Condition, resample_conditions
 from reachlab.ioc.metrics import Phi1
+
+if TYPE_CHECKING:
+    from reachlab.ioc.inner import SolveRecord
 
 PARSIMONY_LEVEL = 0.9
 PARSIMONY_RESAMPLES = 200
@@ -63,3 +66,15 @@ def paired_test(
         },
         "simpler": bool(not_worse >= 1.0 - level - 1e-12),
     }
+
+
+def paired_test_of(
+    conditions: Sequence[Condition],
+    mix: Sequence[SolveRecord],
+    pure: Sequence[SolveRecord],
+) -> dict[str, Any]:
+    """``paired_test`` on two evaluations' solve records (the paths they were scored on),
+    matched to ``conditions`` by name."""
+    by_name = [{r.name: r.hand for r in records} for records in (mix, pure)]
+    names = [c.name for c in conditions]
+    return paired_test(conditions, *([hands[n] for n in names] for hands in by_name))

@@ -16,7 +16,7 @@ from reachlab.ioc.conditions import Condition
 from reachlab.ioc.fast import fast_search_from
 from reachlab.ioc.inner import InnerConfig
 from reachlab.ioc.metrics import make_metric
-from reachlab.ioc.parsimony import PARSIMONY_RULE, paired_test
+from reachlab.ioc.parsimony import PARSIMONY_RULE, paired_test_of
 from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.result import IocResult
 
@@ -171,7 +171,7 @@ def run_ioc(
                     f"{COST_NAMES[pure[0]]} alone is reported: the trials cannot tell it from "
                     f"the best mix ({_shares_text(simpler['best_mix']['mean_contributions'])}: "
                     f"Φ1 {1e3 * simpler['best_mix']['phi']:.2f} mm, alone "
-                    f"{1e3 * best.phi:.2f} mm; alone fits at least as well on "
+                    f"{1e3 * simpler['pure_phi']:.2f} mm; alone fits at least as well on "
                     f"{simpler['test']['not_worse']:.0%} of {simpler['test']['resamples']} "
                     "trial resamples)"
                 )
@@ -316,7 +316,7 @@ def _parsimony(
     (``reachlab.ioc.parsimony``) and which was reported.  The mix is kept when it is that cost
     alone already, or when either candidate has a failed condition."""
     dom, vertex = pure
-    mix_shares = np.mean([r.contributions for r in best.records], axis=0)
+    mix_shares = bl._mean_shares(best)
     out: dict[str, Any] = {
         "rule": PARSIMONY_RULE,
         "pure_cost": COST_NAMES[dom],
@@ -330,12 +330,7 @@ def _parsimony(
     }
     if best is vertex or best.failed or vertex.failed or mix_shares[dom] >= 0.9995:
         return out
-    by_name = {r.name: r.hand for r in best.records}
-    pure_by_name = {r.name: r.hand for r in vertex.records}
-    names = [c.name for c in conditions]
-    out["test"] = paired_test(
-        conditions, [by_name[n] for n in names], [pure_by_name[n] for n in names]
-    )
+    out["test"] = paired_test_of(conditions, best.records, vertex.records)
     if out["test"]["simpler"]:
         out["reported"] = "pure"
     return out

@@ -31,7 +31,7 @@ from reachlab.ioc.conditions import Condition, plan_alike, resample_conditions
 from reachlab.ioc.excess import rank_quantile
 from reachlab.ioc.fast import fast_search_from
 from reachlab.ioc.metrics import make_metric
-from reachlab.ioc.parsimony import paired_test
+from reachlab.ioc.parsimony import paired_test_of
 from reachlab.ioc.pool import InnerPool
 from reachlab.ioc.result import IocResult
 from reachlab.ioc.uncertainty.common import (
@@ -163,13 +163,9 @@ def _vertex_probe(
     name = COST_NAMES[search.fixed]
     if tracker.best is not best:
         return f"{name} alone fitted better than the refit's end", tracker.best
-    if setup.metric == "phi1" and not vertex.failed:
-        names = [c.name for c in conds]
-        hands = {r.name: r.hand for r in best.records}
-        pure = {r.name: r.hand for r in vertex.records}
-        test = paired_test(conds, [hands[n] for n in names], [pure[n] for n in names])
-        if test["simpler"]:
-            return f"{name} alone reported: the resample cannot tell it from the mix", vertex
+    simpler = setup.metric == "phi1" and not vertex.failed
+    if simpler and paired_test_of(conds, best.records, vertex.records)["simpler"]:
+        return f"{name} alone reported: the resample cannot tell it from the mix", vertex
     return None, best
 
 
